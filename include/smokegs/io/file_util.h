@@ -1,0 +1,44 @@
+// Small filesystem helpers: atomic writes, whole-file reads, folder listings.
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <functional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+namespace smokegs {
+
+namespace fs = std::filesystem;
+
+// Reads a whole file; throws Error naming the file when it cannot be read.
+std::string ReadFileToString(const fs::path& path);
+
+// Writes `bytes` to `path` atomically: a temp file in the same folder is written,
+// flushed and renamed over `path`, so readers never see a half-written file.
+void WriteFileAtomic(const fs::path& path, std::string_view bytes);
+
+// Same, with the content produced by `write` into the temp file at the given path
+// (for writers of third-party libraries that want a file name). The temp file keeps
+// the extension of `path` so format-by-extension writers work.
+void WriteFileAtomicVia(const fs::path& path,
+                        const std::function<void(const fs::path& temp_path)>& write);
+
+// Creates `dir` (and parents) if missing; throws when it cannot or is not a folder.
+void EnsureDirectory(const fs::path& dir);
+
+// True when `path` is `dir` or lies inside it (after resolving . and ..).
+bool IsSameOrInside(const fs::path& path, const fs::path& dir);
+
+// Throws when writing to `output` could overwrite or mix with `input` (same folder or
+// output inside input), naming both.
+void CheckOutputNotInsideInput(const fs::path& output, const fs::path& input);
+
+// Image files (jpg/jpeg/png/tif/tiff/bmp, any case) directly inside `dir`, sorted by name.
+std::vector<fs::path> ListImageFiles(const fs::path& dir);
+
+// Lower-cased extension with the dot (".jpg").
+std::string LowerExtension(const fs::path& path);
+
+}  // namespace smokegs

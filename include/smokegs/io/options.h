@@ -1,0 +1,68 @@
+// COLMAP-style command-line options: `--name value`, dotted sections for stage options
+// (`--Train.iterations 5000`), `-h` for help with defaults.
+//
+//   OptionManager options("model_converter", "Convert a COLMAP model between BIN and TXT.");
+//   options.AddRequired("input_path", &input_path, "model folder");
+//   options.AddDefault("output_type", &output_type, "BIN or TXT");
+//   if (!options.Parse(argc, argv)) { print options.Help(); return 0; }  // -h given
+#pragma once
+
+#include <functional>
+#include <map>
+#include <string>
+#include <variant>
+#include <vector>
+
+namespace smokegs {
+
+class OptionManager {
+ public:
+  using Target = std::variant<int*, double*, float*, bool*, std::string*>;
+
+  OptionManager(std::string command, std::string description);
+
+  // `name` without the leading dashes. The current value of *target is the default.
+  void AddDefault(const std::string& name, Target target, const std::string& help = "");
+  void AddRequired(const std::string& name, Target target, const std::string& help = "");
+
+  // Parses argv (argv[0] is the command name and skipped). Returns false when help was
+  // requested. Throws Error on unknown options, missing values, missing required
+  // options and values that do not parse as the option's type.
+  bool Parse(int argc, const char* const* argv);
+  bool Parse(const std::vector<std::string>& args);
+
+  // True when the option was given on the command line (not just defaulted).
+  bool WasSet(const std::string& name) const;
+
+  // Every option with its type, default and help, grouped by section.
+  std::string Help() const;
+
+  // name -> value as text, for manifests and the options a run used.
+  std::map<std::string, std::string> Values() const;
+
+  const std::string& command() const { return command_; }
+
+ private:
+  struct Option {
+    std::string name;
+    Target target;
+    std::string help;
+    bool required = false;
+    bool set = false;
+    std::string default_text;
+  };
+  void Add(const std::string& name, Target target, const std::string& help, bool required);
+  void Assign(Option& option, const std::string& value);
+
+  std::string command_;
+  std::string description_;
+  std::vector<Option> options_;
+};
+
+// Text form of a target's current value ("1"/"0" for bools, %.17g for doubles).
+std::string OptionValueText(const OptionManager::Target& target);
+
+// Splits "a,b,c" at commas, dropping empty items and surrounding spaces.
+std::vector<std::string> SplitList(const std::string& text, char sep = ',');
+
+}  // namespace smokegs

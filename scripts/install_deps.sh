@@ -1,0 +1,34 @@
+#!/usr/bin/env bash
+# Installs SmokeGS's build and run dependencies from Debian's archive only.
+# Idempotent: packages already present are skipped; nothing runs apt when all are there.
+set -euo pipefail
+
+PACKAGES=(
+  build-essential cmake pkg-config
+  colmap
+  libceres-dev libeigen3-dev
+  libopencv-dev libopencv-contrib-dev
+  libflann-dev libembree-dev libtbb-dev
+  libgtest-dev libbenchmark-dev
+  libjpeg62-turbo-dev libpng-dev libtiff-dev
+  nlohmann-json3-dev
+)
+
+missing=()
+for pkg in "${PACKAGES[@]}"; do
+  if ! dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed"; then
+    missing+=("$pkg")
+  fi
+done
+
+if [ ${#missing[@]} -eq 0 ]; then
+  echo "install_deps: all ${#PACKAGES[@]} packages present"
+  exit 0
+fi
+
+echo "install_deps: installing ${missing[*]}"
+SUDO=""
+if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
+export DEBIAN_FRONTEND=noninteractive
+$SUDO apt-get update -qq
+$SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"

@@ -1,0 +1,141 @@
+#include "smokegs/io/file_util.h"
+
+#include <algorithm>
+#include <atomic>
+#include <cerrno>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <sstream>
+
+#include <fcntl.h>
+#include <unistd.h>
+
+#include "smokegs/io/error.h"
+
+namespace smokegs {
+namespace {
+
+fs::path TempPathFor(const fs::path& path) {
+  static std::atomic<uint64_t> counter{0};
+  const std::string stem = path.stem().string();
+  const std::string unique = ".tmp-" + std::to_string(::getpid()) + "-" +
+                             std::to_string(counter.fetch_add(1));
+  return path.parent_path() / ("." + stem + unique + path.extension().string());
+}
+
+void SyncFile(const fs::path& path) {
+  const int fd = ::open(path.c_str(), O_RDONLY);
+  if (fd >= 0) {
+    ::fsync(fd);
+    ::close(fd);
+  }
+}
+
+void RenameOver(const fs::path& from, const fs::path& to) {
+  std::error_code ec;
+  fs::rename(from, to, ec);
+  if (ec) {
+    fs::remove(from, ec);
+    throw FileError(to, "cannot move the finished file into place: " + ec.message());
+  }
+}
+
+}  // namespace
+
+std::string ReadFileToString(const fs::path& path) {
+  std::error_code ec;
+  if (!fs::exists(path, ec)) throw FileError(path, "file does not exist");
+  if (fs::is_directory(path, ec)) throw FileError(path, "is a folder, expected a file");
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw FileError(path, std::string("cannot open for reading: ") + std::strerror(errno));
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  if (in.bad()) throw FileError(path, "read error");
+  return std::move(ss).str();
+}
+
+void WriteFileAtomic(const fs::path& path, std::string_view bytes) {
+  WriteFileAtomicVia(path, [&](const fs::path& temp) {
+    FILE* f = std::fopen(temp.c_str(), "wb");
+    if (!f) throw FileError(temp, std::string("cannot create: ") + std::strerror(errno));
+    const size_t written = bytes.empty() ? 0 : std::fwrite(bytes.data(), 1, bytes.size(), f);
+    const bool flushed = std::fflush(f) == 0;
+    const int err = errno;
+    std::fclose(f);
+    if (written != bytes.size() || !flushed) {
+      throw FileError(path, std::string("write failed (disk full?): ") + std::strerror(err));
+    }
+  });
+}
+
+void WriteFileAtomicVia(const fs::path& path,
+                        const std::function<void(const fs::path& temp_path)>& write) {
+  const fs::path parent = path.parent_path().empty() ? fs::path(".") : path.parent_path();
+  std::error_code ec;
+  if (!fs::is_directory(parent, ec)) {
+    throw FileError(path, "output folder " + parent.string() + " does not exist");
+  }
+  const fs::path temp = TempPathFor(path);
+  try {
+    write(temp);
+  } catch (...) {
+    fs::remove(temp, ec);
+    throw;
+  }
+  if (!fs::exists(temp, ec)) throw FileError(path, "writer produced no file");
+  SyncFile(temp);
+  RenameOver(temp, path);
+}
+
+void EnsureDirectory(const fs::path& dir) {
+  std::error_code ec;
+  if (fs::is_directory(dir, ec)) return;
+  if (fs::exists(dir, ec)) throw FileError(dir, "exists and is not a folder");
+  fs::create_directories(dir, ec);
+  if (ec) throw FileError(dir, "cannot create folder: " + ec.message());
+}
+
+bool IsSameOrInside(const fs::path& path, const fs::path& dir) {
+  const fs::path p = fs::weakly_canonical(fs::absolute(path));
+  const fs::path d = fs::weakly_canonical(fs::absolute(dir));
+  auto pit = p.begin();
+  for (auto dit = d.begin(); dit != d.end(); ++dit, ++pit) {
+    if (dit->empty()) continue;  // trailing separator
+    if (pit == p.end() || *pit != *dit) return false;
+  }
+  return true;
+}
+
+void CheckOutputNotInsideInput(const fs::path& output, const fs::path& input) {
+  if (IsSameOrInside(output, input)) {
+    throw Error("output path " + output.string() + " is the input folder " + input.string() +
+                " or inside it; choose another output folder (inputs are never overwritten)");
+  }
+}
+
+std::string LowerExtension(const fs::path& path) {
+  std::string ext = path.extension().string();
+  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
+  return ext;
+}
+
+std::vector<fs::path> ListImageFiles(const fs::path& dir) {
+  std::error_code ec;
+  if (!fs::is_directory(dir, ec)) throw FileError(dir, "is not a folder");
+  std::vector<fs::path> files;
+  for (const auto& entry : fs::directory_iterator(dir)) {
+    if (!entry.is_regular_file()) continue;
+    const std::string name = entry.path().filename().string();
+    if (!name.empty() && name[0] == '.') continue;  // our temp files, hidden files
+    const std::string ext = LowerExtension(entry.path());
+    if (ext == ".jpg" || ext == ".jpeg" || ext == ".png" || ext == ".tif" || ext == ".tiff" ||
+        ext == ".bmp") {
+      files.push_back(entry.path());
+    }
+  }
+  std::sort(files.begin(), files.end());
+  return files;
+}
+
+}  // namespace smokegs

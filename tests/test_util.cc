@@ -1,0 +1,63 @@
+#include "test_util.h"
+
+#include <array>
+#include <atomic>
+#include <cstdio>
+#include <random>
+
+#include <sys/wait.h>
+#include <unistd.h>
+
+namespace smokegs::test {
+
+TempDir::TempDir(const std::string& tag) {
+  static std::atomic<int> counter{0};
+  std::random_device rd;
+  path_ = std::filesystem::temp_directory_path() /
+          (tag + "_" + std::to_string(::getpid()) + "_" + std::to_string(counter++) + "_" +
+           std::to_string(rd() % 1000000));
+  std::filesystem::remove_all(path_);
+  std::filesystem::create_directories(path_);
+}
+
+TempDir::~TempDir() {
+  std::error_code ec;
+  std::filesystem::permissions(path_, std::filesystem::perms::owner_all,
+                               std::filesystem::perm_options::add, ec);
+  std::filesystem::remove_all(path_, ec);
+}
+
+std::filesystem::path SharedDir() {
+#ifdef SMOKEGS_SHARED_DIR
+  std::error_code ec;
+  std::filesystem::path p(SMOKEGS_SHARED_DIR);
+  if (std::filesystem::is_directory(p, ec)) return std::filesystem::canonical(p);
+#endif
+  return {};
+}
+
+std::string SmokegsBinary() {
+#ifdef SMOKEGS_BINARY
+  return SMOKEGS_BINARY;
+#else
+  return "smokegs";
+#endif
+}
+
+int RunCommand(const std::string& command, std::string* output) {
+  FILE* pipe = ::popen((command + " 2>&1").c_str(), "r");
+  if (!pipe) return -1;
+  std::array<char, 4096> buf;
+  std::string out;
+  size_t n;
+  while ((n = std::fread(buf.data(), 1, buf.size(), pipe)) > 0) out.append(buf.data(), n);
+  const int status = ::pclose(pipe);
+  if (output) *output = out;
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
+
+bool HaveProgram(const std::string& program) {
+  return RunCommand("command -v " + program + " >/dev/null") == 0;
+}
+
+}  // namespace smokegs::test

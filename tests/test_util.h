@@ -1,0 +1,43 @@
+// Helpers shared by the test executables.
+#pragma once
+
+#include <filesystem>
+#include <string>
+
+namespace smokegs::test {
+
+// A fresh, empty folder under the system temp dir, removed when the object dies.
+class TempDir {
+ public:
+  explicit TempDir(const std::string& tag = "smokegs_test");
+  ~TempDir();
+  TempDir(const TempDir&) = delete;
+  TempDir& operator=(const TempDir&) = delete;
+  const std::filesystem::path& path() const { return path_; }
+  std::filesystem::path operator/(const std::string& name) const { return path_ / name; }
+
+ private:
+  std::filesystem::path path_;
+};
+
+// ../shared/ beside the project root; empty path when absent (tests then GTEST_SKIP).
+std::filesystem::path SharedDir();
+
+// Path of the built smokegs binary.
+std::string SmokegsBinary();
+
+// Runs a shell command, returns its exit status; stdout+stderr go to *output if given.
+int RunCommand(const std::string& command, std::string* output = nullptr);
+
+// True when `program` is on PATH.
+bool HaveProgram(const std::string& program);
+
+}  // namespace smokegs::test
+
+#define SMOKEGS_REQUIRE_SHARED(sub)                                                  \
+  do {                                                                               \
+    if (::smokegs::test::SharedDir().empty() ||                                      \
+        !std::filesystem::exists(::smokegs::test::SharedDir() / (sub))) {            \
+      GTEST_SKIP() << "../shared/" << (sub) << " is absent (a user's clone has none)"; \
+    }                                                                                \
+  } while (0)
