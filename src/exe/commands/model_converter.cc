@@ -15,7 +15,7 @@ int RunModelConverter(int argc, char** argv) {
   OptionManager options("model_converter",
                         "Convert a COLMAP sparse model between binary and text formats "
                         "(records written sorted by id; COLMAP 3.8 layouts and %.17g numbers).");
-  options.AddRequired("input_path", &input_path, "model folder (cameras/images/points3D .bin or .txt)");
+  options.AddRequired("input_path", &input_path, "model folder (cameras/images/points3D .bin or .txt), or a sparse/ folder of models (the largest is used)");
   options.AddRequired("output_path", &output_path, "output folder (created if missing)");
   options.AddDefault("output_type", &output_type, "BIN or TXT");
   if (HandleHelp(options, argc, argv)) return 0;
@@ -25,11 +25,14 @@ int RunModelConverter(int argc, char** argv) {
   if (type != "BIN" && type != "TXT") {
     throw Error("--output_type must be BIN or TXT, got '" + output_type + "'");
   }
-  const Reconstruction model = ReadReconstruction(input_path);
+  std::string note;
+  const std::filesystem::path model_path = ResolveModelPath(input_path, &note);
+  if (!note.empty()) std::cerr << note << "\n";
+  const Reconstruction model = ReadReconstruction(model_path);
   const ModelFormat format = type == "BIN" ? ModelFormat::kBinary : ModelFormat::kText;
   // Writing the same format into the input folder would replace the user's files.
-  if (IsSameOrInside(output_path, input_path) && fs::equivalent(output_path, input_path) &&
-      DetectModelFormat(input_path) == format) {
+  std::error_code ec;
+  if (std::filesystem::equivalent(output_path, model_path, ec) && DetectModelFormat(model_path) == format) {
     throw Error("--output_path " + output_path + " is the input model folder; refusing to overwrite it");
   }
   WriteReconstruction(model, output_path, format);
