@@ -1,0 +1,108 @@
+// Post-render appearance harmonization (the method's last stage):
+//   1. reference = geometric mean exp(mean_k log(max(I_k, eps))) over K renders (the
+//      sharp source render plus the donors' renders of the same view);
+//   2. Reinhard transfer in CIE-LAB: per channel z' = s_ref/s_src (z - m_src) + m_ref,
+//      means and population standard deviations over the whole image; back to sRGB,
+//      clipped to [0,1]; optional blend with the source and an a/b-only mode;
+//   3. a light Gaussian blur (sigma 0.35 px) against residual splatting artefacts;
+//   4. JPEG quality 95, 4:2:0, baseline (or lossless PNG).
+#pragma once
+
+#include <array>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "smokegs/harmonize/lab.h"
+#include "smokegs/io/image.h"
+
+namespace smokegs {
+
+// ---------------------------------------------------------------------------
+// Building blocks
+// ---------------------------------------------------------------------------
+
+// Per-pixel, per-channel geometric mean of same-sized images. Values are floored at
+// `epsilon` before the log so black pixels do not send the mean to zero. Throws Error
+// when the list is empty or sizes differ.
+RgbImage GeometricMean(const std::vector<const RgbImage*>& images, float epsilon = 1e-7f);
+
+// Per-channel mean and population standard deviation (accumulated in double).
+struct ChannelStats {
+  std::array<double, 3> mean{0, 0, 0};
+  std::array<double, 3> stddev{0, 0, 0};
+};
+ChannelStats ComputeChannelStats(const LabImage& image);
+
+struct ReinhardOptions {
+  double alpha = 1.0;     // output = alpha * transferred + (1 - alpha) * source, in LAB
+  bool ab_only = false;   // transfer a and b only; keep the source's L
+  // A source channel whose std is below this is only shifted (its scale is undefined).
+  double min_stddev = 1e-6;
+  void Check() const;
+};
+
+// The transfer in LAB (no clipping): source statistics are measured on `source`.
+LabImage ReinhardTransferLab(const LabImage& source, const ChannelStats& reference_stats,
+                             const ReinhardOptions& options = {});
+// sRGB in, sRGB out (clipped to [0,1]).
+RgbImage ReinhardTransfer(const RgbImage& source, const RgbImage& reference,
+                          const ReinhardOptions& options = {});
+
+// Separable Gaussian blur, kernel radius ceil(truncate * sigma), edge pixels replicated
+// (like PIL's GaussianBlur the method used). sigma <= 0 returns the input unchanged.
+RgbImage GaussianBlur(const RgbImage& image, double sigma, double truncate = 4.0);
+
+// ---------------------------------------------------------------------------
+// The stage
+// ---------------------------------------------------------------------------
+
+struct HarmonizeOptions {
+  double epsilon = 1e-7;        // floor before the log of the geometric mean
+  bool include_source = true;   // the source render is one of the K averaged renders
+  double alpha = 1.0;
+  bool ab_only = false;
+  double min_stddev = 1e-6;
+  double blur_sigma = 0.35;     // 0 = off
+  double blur_truncate = 4.0;
+  std::string format = "jpg";   // "jpg" or "png"
+  int jpeg_quality = 95;
+  int chroma_subsampling = 420;
+  bool progressive = false;
+  int png_bit_depth = 8;
+
+  void Check() const;  // throws Error naming the option
+  ReinhardOptions Reinhard() const;
+  JpegOptions Jpeg() const;
+};
+
+// Reference, transfer and blur for one view (no file I/O). Donor images must have the
+// source's size. With no donors and include_source the reference is the source itself.
+RgbImage HarmonizeView(const RgbImage& source, const std::vector<RgbImage>& donors,
+                       const HarmonizeOptions& options);
+
+struct HarmonizedView {
+  std::string name;                       // output file name
+  std::filesystem::path source_path;
+  std::vector<std::filesystem::path> donor_paths;
+};
+
+struct HarmonizeSummary {
+  std::vector<HarmonizedView> views;
+  std::vector<std::string> notes;         // views skipped and why
+};
+
+// Output file name of a source render: its name with every image extension removed
+// ("test_0031.JPG.png" -> "test_0031") plus ".jpg" / ".png".
+std::string HarmonizedFileName(const std::string& source_name, const std::string& format);
+
+// Harmonizes every image in `source_dir` against the same-named views (matched with
+// ViewKey, see smokegs/eval/view_names.h) in each donor folder, writing to `output_dir`.
+// A view missing from a donor folder is an error unless `allow_missing` (then that donor
+// is left out for the view and a note is added). Refuses to write into an input folder.
+HarmonizeSummary HarmonizeFolders(const std::filesystem::path& source_dir,
+                                  const std::vector<std::filesystem::path>& donor_dirs,
+                                  const std::filesystem::path& output_dir,
+                                  const HarmonizeOptions& options, bool allow_missing = false);
+
+}  // namespace smokegs

@@ -1,0 +1,221 @@
+#include "smokegs/harmonize/harmonize.h"
+
+#include <cmath>
+#include <map>
+#include <set>
+
+#include <opencv2/imgproc.hpp>
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
+#include "smokegs/eval/view_names.h"
+#include "smokegs/io/error.h"
+#include "smokegs/io/file_util.h"
+
+namespace smokegs {
+
+RgbImage GeometricMean(const std::vector<const RgbImage*>& images, float epsilon) {
+  if (images.empty()) throw Error("GeometricMean: no images");
+  if (!(epsilon > 0.f)) throw Error("GeometricMean: epsilon must be > 0");
+  const RgbImage& first = *images.front();
+  for (const RgbImage* image : images) {
+    if (image->width != first.width || image->height != first.height) {
+      throw Error("GeometricMean: images differ in size (" + std::to_string(first.width) + "x" +
+                  std::to_string(first.height) + " vs " + std::to_string(image->width) + "x" +
+                  std::to_string(image->height) + ")");
+    }
+  }
+  RgbImage out(first.width, first.height);
+  const float inv_k = 1.f / static_cast<float>(images.size());
+  const size_t n = out.data.size();
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, n, 16384), [&](const tbb::blocked_range<size_t>& r) {
+    for (size_t i = r.begin(); i < r.end(); ++i) {
+      float sum = 0.f;
+      for (const RgbImage* image : images) sum += std::log(std::max(image->data[i], epsilon));
+      out.data[i] = std::exp(sum * inv_k);
+    }
+  });
+  return out;
+}
+
+ChannelStats ComputeChannelStats(const LabImage& image) {
+  ChannelStats stats;
+  const size_t n = image.num_pixels();
+  if (n == 0) throw Error("ComputeChannelStats: empty image");
+  // Two passes (mean, then squared deviations) in double: exact enough for the
+  // 1e-4 guarantees even on megapixel images, where E[x^2] - E[x]^2 would cancel.
+  std::array<double, 3> sum{0, 0, 0};
+  for (size_t i = 0; i < n; ++i) {
+    for (int c = 0; c < 3; ++c) sum[c] += image.data[3 * i + c];
+  }
+  for (int c = 0; c < 3; ++c) stats.mean[c] = sum[c] / double(n);
+  std::array<double, 3> sq{0, 0, 0};
+  for (size_t i = 0; i < n; ++i) {
+    for (int c = 0; c < 3; ++c) {
+      const double d = image.data[3 * i + c] - stats.mean[c];
+      sq[c] += d * d;
+    }
+  }
+  for (int c = 0; c < 3; ++c) stats.stddev[c] = std::sqrt(sq[c] / double(n));
+  return stats;
+}
+
+void ReinhardOptions::Check() const {
+  if (!(alpha >= 0.0 && alpha <= 1.0)) throw Error("--Harmonize.alpha must be in [0,1]");
+  if (!(min_stddev >= 0.0)) throw Error("--Harmonize.min_stddev must be >= 0");
+}
+
+LabImage ReinhardTransferLab(const LabImage& source, const ChannelStats& reference_stats,
+                             const ReinhardOptions& options) {
+  options.Check();
+  const ChannelStats src = ComputeChannelStats(source);
+  // z' = scale * z + offset per channel, then blended with z.
+  float scale[3], offset[3];
+  for (int c = 0; c < 3; ++c) {
+    const bool transfer = !(options.ab_only && c == 0);
+    double s = 1.0, o = 0.0;
+    if (transfer) {
+      s = src.stddev[c] > options.min_stddev ? reference_stats.stddev[c] / src.stddev[c] : 1.0;
+      o = reference_stats.mean[c] - s * src.mean[c];
+    }
+    // Blend folded into the affine map: alpha (s z + o) + (1 - alpha) z.
+    scale[c] = static_cast<float>(options.alpha * s + (1.0 - options.alpha));
+    offset[c] = static_cast<float>(options.alpha * o);
+  }
+  LabImage out(source.width, source.height);
+  const size_t n = source.num_pixels();
+  for (size_t i = 0; i < n; ++i) {
+    for (int c = 0; c < 3; ++c) out.data[3 * i + c] = scale[c] * source.data[3 * i + c] + offset[c];
+  }
+  return out;
+}
+
+RgbImage ReinhardTransfer(const RgbImage& source, const RgbImage& reference, const ReinhardOptions& options) {
+  const LabImage src_lab = RgbToLab(source);
+  const ChannelStats ref_stats = ComputeChannelStats(RgbToLab(reference));
+  return LabToRgb(ReinhardTransferLab(src_lab, ref_stats, options), /*clip=*/true);
+}
+
+RgbImage GaussianBlur(const RgbImage& image, double sigma, double truncate) {
+  if (!(sigma > 0.0)) return image;
+  if (!(truncate > 0.0)) throw Error("GaussianBlur: truncate must be > 0");
+  const int radius = std::max(1, static_cast<int>(std::ceil(truncate * sigma)));
+  const cv::Mat kernel = cv::getGaussianKernel(2 * radius + 1, sigma, CV_32F);
+  cv::Mat out;
+  cv::sepFilter2D(ToMat(image), out, CV_32F, kernel, kernel, cv::Point(-1, -1), 0.0,
+                  cv::BORDER_REPLICATE);
+  return RgbFromMat(out);
+}
+
+void HarmonizeOptions::Check() const {
+  if (!(epsilon > 0.0)) throw Error("--Harmonize.epsilon must be > 0");
+  if (!(blur_sigma >= 0.0)) throw Error("--Harmonize.blur_sigma must be >= 0 (0 = off)");
+  if (!(blur_truncate > 0.0)) throw Error("--Harmonize.blur_truncate must be > 0");
+  if (format != "jpg" && format != "png") throw Error("--Harmonize.format must be jpg or png, got '" + format + "'");
+  if (jpeg_quality < 1 || jpeg_quality > 100) throw Error("--Harmonize.jpeg_quality must be 1..100");
+  if (chroma_subsampling != 444 && chroma_subsampling != 422 && chroma_subsampling != 420) {
+    throw Error("--Harmonize.chroma_subsampling must be 444, 422 or 420");
+  }
+  if (png_bit_depth != 8 && png_bit_depth != 16) throw Error("--Harmonize.png_bit_depth must be 8 or 16");
+  Reinhard().Check();
+}
+
+ReinhardOptions HarmonizeOptions::Reinhard() const {
+  ReinhardOptions r;
+  r.alpha = alpha;
+  r.ab_only = ab_only;
+  r.min_stddev = min_stddev;
+  return r;
+}
+
+JpegOptions HarmonizeOptions::Jpeg() const {
+  JpegOptions j;
+  j.quality = jpeg_quality;
+  j.chroma_subsampling = chroma_subsampling;
+  j.progressive = progressive;
+  return j;
+}
+
+RgbImage HarmonizeView(const RgbImage& source, const std::vector<RgbImage>& donors,
+                       const HarmonizeOptions& options) {
+  options.Check();
+  std::vector<const RgbImage*> renders;
+  if (options.include_source) renders.push_back(&source);
+  for (const RgbImage& d : donors) {
+    if (d.width != source.width || d.height != source.height) {
+      throw Error("donor render is " + std::to_string(d.width) + "x" + std::to_string(d.height) +
+                  " but the source is " + std::to_string(source.width) + "x" +
+                  std::to_string(source.height));
+    }
+    renders.push_back(&d);
+  }
+  if (renders.empty()) throw Error("harmonize: no donors and --Harmonize.include_source 0: nothing to average");
+  const RgbImage reference = GeometricMean(renders, static_cast<float>(options.epsilon));
+  const RgbImage transferred = ReinhardTransfer(source, reference, options.Reinhard());
+  return GaussianBlur(transferred, options.blur_sigma, options.blur_truncate);
+}
+
+std::string HarmonizedFileName(const std::string& source_name, const std::string& format) {
+  return StripImageExtensions(std::filesystem::path(source_name).filename().string()) +
+         (format == "png" ? ".png" : ".jpg");
+}
+
+HarmonizeSummary HarmonizeFolders(const std::filesystem::path& source_dir,
+                                  const std::vector<std::filesystem::path>& donor_dirs,
+                                  const std::filesystem::path& output_dir,
+                                  const HarmonizeOptions& options, bool allow_missing) {
+  options.Check();
+  CheckOutputNotInsideInput(output_dir, source_dir);
+  for (const auto& d : donor_dirs) CheckOutputNotInsideInput(output_dir, d);
+  const auto sources = IndexImagesByViewKey(source_dir);
+  if (sources.empty()) throw FileError(source_dir, "no images (jpg/png/tif/bmp) in the source folder");
+  std::vector<std::map<std::string, std::filesystem::path>> donors;
+  for (const auto& d : donor_dirs) donors.push_back(IndexImagesByViewKey(d));
+
+  HarmonizeSummary summary;
+  // Plan first so a missing donor view fails before anything is written.
+  std::set<std::string> output_names;
+  for (const auto& [key, source_path] : sources) {
+    HarmonizedView view;
+    view.name = HarmonizedFileName(source_path.filename().string(), options.format);
+    if (!output_names.insert(view.name).second) {
+      throw FileError(source_dir, "two source images map to the output name " + view.name);
+    }
+    view.source_path = source_path;
+    for (size_t d = 0; d < donors.size(); ++d) {
+      auto it = donors[d].find(key);
+      if (it == donors[d].end()) {
+        if (!allow_missing) {
+          throw FileError(donor_dirs[d], "has no render of view " + source_path.filename().string() +
+                                             " (use --Harmonize.allow_missing 1 to leave it out)");
+        }
+        summary.notes.push_back(view.name + ": no render in " + donor_dirs[d].string() + ", donor left out");
+        continue;
+      }
+      view.donor_paths.push_back(it->second);
+    }
+    summary.views.push_back(std::move(view));
+  }
+
+  EnsureDirectory(output_dir);
+  for (const HarmonizedView& view : summary.views) {
+    const RgbImage source = ReadImage(view.source_path);
+    std::vector<RgbImage> donor_images;
+    for (const auto& p : view.donor_paths) {
+      donor_images.push_back(ReadImage(p));
+      if (donor_images.back().width != source.width || donor_images.back().height != source.height) {
+        throw FileError(p, "is " + std::to_string(donor_images.back().width) + "x" +
+                               std::to_string(donor_images.back().height) + " but the source render " +
+                               view.source_path.filename().string() + " is " +
+                               std::to_string(source.width) + "x" + std::to_string(source.height));
+      }
+    }
+    const RgbImage result = HarmonizeView(source, donor_images, options);
+    const auto out_path = output_dir / view.name;
+    if (options.format == "png") WritePng(out_path, result, options.png_bit_depth);
+    else WriteJpeg(out_path, result, options.Jpeg());
+  }
+  return summary;
+}
+
+}  // namespace smokegs
