@@ -1,0 +1,347 @@
+// The hot loops: per-tile front-to-back compositing and its back-to-front backward.
+//
+// A tile is 16x16 pixels; one tile row is one 16-float vector (one AVX-512 register or
+// two AVX2 registers). For each Gaussian of the tile's list only the rows its
+// contributing ellipse reaches are evaluated; every lane runs the same branch-free code
+// (selects instead of branches) so GCC vectorises the 16-lane loops, including the
+// polynomial exp (internal::ExpPoly). Verified in the assembly: see the report /
+// scripts/bench_render.sh (objdump of this object).
+//
+// Contraction to FMA is allowed here (the project builds with -std=c++20, which turns
+// -ffp-contract off by default): the reference tests allow 1e-5.
+#pragma GCC optimize("fp-contract=fast")
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+
+#include <tbb/parallel_for.h>
+
+#include "src/splat/internal.h"
+
+namespace smokegs::splat::internal {
+
+namespace {
+
+constexpr int kT = kTileSize;
+
+struct BlendConsts {
+  float pmin;         // -0.5 * sigma_cutoff^2
+  float min_alpha, max_alpha, min_T;
+};
+
+// Rows [r0, r1] of the tile (origin row y0, ny valid rows) the splat can reach.
+inline void RowRange(const Splat& s, int y0, int ny, int& r0, int& r1) {
+  const float f0 = std::ceil(std::clamp(s.my - s.ey - 0.5f - y0, 0.0f, float(kT)));
+  const float f1 = std::floor(std::clamp(s.my + s.ey - 0.5f - y0, -1.0f, ny - 1.0f));
+  r0 = static_cast<int>(f0);
+  r1 = static_cast<int>(f1);
+}
+
+// One Gaussian over one 16-pixel tile row (no early-out inside: selects only).
+__attribute__((always_inline)) inline void BlendRow(const Splat& s, float pyc,
+                                                    const float* __restrict xc,
+                                                    float* __restrict T, float* __restrict Cr,
+                                                    float* __restrict Cg, float* __restrict Cb,
+                                                    float* __restrict Dz, float* __restrict Wsum,
+                                                    float* __restrict act,
+                                                    int32_t* __restrict last, int32_t jj,
+                                                    const BlendConsts& k) {
+  const float dy = s.my - pyc;
+  const float a = s.ca, bdy = s.cb * dy, cdy = -0.5f * s.cc * dy * dy;
+  const float op = s.opacity, cr = s.r, cg = s.g, cb = s.b, z = s.z;
+  for (int x = 0; x < kT; ++x) {
+    const float dx = s.mx - xc[x];
+    const float power = (-0.5f * a * dx - bdy) * dx + cdy;
+    const float e = ExpPoly(power);
+    float alpha = op * e;
+    alpha = alpha < k.max_alpha ? alpha : k.max_alpha;
+    const bool ok = (act[x] != 0.0f) & (power <= 0.0f) & (power >= k.pmin) &
+                    (alpha >= k.min_alpha);
+    const float Tx = T[x];
+    const float Tn = Tx * (1.0f - alpha);
+    const bool stop = ok & (Tn < k.min_T);
+    const bool apply = ok & !stop;
+    const float w = apply ? alpha * Tx : 0.0f;
+    Cr[x] += w * cr;
+    Cg[x] += w * cg;
+    Cb[x] += w * cb;
+    Dz[x] += w * z;
+    Wsum[x] += w;
+    T[x] = apply ? Tn : Tx;
+    last[x] = apply ? jj : last[x];
+    act[x] = stop ? 0.0f : act[x];
+  }
+}
+
+// Rows with any active pixel; returns whether any row is active. Termination is only
+// checked every kCheckEvery list entries: evaluating a finished row is harmless (the
+// act mask keeps it exact), checking costs a horizontal reduction.
+inline bool UpdateActiveRows(const float* act, bool* row_active) {
+  bool any = false;
+  for (int r = 0; r < kT; ++r) {
+    float m = 0.0f;
+    for (int x = 0; x < kT; ++x) m = std::max(m, act[r * kT + x]);
+    row_active[r] = m != 0.0f;
+    any |= row_active[r];
+  }
+  return any;
+}
+constexpr uint32_t kCheckEvery = 8;
+constexpr uint32_t kPrefetch = 8;
+
+void BlendTile(RasterContext& ctx, int tile, const BlendConsts& k) {
+  const Camera& cam = ctx.camera;
+  const int tx = tile % ctx.tiles_x, ty = tile / ctx.tiles_x;
+  const int x0 = tx * kT, y0 = ty * kT;
+  const int nx = std::min(kT, cam.width - x0), ny = std::min(kT, cam.height - y0);
+  alignas(64) float T[kT * kT], Cr[kT * kT], Cg[kT * kT], Cb[kT * kT], Dz[kT * kT],
+      Ws[kT * kT], act[kT * kT];
+  alignas(64) int32_t last[kT * kT];
+  alignas(64) float xc[kT];
+  bool row_active[kT];
+  for (int x = 0; x < kT; ++x) xc[x] = x0 + x + 0.5f;
+  for (int y = 0; y < kT; ++y) {
+    row_active[y] = y < ny;
+    for (int x = 0; x < kT; ++x) {
+      const int p = y * kT + x;
+      T[p] = 1.0f;
+      Cr[p] = Cg[p] = Cb[p] = Dz[p] = Ws[p] = 0.0f;
+      act[p] = (x < nx && y < ny) ? 1.0f : 0.0f;
+      last[p] = 0;
+    }
+  }
+  const uint32_t begin = ctx.tile_start[tile], count = ctx.tile_start[tile + 1] - begin;
+  const uint32_t* list = ctx.tile_list.data() + begin;
+  const Splat* splats = ctx.splats.data();
+  uint32_t processed = count;
+  uint64_t rows = 0;
+  for (uint32_t j = 0; j < count; ++j) {
+    // The splat records are scattered in memory: fetch ahead (latency-bound otherwise).
+    if (j + kPrefetch < count) __builtin_prefetch(&splats[list[j + kPrefetch]]);
+    const Splat& s = splats[list[j]];
+    int r0, r1;
+    RowRange(s, y0, ny, r0, r1);
+    for (int r = r0; r <= r1; ++r) {
+      if (!row_active[r]) continue;
+      const int o = r * kT;
+      BlendRow(s, y0 + r + 0.5f, xc, T + o, Cr + o, Cg + o, Cb + o, Dz + o, Ws + o, act + o,
+               last + o, static_cast<int32_t>(j + 1), k);
+      ++rows;
+    }
+    if ((j + 1) % kCheckEvery == 0 && !UpdateActiveRows(act, row_active)) {
+      processed = j + 1;
+      break;
+    }
+  }
+  ctx.tile_processed[tile] = processed;
+  ctx.tile_row_evals[tile] = rows;
+  const float* bg = ctx.options.background;
+  for (int y = 0; y < ny; ++y) {
+    for (int x = 0; x < nx; ++x) {
+      const int p = y * kT + x;
+      const size_t pix = size_t(y0 + y) * cam.width + (x0 + x);
+      const float Tf = T[p];
+      ctx.rgb[3 * pix] = Cr[p] + Tf * bg[0];
+      ctx.rgb[3 * pix + 1] = Cg[p] + Tf * bg[1];
+      ctx.rgb[3 * pix + 2] = Cb[p] + Tf * bg[2];
+      const float A = 1.0f - Tf;
+      ctx.alpha[pix] = A;
+      // sum w_i = 1 - T_final, accumulated directly: accurate also where it is tiny.
+      ctx.weight_sum[pix] = Ws[p];
+      ctx.depth[pix] = Dz[p] / std::max(Ws[p], kDepthEps);
+      ctx.final_T[pix] = Tf;
+      ctx.last_contrib[pix] = static_cast<uint32_t>(last[p]);
+    }
+  }
+}
+
+// Per-pixel state of the backward pass.
+struct BackPixels {
+  alignas(64) float T[kT * kT];
+  alignas(64) float gr[kT * kT], gg[kT * kT], gb[kT * kT], gd[kT * kT], gfin[kT * kT];
+  alignas(64) float ar[kT * kT], ag[kT * kT], ab[kT * kT], ad[kT * kT];
+  alignas(64) int32_t last[kT * kT];
+};
+
+// Lane accumulators of one Gaussian's gradients over the rows of a tile.
+struct alignas(64) LaneGrads {
+  float v[kPairGrads][kT];
+};
+
+__attribute__((always_inline)) inline void BackRow(const Splat& s, float pyc,
+                                                   const float* __restrict xc, BackPixels& px,
+                                                   int o, int32_t j, const BlendConsts& k,
+                                                   LaneGrads& __restrict G) {
+  const float dy = s.my - pyc;
+  const float a = s.ca, b = s.cb, c = s.cc;
+  const float bdy = b * dy, cdy = -0.5f * c * dy * dy;
+  const float op = s.opacity, cr = s.r, cg = s.g, cb = s.b, z = s.z;
+  float* __restrict T = px.T + o;
+  float* __restrict ar = px.ar + o;
+  float* __restrict ag = px.ag + o;
+  float* __restrict ab = px.ab + o;
+  float* __restrict ad = px.ad + o;
+  const float* __restrict gr = px.gr + o;
+  const float* __restrict gg = px.gg + o;
+  const float* __restrict gb = px.gb + o;
+  const float* __restrict gd = px.gd + o;
+  const float* __restrict gfin = px.gfin + o;
+  const int32_t* __restrict last = px.last + o;
+  for (int x = 0; x < kT; ++x) {
+    const float dx = s.mx - xc[x];
+    const float power = (-0.5f * a * dx - bdy) * dx + cdy;
+    const float e = ExpPoly(power);
+    const float raw = op * e;
+    const float alpha = raw < k.max_alpha ? raw : k.max_alpha;
+    const bool ok = (j < last[x]) & (power <= 0.0f) & (power >= k.pmin) &
+                    (alpha >= k.min_alpha);
+    const float oma = 1.0f - alpha;
+    const float roma = 1.0f / oma;
+    const float Ti = T[x] * roma;
+    const float w = alpha * Ti;
+    const float dLda = Ti * ((cr - ar[x]) * gr[x] + (cg - ag[x]) * gg[x] +
+                             (cb - ab[x]) * gb[x] + (z - ad[x]) * gd[x]) +
+                       gfin[x] * roma;
+    const bool unclamped = ok & (raw < k.max_alpha);
+    const float gpow = unclamped ? dLda * alpha : 0.0f;
+    const float gop = unclamped ? dLda * e : 0.0f;
+    const float gmx = -gpow * (a * dx + b * dy);
+    const float gmy = -gpow * (b * dx + c * dy);
+    G.v[0][x] += gmx;
+    G.v[1][x] += gmy;
+    G.v[2][x] += -0.5f * gpow * dx * dx;
+    G.v[3][x] += -gpow * dx * dy;
+    G.v[4][x] += -0.5f * gpow * dy * dy;
+    G.v[5][x] += gop;
+    const float wv = ok ? w : 0.0f;
+    G.v[6][x] += wv * gr[x];
+    G.v[7][x] += wv * gg[x];
+    G.v[8][x] += wv * gb[x];
+    G.v[9][x] += wv * gd[x];
+    G.v[10][x] += std::fabs(gmx);
+    G.v[11][x] += std::fabs(gmy);
+    ar[x] = ok ? alpha * cr + oma * ar[x] : ar[x];
+    ag[x] = ok ? alpha * cg + oma * ag[x] : ag[x];
+    ab[x] = ok ? alpha * cb + oma * ab[x] : ab[x];
+    ad[x] = ok ? alpha * z + oma * ad[x] : ad[x];
+    T[x] = ok ? Ti : T[x];
+  }
+}
+
+void BackwardTile(RasterContext& ctx, int tile, const BlendConsts& k, const OutputGrads& og) {
+  const Camera& cam = ctx.camera;
+  const int tx = tile % ctx.tiles_x, ty = tile / ctx.tiles_x;
+  const int x0 = tx * kT, y0 = ty * kT;
+  const int nx = std::min(kT, cam.width - x0), ny = std::min(kT, cam.height - y0);
+  const uint32_t begin = ctx.tile_start[tile], count = ctx.tile_start[tile + 1] - begin;
+  float* pair_grads = ctx.pair_grads.data() + size_t(begin) * kPairGrads;
+  if (count == 0) return;
+  BackPixels px;
+  alignas(64) float xc[kT];
+  int32_t row_last[kT];
+  for (int x = 0; x < kT; ++x) xc[x] = x0 + x + 0.5f;
+  const float* bg = ctx.options.background;
+  int32_t max_last = 0;
+  for (int y = 0; y < kT; ++y) {
+    row_last[y] = 0;
+    for (int x = 0; x < kT; ++x) {
+      const int p = y * kT + x;
+      px.ar[p] = px.ag[p] = px.ab[p] = px.ad[p] = 0.0f;
+      if (x < nx && y < ny) {
+        const size_t pix = size_t(y0 + y) * cam.width + (x0 + x);
+        const float Tf = ctx.final_T[pix];
+        const float W = ctx.weight_sum[pix];
+        float gr = 0, gg = 0, gb = 0, galpha = 0, gdep = 0;
+        if (og.rgb) gr = og.rgb[3 * pix], gg = og.rgb[3 * pix + 1], gb = og.rgb[3 * pix + 2];
+        if (og.alpha) galpha = og.alpha[pix];
+        if (og.depth) {
+          // depth = D / max(W, eps), W = sum w_i = 1 - T_final:
+          // dL/dD = g / max(W, eps), dL/dW = -g * depth / W where W > eps.
+          gdep = og.depth[pix] / std::max(W, kDepthEps);
+          if (W > kDepthEps) galpha -= og.depth[pix] * ctx.depth[pix] / W;
+        }
+        px.T[p] = Tf;
+        px.gr[p] = gr, px.gg[p] = gg, px.gb[p] = gb, px.gd[p] = gdep;
+        // Background and accumulated alpha both depend on alpha_i only through T_final.
+        px.gfin[p] = Tf * (galpha - (bg[0] * gr + bg[1] * gg + bg[2] * gb));
+        px.last[p] = static_cast<int32_t>(ctx.last_contrib[pix]);
+      } else {
+        px.T[p] = 1.0f;
+        px.gr[p] = px.gg[p] = px.gb[p] = px.gd[p] = px.gfin[p] = 0.0f;
+        px.last[p] = 0;
+      }
+      row_last[y] = std::max(row_last[y], px.last[p]);
+    }
+    max_last = std::max(max_last, row_last[y]);
+  }
+  // Entries behind every pixel's last contributor get no gradient.
+  std::memset(pair_grads + size_t(max_last) * kPairGrads, 0,
+              sizeof(float) * kPairGrads * (count - max_last));
+  const uint32_t* list = ctx.tile_list.data() + begin;
+  const Splat* splats = ctx.splats.data();
+  LaneGrads G;
+  for (int32_t j = max_last - 1; j >= 0; --j) {
+    if (j >= int32_t(kPrefetch)) __builtin_prefetch(&splats[list[j - kPrefetch]]);
+    const Splat& s = splats[list[j]];
+    int r0, r1;
+    RowRange(s, y0, ny, r0, r1);
+    std::memset(&G, 0, sizeof(G));
+    for (int r = r0; r <= r1; ++r) {
+      if (j >= row_last[r]) continue;
+      BackRow(s, y0 + r + 0.5f, xc, px, r * kT, j, k, G);
+    }
+    float* out = pair_grads + size_t(j) * kPairGrads;
+    for (int q = 0; q < kPairGrads; ++q) {
+      // Fixed-order pairwise sum over the lanes (deterministic).
+      float h[8];
+      for (int x = 0; x < 8; ++x) h[x] = G.v[q][x] + G.v[q][x + 8];
+      for (int x = 0; x < 4; ++x) h[x] += h[x + 4];
+      out[q] = (h[0] + h[2]) + (h[1] + h[3]);
+    }
+  }
+}
+
+BlendConsts MakeConsts(const RenderOptions& o) {
+  return {-0.5f * o.sigma_cutoff * o.sigma_cutoff, o.min_alpha, o.max_alpha,
+          o.min_transmittance};
+}
+
+}  // namespace
+
+void BlendTiles(RasterContext& ctx) {
+  const size_t num_pixels = size_t(ctx.camera.width) * ctx.camera.height;
+  const int num_tiles = ctx.tiles_x * ctx.tiles_y;
+  ctx.rgb.resize(3 * num_pixels);
+  ctx.alpha.resize(num_pixels);
+  ctx.depth.resize(num_pixels);
+  ctx.final_T.resize(num_pixels);
+  ctx.weight_sum.resize(num_pixels);
+  ctx.last_contrib.resize(num_pixels);
+  ctx.tile_processed.resize(num_tiles);
+  ctx.tile_row_evals.resize(num_tiles);
+  const BlendConsts k = MakeConsts(ctx.options);
+  tbb::parallel_for(tbb::blocked_range<int>(0, num_tiles, 1), [&](const auto& range) {
+    for (int t = range.begin(); t != range.end(); ++t) BlendTile(ctx, t, k);
+  });
+  uint64_t tile_evals = 0, row_evals = 0;
+  for (int t = 0; t < num_tiles; ++t) {
+    tile_evals += uint64_t(ctx.tile_processed[t]) * kT * kT;
+    row_evals += ctx.tile_row_evals[t] * kT;
+  }
+  ctx.tile_evals = tile_evals;
+  ctx.row_evals = row_evals;
+}
+
+void BackwardTiles(RasterContext& ctx, const OutputGrads& og) {
+  const int num_tiles = ctx.tiles_x * ctx.tiles_y;
+  if (ctx.pair_grads.size() < ctx.num_pairs * kPairGrads) {
+    ctx.pair_grads.resize(ctx.num_pairs * kPairGrads);
+  }
+  const BlendConsts k = MakeConsts(ctx.options);
+  tbb::parallel_for(tbb::blocked_range<int>(0, num_tiles, 1), [&](const auto& range) {
+    for (int t = range.begin(); t != range.end(); ++t) BackwardTile(ctx, t, k, og);
+  });
+}
+
+}  // namespace smokegs::splat::internal

@@ -1,0 +1,45 @@
+// Internal helpers of the rasterizer shared by the projection and the blend kernels.
+#pragma once
+
+#include <bit>
+#include <cstdint>
+
+#include "smokegs/splat/rasterizer.h"
+
+namespace smokegs::splat::internal {
+
+// Floats of per-(tile, Gaussian) gradient kept by the backward blend:
+// mx, my, conic a, b, c, opacity, r, g, b, z, |mx|, |my|.
+inline constexpr int kPairGrads = 12;
+
+// Expected depth = sum w z / max(sum w, kDepthEps).
+inline constexpr float kDepthEps = 1e-10f;
+
+// exp(x), x clamped to [-87, +inf) (callers pass x <= 0). Cephes expf: range reduction
+// x = k ln2 + r (Cody-Waite two-constant split), |r| <= ln2/2, degree-6 polynomial;
+// relative error about 1-2 ulp (<= 3e-7, tested). Written branch-free with integer
+// bit tricks so that GCC vectorises it inside the 16-lane pixel loops.
+inline float ExpPoly(float x) {
+  x = x < -87.0f ? -87.0f : x;
+  const float magic = 12582912.0f;  // 1.5 * 2^23: adding rounds to an integer
+  const float t = x * 1.44269504088896341f + magic;
+  const float kf = t - magic;
+  const int32_t ki = std::bit_cast<int32_t>(t) - 0x4B400000;
+  float r = x - kf * 0.693359375f;
+  r = r - kf * -2.12194440e-4f;
+  float p = 1.9875691500e-4f;
+  p = p * r + 1.3981999507e-3f;
+  p = p * r + 8.3334519073e-3f;
+  p = p * r + 4.1665795894e-2f;
+  p = p * r + 1.6666665459e-1f;
+  p = p * r + 5.0000001201e-1f;
+  p = p * (r * r) + r + 1.0f;
+  return std::bit_cast<float>(std::bit_cast<int32_t>(p) + static_cast<int32_t>(
+                                  static_cast<uint32_t>(ki) << 23));
+}
+
+// Blend kernels (blend.cc).
+void BlendTiles(RasterContext& ctx);
+void BackwardTiles(RasterContext& ctx, const OutputGrads& out_grads);
+
+}  // namespace smokegs::splat::internal
