@@ -1,0 +1,183 @@
+#include "smokegs/dehaze/dehaze_folder.h"
+
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <mutex>
+#include <set>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <tbb/blocked_range.h>
+#include <tbb/enumerable_thread_specific.h>
+#include <tbb/parallel_for.h>
+#include <tbb/task_arena.h>
+
+#include "smokegs/io/error.h"
+#include "smokegs/io/file_util.h"
+#include "smokegs/io/image.h"
+
+namespace smokegs {
+
+namespace fs = std::filesystem;
+
+fs::path ResolveDehazeInputFolder(const fs::path& image_path) {
+  std::error_code ec;
+  if (!fs::exists(image_path, ec)) throw FileError(image_path, "input folder does not exist");
+  if (!fs::is_directory(image_path, ec)) {
+    throw FileError(image_path, "is not a folder (--image_path takes a folder of images)");
+  }
+  if (!ListImageFiles(image_path).empty()) return image_path;
+  const fs::path train = image_path / "train";
+  if (fs::is_directory(train, ec) && !ListImageFiles(train).empty()) return train;
+  throw FileError(image_path, "contains no images (jpg/png/tif/bmp), nor does a train/ subfolder");
+}
+
+namespace {
+
+// Writes J in the format of `path`'s extension; 16-bit inputs stay 16-bit where the
+// format allows.
+void WriteLikeInput(const fs::path& path, const RgbImage& J, int input_bit_depth) {
+  const std::string ext = LowerExtension(path);
+  if (ext == ".jpg" || ext == ".jpeg") {
+    JpegOptions jpeg;
+    jpeg.quality = 95;
+    WriteJpeg(path, J, jpeg);
+  } else if (ext == ".png") {
+    WritePng(path, J, input_bit_depth == 16 ? 16 : 8);
+  } else if (ext == ".tif" || ext == ".tiff" || ext == ".bmp") {
+    const bool sixteen = input_bit_depth == 16 && ext != ".bmp";
+    cv::Mat rgb(J.height, J.width, CV_32FC3, const_cast<float*>(J.data.data()));
+    cv::Mat quantised, bgr;
+    rgb.convertTo(quantised, sixteen ? CV_16UC3 : CV_8UC3, sixteen ? 65535.0 : 255.0);
+    cv::cvtColor(quantised, bgr, cv::COLOR_RGB2BGR);
+    WriteFileAtomicVia(path, [&](const fs::path& temp) {
+      if (!cv::imwrite(temp.string(), bgr)) throw FileError(path, "OpenCV could not write image");
+    });
+  } else {
+    throw FileError(path, "unsupported output extension '" + ext + "'");
+  }
+}
+
+nlohmann::json OptionsJson(const DehazeOptions& o) {
+  return nlohmann::json{{"Dehaze.patch_size", o.patch_size},
+                        {"Dehaze.omega", o.omega},
+                        {"Dehaze.airlight_fraction", o.airlight_fraction},
+                        {"Dehaze.airlight_method", o.airlight_method},
+                        {"Dehaze.guided_radius", o.guided_radius},
+                        {"Dehaze.guided_window", o.guided_window},
+                        {"Dehaze.guided_eps", o.guided_eps},
+                        {"Dehaze.t_min", o.t_min},
+                        {"Dehaze.gamma", o.gamma}};
+}
+
+}  // namespace
+
+DehazeFolderSummary DehazeFolder(const DehazeFolderOptions& folder_options,
+                                 const DehazeOptions& options) {
+  options.Check();
+  if (folder_options.output_path.empty()) throw Error("dehaze: no output path given");
+  DehazeFolderSummary summary;
+  summary.input_dir = ResolveDehazeInputFolder(folder_options.image_path);
+  // Refuse the scene folder too, not only train/: writing next to the scene's own files
+  // would mix outputs with inputs.
+  CheckOutputNotInsideInput(folder_options.output_path, folder_options.image_path);
+  CheckOutputNotInsideInput(folder_options.output_path, summary.input_dir);
+  const std::vector<fs::path> files = ListImageFiles(summary.input_dir);
+
+  const fs::path out_dir = folder_options.output_path;
+  const fs::path t_dir = out_dir / "transmission";
+  if (folder_options.write_transmission) {
+    std::set<std::string> stems;
+    for (const fs::path& f : files) {
+      if (!stems.insert(f.stem().string()).second) {
+        throw FileError(f, "another input has the same stem; transmission maps (<stem>.tiff) "
+                           "would collide");
+      }
+    }
+  }
+  EnsureDirectory(out_dir);
+  if (folder_options.write_transmission) EnsureDirectory(t_dir);
+
+  std::vector<Airlight> airlight(files.size());
+  std::vector<std::string> errors(files.size());
+  std::atomic<size_t> done{0};
+  std::mutex print_mutex;
+  const auto start = std::chrono::steady_clock::now();
+
+  // Per worker thread: result and intermediate buffers, reused across same-size frames.
+  struct Buffers {
+    DehazeResult result;
+    DehazeWorkspace workspace;
+  };
+  tbb::enumerable_thread_specific<Buffers> buffers;
+
+  auto process = [&](size_t i) {
+    const fs::path& in = files[i];
+    try {
+      ImageFileInfo info;
+      const RgbImage image = ReadImage(in, &info);
+      Buffers& buf = buffers.local();
+      DehazeInto(image, options, &buf.result, &buf.workspace);
+      const DehazeResult& result = buf.result;
+      WriteLikeInput(out_dir / in.filename(), result.J, info.bit_depth);
+      if (folder_options.write_transmission) {
+        WriteFloatTiff(t_dir / (in.stem().string() + ".tiff"), result.t);
+      }
+      airlight[i] = result.A;
+    } catch (const std::exception& e) {
+      errors[i] = e.what();
+    }
+    const size_t n = ++done;
+    if (folder_options.progress) {
+      const double seconds =
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+      std::lock_guard<std::mutex> lock(print_mutex);
+      if (errors[i].empty()) {
+        std::fprintf(stderr, "dehaze [%zu/%zu] %s  A = (%.3f, %.3f, %.3f)  %.1f s\n", n,
+                     files.size(), in.filename().string().c_str(), airlight[i][0],
+                     airlight[i][1], airlight[i][2], seconds);
+      } else {
+        std::fprintf(stderr, "dehaze [%zu/%zu] %s  FAILED: %s\n", n, files.size(),
+                     in.filename().string().c_str(), errors[i].c_str());
+      }
+    }
+  };
+
+  tbb::task_arena arena(folder_options.num_threads > 0 ? folder_options.num_threads
+                                                       : tbb::task_arena::automatic);
+  arena.execute([&] {
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, files.size(), 1),
+                      [&](const tbb::blocked_range<size_t>& range) {
+                        for (size_t i = range.begin(); i != range.end(); ++i) process(i);
+                      });
+  });
+
+  size_t failed = 0;
+  std::string first_error;
+  for (size_t i = 0; i < files.size(); ++i) {
+    if (errors[i].empty()) continue;
+    if (failed++ == 0) first_error = errors[i];
+  }
+  if (failed > 0) {
+    throw Error(std::to_string(failed) + " of " + std::to_string(files.size()) +
+                " images failed; first: " + first_error);
+  }
+
+  nlohmann::json images = nlohmann::json::object();
+  for (size_t i = 0; i < files.size(); ++i) {
+    const std::string name = files[i].filename().string();
+    images[name] = {airlight[i][0], airlight[i][1], airlight[i][2]};
+    summary.airlight[name] = airlight[i];
+  }
+  const nlohmann::json doc = {{"airlight_order", "RGB"},
+                              {"input_path", summary.input_dir.string()},
+                              {"options", OptionsJson(options)},
+                              {"images", images}};
+  WriteFileAtomic(out_dir / "airlight.json", doc.dump(1) + "\n");
+  return summary;
+}
+
+}  // namespace smokegs

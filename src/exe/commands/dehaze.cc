@@ -1,0 +1,59 @@
+// smokegs dehaze: dark-channel-prior pseudo-clean frames for a folder (or a RealX3D
+// scene's train/). See include/smokegs/dehaze/dark_channel.h for the algorithm and
+// include/smokegs/dehaze/dehaze_folder.h for the outputs.
+#include <cstdio>
+#include <string>
+
+#include "../command.h"
+#include "smokegs/dehaze/dehaze_folder.h"
+#include "smokegs/io/options.h"
+
+namespace smokegs {
+namespace {
+
+int RunDehaze(int argc, char** argv) {
+  std::string image_path, output_path;
+  DehazeFolderOptions folder;
+  DehazeOptions dehaze;
+  OptionManager options("dehaze",
+                        "Dark-channel-prior dehazing of every image in a folder (or a RealX3D "
+                        "scene's train/), same file names in the output folder, plus "
+                        "airlight.json and optional transmission maps.");
+  options.AddRequired("image_path", &image_path, "folder of smoky frames, or a RealX3D scene");
+  options.AddRequired("output_path", &output_path,
+                      "output folder (not the input folder or inside it)");
+  options.AddDefault("num_threads", &folder.num_threads, "images in parallel; -1: all cores");
+  options.AddDefault("Dehaze.patch_size", &dehaze.patch_size, "dark-channel patch size (px)");
+  options.AddDefault("Dehaze.omega", &dehaze.omega, "fraction of haze removed, (0, 1]");
+  options.AddDefault("Dehaze.airlight_fraction", &dehaze.airlight_fraction,
+                     "top fraction of dark-channel pixels considered for the airlight");
+  options.AddDefault("Dehaze.airlight_method", &dehaze.airlight_method,
+                     "brightest (He et al.: the brightest candidate) or mean (He-Zhang "
+                     "dehaze.py: mean of the candidates)");
+  options.AddDefault("Dehaze.guided_radius", &dehaze.guided_radius,
+                     "guided-filter radius r (window 2r+1)");
+  options.AddDefault("Dehaze.guided_window", &dehaze.guided_window,
+                     "> 0: explicit guided-filter box width with OpenCV's anchor (the He-Zhang "
+                     "reference uses 60); 0: use guided_radius");
+  options.AddDefault("Dehaze.guided_eps", &dehaze.guided_eps, "guided-filter epsilon");
+  options.AddDefault("Dehaze.t_min", &dehaze.t_min, "lower bound of the transmission");
+  options.AddDefault("Dehaze.gamma", &dehaze.gamma, "gamma enhancement J^gamma; 1 = off");
+  options.AddDefault("Dehaze.write_transmission", &folder.write_transmission,
+                     "also write OUT/transmission/<stem>.tiff (float32 t maps)");
+  if (HandleHelp(options, argc, argv)) return 0;
+  dehaze.Check();
+  folder.image_path = image_path;
+  folder.output_path = output_path;
+  const DehazeFolderSummary summary = DehazeFolder(folder, dehaze);
+  std::fprintf(stderr, "dehaze: %zu images from %s -> %s\n", summary.airlight.size(),
+               summary.input_dir.string().c_str(), output_path.c_str());
+  return 0;
+}
+
+}  // namespace
+
+SMOKEGS_REGISTER_COMMAND("dehaze",
+                         "dark-channel-prior pseudo-clean images for a folder of smoky frames",
+                         RunDehaze);
+
+}  // namespace smokegs
