@@ -81,6 +81,13 @@ endfunction()
 set(SMOKEGS_MODULES)
 set(SMOKEGS_IO_DEPS Eigen3::Eigen ${OpenCV_LIBS} nlohmann_json::nlohmann_json JPEG::JPEG
   TBB::tbb Threads::Threads)
+
+# A fuzzing build (clang) builds only the libFuzzer targets of the readers.
+option(SMOKEGS_FUZZ "Build only the libFuzzer targets (needs clang)" OFF)
+if(SMOKEGS_FUZZ)
+  add_subdirectory(tests/fuzz)
+  return()
+endif()
 smokegs_add_module(io DEPS ${SMOKEGS_IO_DEPS})
 # COLMAP's number formatting must be bit-exact: no FMA contraction in the model I/O.
 set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/src/io/colmap_model.cc

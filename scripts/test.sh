@@ -7,3 +7,8 @@ ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 "$ROOT/scripts/build.sh"
 cd "${BUILD_DIR:-$ROOT/build}"
 ctest --output-on-failure -j "${JOBS:-$(nproc)}" "$@"
+# Short fuzzing smoke pass over every reader (libFuzzer, ASan + UBSan); 0 skips it.
+FUZZ_SECONDS="${SMOKEGS_FUZZ_SECONDS:-20}"
+if [ "$FUZZ_SECONDS" != "0" ]; then
+  "$ROOT/scripts/fuzz.sh" "$FUZZ_SECONDS"
+fi

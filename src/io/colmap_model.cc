@@ -231,7 +231,7 @@ namespace {
 // Bounds-checked little-endian reader over a whole file in memory.
 class BinaryReader {
  public:
-  BinaryReader(fs::path path) : path_(std::move(path)), data_(ReadFileToString(path_)) {}
+  BinaryReader(std::string_view bytes, fs::path path) : path_(std::move(path)), data_(bytes) {}
 
   template <typename T>
   T Read(const char* what) {
@@ -247,10 +247,10 @@ class BinaryReader {
 
   std::string ReadCString(const char* what) {
     const size_t end = data_.find('\0', pos_);
-    if (end == std::string::npos) {
+    if (end == std::string_view::npos) {
       throw FileError(path_, std::string("truncated: no terminating zero while reading ") + what);
     }
-    std::string s = data_.substr(pos_, end - pos_);
+    std::string s(data_.substr(pos_, end - pos_));
     pos_ = end + 1;
     return s;
   }
@@ -279,7 +279,7 @@ class BinaryReader {
 
  private:
   fs::path path_;
-  std::string data_;
+  std::string_view data_;
   size_t pos_ = 0;
 };
 
@@ -300,8 +300,10 @@ class BinaryWriter {
   std::string out_;
 };
 
-void ReadCamerasBinary(const fs::path& path, Reconstruction* model) {
-  BinaryReader in(path);
+}  // namespace
+
+void ParseCamerasBinary(std::string_view bytes, const fs::path& path, Reconstruction* model) {
+  BinaryReader in(bytes, path);
   const uint64_t n = in.ReadCount(4 + 4 + 8 + 8, "the number of cameras");
   for (uint64_t i = 0; i < n; ++i) {
     Camera cam;
@@ -323,8 +325,9 @@ void ReadCamerasBinary(const fs::path& path, Reconstruction* model) {
   in.ExpectEnd();
 }
 
-void ReadImagesBinary(const fs::path& path, Reconstruction* model) {
-  BinaryReader in(path);
+
+void ParseImagesBinary(std::string_view bytes, const fs::path& path, Reconstruction* model) {
+  BinaryReader in(bytes, path);
   const uint64_t n = in.ReadCount(4 + 7 * 8 + 4 + 1 + 8, "the number of images");
   for (uint64_t i = 0; i < n; ++i) {
     Image img;
@@ -348,8 +351,9 @@ void ReadImagesBinary(const fs::path& path, Reconstruction* model) {
   in.ExpectEnd();
 }
 
-void ReadPoints3DBinary(const fs::path& path, Reconstruction* model) {
-  BinaryReader in(path);
+
+void ParsePoints3DBinary(std::string_view bytes, const fs::path& path, Reconstruction* model) {
+  BinaryReader in(bytes, path);
   const uint64_t n = in.ReadCount(8 + 24 + 3 + 8 + 8, "the number of 3D points");
   for (uint64_t i = 0; i < n; ++i) {
     Point3D pt;
@@ -374,6 +378,7 @@ void ReadPoints3DBinary(const fs::path& path, Reconstruction* model) {
 // ---------------------------------------------------------------------------
 // Text format
 // ---------------------------------------------------------------------------
+namespace {
 std::string FormatDouble(double v) {
   char buf[32];
   std::snprintf(buf, sizeof buf, "%.17g", v);
@@ -392,7 +397,7 @@ std::vector<std::string> Tokens(const std::string& line) {
 // Line-oriented reader that skips comments and tracks line numbers for messages.
 class TextReader {
  public:
-  explicit TextReader(fs::path path) : path_(std::move(path)), stream_(ReadFileToString(path_)) {}
+  TextReader(std::string_view text, fs::path path) : path_(std::move(path)), stream_(std::string(text)) {}
 
   // Next data line (comments skipped). With `keep_empty`, an empty line is returned as
   // data (an image's empty 2D point list); otherwise empty lines are skipped.
@@ -450,8 +455,10 @@ class TextReader {
   size_t line_number_ = 0;
 };
 
-void ReadCamerasText(const fs::path& path, Reconstruction* model) {
-  TextReader in(path);
+}  // namespace
+
+void ParseCamerasText(std::string_view bytes, const fs::path& path, Reconstruction* model) {
+  TextReader in(bytes, path);
   std::string line;
   while (in.Next(&line)) {
     const auto tok = Tokens(line);
@@ -474,8 +481,9 @@ void ReadCamerasText(const fs::path& path, Reconstruction* model) {
   }
 }
 
-void ReadImagesText(const fs::path& path, Reconstruction* model) {
-  TextReader in(path);
+
+void ParseImagesText(std::string_view bytes, const fs::path& path, Reconstruction* model) {
+  TextReader in(bytes, path);
   std::string line;
   while (in.Next(&line)) {
     // IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME (the name may contain spaces? COLMAP
@@ -518,8 +526,9 @@ void ReadImagesText(const fs::path& path, Reconstruction* model) {
   }
 }
 
-void ReadPoints3DText(const fs::path& path, Reconstruction* model) {
-  TextReader in(path);
+
+void ParsePoints3DText(std::string_view bytes, const fs::path& path, Reconstruction* model) {
+  TextReader in(bytes, path);
   std::string line;
   while (in.Next(&line)) {
     const auto tok = Tokens(line);
@@ -540,7 +549,6 @@ void ReadPoints3DText(const fs::path& path, Reconstruction* model) {
   }
 }
 
-}  // namespace
 
 // ---------------------------------------------------------------------------
 // Public readers / writers
@@ -567,18 +575,18 @@ ModelFormat DetectModelFormat(const fs::path& dir) {
 
 Reconstruction ReadReconstructionBinary(const fs::path& dir) {
   Reconstruction model;
-  ReadCamerasBinary(dir / "cameras.bin", &model);
-  ReadImagesBinary(dir / "images.bin", &model);
-  ReadPoints3DBinary(dir / "points3D.bin", &model);
+  ParseCamerasBinary(ReadFileToString(dir / "cameras.bin"), dir / "cameras.bin", &model);
+  ParseImagesBinary(ReadFileToString(dir / "images.bin"), dir / "images.bin", &model);
+  ParsePoints3DBinary(ReadFileToString(dir / "points3D.bin"), dir / "points3D.bin", &model);
   model.Validate(dir.string());
   return model;
 }
 
 Reconstruction ReadReconstructionText(const fs::path& dir) {
   Reconstruction model;
-  ReadCamerasText(dir / "cameras.txt", &model);
-  ReadImagesText(dir / "images.txt", &model);
-  ReadPoints3DText(dir / "points3D.txt", &model);
+  ParseCamerasText(ReadFileToString(dir / "cameras.txt"), dir / "cameras.txt", &model);
+  ParseImagesText(ReadFileToString(dir / "images.txt"), dir / "images.txt", &model);
+  ParsePoints3DText(ReadFileToString(dir / "points3D.txt"), dir / "points3D.txt", &model);
   model.Validate(dir.string());
   return model;
 }

@@ -73,12 +73,13 @@ fs::path ResolveFramePath(const fs::path& json_dir, const std::string& file_path
 
 }  // namespace
 
-Transforms ReadTransforms(const fs::path& path) {
-  const std::string text = ReadFileToString(path);
+Transforms ReadTransforms(const fs::path& path) { return ParseTransforms(ReadFileToString(path), path); }
+
+Transforms ParseTransforms(std::string_view text, const fs::path& path) {
   json root;
   try {
     root = json::parse(text);
-  } catch (const json::parse_error& e) {
+  } catch (const json::exception& e) {  // parse_error, and out_of_range for 1e999
     throw FileError(path, std::string("malformed JSON: ") + e.what());
   }
   if (!root.is_object()) throw FileError(path, "expected a JSON object at the top level");

@@ -9,6 +9,7 @@
 #include <limits>
 #include <map>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "smokegs/io/view.h"
@@ -105,6 +106,16 @@ ModelFormat DetectModelFormat(const std::filesystem::path& dir);
 Reconstruction ReadReconstruction(const std::filesystem::path& dir);
 Reconstruction ReadReconstructionBinary(const std::filesystem::path& dir);
 Reconstruction ReadReconstructionText(const std::filesystem::path& dir);
+
+// Parsers of one file's bytes, appending to *model (`source` names the file in errors).
+// The Read* functions above use them; the fuzz targets call them directly. Counts are
+// bounded by the bytes left before anything is allocated.
+void ParseCamerasBinary(std::string_view bytes, const std::filesystem::path& source, Reconstruction* model);
+void ParseImagesBinary(std::string_view bytes, const std::filesystem::path& source, Reconstruction* model);
+void ParsePoints3DBinary(std::string_view bytes, const std::filesystem::path& source, Reconstruction* model);
+void ParseCamerasText(std::string_view bytes, const std::filesystem::path& source, Reconstruction* model);
+void ParseImagesText(std::string_view bytes, const std::filesystem::path& source, Reconstruction* model);
+void ParsePoints3DText(std::string_view bytes, const std::filesystem::path& source, Reconstruction* model);
 
 // Writers create `dir` if needed and write each file atomically.
 void WriteReconstruction(const Reconstruction& model, const std::filesystem::path& dir,

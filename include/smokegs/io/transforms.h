@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "smokegs/io/colmap_model.h"
@@ -35,6 +36,8 @@ struct TransformsReadOptions {
 // Parses and validates; throws Error naming the file for malformed JSON, missing keys,
 // non-finite numbers or non-positive sizes.
 Transforms ReadTransforms(const std::filesystem::path& path);
+// The same on the file's text (`path` names it in errors and locates Blender-style images).
+Transforms ParseTransforms(std::string_view text, const std::filesystem::path& path);
 void WriteTransforms(const Transforms& transforms, const std::filesystem::path& path);
 
 // Views in OpenCV convention; image_path resolved next to the JSON (extension guessed

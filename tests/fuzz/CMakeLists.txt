@@ -1,0 +1,22 @@
+# libFuzzer targets for every reader of outside data (clang only):
+#   cmake -S . -B build-fuzz -DSMOKEGS_FUZZ=ON -DCMAKE_CXX_COMPILER=clang++ -DCMAKE_C_COMPILER=clang
+# scripts/fuzz.sh builds and runs them. The readers' sources are compiled into each
+# target with ASan + UBSan + the fuzzer's coverage instrumentation.
+if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+  message(FATAL_ERROR "SMOKEGS_FUZZ needs clang (libFuzzer): -DCMAKE_CXX_COMPILER=clang++")
+endif()
+set(fuzz_flags -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined -g -O1)
+file(GLOB io_srcs CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/io/*.cc)
+add_library(smokegs_io_fuzz STATIC ${io_srcs})
+target_compile_options(smokegs_io_fuzz PUBLIC -fsanitize=fuzzer-no-link,address,undefined -g -O1)
+target_include_directories(smokegs_io_fuzz PUBLIC ${SMOKEGS_COMMON_INCLUDES})
+target_link_libraries(smokegs_io_fuzz PUBLIC ${SMOKEGS_IO_DEPS})
+
+file(GLOB fuzz_srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_fuzz.cc)
+foreach(src ${fuzz_srcs})
+  get_filename_component(name ${src} NAME_WE)
+  add_executable(${name} ${src})
+  target_compile_options(${name} PRIVATE ${fuzz_flags})
+  target_link_options(${name} PRIVATE ${fuzz_flags})
+  target_link_libraries(${name} PRIVATE smokegs_io_fuzz)
+endforeach()

@@ -1,0 +1,60 @@
+// Every input a fuzzer ever crashed on (tests/fuzz/regressions/<target>/) must now be a
+// clean smokegs::Error or parse, under the normal build and under ASan + UBSan.
+#include <functional>
+#include <map>
+
+#include <gtest/gtest.h>
+
+#include "smokegs/io/colmap_model.h"
+#include "smokegs/io/error.h"
+#include "smokegs/io/file_util.h"
+#include "smokegs/io/transforms.h"
+
+namespace smokegs {
+namespace {
+
+using Parser = std::function<void(std::string_view)>;
+
+const std::map<std::string, Parser>& Parsers() {
+  static const std::map<std::string, Parser> parsers = {
+      {"cameras_binary_fuzz", [](std::string_view b) { Reconstruction m; ParseCamerasBinary(b, "x", &m); }},
+      {"images_binary_fuzz", [](std::string_view b) { Reconstruction m; ParseImagesBinary(b, "x", &m); }},
+      {"points3d_binary_fuzz", [](std::string_view b) { Reconstruction m; ParsePoints3DBinary(b, "x", &m); }},
+      {"cameras_text_fuzz", [](std::string_view b) { Reconstruction m; ParseCamerasText(b, "x", &m); }},
+      {"images_text_fuzz", [](std::string_view b) { Reconstruction m; ParseImagesText(b, "x", &m); }},
+      {"points3d_text_fuzz", [](std::string_view b) { Reconstruction m; ParsePoints3DText(b, "x", &m); }},
+      {"transforms_fuzz", [](std::string_view b) { ParseTransforms(b, "/nonexistent/t.json"); }},
+  };
+  return parsers;
+}
+
+TEST(FuzzRegressions, EveryCommittedCrashInputIsACleanError) {
+  const fs::path root = fs::path(SMOKEGS_SOURCE_DIR) / "tests" / "fuzz" / "regressions";
+  ASSERT_TRUE(fs::is_directory(root)) << root;
+  size_t cases = 0;
+  for (const auto& dir : fs::directory_iterator(root)) {
+    const auto it = Parsers().find(dir.path().filename().string());
+    ASSERT_NE(it, Parsers().end()) << "no parser for " << dir.path();
+    for (const auto& file : fs::directory_iterator(dir.path())) {
+      const std::string bytes = ReadFileToString(file.path());
+      try {
+        it->second(bytes);
+      } catch (const Error&) {
+      }
+      ++cases;
+    }
+  }
+  EXPECT_GT(cases, 0u);
+}
+
+TEST(FuzzRegressions, HugeJsonNumberIsMalformedJson) {
+  try {
+    ParseTransforms(R"({"fl_x": 1e999, "frames": []})", "t.json");
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("t.json: malformed JSON"), std::string::npos) << e.what();
+  }
+}
+
+}  // namespace
+}  // namespace smokegs
