@@ -80,28 +80,51 @@ size_t UndistortWorkspace(const fs::path& image_dir, const fs::path& model_dir, 
   Reconstruction model = ReadReconstruction(ResolveModelPath(model_dir, &note));
   std::map<uint32_t, Undistorter> undistorters;
   for (auto& [id, cam] : model.cameras) undistorters.emplace(id, Undistorter(cam));
-  EnsureDirectory(output_dir / "images");
+  // Images go to a staging folder first and move into place only when every one has
+  // succeeded, so a bad image leaves no partial output behind.
+  std::error_code ec;
+  const bool created_output = !fs::exists(output_dir, ec);
+  const fs::path staging = output_dir / ".undistort.partial";
+  auto cleanup = [&] {
+    fs::remove_all(staging, ec);
+    if (created_output) fs::remove_all(output_dir, ec);
+  };
   size_t written = 0;
-  for (auto& [id, img] : model.images) {
-    const Undistorter& u = undistorters.at(img.camera_id);
-    const fs::path src = image_dir / img.name;
-    const RgbImage image = ReadImage(src);
-    const fs::path dst = output_dir / "images" / img.name;
-    EnsureDirectory(dst.parent_path());
-    try {
-      WriteImage(dst, u.UndistortImage(image));
-    } catch (const Error& e) {
-      throw FileError(src, e.what());
+  try {
+    EnsureDirectory(staging);
+    for (auto& [id, img] : model.images) {
+      const Undistorter& u = undistorters.at(img.camera_id);
+      const fs::path src = image_dir / img.name;
+      const RgbImage image = ReadImage(src);
+      const fs::path dst = staging / "images" / img.name;
+      EnsureDirectory(dst.parent_path());
+      try {
+        WriteImage(dst, u.UndistortImage(image));
+      } catch (const Error& e) {
+        throw FileError(src, e.what());
+      }
+      for (Point2D& p : img.points2D) {
+        const Eigen::Vector2d q = u.UndistortPoint({p.x, p.y});
+        p.x = q.x();
+        p.y = q.y();
+      }
+      ++written;
     }
-    for (Point2D& p : img.points2D) {
-      const Eigen::Vector2d q = u.UndistortPoint({p.x, p.y});
-      p.x = q.x();
-      p.y = q.y();
+    for (auto& [id, cam] : model.cameras) cam = undistorters.at(id).pinhole();
+    WriteReconstructionBinary(model, staging / "sparse");
+    for (const char* sub : {"images", "sparse"}) {
+      for (const auto& e : fs::recursive_directory_iterator(staging / sub)) {
+        if (!e.is_regular_file()) continue;
+        const fs::path target = output_dir / sub / fs::relative(e.path(), staging / sub);
+        EnsureDirectory(target.parent_path());
+        fs::rename(e.path(), target);
+      }
     }
-    ++written;
+    fs::remove_all(staging, ec);
+  } catch (...) {
+    cleanup();
+    throw;
   }
-  for (auto& [id, cam] : model.cameras) cam = undistorters.at(id).pinhole();
-  WriteReconstructionBinary(model, output_dir / "sparse");
   return written;
 }
 
