@@ -9,6 +9,7 @@
 #include <sstream>
 
 #include <fcntl.h>
+#include <sys/file.h>
 #include <unistd.h>
 
 #include "smokegs/io/error.h"
@@ -136,6 +137,34 @@ std::vector<fs::path> ListImageFiles(const fs::path& dir) {
   }
   std::sort(files.begin(), files.end());
   return files;
+}
+
+WorkspaceLock::WorkspaceLock(const fs::path& dir) : path_(dir / ".smokegs.lock") {
+  EnsureDirectory(dir);
+  fd_ = ::open(path_.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  if (fd_ < 0) throw FileError(path_, std::string("cannot create lock file: ") + std::strerror(errno));
+  if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
+    char buf[32] = {0};
+    const ssize_t n = ::pread(fd_, buf, sizeof buf - 1, 0);
+    ::close(fd_);
+    fd_ = -1;
+    const std::string owner = n > 0 ? std::string(buf, size_t(n)) : "unknown";
+    throw Error(dir.string() + ": workspace is in use by another smokegs process (pid " + owner +
+                "); wait for it or stop it (lock file " + path_.string() + ")");
+  }
+  const std::string pid = std::to_string(::getpid());
+  if (::ftruncate(fd_, 0) != 0 || ::pwrite(fd_, pid.data(), pid.size(), 0) != ssize_t(pid.size())) {
+    // The lock holds even if the pid could not be recorded.
+  }
+}
+
+WorkspaceLock::~WorkspaceLock() {
+  if (fd_ >= 0) {
+    std::error_code ec;
+    fs::remove(path_, ec);
+    ::flock(fd_, LOCK_UN);
+    ::close(fd_);
+  }
 }
 
 }  // namespace smokegs

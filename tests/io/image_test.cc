@@ -2,6 +2,8 @@
 
 #include <random>
 
+#include <unistd.h>
+
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
 
@@ -190,6 +192,34 @@ TEST(FileUtil, ListsImagesSortedSkippingHiddenAndOthers) {
   EXPECT_EQ(files[0].filename(), "a.png");
   EXPECT_EQ(files[1].filename(), "b.JPG");
   EXPECT_EQ(files[2].filename(), "c.jpeg");
+}
+
+}  // namespace
+}  // namespace smokegs
+
+namespace smokegs {
+namespace {
+
+TEST(WorkspaceLock, SecondOwnerIsRefusedWithThePid) {
+  test::TempDir dir;
+  {
+    WorkspaceLock lock(dir.path());
+    // Another process trying the same workspace (flock locks are per open file, so a
+    // child process shows the real behaviour).
+    std::string out;
+    const std::string probe = "python3 -c \"import fcntl,sys; f=open('" + (dir / ".smokegs.lock").string() +
+                              "','r+'); fcntl.flock(f, fcntl.LOCK_EX|fcntl.LOCK_NB)\"";
+    EXPECT_NE(test::RunCommand(probe, &out), 0) << "lock must be held: " << out;
+    try {
+      WorkspaceLock second(dir.path());
+      FAIL() << "second lock in the same process must be refused too";
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find("in use by another smokegs process (pid " + std::to_string(::getpid())),
+                std::string::npos) << e.what();
+    }
+  }
+  EXPECT_FALSE(fs::exists(dir / ".smokegs.lock"));
+  WorkspaceLock again(dir.path());  // released: can be taken again
 }
 
 }  // namespace

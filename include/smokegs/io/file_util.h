@@ -41,4 +41,20 @@ std::vector<fs::path> ListImageFiles(const fs::path& dir);
 // Lower-cased extension with the dot (".jpg").
 std::string LowerExtension(const fs::path& path);
 
+// Exclusive lock on a workspace folder for the lifetime of the object: a second smokegs
+// process on the same folder is refused with an Error naming the owner's pid, instead of
+// silently interleaving writes. The lock is an flock on <dir>/.smokegs.lock, so it is
+// released by the kernel when the owner dies (kill -9 leaves no stale lock).
+class WorkspaceLock {
+ public:
+  explicit WorkspaceLock(const fs::path& dir);
+  ~WorkspaceLock();
+  WorkspaceLock(const WorkspaceLock&) = delete;
+  WorkspaceLock& operator=(const WorkspaceLock&) = delete;
+
+ private:
+  fs::path path_;
+  int fd_ = -1;
+};
+
 }  // namespace smokegs
