@@ -1,0 +1,120 @@
+// The 3DGS trainer (INRIA recipe on the CPU rasterizer): Adam per parameter group, one
+// random view per step, (1-l) L1 + l (1 - SSIM) loss, adaptive density control, SH degree
+// schedule, exact checkpoints.
+//
+//   Trainer trainer(model, views, options, SceneExtent(views));
+//   while (trainer.step() < options.iterations) trainer.Step();
+//   WritePly(out / "point_cloud.ply", trainer.model());
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "smokegs/io/image.h"
+#include "smokegs/splat/adam.h"
+#include "smokegs/splat/rasterizer.h"
+#include "smokegs/splat/ssim.h"
+#include "smokegs/splat/train_model.h"
+
+namespace smokegs::splat {
+
+struct TrainOptions {
+  int iterations = 30000;
+  uint64_t seed = 0;
+  float lambda_dssim = 0.2f;
+  float background[3] = {1.f, 1.f, 1.f};  // white: the method's choice
+  float target_gamma = 1.f;               // targets are raised to this power (1 = off)
+  // Learning rates (INRIA defaults); means are scaled by the scene extent and decay
+  // exponentially from lr_means to lr_means_final over `iterations`.
+  float lr_means = 1.6e-4f;
+  float lr_means_final = 1.6e-6f;
+  float lr_sh_dc = 2.5e-3f;
+  float lr_sh_rest_divisor = 20.f;
+  float lr_opacity = 0.05f;
+  float lr_scales = 5e-3f;
+  float lr_quats = 1e-3f;
+  float adam_eps = 1e-15f;
+  int sh_increase_every = 1000;  // active SH degree +1 every this many steps
+  // Adaptive density control.
+  bool densify = true;
+  int densify_from = 500;
+  int densify_until = 15000;
+  int densify_every = 100;
+  float densify_grad_threshold = 2e-4f;  // in NDC units (INRIA)
+  float percent_dense = 0.01f;           // clone below, split above this * extent
+  int opacity_reset_every = 3000;
+  float prune_opacity = 0.005f;
+  float prune_screen_size = 20.f;  // px, applied after the first opacity reset
+  float prune_world_size = 0.1f;   // * extent, applied after the first opacity reset
+  int64_t max_gaussians = 2000000;  // memory cap (see kBytesPerGaussian)
+  RenderOptions render;             // background overwritten from `background`
+  void Check() const;
+};
+
+// Approximate bytes per Gaussian during training at SH degree 3 (parameters 59 floats,
+// gradients 59, two Adam moments 118, densification stats 3, raster state ~100 bytes).
+inline constexpr size_t kBytesPerGaussian = 4 * (59 * 4 + 3) + 100;
+
+struct TrainView {
+  std::string name;
+  Camera camera;
+  RgbImage image;  // the training target (gamma already applied by the caller or not)
+};
+
+// INRIA's "cameras_extent": 1.1 * the largest distance of a camera centre from their mean.
+float SceneExtent(const std::vector<Camera>& cameras);
+
+struct StepStats {
+  int step = 0;
+  double loss = 0, l1 = 0, ssim = 0, psnr = 0;
+  size_t num_gaussians = 0;
+  int view = -1;
+};
+
+class Trainer {
+ public:
+  Trainer(GaussianModel model, std::vector<TrainView> views, const TrainOptions& options,
+          float scene_extent);
+
+  // One optimisation step (render, loss, backward, Adam, schedules, densification).
+  StepStats Step();
+  int step() const { return step_; }
+  const GaussianModel& model() const { return model_; }
+  const TrainOptions& options() const { return options_; }
+  float scene_extent() const { return extent_; }
+  // Everything needed for an exact resume; written atomically.
+  void SaveCheckpoint(const std::filesystem::path& path) const;
+  void LoadCheckpoint(const std::filesystem::path& path);
+
+ private:
+  void Densify();
+  void ResetOpacity();
+  void CompactState(const std::vector<uint8_t>& keep);
+  float MeansLearningRate() const;
+
+  GaussianModel model_;
+  std::vector<TrainView> views_;
+  TrainOptions options_;
+  float extent_ = 1.f;
+  int step_ = 0;
+  std::mt19937_64 rng_;
+  AdamState adam_means_, adam_scales_, adam_quats_, adam_opacity_, adam_sh_;  // sh: DC + rest rates
+  std::vector<float> grad_accum_, max_radii_;
+  std::vector<int32_t> grad_count_;
+  // scratch
+  RasterContext ctx_;
+  GaussianGrads grads_;
+  SsimWorkspace ssim_ws_;
+  std::vector<float> d_rgb_;
+};
+
+// Renders `model` (at its active SH degree) for one camera.
+void RenderModel(const GaussianModel& model, const Camera& camera, const RenderOptions& options,
+                 RasterContext& ctx);
+// PSNR (dB) of an [H][W][3] rendering against a target of the same size.
+double Psnr(const float* rendered, const RgbImage& target);
+
+}  // namespace smokegs::splat

@@ -1,0 +1,317 @@
+// smokegs train: a 3D Gaussian Splatting model (INRIA recipe, CPU rasterizer) from an
+// image folder + COLMAP model / transforms JSON, or a RealX3D scene. Writes
+// OUT/point_cloud.ply (INRIA layout), cameras.json, options.json, train_log.jsonl and
+// (every --Train.checkpoint_every steps) checkpoint.bin for --resume.
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <set>
+#include <sstream>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "../command.h"
+#include "smokegs/io/error.h"
+#include "smokegs/io/file_util.h"
+#include "smokegs/io/image.h"
+#include "smokegs/io/options.h"
+#include "smokegs/io/scene.h"
+#include "smokegs/splat/ply.h"
+#include "smokegs/splat/train_trainer.h"
+#include "third_party_glue/flann/knn.h"
+
+namespace smokegs {
+namespace {
+
+using splat::TrainOptions;
+
+void ParseBackground(const std::string& text, float out[3]) {
+  if (text == "white") { out[0] = out[1] = out[2] = 1.f; return; }
+  if (text == "black") { out[0] = out[1] = out[2] = 0.f; return; }
+  const auto parts = SplitList(text);
+  if (parts.size() != 3) throw Error("--Train.background must be white, black or r,g,b in [0,1], got '" + text + "'");
+  for (int c = 0; c < 3; ++c) {
+    try {
+      out[c] = std::stof(parts[c]);
+    } catch (...) {
+      throw Error("--Train.background: '" + parts[c] + "' is not a number");
+    }
+  }
+}
+
+splat::TrainView LoadTrainView(const View& view) {
+  splat::TrainView tv;
+  tv.name = view.name;
+  tv.camera = splat::Camera::FromView(view);
+  tv.image = ReadImage(view.image_path);
+  if (tv.image.width != view.camera.width || tv.image.height != view.camera.height) {
+    throw FileError(view.image_path, "image is " + std::to_string(tv.image.width) + "x" +
+                                         std::to_string(tv.image.height) + " but its camera is " +
+                                         std::to_string(view.camera.width) + "x" +
+                                         std::to_string(view.camera.height));
+  }
+  return tv;
+}
+
+nlohmann::json CamerasJson(const std::vector<View>& views) {
+  // INRIA's cameras.json: camera-to-world position and rotation.
+  nlohmann::json out = nlohmann::json::array();
+  for (size_t i = 0; i < views.size(); ++i) {
+    const View& v = views[i];
+    const Eigen::Matrix3d Rc2w = v.R.transpose();
+    const Eigen::Vector3d c = v.Center();
+    nlohmann::json rot = nlohmann::json::array();
+    for (int r = 0; r < 3; ++r) rot.push_back({Rc2w(r, 0), Rc2w(r, 1), Rc2w(r, 2)});
+    out.push_back({{"id", i}, {"img_name", v.name}, {"width", v.camera.width},
+                   {"height", v.camera.height}, {"position", {c.x(), c.y(), c.z()}},
+                   {"rotation", rot}, {"fx", v.camera.fx}, {"fy", v.camera.fy},
+                   {"cx", v.camera.cx}, {"cy", v.camera.cy}});
+  }
+  return out;
+}
+
+std::string FormatSeconds(double s) {
+  char buf[32];
+  const int t = static_cast<int>(std::max(0.0, s));
+  std::snprintf(buf, sizeof(buf), "%d:%02d:%02d", t / 3600, (t / 60) % 60, t % 60);
+  return buf;
+}
+
+int RunTrain(int argc, char** argv) {
+  std::string scene_path, image_path, input_path, output_path, background = "white";
+  std::string exclude_images;
+  bool resume = false;
+  int seed = 0, test_every = 0, log_every = 10, eval_every = 1000, checkpoint_every = 1000;
+  int stop_at = 0;
+  bool clean_targets = false;
+  int max_gaussians = 2000000, random_points = 100000, sh_degree = 3;
+  TrainOptions o;
+  OptionManager options("train",
+                        "Train a 3D Gaussian Splatting model (INRIA recipe on the CPU rasterizer). "
+                        "Writes OUT/point_cloud.ply, cameras.json, options.json, train_log.jsonl.");
+  options.AddDefault("scene_path", &scene_path, "a RealX3D scene (instead of image_path + input_path)");
+  options.AddDefault("image_path", &image_path, "folder of training images");
+  options.AddDefault("input_path", &input_path, "COLMAP model folder or transforms .json");
+  options.AddRequired("output_path", &output_path, "model folder (created)");
+  options.AddDefault("resume", &resume, "continue from OUT/checkpoint.bin when present");
+  options.AddDefault("Train.iterations", &o.iterations, "optimisation steps");
+  options.AddDefault("Train.seed", &seed, "seed of view order, random init and splits");
+  options.AddDefault("Train.sh_degree", &sh_degree, "maximum SH degree (0..3)");
+  options.AddDefault("Train.background", &background, "white, black or r,g,b");
+  options.AddDefault("Train.target_gamma", &o.target_gamma, "targets raised to this power (1 = off; the authors' augmentation: 0.5)");
+  options.AddDefault("Train.lambda_dssim", &o.lambda_dssim, "SSIM weight of the loss");
+  options.AddDefault("Train.lr_means", &o.lr_means, "initial position rate (* scene extent)");
+  options.AddDefault("Train.lr_means_final", &o.lr_means_final, "final position rate (* scene extent)");
+  options.AddDefault("Train.lr_sh_dc", &o.lr_sh_dc, "SH DC rate (higher SH: / lr_sh_rest_divisor)");
+  options.AddDefault("Train.lr_sh_rest_divisor", &o.lr_sh_rest_divisor, "");
+  options.AddDefault("Train.lr_opacity", &o.lr_opacity, "");
+  options.AddDefault("Train.lr_scales", &o.lr_scales, "");
+  options.AddDefault("Train.lr_quats", &o.lr_quats, "");
+  options.AddDefault("Train.sh_increase_every", &o.sh_increase_every, "active SH degree +1 every N steps");
+  options.AddDefault("Train.densify", &o.densify, "adaptive density control");
+  options.AddDefault("Train.densify_from", &o.densify_from, "");
+  options.AddDefault("Train.densify_until", &o.densify_until, "");
+  options.AddDefault("Train.densify_every", &o.densify_every, "");
+  options.AddDefault("Train.densify_grad_threshold", &o.densify_grad_threshold, "view-space (NDC) gradient threshold");
+  options.AddDefault("Train.percent_dense", &o.percent_dense, "clone below / split above this * extent");
+  options.AddDefault("Train.opacity_reset_every", &o.opacity_reset_every, "");
+  options.AddDefault("Train.prune_opacity", &o.prune_opacity, "");
+  options.AddDefault("Train.max_gaussians", &max_gaussians,
+                     "cap on the count (about " + std::to_string(splat::kBytesPerGaussian) + " bytes each while training)");
+  options.AddDefault("Train.random_points", &random_points, "random initial Gaussians when the scene has no points");
+  options.AddDefault("Train.exclude_images", &exclude_images, "a.jpg,b.jpg: kept out of training (become test views)");
+  options.AddDefault("Train.test_every", &test_every, "N > 0: every N-th training view (0, N, 2N..) becomes a test view");
+  options.AddDefault("Train.log_every", &log_every, "steps between train_log.jsonl lines");
+  options.AddDefault("Train.eval_every", &eval_every, "steps between test-view PSNR evaluations (0: only at the end)");
+  options.AddDefault("Train.checkpoint_every", &checkpoint_every, "steps between checkpoints (0: none)");
+  options.AddDefault("Train.clean_targets", &clean_targets,
+                     "RealX3D scene: train on the clean val/ frames instead of the smoky train/ ones");
+  options.AddDefault("Train.stop_at", &stop_at,
+                     "> 0: stop after this step, writing only the checkpoint (an interruption, for --resume tests)");
+  if (HandleHelp(options, argc, argv)) return 0;
+  if (!scene_path.empty() && (!image_path.empty() || !input_path.empty())) {
+    throw Error("give either --scene_path or --image_path/--input_path, not both");
+  }
+  if (sh_degree < 0 || sh_degree > 3) throw Error("--Train.sh_degree must be 0..3");
+  if (log_every <= 0) throw Error("--Train.log_every must be > 0");
+  o.seed = static_cast<uint64_t>(seed);
+  o.max_gaussians = max_gaussians;
+  ParseBackground(background, o.background);
+  o.Check();
+
+  Scene scene = LoadSceneFromOptions(scene_path, image_path, input_path);
+  for (const std::string& note : scene.notes) std::fprintf(stderr, "%s\n", note.c_str());
+  if (clean_targets) {
+    if (!scene.HasCleanTrain()) throw Error("--Train.clean_targets: the scene has no clean val/ frames");
+    for (size_t i = 0; i < scene.train_views.size(); ++i) scene.train_views[i].image_path = scene.train_clean_paths[i];
+  }
+  // Hold out views.
+  const auto excluded = SplitList(exclude_images);
+  std::set<std::string> exclude(excluded.begin(), excluded.end());
+  std::vector<View> train, test = scene.test_views;
+  std::set<std::string> found;
+  for (size_t i = 0; i < scene.train_views.size(); ++i) {
+    const View& v = scene.train_views[i];
+    const bool out = exclude.count(v.name) || (test_every > 0 && i % size_t(test_every) == 0);
+    if (exclude.count(v.name)) found.insert(v.name);
+    (out ? test : train).push_back(v);
+  }
+  for (const std::string& name : exclude) {
+    if (!found.count(name)) throw Error("--Train.exclude_images: no training view named '" + name + "'");
+  }
+  if (train.empty()) throw Error("no training views left after --Train.exclude_images / --Train.test_every");
+  // Only test views whose images exist are evaluated.
+  std::vector<View> eval_views;
+  for (const View& v : test) {
+    if (!v.image_path.empty() && std::filesystem::exists(v.image_path)) eval_views.push_back(v);
+  }
+
+  EnsureDirectory(output_path);
+  const std::filesystem::path out(output_path);
+  for (const auto& p : {scene_path, image_path, input_path}) {
+    if (!p.empty() && std::filesystem::is_directory(p)) CheckOutputNotInsideInput(out, p);
+  }
+
+  std::vector<splat::TrainView> views;
+  std::vector<splat::Camera> cameras;
+  for (const View& v : train) {
+    views.push_back(LoadTrainView(v));
+    cameras.push_back(views.back().camera);
+  }
+  const float extent = splat::SceneExtent(cameras);
+
+  splat::GaussianModel model;
+  if (!scene.points.empty()) {
+    std::vector<float> xyz, rgb;
+    for (const SfmPoint& p : scene.points) {
+      for (int c = 0; c < 3; ++c) {
+        xyz.push_back(static_cast<float>(p.xyz[c]));
+        rgb.push_back(p.rgb[c]);
+      }
+    }
+    model = splat::ModelFromPoints(xyz, rgb, glue::MeanNeighbourDistance(xyz, 3), sh_degree);
+    std::fprintf(stderr, "train: %zu Gaussians from SfM points, %zu train / %zu test views, extent %.3f\n",
+                 model.size(), views.size(), test.size(), extent);
+  } else {
+    // Box of the camera centres and the points one extent in front of each camera.
+    float lo[3] = {1e30f, 1e30f, 1e30f}, hi[3] = {-1e30f, -1e30f, -1e30f};
+    for (const View& v : train) {
+      const Eigen::Vector3d c = v.Center();
+      const Eigen::Vector3d f = c + v.R.row(2).transpose() * extent;
+      for (int k = 0; k < 3; ++k) {
+        lo[k] = std::min({lo[k], float(c[k]), float(f[k])});
+        hi[k] = std::max({hi[k], float(c[k]), float(f[k])});
+      }
+    }
+    model = splat::RandomModel(size_t(random_points), lo, hi, sh_degree, o.seed);
+    std::fprintf(stderr, "train: no SfM points; %zu random Gaussians in the camera bounds\n", model.size());
+  }
+
+  splat::Trainer trainer(std::move(model), std::move(views), o, extent);
+  const auto checkpoint = out / "checkpoint.bin";
+  const bool resuming = resume && std::filesystem::exists(checkpoint);
+  if (resuming) {
+    trainer.LoadCheckpoint(checkpoint);
+    std::fprintf(stderr, "train: resumed at step %d from %s\n", trainer.step(), checkpoint.string().c_str());
+  }
+  if (resuming && std::filesystem::exists(out / "train_log.jsonl")) {
+    // Drop the lines of steps after the checkpoint (the interrupted run logged them).
+    std::istringstream old(ReadFileToString(out / "train_log.jsonl"));
+    std::string kept, line;
+    while (std::getline(old, line)) {
+      const auto j = nlohmann::json::parse(line, nullptr, false);
+      if (!j.is_discarded() && j.contains("step") && j["step"].get<int>() <= trainer.step()) kept += line + "\n";
+    }
+    WriteFileAtomic(out / "train_log.jsonl", kept);
+  }
+  std::ofstream log(out / "train_log.jsonl", resuming ? std::ios::app : std::ios::trunc);
+  if (!log) throw FileError(out / "train_log.jsonl", "cannot open for writing");
+
+  splat::RasterContext eval_ctx;
+  auto evaluate = [&]() -> double {
+    if (eval_views.empty()) return std::nan("");
+    double sum = 0;
+    for (const View& v : eval_views) {
+      const splat::TrainView tv = LoadTrainView(v);
+      splat::RenderModel(trainer.model(), tv.camera, trainer.options().render, eval_ctx);
+      RgbImage target = tv.image;
+      if (o.target_gamma != 1.f) for (float& x : target.data) x = std::pow(std::max(x, 0.f), o.target_gamma);
+      sum += splat::Psnr(eval_ctx.rgb.data(), target);
+    }
+    return sum / eval_views.size();
+  };
+
+  using Clock = std::chrono::steady_clock;
+  const auto start = Clock::now();
+  auto last_print = start;
+  const int start_step = trainer.step();
+  double loss_avg = 0, psnr_avg = 0;
+  int avg_count = 0;
+  double test_psnr = std::nan("");
+  while (trainer.step() < o.iterations) {
+    const splat::StepStats s = trainer.Step();
+    loss_avg += s.loss;
+    psnr_avg += s.psnr;
+    ++avg_count;
+    const auto now = Clock::now();
+    const double elapsed = std::chrono::duration<double>(now - start).count();
+    const double its = (s.step - start_step) / std::max(elapsed, 1e-9);
+    const bool last = s.step == o.iterations;
+    const bool do_eval = last || (eval_every > 0 && s.step % eval_every == 0);
+    if (do_eval) test_psnr = evaluate();
+    if (s.step % log_every == 0 || last || do_eval) {
+      nlohmann::json line = {{"step", s.step}, {"loss", loss_avg / avg_count},
+                             {"psnr", psnr_avg / avg_count}, {"num_gaussians", s.num_gaussians},
+                             {"it_per_s", its}, {"elapsed_s", elapsed},
+                             {"eta_s", (o.iterations - s.step) / std::max(its, 1e-9)},
+                             {"sh_degree", trainer.model().active_sh_degree}};
+      if (do_eval && !std::isnan(test_psnr)) line["test_psnr"] = test_psnr;
+      log << line.dump() << "\n" << std::flush;
+    }
+    if (std::chrono::duration<double>(now - last_print).count() > 0.25 || last) {
+      std::fprintf(stderr, "\rstep %d/%d  loss %.4f  PSNR %.2f  #G %zu  %.1f it/s  ETA %s", s.step,
+                   o.iterations, loss_avg / avg_count, psnr_avg / avg_count, s.num_gaussians, its,
+                   FormatSeconds((o.iterations - s.step) / std::max(its, 1e-9)).c_str());
+      if (!std::isnan(test_psnr)) std::fprintf(stderr, "  test PSNR %.2f", test_psnr);
+      std::fprintf(stderr, "   ");
+      std::fflush(stderr);
+      last_print = now;
+    }
+    if (s.step % log_every == 0) { loss_avg = psnr_avg = 0; avg_count = 0; }
+    if (checkpoint_every > 0 && s.step % checkpoint_every == 0 && !last) trainer.SaveCheckpoint(checkpoint);
+    if (stop_at > 0 && s.step >= stop_at && !last) {
+      trainer.SaveCheckpoint(checkpoint);
+      std::fprintf(stderr, "\ntrain: stopped at step %d (--Train.stop_at); continue with --resume 1\n", s.step);
+      return 0;
+    }
+  }
+  std::fprintf(stderr, "\n");
+  if (o.iterations == start_step) test_psnr = evaluate();
+
+  splat::WritePly(out / "point_cloud.ply", trainer.model());
+  WriteFileAtomic(out / "cameras.json", CamerasJson(train).dump(1));
+  nlohmann::json opts = options.Values();
+  nlohmann::json summary = {{"options", opts}, {"scene_extent", extent},
+                            {"num_gaussians", trainer.model().size()},
+                            {"train_views", train.size()}, {"test_views", test.size()}};
+  nlohmann::json test_names = nlohmann::json::array();
+  for (const View& v : test) test_names.push_back(v.name);
+  summary["test_view_names"] = test_names;
+  if (!std::isnan(test_psnr)) summary["test_psnr"] = test_psnr;
+  WriteFileAtomic(out / "options.json", summary.dump(1));
+  if (checkpoint_every > 0) trainer.SaveCheckpoint(checkpoint);
+  std::fprintf(stderr, "train: %zu Gaussians -> %s", trainer.model().size(),
+               (out / "point_cloud.ply").string().c_str());
+  if (!std::isnan(test_psnr)) std::fprintf(stderr, " (test PSNR %.2f dB over %zu views)", test_psnr, eval_views.size());
+  std::fprintf(stderr, "\n");
+  return 0;
+}
+
+}  // namespace
+
+SMOKEGS_REGISTER_COMMAND("train", "train a 3D Gaussian Splatting model (CPU)", RunTrain);
+
+}  // namespace smokegs

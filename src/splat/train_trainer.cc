@@ -1,0 +1,402 @@
+#include "smokegs/splat/train_trainer.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <numeric>
+#include <sstream>
+
+#include "smokegs/io/error.h"
+#include "smokegs/io/file_util.h"
+
+namespace smokegs::splat {
+
+void TrainOptions::Check() const {
+  if (iterations < 0) throw Error("--Train.iterations must be >= 0");
+  if (lambda_dssim < 0 || lambda_dssim > 1) throw Error("--Train.lambda_dssim must be in [0, 1]");
+  if (!(target_gamma > 0)) throw Error("--Train.target_gamma must be > 0");
+  if (densify_every <= 0 || sh_increase_every <= 0 || opacity_reset_every <= 0) {
+    throw Error("--Train densify_every, sh_increase_every and opacity_reset_every must be > 0");
+  }
+  if (max_gaussians <= 0) throw Error("--Train.max_gaussians must be > 0");
+  for (float b : background) {
+    if (!(b >= 0 && b <= 1)) throw Error("--Train.background components must be in [0, 1]");
+  }
+  render.Check();
+}
+
+float SceneExtent(const std::vector<Camera>& cameras) {
+  if (cameras.empty()) return 1.f;
+  std::vector<Eigen::Vector3d> centres;
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  for (const Camera& c : cameras) {
+    Eigen::Matrix3d R;
+    for (int i = 0; i < 9; ++i) R(i / 3, i % 3) = c.R[i];
+    const Eigen::Vector3d t(c.t[0], c.t[1], c.t[2]);
+    centres.push_back(-R.transpose() * t);
+    mean += centres.back();
+  }
+  mean /= double(centres.size());
+  double radius = 0;
+  for (const auto& c : centres) radius = std::max(radius, (c - mean).norm());
+  const float extent = static_cast<float>(radius * 1.1);
+  return extent > 0 ? extent : 1.f;
+}
+
+void RenderModel(const GaussianModel& model, const Camera& camera, const RenderOptions& options,
+                 RasterContext& ctx) {
+  RenderOptions o = options;
+  o.sh_degree = model.active_sh_degree;
+  Render(model.Params(), camera, o, ctx);
+}
+
+double Psnr(const float* rendered, const RgbImage& target) {
+  const size_t n = target.data.size();
+  double se = 0;
+  for (size_t i = 0; i < n; ++i) {
+    const double r = std::clamp(rendered[i], 0.f, 1.f);
+    const double d = r - target.data[i];
+    se += d * d;
+  }
+  const double mse = se / double(std::max<size_t>(n, 1));
+  return mse > 0 ? 10.0 * std::log10(1.0 / mse) : 100.0;
+}
+
+Trainer::Trainer(GaussianModel model, std::vector<TrainView> views, const TrainOptions& options,
+                 float scene_extent)
+    : model_(std::move(model)), views_(std::move(views)), options_(options), extent_(scene_extent),
+      rng_(options.seed) {
+  options_.Check();
+  model_.Check();
+  if (views_.empty()) throw Error("Trainer: no training views");
+  if (!(extent_ > 0)) throw Error("Trainer: scene extent must be > 0");
+  for (TrainView& v : views_) {
+    v.camera.Check();
+    if (v.image.width != v.camera.width || v.image.height != v.camera.height) {
+      throw Error("Trainer: image of view " + v.name + " is " + std::to_string(v.image.width) + "x" +
+                  std::to_string(v.image.height) + " but its camera is " +
+                  std::to_string(v.camera.width) + "x" + std::to_string(v.camera.height));
+    }
+    if (options_.target_gamma != 1.f) {
+      for (float& x : v.image.data) x = std::pow(std::max(x, 0.f), options_.target_gamma);
+    }
+  }
+  std::copy(std::begin(options_.background), std::end(options_.background),
+            std::begin(options_.render.background));
+  const size_t n = model_.size();
+  grad_accum_.assign(n, 0.f);
+  max_radii_.assign(n, 0.f);
+  grad_count_.assign(n, 0);
+}
+
+float Trainer::MeansLearningRate() const {
+  const double t = options_.iterations > 0 ? std::clamp(double(step_) / options_.iterations, 0.0, 1.0) : 0.0;
+  const double lr = std::exp(std::log(double(options_.lr_means)) * (1 - t) +
+                             std::log(double(options_.lr_means_final)) * t);
+  return static_cast<float>(lr * extent_);
+}
+
+StepStats Trainer::Step() {
+  const int iteration = step_ + 1;  // 1-based, as in the INRIA schedule
+  if (iteration % options_.sh_increase_every == 0 && model_.active_sh_degree < model_.max_sh_degree) {
+    ++model_.active_sh_degree;
+  }
+  const int vi = static_cast<int>(rng_() % views_.size());
+  const TrainView& view = views_[vi];
+  RenderOptions ro = options_.render;
+  ro.sh_degree = model_.active_sh_degree;
+  const GaussianParams params = model_.Params();
+  Render(params, view.camera, ro, ctx_);
+
+  const size_t nv = view.image.data.size();
+  d_rgb_.assign(nv, 0.f);
+  const float lambda = options_.lambda_dssim;
+  const float l1_scale = (1.f - lambda) / float(nv);
+  double l1 = 0, se = 0;
+  const float* rgb = ctx_.rgb.data();
+  const float* target = view.image.data.data();
+  for (size_t i = 0; i < nv; ++i) {
+    const float d = rgb[i] - target[i];
+    l1 += std::abs(d);
+    const float rc = std::clamp(rgb[i], 0.f, 1.f) - target[i];
+    se += double(rc) * rc;
+    d_rgb_[i] = d > 0 ? l1_scale : (d < 0 ? -l1_scale : 0.f);
+  }
+  l1 /= double(nv);
+  double ssim = 1.0;
+  if (lambda > 0) {
+    ssim = Ssim(rgb, target, view.camera.width, view.camera.height, ssim_ws_, d_rgb_.data(), -lambda);
+  }
+  StepStats stats;
+  stats.step = iteration;
+  stats.view = vi;
+  stats.l1 = l1;
+  stats.ssim = ssim;
+  stats.loss = (1 - lambda) * l1 + lambda * (1 - ssim);
+  const double mse = se / double(nv);
+  stats.psnr = mse > 0 ? 10 * std::log10(1 / mse) : 100;
+
+  OutputGrads og;
+  og.rgb = d_rgb_.data();
+  BackwardOptions bo;
+  bo.camera_grad = false;
+  Backward(params, view.camera, ro, ctx_, og, grads_, bo);
+
+  // Densification statistics (view-space gradient in NDC units, as INRIA's threshold).
+  const size_t n = model_.size();
+  const bool densifying = options_.densify && iteration < options_.densify_until;
+  if (densifying) {
+    const float sx = 0.5f * view.camera.width, sy = 0.5f * view.camera.height;
+    for (size_t i = 0; i < n; ++i) {
+      if (ctx_.radii[i] <= 0) continue;
+      const float gx = grads_.means2d[2 * i] * sx, gy = grads_.means2d[2 * i + 1] * sy;
+      grad_accum_[i] += std::sqrt(gx * gx + gy * gy);
+      grad_count_[i] += 1;
+      max_radii_[i] = std::max(max_radii_[i], float(ctx_.radii[i]));
+    }
+  }
+
+  AdamConfig cfg;
+  cfg.eps = options_.adam_eps;
+  AdamStep(model_.means.data(), grads_.means.data(), n * 3, MeansLearningRate(), adam_means_, cfg);
+  AdamStep(model_.log_scales.data(), grads_.log_scales.data(), n * 3, options_.lr_scales, adam_scales_, cfg);
+  AdamStep(model_.quats.data(), grads_.quats.data(), n * 4, options_.lr_quats, adam_quats_, cfg);
+  AdamStep(model_.opacity_logits.data(), grads_.opacity_logits.data(), n, options_.lr_opacity,
+           adam_opacity_, cfg);
+  const size_t row = size_t(model_.sh_stride()) * 3;
+  AdamStepTwoRates(model_.sh.data(), grads_.sh.data(), n, row, 3, options_.lr_sh_dc,
+                   options_.lr_sh_dc / options_.lr_sh_rest_divisor, adam_sh_, cfg);
+  step_ = iteration;
+
+  if (densifying) {
+    if (iteration > options_.densify_from && iteration % options_.densify_every == 0) Densify();
+    if (iteration % options_.opacity_reset_every == 0) ResetOpacity();
+  }
+  stats.num_gaussians = model_.size();
+  return stats;
+}
+
+namespace {
+// Deterministic standard normal from the trainer's engine (std::normal_distribution
+// caches state outside the engine, which would break exact resume).
+float Normal(std::mt19937_64& rng) {
+  const double u1 = ((rng() >> 11) + 1) * (1.0 / 9007199254740993.0);
+  const double u2 = (rng() >> 11) * (1.0 / 9007199254740992.0);
+  return static_cast<float>(std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * M_PI * u2));
+}
+
+void QuatToMatrix(const float* q, float R[9]) {
+  const float norm = std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
+  const float w = q[0] / norm, x = q[1] / norm, y = q[2] / norm, z = q[3] / norm;
+  R[0] = 1 - 2 * (y * y + z * z); R[1] = 2 * (x * y - w * z); R[2] = 2 * (x * z + w * y);
+  R[3] = 2 * (x * y + w * z); R[4] = 1 - 2 * (x * x + z * z); R[5] = 2 * (y * z - w * x);
+  R[6] = 2 * (x * z - w * y); R[7] = 2 * (y * z + w * x); R[8] = 1 - 2 * (x * x + y * y);
+}
+
+template <typename T>
+void AppendZeros(std::vector<T>& v, size_t count) { v.resize(v.size() + count, T(0)); }
+}  // namespace
+
+void Trainer::CompactState(const std::vector<uint8_t>& keep) {
+  auto compact = [&keep](std::vector<float>& v, size_t width) {
+    size_t out = 0;
+    for (size_t i = 0; i < keep.size(); ++i) {
+      if (!keep[i]) continue;
+      if (out != i) std::copy_n(v.begin() + i * width, width, v.begin() + out * width);
+      ++out;
+    }
+    v.resize(out * width);
+  };
+  const size_t row = size_t(model_.sh_stride()) * 3;
+  for (AdamState* s : {&adam_means_, &adam_scales_}) { compact(s->m, 3); compact(s->v, 3); }
+  compact(adam_quats_.m, 4); compact(adam_quats_.v, 4);
+  compact(adam_opacity_.m, 1); compact(adam_opacity_.v, 1);
+  compact(adam_sh_.m, row); compact(adam_sh_.v, row);
+  model_.Compact(keep);
+}
+
+void Trainer::Densify() {
+  const size_t n = model_.size();
+  const float threshold = options_.densify_grad_threshold;
+  const float dense_size = options_.percent_dense * extent_;
+  const size_t row = size_t(model_.sh_stride()) * 3;
+  auto max_scale = [this](size_t i) {
+    const float* s = &model_.log_scales[i * 3];
+    return std::exp(std::max({s[0], s[1], s[2]}));
+  };
+  // Candidates by mean gradient; the cap keeps the strongest.
+  std::vector<std::pair<float, uint32_t>> candidates;
+  for (size_t i = 0; i < n; ++i) {
+    if (grad_count_[i] == 0) continue;
+    const float g = grad_accum_[i] / grad_count_[i];
+    if (g >= threshold) candidates.push_back({g, uint32_t(i)});
+  }
+  const size_t budget = size_t(std::max<int64_t>(0, options_.max_gaussians - int64_t(n)));
+  if (candidates.size() > budget) {
+    std::stable_sort(candidates.begin(), candidates.end(),
+                     [](const auto& a, const auto& b) { return a.first > b.first; });
+    candidates.resize(budget);
+    std::sort(candidates.begin(), candidates.end(),
+              [](const auto& a, const auto& b) { return a.second < b.second; });
+  }
+  std::vector<uint8_t> keep(n, 1);
+  GaussianModel added;
+  added.max_sh_degree = model_.max_sh_degree;
+  for (const auto& [g, i] : candidates) {
+    if (max_scale(i) <= dense_size) {  // clone: a copy at the same place
+      added.AppendFrom(model_, i);
+      continue;
+    }
+    // split: two samples from the Gaussian, scales / 1.6, the original removed
+    float R[9];
+    QuatToMatrix(&model_.quats[i * 4], R);
+    const float* ls = &model_.log_scales[i * 3];
+    for (int k = 0; k < 2; ++k) {
+      float s[3];
+      for (int c = 0; c < 3; ++c) s[c] = Normal(rng_) * std::exp(ls[c]);
+      added.AppendFrom(model_, i);
+      const size_t j = added.size() - 1;
+      for (int c = 0; c < 3; ++c) {
+        added.means[j * 3 + c] += R[c * 3 + 0] * s[0] + R[c * 3 + 1] * s[1] + R[c * 3 + 2] * s[2];
+        added.log_scales[j * 3 + c] = ls[c] - std::log(1.6f);
+      }
+    }
+    keep[i] = 0;
+  }
+  // Append new Gaussians with zero Adam moments.
+  const size_t m = added.size();
+  for (size_t j = 0; j < m; ++j) model_.AppendFrom(added, j);
+  for (AdamState* s : {&adam_means_, &adam_scales_}) { AppendZeros(s->m, 3 * m); AppendZeros(s->v, 3 * m); }
+  AppendZeros(adam_quats_.m, 4 * m); AppendZeros(adam_quats_.v, 4 * m);
+  AppendZeros(adam_opacity_.m, m); AppendZeros(adam_opacity_.v, m);
+  AppendZeros(adam_sh_.m, row * m); AppendZeros(adam_sh_.v, row * m);
+  keep.resize(n + m, 1);
+  std::vector<float> radii = max_radii_;
+  radii.resize(n + m, 0.f);
+  // Prune: transparent, and (after the first opacity reset) oversized.
+  const bool prune_size = step_ > options_.opacity_reset_every;
+  const float min_logit = InverseSigmoid(options_.prune_opacity);
+  for (size_t i = 0; i < n + m; ++i) {
+    if (model_.opacity_logits[i] < min_logit) keep[i] = 0;
+    if (prune_size && (radii[i] > options_.prune_screen_size ||
+                       max_scale(i) > options_.prune_world_size * extent_)) {
+      keep[i] = 0;
+    }
+  }
+  CompactState(keep);
+  const size_t count = model_.size();
+  grad_accum_.assign(count, 0.f);
+  grad_count_.assign(count, 0);
+  max_radii_.assign(count, 0.f);
+}
+
+void Trainer::ResetOpacity() {
+  const float cap = InverseSigmoid(0.01f);
+  for (float& o : model_.opacity_logits) o = std::min(o, cap);
+  std::fill(adam_opacity_.m.begin(), adam_opacity_.m.end(), 0.f);
+  std::fill(adam_opacity_.v.begin(), adam_opacity_.v.end(), 0.f);
+}
+
+// ---- checkpoints ----
+namespace {
+constexpr char kMagic[8] = {'S', 'G', 'S', 'C', 'K', 'P', 'T', '1'};
+
+template <typename T>
+void Put(std::string& out, const T& v) { out.append(reinterpret_cast<const char*>(&v), sizeof(T)); }
+template <typename T>
+void PutVec(std::string& out, const std::vector<T>& v) {
+  Put<uint64_t>(out, v.size());
+  out.append(reinterpret_cast<const char*>(v.data()), v.size() * sizeof(T));
+}
+struct Reader {
+  const std::string& bytes;
+  const std::filesystem::path& path;
+  size_t pos = 0;
+  void Need(size_t k) {
+    if (bytes.size() - pos < k) throw FileError(path, "checkpoint truncated");
+  }
+  template <typename T>
+  T Get() {
+    Need(sizeof(T));
+    T v;
+    std::memcpy(&v, bytes.data() + pos, sizeof(T));
+    pos += sizeof(T);
+    return v;
+  }
+  template <typename T>
+  void GetVec(std::vector<T>& v) {
+    const uint64_t k = Get<uint64_t>();
+    if (k > (bytes.size() - pos) / sizeof(T)) throw FileError(path, "checkpoint truncated");
+    v.resize(k);
+    std::memcpy(v.data(), bytes.data() + pos, k * sizeof(T));
+    pos += k * sizeof(T);
+  }
+};
+}  // namespace
+
+void Trainer::SaveCheckpoint(const std::filesystem::path& path) const {
+  std::string out(kMagic, 8);
+  Put<int32_t>(out, step_);
+  Put<uint64_t>(out, views_.size());
+  Put<float>(out, extent_);
+  Put<int32_t>(out, model_.max_sh_degree);
+  Put<int32_t>(out, model_.active_sh_degree);
+  std::ostringstream rng;
+  rng << rng_;
+  const std::string r = rng.str();
+  PutVec(out, std::vector<char>(r.begin(), r.end()));
+  for (const auto* v : {&model_.means, &model_.log_scales, &model_.quats, &model_.opacity_logits, &model_.sh}) PutVec(out, *v);
+  for (const AdamState* s : {&adam_means_, &adam_scales_, &adam_quats_, &adam_opacity_, &adam_sh_}) {
+    PutVec(out, s->m);
+    PutVec(out, s->v);
+    Put<int64_t>(out, s->step);
+  }
+  PutVec(out, grad_accum_);
+  PutVec(out, max_radii_);
+  PutVec(out, grad_count_);
+  WriteFileAtomic(path, out);
+}
+
+void Trainer::LoadCheckpoint(const std::filesystem::path& path) {
+  const std::string bytes = ReadFileToString(path);
+  if (bytes.size() < 8 || std::memcmp(bytes.data(), kMagic, 8) != 0) {
+    throw FileError(path, "not a SmokeGS training checkpoint");
+  }
+  Reader in{bytes, path, 8};
+  const int step = in.Get<int32_t>();
+  const uint64_t num_views = in.Get<uint64_t>();
+  if (num_views != views_.size()) {
+    throw FileError(path, "checkpoint was written for " + std::to_string(num_views) +
+                              " training views, this run has " + std::to_string(views_.size()));
+  }
+  extent_ = in.Get<float>();
+  GaussianModel m;
+  m.max_sh_degree = in.Get<int32_t>();
+  m.active_sh_degree = in.Get<int32_t>();
+  std::vector<char> r;
+  in.GetVec(r);
+  std::istringstream rng(std::string(r.begin(), r.end()));
+  rng >> rng_;
+  if (!rng) throw FileError(path, "checkpoint RNG state is corrupt");
+  for (auto* v : {&m.means, &m.log_scales, &m.quats, &m.opacity_logits, &m.sh}) in.GetVec(*v);
+  try {
+    m.Check();
+  } catch (const Error& e) {
+    throw FileError(path, e.what());
+  }
+  for (AdamState* s : {&adam_means_, &adam_scales_, &adam_quats_, &adam_opacity_, &adam_sh_}) {
+    in.GetVec(s->m);
+    in.GetVec(s->v);
+    s->step = in.Get<int64_t>();
+  }
+  in.GetVec(grad_accum_);
+  in.GetVec(max_radii_);
+  in.GetVec(grad_count_);
+  if (grad_accum_.size() != m.size() || max_radii_.size() != m.size() || grad_count_.size() != m.size()) {
+    throw FileError(path, "checkpoint densification statistics disagree with the model size");
+  }
+  model_ = std::move(m);
+  step_ = step;
+}
+
+}  // namespace smokegs::splat

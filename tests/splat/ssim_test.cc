@@ -1,0 +1,91 @@
+#include "smokegs/splat/ssim.h"
+
+#include <cmath>
+#include <random>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+namespace smokegs::splat {
+namespace {
+
+std::vector<float> RandomImage(int w, int h, uint32_t seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> u(0.f, 1.f);
+  std::vector<float> v(size_t(w) * h * 3);
+  for (float& x : v) x = u(rng);
+  return v;
+}
+
+TEST(Ssim, IdenticalImagesGiveOne) {
+  const int w = 17, h = 13;
+  const auto x = RandomImage(w, h, 1);
+  SsimWorkspace ws;
+  EXPECT_NEAR(Ssim(x.data(), x.data(), w, h, ws), 1.0, 1e-5);
+  const auto y = RandomImage(w, h, 2);
+  EXPECT_LT(Ssim(x.data(), y.data(), w, h, ws), 0.5);
+}
+
+// Direct per-pixel definition with zero padding, in double: checks the separable blur.
+double SsimReference(const std::vector<float>& x, const std::vector<float>& y, int w, int h) {
+  double win[11], sum = 0;
+  for (int i = -5; i <= 5; ++i) sum += win[i + 5] = std::exp(-(i * i) / 4.5);
+  for (double& v : win) v /= sum;
+  const double c1 = 1e-4, c2 = 9e-4;
+  double total = 0;
+  for (int c = 0; c < 3; ++c)
+    for (int py = 0; py < h; ++py)
+      for (int px = 0; px < w; ++px) {
+        double mx = 0, my = 0, xx = 0, yy = 0, xy = 0;
+        for (int dy = -5; dy <= 5; ++dy)
+          for (int dx = -5; dx <= 5; ++dx) {
+            const int qx = px + dx, qy = py + dy;
+            if (qx < 0 || qy < 0 || qx >= w || qy >= h) continue;
+            const double g = win[dx + 5] * win[dy + 5];
+            const double a = x[(size_t(qy) * w + qx) * 3 + c], b = y[(size_t(qy) * w + qx) * 3 + c];
+            mx += g * a; my += g * b; xx += g * a * a; yy += g * b * b; xy += g * a * b;
+          }
+        const double sx = xx - mx * mx, sy = yy - my * my, sxy = xy - mx * my;
+        total += (2 * mx * my + c1) * (2 * sxy + c2) / ((mx * mx + my * my + c1) * (sx + sy + c2));
+      }
+  return total / (3.0 * w * h);
+}
+
+TEST(Ssim, MatchesDirectDefinition) {
+  const int w = 14, h = 9;
+  const auto x = RandomImage(w, h, 3), y = RandomImage(w, h, 4);
+  SsimWorkspace ws;
+  EXPECT_NEAR(Ssim(x.data(), y.data(), w, h, ws), SsimReference(x, y, w, h), 2e-6);
+}
+
+TEST(Ssim, BackwardMatchesFiniteDifferences) {
+  const int w = 16, h = 12;
+  auto x = RandomImage(w, h, 5);
+  const auto y = RandomImage(w, h, 6);
+  // Make x correlated with y so the SSIM is in a typical training range.
+  for (size_t i = 0; i < x.size(); ++i) x[i] = 0.7f * y[i] + 0.3f * x[i];
+  SsimWorkspace ws;
+  std::vector<float> grad(x.size(), 0.f);
+  const float scale = 2.5f;
+  Ssim(x.data(), y.data(), w, h, ws, grad.data(), scale);
+  const double eps = 1e-3;
+  std::mt19937 rng(7);
+  double max_rel = 0;
+  for (int trial = 0; trial < 40; ++trial) {
+    const size_t i = rng() % x.size();
+    std::vector<float> xp = x, xm = x;
+    xp[i] += eps;
+    xm[i] -= eps;
+    const double fd = scale * (SsimReference(xp, y, w, h) - SsimReference(xm, y, w, h)) / (2 * eps);
+    const double err = std::abs(fd - grad[i]);
+    max_rel = std::max(max_rel, err / (std::abs(fd) + 1e-4));
+    EXPECT_NEAR(grad[i], fd, 2e-3 * std::abs(fd) + 2e-6) << "element " << i;
+  }
+  // The gradient accumulates into d_x.
+  std::vector<float> twice = grad;
+  Ssim(x.data(), y.data(), w, h, ws, twice.data(), scale);
+  for (size_t i = 0; i < x.size(); i += 37) EXPECT_NEAR(twice[i], 2 * grad[i], 1e-6 + 1e-5 * std::abs(grad[i]));
+}
+
+}  // namespace
+}  // namespace smokegs::splat

@@ -1,0 +1,187 @@
+#include "smokegs/splat/train_trainer.h"
+
+#include <cmath>
+#include <cstdio>
+#include <random>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "smokegs/io/error.h"
+#include "test_util.h"
+
+namespace smokegs::splat {
+namespace {
+
+// 20 known Gaussians in front of a few 32x24 cameras looking down +z.
+GaussianModel GroundTruth() {
+  std::mt19937_64 rng(11);
+  std::uniform_real_distribution<float> u(-1.f, 1.f);
+  GaussianModel m;
+  m.max_sh_degree = m.active_sh_degree = 0;
+  m.Resize(20);
+  for (size_t i = 0; i < 20; ++i) {
+    m.means[i * 3 + 0] = 0.9f * u(rng);
+    m.means[i * 3 + 1] = 0.7f * u(rng);
+    m.means[i * 3 + 2] = 0.3f * u(rng);
+    for (int c = 0; c < 3; ++c) m.log_scales[i * 3 + c] = std::log(0.12f + 0.08f * u(rng));
+    m.quats[i * 4 + 0] = 1.f;
+    m.quats[i * 4 + 1] = 0.3f * u(rng);
+    m.quats[i * 4 + 2] = 0.3f * u(rng);
+    m.quats[i * 4 + 3] = 0.3f * u(rng);
+    m.opacity_logits[i] = 2.f;
+    for (int c = 0; c < 3; ++c) m.sh[i * 3 + c] = 1.5f * u(rng);
+  }
+  return m;
+}
+
+std::vector<TrainView> MakeViews(const GaussianModel& truth, const float background[3]) {
+  std::vector<TrainView> views;
+  RasterContext ctx;
+  RenderOptions ro;
+  std::copy(background, background + 3, ro.background);
+  for (int k = 0; k < 4; ++k) {
+    TrainView v;
+    v.name = std::string(1, char('a' + k));
+    Camera& c = v.camera;
+    c.width = 32;
+    c.height = 24;
+    c.fx = c.fy = 30.f;
+    c.cx = 16.f;
+    c.cy = 12.f;
+    c.t[0] = 0.15f * (k % 2) - 0.07f;
+    c.t[1] = 0.1f * (k / 2) - 0.05f;
+    c.t[2] = 3.f;
+    RenderModel(truth, c, ro, ctx);
+    v.image = RgbImage(32, 24);
+    v.image.data = ctx.rgb;
+    views.push_back(std::move(v));
+  }
+  return views;
+}
+
+GaussianModel Initial() {
+  const float lo[3] = {-1.f, -0.8f, -0.3f}, hi[3] = {1.f, 0.8f, 0.3f};
+  GaussianModel m = RandomModel(40, lo, hi, 1, 5);
+  return m;
+}
+
+TEST(Trainer, FitsASyntheticImage) {
+  TrainOptions o;
+  o.iterations = 300;
+  o.densify = false;
+  o.lr_means = 1.6e-3f;  // a tiny scene: a faster position rate than INRIA's
+  o.lr_means_final = 1.6e-5f;
+  o.sh_increase_every = 100;
+  const GaussianModel truth = GroundTruth();
+  Trainer trainer(Initial(), MakeViews(truth, o.background), o, 1.f);
+  StepStats first = trainer.Step();
+  double early = 0, late = 0, late_psnr = 0;
+  for (int i = 1; i < o.iterations; ++i) {
+    const StepStats s = trainer.Step();
+    if (i < 10) early += s.loss / 9;
+    if (i >= o.iterations - 20) { late += s.loss / 20; late_psnr += s.psnr / 20; }
+  }
+  std::printf("fit: first loss %.4f PSNR %.2f, early loss %.4f, late loss %.4f PSNR %.2f\n",
+              first.loss, first.psnr, early, late, late_psnr);
+  EXPECT_EQ(trainer.step(), o.iterations);
+  EXPECT_EQ(trainer.model().active_sh_degree, 1);
+  EXPECT_LT(late, 0.35 * early) << "first " << first.loss;
+  EXPECT_GT(late_psnr, 24.0) << "first step PSNR " << first.psnr;
+}
+
+TEST(Trainer, DensifiesAndResumesBitIdentically) {
+  TrainOptions o;
+  o.iterations = 120;
+  o.densify_from = 20;
+  o.densify_every = 20;
+  o.densify_until = 100;
+  o.opacity_reset_every = 60;
+  o.densify_grad_threshold = 2e-5f;
+  o.lr_means = 1.6e-3f;
+  o.seed = 3;
+  const GaussianModel truth = GroundTruth();
+  const auto views = MakeViews(truth, o.background);
+  Trainer straight(Initial(), views, o, 1.f);
+  for (int i = 0; i < o.iterations; ++i) straight.Step();
+  EXPECT_NE(straight.model().size(), 40u) << "densification did nothing";
+  std::printf("densify: 40 -> %zu Gaussians\n", straight.model().size());
+
+  test::TempDir dir;
+  {
+    Trainer first(Initial(), views, o, 1.f);
+    for (int i = 0; i < 70; ++i) first.Step();
+    first.SaveCheckpoint(dir / "ckpt.bin");
+    for (int i = 0; i < 5; ++i) first.Step();  // work after the checkpoint is lost
+  }
+  Trainer resumed(Initial(), views, o, 1.f);
+  resumed.LoadCheckpoint(dir / "ckpt.bin");
+  EXPECT_EQ(resumed.step(), 70);
+  while (resumed.step() < o.iterations) resumed.Step();
+  const GaussianModel& a = straight.model();
+  const GaussianModel& b = resumed.model();
+  EXPECT_EQ(a.means, b.means);
+  EXPECT_EQ(a.log_scales, b.log_scales);
+  EXPECT_EQ(a.quats, b.quats);
+  EXPECT_EQ(a.opacity_logits, b.opacity_logits);
+  EXPECT_EQ(a.sh, b.sh);
+
+  EXPECT_THROW(resumed.LoadCheckpoint(dir / "missing.bin"), Error);
+}
+
+TEST(Trainer, CapsTheGaussianCount) {
+  TrainOptions o;
+  o.iterations = 60;
+  o.densify_from = 10;
+  o.densify_every = 10;
+  o.densify_grad_threshold = 1e-9f;
+  o.prune_opacity = 1e-6f;
+  o.max_gaussians = 50;
+  const auto views = MakeViews(GroundTruth(), o.background);
+  Trainer t(Initial(), views, o, 1.f);
+  for (int i = 0; i < o.iterations; ++i) {
+    t.Step();
+    ASSERT_LE(t.model().size(), 50u);
+  }
+  EXPECT_GT(t.model().size(), 40u);
+}
+
+TEST(Trainer, InitialisationFromPoints) {
+  const std::vector<float> xyz = {0, 0, 0, 1, 0, 0, 0, 2, 0, 0, 0, 3};
+  const std::vector<float> rgb = {0.5f, 1.f, 0.f, 0, 0, 0, 1, 1, 1, 0.2f, 0.4f, 0.6f};
+  const auto dist = MeanNeighbourDistanceBruteForce(xyz, 3);
+  // Point 0: neighbours at 1, 2, 3 -> sqrt((1 + 4 + 9) / 3).
+  EXPECT_NEAR(dist[0], std::sqrt(14.f / 3.f), 1e-6);
+  const GaussianModel m = ModelFromPoints(xyz, rgb, dist, 3);
+  ASSERT_EQ(m.size(), 4u);
+  EXPECT_EQ(m.sh_stride(), 16);
+  EXPECT_NEAR(m.sh[1], (1.f - 0.5f) / kShC0, 1e-5);
+  EXPECT_NEAR(m.sh[0], 0.f, 1e-7);
+  EXPECT_NEAR(Sigmoid(m.opacity_logits[2]), 0.1f, 1e-6);
+  EXPECT_NEAR(std::exp(m.log_scales[0]), dist[0], 1e-5);
+  EXPECT_EQ(m.quats[0], 1.f);
+  EXPECT_EQ(m.sh[16 * 3 * 1 + 3], 0.f);  // higher SH start at zero
+}
+
+TEST(Trainer, SceneExtentAndRandomInitialisation) {
+  std::vector<Camera> cameras(2);
+  cameras[0].t[0] = 1.f;   // centre (-1, 0, 0)
+  cameras[1].t[0] = -1.f;  // centre (1, 0, 0)
+  EXPECT_NEAR(SceneExtent(cameras), 1.1f, 1e-6);
+  const float lo[3] = {-1, 2, 3}, hi[3] = {1, 4, 7};
+  const GaussianModel m = RandomModel(500, lo, hi, 2, 9);
+  ASSERT_EQ(m.size(), 500u);
+  EXPECT_EQ(m.sh_stride(), 9);
+  for (size_t i = 0; i < m.size(); ++i)
+    for (int c = 0; c < 3; ++c) {
+      ASSERT_GE(m.means[i * 3 + c], lo[c]);
+      ASSERT_LE(m.means[i * 3 + c], hi[c]);
+    }
+  // Spacing (volume / N)^(1/3) = (2 * 2 * 4 / 500)^(1/3).
+  EXPECT_NEAR(std::exp(m.log_scales[0]), std::cbrt(16.0 / 500.0), 1e-5);
+  const GaussianModel again = RandomModel(500, lo, hi, 2, 9);
+  EXPECT_EQ(m.means, again.means);
+}
+
+}  // namespace
+}  // namespace smokegs::splat
