@@ -78,3 +78,10 @@ if(SMOKEGS_BUILD_BENCHMARKS)
     endforeach()
   endif()
 endif()
+
+# Crash safety of long runs: 20 random SIGKILLs of `smokegs train`, each resumed, must end
+# bit-identical to an uninterrupted run.
+add_test(NAME train_kill_resume_loop
+  COMMAND ${PROJECT_SOURCE_DIR}/scripts/kill_resume_test.sh $<TARGET_FILE:smokegs> 20
+          ${CMAKE_BINARY_DIR}/kill_resume_work)
+set_tests_properties(train_kill_resume_loop PROPERTIES TIMEOUT 600)
