@@ -23,6 +23,7 @@ void TrainOptions::Check() const {
     if (!(b >= 0 && b <= 1)) throw Error("--Train.background components must be in [0, 1]");
   }
   render.Check();
+  smoke.Check();
 }
 
 float SceneExtent(const std::vector<Camera>& cameras) {
@@ -80,6 +81,47 @@ Trainer::Trainer(GaussianModel model, std::vector<TrainView> views, const TrainO
     if (options_.target_gamma != 1.f) {
       for (float& x : v.image.data) x = std::pow(std::max(x, 0.f), options_.target_gamma);
     }
+    if (!IsSmokeAware(options_.branch)) continue;
+    const std::string branch = TrainBranchName(options_.branch);
+    auto check_size = [&](int w, int h, const char* what) {
+      if (w != v.camera.width || h != v.camera.height) {
+        throw Error("Trainer: " + std::string(what) + " of view " + v.name + " is " + std::to_string(w) +
+                    "x" + std::to_string(h) + " but its camera is " + std::to_string(v.camera.width) +
+                    "x" + std::to_string(v.camera.height));
+      }
+    };
+    if (options_.smoke.clean_prior_weight > 0) {
+      if (v.pseudo_clean.empty()) {
+        throw Error("Trainer: branch " + branch + " needs a pseudo-clean frame for view " + v.name +
+                    " (--Train.pseudo_clean_path, or --Smoke.clean_prior_weight 0)");
+      }
+      check_size(v.pseudo_clean.width, v.pseudo_clean.height, "pseudo-clean frame");
+      if (options_.target_gamma != 1.f) {
+        for (float& x : v.pseudo_clean.data) x = std::pow(std::max(x, 0.f), options_.target_gamma);
+      }
+    }
+    if (UsesDepthPrior(options_.branch) && options_.smoke.depth_prior_weight > 0) {
+      if (v.depth_prior.empty()) {
+        throw Error("Trainer: branch " + branch + " needs a depth prior for view " + v.name +
+                    " (--Train.depth_prior_path)");
+      }
+      check_size(v.depth_prior.width, v.depth_prior.height, "depth prior");
+    }
+    if (UsesSparseDepth(options_.branch) && options_.smoke.sparse_depth_weight > 0) {
+      if (v.sparse_depth.empty()) {
+        throw Error("Trainer: branch " + branch + " needs a sparse depth map for view " + v.name +
+                    " (--Train.sparse_depth_path)");
+      }
+      check_size(v.sparse_depth.width, v.sparse_depth.height, "sparse depth map");
+    }
+  }
+  if (IsSmokeAware(options_.branch)) {
+    const size_t nviews = views_.size();
+    smoke_.assign(nviews, SmokeViewParams::Initial(options_.smoke, UsesSpatialGrid(options_.branch)));
+    adam_beta_.assign(nviews, AdamState{});
+    adam_offset_.assign(nviews, AdamState{});
+    adam_airlight_.assign(nviews, AdamState{});
+    adam_grid_.assign(nviews, AdamState{});
   }
   std::copy(std::begin(options_.background), std::end(options_.background),
             std::begin(options_.render.background));
@@ -108,36 +150,41 @@ StepStats Trainer::Step() {
   const GaussianParams params = model_.Params();
   Render(params, view.camera, ro, ctx_);
 
-  const size_t nv = view.image.data.size();
-  d_rgb_.assign(nv, 0.f);
-  const float lambda = options_.lambda_dssim;
-  const float l1_scale = (1.f - lambda) / float(nv);
-  double l1 = 0, se = 0;
-  const float* rgb = ctx_.rgb.data();
-  const float* target = view.image.data.data();
-  for (size_t i = 0; i < nv; ++i) {
-    const float d = rgb[i] - target[i];
-    l1 += std::abs(d);
-    const float rc = std::clamp(rgb[i], 0.f, 1.f) - target[i];
-    se += double(rc) * rc;
-    d_rgb_[i] = d > 0 ? l1_scale : (d < 0 ? -l1_scale : 0.f);
-  }
-  l1 /= double(nv);
-  double ssim = 1.0;
-  if (lambda > 0) {
-    ssim = Ssim(rgb, target, view.camera.width, view.camera.height, ssim_ws_, d_rgb_.data(), -lambda);
-  }
   StepStats stats;
   stats.step = iteration;
   stats.view = vi;
-  stats.l1 = l1;
-  stats.ssim = ssim;
-  stats.loss = (1 - lambda) * l1 + lambda * (1 - ssim);
-  const double mse = se / double(nv);
-  stats.psnr = mse > 0 ? 10 * std::log10(1 / mse) : 100;
-
   OutputGrads og;
-  og.rgb = d_rgb_.data();
+  if (IsSmokeAware(options_.branch)) {
+    SmokeLoss(vi, stats);
+    og.rgb = d_rgb_.data();
+    og.depth = d_depth_.data();
+  } else {  // source: (1 - l) L1 + l (1 - SSIM) on the render
+    const size_t nv = view.image.data.size();
+    d_rgb_.assign(nv, 0.f);
+    const float lambda = options_.lambda_dssim;
+    const float l1_scale = (1.f - lambda) / float(nv);
+    double l1 = 0, se = 0;
+    const float* rgb = ctx_.rgb.data();
+    const float* target = view.image.data.data();
+    for (size_t i = 0; i < nv; ++i) {
+      const float d = rgb[i] - target[i];
+      l1 += std::abs(d);
+      const float rc = std::clamp(rgb[i], 0.f, 1.f) - target[i];
+      se += double(rc) * rc;
+      d_rgb_[i] = d > 0 ? l1_scale : (d < 0 ? -l1_scale : 0.f);
+    }
+    l1 /= double(nv);
+    double ssim = 1.0;
+    if (lambda > 0) {
+      ssim = Ssim(rgb, target, view.camera.width, view.camera.height, ssim_ws_, d_rgb_.data(), -lambda);
+    }
+    stats.l1 = l1;
+    stats.ssim = ssim;
+    stats.loss = (1 - lambda) * l1 + lambda * (1 - ssim);
+    const double mse = se / double(nv);
+    stats.psnr = mse > 0 ? 10 * std::log10(1 / mse) : 100;
+    og.rgb = d_rgb_.data();
+  }
   BackwardOptions bo;
   bo.camera_grad = false;
   Backward(params, view.camera, ro, ctx_, og, grads_, bo);
@@ -174,6 +221,129 @@ StepStats Trainer::Step() {
   }
   stats.num_gaussians = model_.size();
   return stats;
+}
+
+void Trainer::SmokeLoss(int vi, StepStats& stats) {
+  const TrainView& view = views_[vi];
+  const SmokeOptions& so = options_.smoke;
+  SmokeViewParams& sp = smoke_[vi];
+  const int width = view.camera.width, height = view.camera.height;
+  const size_t npix = size_t(width) * height, nv = npix * 3;
+  const float* clean = ctx_.rgb.data();
+  const float* depth = ctx_.depth.data();
+  const float* target = view.image.data.data();
+  composite_.resize(nv);
+  transmission_.resize(npix);
+  SmokeCompositeForward(clean, depth, width, height, sp, so.min_transmission, composite_.data(),
+                        transmission_.data());
+
+  // Photometric loss on the composite vs the smoky frame.
+  const float lambda = options_.lambda_dssim;
+  const float l1_scale = (1.f - lambda) / float(nv);
+  d_composite_.assign(nv, 0.f);
+  double l1 = 0, se = 0;
+  for (size_t i = 0; i < nv; ++i) {
+    const float d = composite_[i] - target[i];
+    l1 += std::abs(d);
+    const float rc = std::clamp(composite_[i], 0.f, 1.f) - target[i];
+    se += double(rc) * rc;
+    d_composite_[i] = d > 0 ? l1_scale : (d < 0 ? -l1_scale : 0.f);
+  }
+  l1 /= double(nv);
+  double ssim = 1.0;
+  if (lambda > 0) ssim = Ssim(composite_.data(), target, width, height, ssim_ws_, d_composite_.data(), -lambda);
+  double loss = (1 - lambda) * l1 + lambda * (1 - ssim);
+
+  // Clean prior: confidence-weighted L1 between the clean render and the pseudo-clean frame
+  // (pixels the dehazer changed a lot are trusted less).
+  d_rgb_.assign(nv, 0.f);
+  if (so.clean_prior_weight > 0 && !view.pseudo_clean.empty()) {
+    const float* pc = view.pseudo_clean.data.data();
+    const float scale = so.clean_prior_weight / float(nv);
+    double cp = 0;
+    for (size_t i = 0; i < nv; ++i) {
+      const float one_minus = 1.f - std::abs(pc[i] - target[i]);
+      const float conf = std::max(one_minus * one_minus, so.confidence_floor);
+      const float d = clean[i] - pc[i];
+      cp += conf * std::abs(d);
+      d_rgb_[i] = d > 0 ? scale * conf : (d < 0 ? -scale * conf : 0.f);
+    }
+    stats.clean_prior = cp / double(nv);
+    loss += so.clean_prior_weight * stats.clean_prior;
+  }
+
+  // Regularisers: transmission_reg * mean(1 - T), airlight_reg * sum_c (A_c - 1)^2.
+  d_transmission_.assign(npix, -so.transmission_reg / float(npix));
+  double mean_t = 0;
+  for (size_t i = 0; i < npix; ++i) mean_t += transmission_[i];
+  mean_t /= double(npix);
+  stats.mean_transmission = mean_t;
+  loss += so.transmission_reg * (1 - mean_t);
+  for (int c = 0; c < 3; ++c) loss += so.airlight_reg * double(sp.airlight[c] - 1) * (sp.airlight[c] - 1);
+
+  // Depth terms: L1 to metric depth maps on their valid pixels.
+  d_depth_.assign(npix, 0.f);
+  // (Metric priors only: the ray-cast and sparse depths are camera z; a relative prior
+  // would need a per-image scale/shift fit first, see the priors module's depth loss.)
+  auto depth_term = [&](const FloatImage& prior, float weight) -> double {
+    if (weight <= 0 || prior.empty()) return 0.0;
+    size_t valid = 0;
+    for (float p : prior.data) valid += (p > 0 && std::isfinite(p));
+    if (valid == 0) return 0.0;
+    const float scale = weight / float(valid);
+    double sum = 0;
+    for (size_t i = 0; i < npix; ++i) {
+      const float p = prior.data[i];
+      if (!(p > 0 && std::isfinite(p))) continue;
+      const float d = depth[i] - p;
+      sum += std::abs(d);
+      d_depth_[i] += d > 0 ? scale : (d < 0 ? -scale : 0.f);
+    }
+    return sum / double(valid);
+  };
+  if (UsesDepthPrior(options_.branch)) {
+    stats.depth_prior_l1 = depth_term(view.depth_prior, so.depth_prior_weight);
+    loss += so.depth_prior_weight * stats.depth_prior_l1;
+  }
+  if (UsesSparseDepth(options_.branch)) {
+    stats.sparse_depth_l1 = depth_term(view.sparse_depth, so.sparse_depth_weight);
+    loss += so.sparse_depth_weight * stats.sparse_depth_l1;
+  }
+
+  // Through the composite to the clean render, the depth and the smoke parameters.
+  SmokeCompositeBackward(clean, depth, width, height, sp, so.min_transmission, d_composite_.data(),
+                         d_transmission_.data(), d_rgb_.data(), d_depth_.data(), smoke_grads_);
+  for (int c = 0; c < 3; ++c) smoke_grads_.airlight[c] += 2.0 * so.airlight_reg * (sp.airlight[c] - 1);
+
+  if (step_ < so.warmup) {  // step_ is the 0-based index of this step
+    stats.l1 = l1;
+    stats.ssim = ssim;
+    stats.loss = loss;
+    const double mse = se / double(nv);
+    stats.psnr = mse > 0 ? 10 * std::log10(1 / mse) : 100;
+    return;
+  }
+  AdamConfig cfg;
+  cfg.eps = 1e-8f;  // these are O(1) scalars with O(1e-3) gradients: a torch-default eps
+  float g_beta = float(smoke_grads_.beta), g_offset = float(smoke_grads_.offset);
+  float g_air[3];
+  for (int c = 0; c < 3; ++c) g_air[c] = float(smoke_grads_.airlight[c]);
+  AdamStep(&sp.beta, &g_beta, 1, so.lr_beta, adam_beta_[vi], cfg);
+  AdamStep(&sp.offset, &g_offset, 1, so.lr_offset, adam_offset_[vi], cfg);
+  AdamStep(sp.airlight, g_air, 3, so.lr_airlight, adam_airlight_[vi], cfg);
+  sp.beta = std::max(sp.beta, so.min_beta);
+  for (float& a : sp.airlight) a = std::clamp(a, 0.f, 1.f);
+  if (!sp.grid.empty()) {
+    grid_grad_.assign(smoke_grads_.grid.begin(), smoke_grads_.grid.end());
+    AdamStep(sp.grid.data(), grid_grad_.data(), grid_grad_.size(), so.lr_grid, adam_grid_[vi], cfg);
+    for (float& m : sp.grid) m = std::clamp(m, 0.f, 2.f);
+  }
+
+  stats.l1 = l1;
+  stats.ssim = ssim;
+  stats.loss = loss;
+  const double mse = se / double(nv);
+  stats.psnr = mse > 0 ? 10 * std::log10(1 / mse) : 100;
 }
 
 namespace {
@@ -354,6 +524,23 @@ void Trainer::SaveCheckpoint(const std::filesystem::path& path) const {
   PutVec(out, grad_accum_);
   PutVec(out, max_radii_);
   PutVec(out, grad_count_);
+  if (IsSmokeAware(options_.branch)) {  // source checkpoints keep their old layout
+    Put<int32_t>(out, static_cast<int32_t>(options_.branch));
+    Put<uint64_t>(out, smoke_.size());
+    for (size_t v = 0; v < smoke_.size(); ++v) {
+      const SmokeViewParams& p = smoke_[v];
+      Put<float>(out, p.beta);
+      Put<float>(out, p.offset);
+      for (float a : p.airlight) Put<float>(out, a);
+      Put<int32_t>(out, p.grid_size);
+      PutVec(out, p.grid);
+      for (const AdamState* s : {&adam_beta_[v], &adam_offset_[v], &adam_airlight_[v], &adam_grid_[v]}) {
+        PutVec(out, s->m);
+        PutVec(out, s->v);
+        Put<int64_t>(out, s->step);
+      }
+    }
+  }
   WriteFileAtomic(path, out);
 }
 
@@ -394,6 +581,46 @@ void Trainer::LoadCheckpoint(const std::filesystem::path& path) {
   in.GetVec(grad_count_);
   if (grad_accum_.size() != m.size() || max_radii_.size() != m.size() || grad_count_.size() != m.size()) {
     throw FileError(path, "checkpoint densification statistics disagree with the model size");
+  }
+  if (IsSmokeAware(options_.branch)) {
+    if (in.pos == bytes.size()) {
+      throw FileError(path, "checkpoint has no smoke parameters (written by a source-branch run), "
+                            "this run is --Train.branch " + TrainBranchName(options_.branch));
+    }
+    const auto branch = static_cast<TrainBranch>(in.Get<int32_t>());
+    if (branch != options_.branch) {
+      throw FileError(path, "checkpoint was written by --Train.branch " + TrainBranchName(branch) +
+                                ", this run is " + TrainBranchName(options_.branch));
+    }
+    if (in.Get<uint64_t>() != smoke_.size()) throw FileError(path, "checkpoint smoke parameters: wrong view count");
+    std::vector<SmokeViewParams> smoke(smoke_.size());
+    std::vector<AdamState> ab(smoke.size()), ao(smoke.size()), aa(smoke.size()), ag(smoke.size());
+    for (size_t v = 0; v < smoke.size(); ++v) {
+      SmokeViewParams& p = smoke[v];
+      p.beta = in.Get<float>();
+      p.offset = in.Get<float>();
+      for (float& a : p.airlight) a = in.Get<float>();
+      p.grid_size = in.Get<int32_t>();
+      in.GetVec(p.grid);
+      if (p.grid.size() != size_t(std::max(p.grid_size, 0)) * std::max(p.grid_size, 0) ||
+          (p.grid.empty() == UsesSpatialGrid(options_.branch))) {
+        throw FileError(path, "checkpoint smoke grid of view " + std::to_string(v) + " is malformed");
+      }
+      for (AdamState* s : {&ab[v], &ao[v], &aa[v], &ag[v]}) {
+        in.GetVec(s->m);
+        in.GetVec(s->v);
+        s->step = in.Get<int64_t>();
+      }
+    }
+    smoke_ = std::move(smoke);
+    adam_beta_ = std::move(ab);
+    adam_offset_ = std::move(ao);
+    adam_airlight_ = std::move(aa);
+    adam_grid_ = std::move(ag);
+  }
+  if (in.pos != bytes.size()) {
+    throw FileError(path, "checkpoint has trailing data (smoke parameters of a donor branch?); "
+                          "this run is --Train.branch " + TrainBranchName(options_.branch));
   }
   model_ = std::move(m);
   step_ = step;

@@ -6,6 +6,7 @@
 #include <string>
 
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
 #include "smokegs/io/file_util.h"
 #include "smokegs/io/image.h"
@@ -46,13 +47,29 @@ class TrainCli : public ::testing::Test {
     ro.background[0] = ro.background[1] = ro.background[2] = 1.f;
     for (int k = 0; k < 5; ++k) {
       View v;
-      v.name = "v" + std::to_string(k) + ".png";
+      std::string stem = "v";
+      stem += std::to_string(k);  // (not "v" + to_string(k): a GCC 12 -Wrestrict false positive)
+      v.name = stem + ".png";
       v.camera = {24, 20, 25, 25, 12, 10};
       v.t = Eigen::Vector3d(0.3 * (k % 3) - 0.3, 0.2 * (k / 3), 3.0);
       RenderModel(truth, Camera::FromView(v), ro, ctx);
       RgbImage image(24, 20);
       image.data = ctx.rgb;
       WritePng(dir_ / "images" / v.name, image);
+      // Donor inputs: two "DCP variants" (darker / brighter copies) and depth maps.
+      for (const auto& [folder, gain] : {std::pair{"pc1", 0.9f}, std::pair{"pc2", 1.05f}}) {
+        RgbImage pc = image;
+        for (float& x : pc.data) x = std::clamp(x * gain, 0.f, 1.f);
+        EnsureDirectory(dir_ / folder);
+        WritePng(dir_ / folder / v.name, pc);
+      }
+      FloatImage depth(24, 20);
+      depth.data = ctx.depth;
+      EnsureDirectory(dir_ / "prior" / "depth");
+      EnsureDirectory(dir_ / "prior" / "sparse_depth");
+      WriteFloatTiff(dir_ / "prior" / "depth" / (stem + ".tiff"), depth);
+      for (size_t i = 0; i < depth.data.size(); ++i) if (i % 7) depth.data[i] = 0.f;  // sparse
+      WriteFloatTiff(dir_ / "prior" / "sparse_depth" / (stem + ".tiff"), depth);
       views.push_back(v);
     }
     WriteTransforms(TransformsFromViews(views, "images/"), dir_ / "transforms.json");
@@ -103,6 +120,40 @@ TEST_F(TrainCli, TrainsResumesExactlyAndRenders) {
                            (dir_ / "transforms.json").string() + " --output_path " + (dir_ / "r").string() +
                            " --Render.images nope.png", &log), 0);
   EXPECT_NE(log.find("nope.png"), std::string::npos) << log;
+}
+
+TEST_F(TrainCli, DonorBranchesTrainAndResumeExactly) {
+  std::string log;
+  const std::string donor = "--Train.branch depth_ensemble --Smoke.warmup 5 --Train.pseudo_clean_path " +
+                            (dir_ / "pc1").string() + "," + (dir_ / "pc2").string() +
+                            " --Train.depth_prior_path " + (dir_ / "prior").string();
+  ASSERT_EQ(RunCommand(Train("d", donor), &log), 0) << log;
+  EXPECT_NE(log.find("step 40/40"), std::string::npos) << log;  // explicit iterations win over 1000
+  const std::string summary = ReadFileToString(dir_ / "d" / "options.json");
+  EXPECT_NE(summary.find("\"smoke\""), std::string::npos) << summary;
+  EXPECT_NE(summary.find("depth_ensemble"), std::string::npos) << summary;
+  const std::string jsonl = ReadFileToString(dir_ / "d" / "train_log.jsonl");
+  EXPECT_NE(jsonl.find("\"depth_prior_l1\""), std::string::npos) << jsonl;
+  ASSERT_EQ(RunCommand(Train("e", donor + " --Train.stop_at 22"), &log), 0) << log;
+  ASSERT_EQ(RunCommand(Train("e", donor + " --resume 1"), &log), 0) << log;
+  EXPECT_NE(log.find("resumed at step 22"), std::string::npos) << log;
+  EXPECT_EQ(ReadFileToString(dir_ / "d" / "point_cloud.ply"), ReadFileToString(dir_ / "e" / "point_cloud.ply"));
+  // The learned per-view smoke parameters (in the checkpoint) resumed exactly too.
+  const auto smoke_d = nlohmann::json::parse(summary)["smoke"];
+  const auto smoke_e = nlohmann::json::parse(ReadFileToString(dir_ / "e" / "options.json"))["smoke"];
+  ASSERT_EQ(smoke_d.size(), 4u);  // 5 views, v0 held out
+  EXPECT_EQ(smoke_d.dump(), smoke_e.dump());
+  EXPECT_NE(smoke_d[0]["beta"].get<double>(), 0.18f) << "the smoke did not learn";
+  // dual_depth reads prior/sparse_depth; a missing folder is a clear error naming the file.
+  ASSERT_EQ(RunCommand(Train("f", "--Train.branch dual_depth --Smoke.warmup 5 --Train.pseudo_clean_path " +
+                                      (dir_ / "pc1").string() + " --Train.depth_prior_path " +
+                                      (dir_ / "prior").string()), &log), 0) << log;
+  EXPECT_NE(RunCommand(Train("g", "--Train.branch depth_prior --Train.pseudo_clean_path " +
+                                      (dir_ / "nope").string() + " --Train.depth_prior_path " +
+                                      (dir_ / "prior").string()), &log), 0);
+  EXPECT_NE(log.find("nope"), std::string::npos) << log;
+  EXPECT_NE(RunCommand(Train("h", "--Train.branch ensemble"), &log), 0);
+  EXPECT_NE(log.find("--Train.branch"), std::string::npos) << log;
 }
 
 }  // namespace

@@ -18,6 +18,7 @@
 #include "smokegs/splat/rasterizer.h"
 #include "smokegs/splat/ssim.h"
 #include "smokegs/splat/train_model.h"
+#include "smokegs/splat/train_smoke.h"
 
 namespace smokegs::splat {
 
@@ -51,6 +52,12 @@ struct TrainOptions {
   float prune_world_size = 0.1f;   // * extent, applied after the first opacity reset
   int64_t max_gaussians = 2000000;  // memory cap (see kBytesPerGaussian)
   RenderOptions render;             // background overwritten from `background`
+  // Donor recipe (train_smoke.h). source = the plain trainer above, unchanged; every other
+  // branch trains on the smoky targets through the per-view smoke composite of the clean
+  // render and needs TrainView::pseudo_clean (unless smoke.clean_prior_weight is 0) and,
+  // for the depth branches, TrainView::depth_prior / sparse_depth.
+  TrainBranch branch = TrainBranch::kSource;
+  SmokeOptions smoke;
   void Check() const;
 };
 
@@ -62,6 +69,11 @@ struct TrainView {
   std::string name;
   Camera camera;
   RgbImage image;  // the training target (gamma already applied by the caller or not)
+  // Donor branches only (empty otherwise). Same size as the image; gamma is applied to
+  // pseudo_clean as to image. Depth maps: camera-space z, 0 (or non-finite) = invalid.
+  RgbImage pseudo_clean;   // the clean prior (e.g. dark channel prior output)
+  FloatImage depth_prior;  // ray-cast depth (depth_prior, dual_depth, depth_ensemble)
+  FloatImage sparse_depth; // projected SfM points (dual_depth)
 };
 
 // INRIA's "cameras_extent": 1.1 * the largest distance of a camera centre from their mean.
@@ -72,6 +84,11 @@ struct StepStats {
   double loss = 0, l1 = 0, ssim = 0, psnr = 0;
   size_t num_gaussians = 0;
   int view = -1;
+  // Donor branches: l1/ssim/psnr above are of the smoke composite vs the smoky target.
+  double clean_prior = 0;      // mean confidence-weighted |clean - pseudo_clean| (unweighted by the option)
+  double depth_prior_l1 = 0;   // mean |depth - prior| over valid pixels
+  double sparse_depth_l1 = 0;  // mean |depth - sparse| over valid pixels
+  double mean_transmission = 0;
 };
 
 class Trainer {
@@ -85,6 +102,8 @@ class Trainer {
   const GaussianModel& model() const { return model_; }
   const TrainOptions& options() const { return options_; }
   float scene_extent() const { return extent_; }
+  // Learned per-view smoke parameters (donor branches; empty for source).
+  const std::vector<SmokeViewParams>& smoke_params() const { return smoke_; }
   // Everything needed for an exact resume; written atomically.
   void SaveCheckpoint(const std::filesystem::path& path) const;
   void LoadCheckpoint(const std::filesystem::path& path);
@@ -94,6 +113,9 @@ class Trainer {
   void ResetOpacity();
   void CompactState(const std::vector<uint8_t>& keep);
   float MeansLearningRate() const;
+  // Donor loss: fills d_rgb_ / d_depth_ from the composite of ctx_ and steps the view's
+  // smoke parameters.
+  void SmokeLoss(int vi, StepStats& stats);
 
   GaussianModel model_;
   std::vector<TrainView> views_;
@@ -109,6 +131,11 @@ class Trainer {
   GaussianGrads grads_;
   SsimWorkspace ssim_ws_;
   std::vector<float> d_rgb_;
+  // donor state: per view smoke parameters and their Adam moments (beta, b, A, grid)
+  std::vector<SmokeViewParams> smoke_;
+  std::vector<AdamState> adam_beta_, adam_offset_, adam_airlight_, adam_grid_;
+  std::vector<float> composite_, transmission_, d_composite_, d_transmission_, d_depth_, grid_grad_;
+  SmokeViewGrads smoke_grads_;
 };
 
 // Renders `model` (at its active SH degree) for one camera.

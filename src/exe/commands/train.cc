@@ -2,6 +2,10 @@
 // image folder + COLMAP model / transforms JSON, or a RealX3D scene. Writes
 // OUT/point_cloud.ply (INRIA layout), cameras.json, options.json, train_log.jsonl and
 // (every --Train.checkpoint_every steps) checkpoint.bin for --resume.
+// --Train.branch selects the donor recipe (include/smokegs/splat/train_smoke.h): the
+// smoke-aware donors train on the raw smoky frames through a learned per-view smoke
+// composite, with a clean prior from --Train.pseudo_clean_path and depth priors from
+// --Train.depth_prior_path / --Train.sparse_depth_path (the `depth_prior` command's output).
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -56,6 +60,46 @@ splat::TrainView LoadTrainView(const View& view) {
   return tv;
 }
 
+// Donor inputs of one view: the pseudo-clean frame (geometric mean over the folders, e.g.
+// DCP variants) and the depth maps, matched by image file name / stem.
+void LoadDonorPriors(const View& view, const std::vector<std::string>& pseudo_clean_dirs,
+                     const std::string& depth_prior_dir, const std::string& sparse_depth_dir,
+                     splat::TrainBranch branch, splat::TrainView& tv) {
+  namespace fs = std::filesystem;
+  const fs::path file_name = fs::path(view.image_path).filename();
+  const std::string stem = fs::path(view.name).stem().string();
+  std::vector<RgbImage> variants;
+  for (const std::string& dir : pseudo_clean_dirs) {
+    fs::path path = fs::path(dir) / file_name;
+    if (!fs::exists(path)) path = fs::path(dir) / view.name;
+    if (!fs::exists(path)) throw FileError(fs::path(dir) / file_name, "pseudo-clean frame of view " + view.name + " not found");
+    variants.push_back(ReadImage(path));
+    if (variants.back().width != tv.camera.width || variants.back().height != tv.camera.height) {
+      throw FileError(path, "pseudo-clean frame is " + std::to_string(variants.back().width) + "x" +
+                                std::to_string(variants.back().height) + " but its camera is " +
+                                std::to_string(tv.camera.width) + "x" + std::to_string(tv.camera.height));
+    }
+  }
+  if (variants.size() == 1) tv.pseudo_clean = std::move(variants.front());
+  if (variants.size() > 1) tv.pseudo_clean = splat::GeometricMean(variants);
+  auto read_depth = [&](const fs::path& path) {
+    if (!fs::exists(path)) throw FileError(path, "depth map of view " + view.name + " not found");
+    FloatImage d = ReadFloatTiff(path);
+    if (d.width != tv.camera.width || d.height != tv.camera.height) {
+      throw FileError(path, "depth map is " + std::to_string(d.width) + "x" + std::to_string(d.height) +
+                                " but its camera is " + std::to_string(tv.camera.width) + "x" +
+                                std::to_string(tv.camera.height));
+    }
+    return d;
+  };
+  if (splat::UsesDepthPrior(branch) && !depth_prior_dir.empty()) {
+    tv.depth_prior = read_depth(fs::path(depth_prior_dir) / "depth" / (stem + ".tiff"));
+  }
+  if (splat::UsesSparseDepth(branch) && !sparse_depth_dir.empty()) {
+    tv.sparse_depth = read_depth(fs::path(sparse_depth_dir) / "sparse_depth" / (stem + ".tiff"));
+  }
+}
+
 nlohmann::json CamerasJson(const std::vector<View>& views) {
   // INRIA's cameras.json: camera-to-world position and rotation.
   nlohmann::json out = nlohmann::json::array();
@@ -88,7 +132,9 @@ int RunTrain(int argc, char** argv) {
   int stop_at = 0;
   bool clean_targets = false;
   int max_gaussians = 2000000, random_points = 100000, sh_degree = 3;
+  std::string branch_name = "source", pseudo_clean_path, depth_prior_path, sparse_depth_path;
   TrainOptions o;
+  splat::SmokeOptions& so = o.smoke;
   OptionManager options("train",
                         "Train a 3D Gaussian Splatting model (INRIA recipe on the CPU rasterizer). "
                         "Writes OUT/point_cloud.ply, cameras.json, options.json, train_log.jsonl.");
@@ -131,7 +177,48 @@ int RunTrain(int argc, char** argv) {
                      "RealX3D scene: train on the clean val/ frames instead of the smoky train/ ones");
   options.AddDefault("Train.stop_at", &stop_at,
                      "> 0: stop after this step, writing only the checkpoint (an interruption, for --resume tests)");
+  options.AddDefault("Train.branch", &branch_name,
+                     "source (plain 3DGS) or a smoke-aware donor: ensemble_spatial, depth_prior, dual_depth, "
+                     "depth_ensemble (donors default to 1000 iterations; dual_depth to seed 1)");
+  options.AddDefault("Train.pseudo_clean_path", &pseudo_clean_path,
+                     "donors: folder(s) of pseudo-clean frames (same file names), comma separated -> per-pixel geometric mean");
+  options.AddDefault("Train.depth_prior_path", &depth_prior_path,
+                     "depth_prior/dual_depth/depth_ensemble: DIR with DIR/depth/<stem>.tiff (camera z, 0 = invalid)");
+  options.AddDefault("Train.sparse_depth_path", &sparse_depth_path,
+                     "dual_depth: DIR with DIR/sparse_depth/<stem>.tiff (default: --Train.depth_prior_path)");
+  options.AddDefault("Smoke.init_beta", &so.init_beta, "initial extinction beta (per view, learned)");
+  options.AddDefault("Smoke.init_offset", &so.init_offset, "initial depth offset b (per view, learned)");
+  options.AddDefault("Smoke.init_airlight", &so.init_airlight, "initial airlight A, all channels (per view, learned)");
+  options.AddDefault("Smoke.min_transmission", &so.min_transmission, "T clamped to [this, 1]");
+  options.AddDefault("Smoke.grid_size", &so.grid_size, "ensemble_spatial: cells per side of the transmission grid");
+  options.AddDefault("Smoke.lr_beta", &so.lr_beta, "");
+  options.AddDefault("Smoke.lr_offset", &so.lr_offset, "");
+  options.AddDefault("Smoke.lr_airlight", &so.lr_airlight, "");
+  options.AddDefault("Smoke.lr_grid", &so.lr_grid, "");
+  options.AddDefault("Smoke.warmup", &so.warmup, "steps before the smoke parameters start to learn");
+  options.AddDefault("Smoke.min_beta", &so.min_beta, "floor of beta");
+  options.AddDefault("Smoke.clean_prior_weight", &so.clean_prior_weight, "weight of the confidence-weighted L1 to the pseudo-clean frame");
+  options.AddDefault("Smoke.confidence_floor", &so.confidence_floor, "floor of the confidence (1 - |pseudo_clean - smoky|)^2");
+  options.AddDefault("Smoke.transmission_reg", &so.transmission_reg, "weight of mean(1 - T)");
+  options.AddDefault("Smoke.airlight_reg", &so.airlight_reg, "weight of sum_c (A_c - 1)^2");
+  options.AddDefault("Smoke.depth_prior_weight", &so.depth_prior_weight, "weight of L1(depth, depth prior)");
+  options.AddDefault("Smoke.sparse_depth_weight", &so.sparse_depth_weight, "dual_depth: weight of L1(depth, sparse depth)");
   if (HandleHelp(options, argc, argv)) return 0;
+  o.branch = splat::ParseTrainBranch(branch_name);
+  if (!options.WasSet("Train.iterations")) o.iterations = splat::DefaultIterations(o.branch);
+  if (!options.WasSet("Train.seed")) seed = static_cast<int>(splat::DefaultSeed(o.branch));
+  const std::vector<std::string> pseudo_clean_dirs = SplitList(pseudo_clean_path);
+  if (sparse_depth_path.empty()) sparse_depth_path = depth_prior_path;
+  if (splat::IsSmokeAware(o.branch)) {
+    if (pseudo_clean_dirs.empty() && so.clean_prior_weight > 0) {
+      throw Error("--Train.branch " + branch_name + " needs --Train.pseudo_clean_path (or --Smoke.clean_prior_weight 0)");
+    }
+    if (splat::UsesDepthPrior(o.branch) && depth_prior_path.empty() && so.depth_prior_weight > 0) {
+      throw Error("--Train.branch " + branch_name + " needs --Train.depth_prior_path (or --Smoke.depth_prior_weight 0)");
+    }
+  } else if (!pseudo_clean_dirs.empty() || !depth_prior_path.empty()) {
+    throw Error("--Train.pseudo_clean_path / --Train.depth_prior_path are for the donor branches, not --Train.branch source");
+  }
   if (!scene_path.empty() && (!image_path.empty() || !input_path.empty())) {
     throw Error("give either --scene_path or --image_path/--input_path, not both");
   }
@@ -179,6 +266,9 @@ int RunTrain(int argc, char** argv) {
   std::vector<splat::Camera> cameras;
   for (const View& v : train) {
     views.push_back(LoadTrainView(v));
+    if (splat::IsSmokeAware(o.branch)) {
+      LoadDonorPriors(v, pseudo_clean_dirs, depth_prior_path, sparse_depth_path, o.branch, views.back());
+    }
     cameras.push_back(views.back().camera);
   }
   const float extent = splat::SceneExtent(cameras);
@@ -268,6 +358,14 @@ int RunTrain(int argc, char** argv) {
                              {"it_per_s", its}, {"elapsed_s", elapsed},
                              {"eta_s", (o.iterations - s.step) / std::max(its, 1e-9)},
                              {"sh_degree", trainer.model().active_sh_degree}};
+      if (splat::IsSmokeAware(o.branch)) {
+        // The last step's smoke view: its parameters and loss terms.
+        const splat::SmokeViewParams& p = trainer.smoke_params()[s.view];
+        line["smoke"] = {{"view", s.view}, {"beta", p.beta}, {"offset", p.offset},
+                         {"airlight", {p.airlight[0], p.airlight[1], p.airlight[2]}},
+                         {"mean_transmission", s.mean_transmission}, {"clean_prior", s.clean_prior},
+                         {"depth_prior_l1", s.depth_prior_l1}, {"sparse_depth_l1", s.sparse_depth_l1}};
+      }
       if (do_eval && !std::isnan(test_psnr)) line["test_psnr"] = test_psnr;
       log << line.dump() << "\n" << std::flush;
     }
@@ -300,6 +398,17 @@ int RunTrain(int argc, char** argv) {
   nlohmann::json test_names = nlohmann::json::array();
   for (const View& v : test) test_names.push_back(v.name);
   summary["test_view_names"] = test_names;
+  if (splat::IsSmokeAware(o.branch)) {
+    // Learned smoke per training view (the test renders are the clean model only).
+    nlohmann::json smoke = nlohmann::json::array();
+    for (size_t i = 0; i < train.size(); ++i) {
+      const splat::SmokeViewParams& p = trainer.smoke_params()[i];
+      smoke.push_back({{"name", train[i].name}, {"beta", p.beta}, {"offset", p.offset},
+                       {"airlight", {p.airlight[0], p.airlight[1], p.airlight[2]}}});
+    }
+    summary["smoke"] = smoke;
+    summary["branch"] = branch_name;
+  }
   if (!std::isnan(test_psnr)) summary["test_psnr"] = test_psnr;
   WriteFileAtomic(out / "options.json", summary.dump(1));
   if (checkpoint_every > 0) trainer.SaveCheckpoint(checkpoint);
