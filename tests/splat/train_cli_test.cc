@@ -122,6 +122,19 @@ TEST_F(TrainCli, TrainsResumesExactlyAndRenders) {
   EXPECT_NE(log.find("nope.png"), std::string::npos) << log;
 }
 
+TEST_F(TrainCli, SecondProcessOnTheSameModelFolderIsRefused) {
+  std::string pid_text;
+  ASSERT_EQ(RunCommand(Train("locked", "--Train.iterations 1000000") + " >/dev/null 2>&1 & echo $!", &pid_text), 0);
+  const std::string pid = pid_text.substr(0, pid_text.find_first_of("\r\n"));
+  const fs::path lock = dir_ / "locked" / ".smokegs.lock";
+  for (int i = 0; i < 200 && !fs::exists(lock); ++i) RunCommand("sleep 0.05");
+  ASSERT_TRUE(fs::exists(lock)) << "first run never started";
+  std::string log;
+  EXPECT_NE(RunCommand(Train("locked", ""), &log), 0);
+  EXPECT_NE(log.find("in use by another smokegs process (pid " + pid + ")"), std::string::npos) << log;
+  RunCommand("kill -9 " + pid);
+}
+
 TEST_F(TrainCli, DonorBranchesTrainAndResumeExactly) {
   std::string log;
   const std::string donor = "--Train.branch depth_ensemble --Smoke.warmup 5 --Train.pseudo_clean_path " +
