@@ -60,7 +60,7 @@ int RunSynthesizeScene(int argc, char** argv) {
 }  // namespace
 
 SMOKEGS_REGISTER_COMMAND("synthesize_scene",
-                         "Render a synthetic smoky scene with ground truth (RealX3D layout)",
+                         "render a synthetic smoky scene with ground truth (RealX3D layout)",
                          RunSynthesizeScene);
 
 }  // namespace smokegs
