@@ -53,6 +53,23 @@ std::string OptionValueText(const OptionManager::Target& target) {
       target);
 }
 
+void ParseColorOption(const std::string& option, const std::string& text, float out[3]) {
+  if (text == "white") { out[0] = out[1] = out[2] = 1.f; return; }
+  if (text == "black") { out[0] = out[1] = out[2] = 0.f; return; }
+  const auto parts = SplitList(text);
+  if (parts.size() != 3) {
+    throw Error("--" + option + " must be white, black or r,g,b in [0,1], got '" + text + "'");
+  }
+  for (int c = 0; c < 3; ++c) {
+    char* end = nullptr;
+    const double v = std::strtod(parts[c].c_str(), &end);
+    if (end != parts[c].c_str() + parts[c].size() || !std::isfinite(v)) {
+      throw Error("--" + option + ": '" + parts[c] + "' is not a number");
+    }
+    out[c] = static_cast<float>(v);
+  }
+}
+
 std::vector<std::string> SplitList(const std::string& text, char sep) {
   std::vector<std::string> items;
   std::stringstream ss(text);

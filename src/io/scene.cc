@@ -1,6 +1,7 @@
 #include "smokegs/io/scene.h"
 
 #include <algorithm>
+#include <set>
 
 #include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"
@@ -85,6 +86,18 @@ bool Scene::HasTestImages() const {
     if (v.image_path.empty() || !IsFile(v.image_path)) return false;
   }
   return true;
+}
+
+std::vector<View> SelectViewsByName(const std::vector<View>& views, const std::vector<std::string>& names,
+                                    const std::string& option, const std::string& source) {
+  if (names.empty()) return views;
+  std::set<std::string> wanted(names.begin(), names.end());
+  std::vector<View> kept;
+  for (const View& v : views) {
+    if (wanted.erase(v.name)) kept.push_back(v);
+  }
+  if (!wanted.empty()) throw Error("--" + option + ": no view named '" + *wanted.begin() + "' in " + source);
+  return kept;
 }
 
 std::vector<SfmPoint> PointsOf(const Reconstruction& model) {

@@ -53,10 +53,4 @@ FloatImage RenderModelDepth(const splat::GaussianModel& model, const View& view,
   return depth;
 }
 
-splat::GaussianModel LoadGaussianModel(const std::filesystem::path& path) {
-  std::filesystem::path ply = path;
-  if (std::filesystem::is_directory(ply)) ply /= "point_cloud.ply";
-  return splat::ReadPly(ply);
-}
-
 }  // namespace smokegs::priors

@@ -162,4 +162,10 @@ GaussianModel ReadPly(const std::filesystem::path& path) {
   return m;
 }
 
+GaussianModel ReadModel(const std::filesystem::path& path) {
+  std::filesystem::path ply = path;
+  if (std::filesystem::is_directory(ply)) ply /= "point_cloud.ply";
+  return ReadPly(ply);
+}
+
 }  // namespace smokegs::splat

@@ -62,6 +62,10 @@ class OptionManager {
 // Text form of a target's current value ("1"/"0" for bools, %.17g for doubles).
 std::string OptionValueText(const OptionManager::Target& target);
 
+// Parses a colour option: "white", "black" or "r,g,b" (numbers); throws Error naming
+// --`option` otherwise.
+void ParseColorOption(const std::string& option, const std::string& text, float out[3]);
+
 // Splits "a,b,c" at commas, dropping empty items and surrounding spaces.
 std::vector<std::string> SplitList(const std::string& text, char sep = ',');
 

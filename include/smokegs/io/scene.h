@@ -59,6 +59,11 @@ Scene LoadSceneFromOptions(const std::string& scene_path, const std::string& ima
 // (its test split). Used by render-like commands.
 std::vector<View> LoadCameraSet(const std::filesystem::path& path, const std::string& split = "test");
 
+// The views named in `names` (all when empty), in their order in `views`; a name with
+// no view is an Error naming `option` and `source`.
+std::vector<View> SelectViewsByName(const std::vector<View>& views, const std::vector<std::string>& names,
+                                    const std::string& option, const std::string& source);
+
 // Points of a reconstruction as SfmPoints.
 std::vector<SfmPoint> PointsOf(const Reconstruction& model);
 

@@ -38,7 +38,5 @@ std::optional<std::filesystem::path> FindDepthTiff(const std::filesystem::path& 
 // thresholds, active SH degree), zeroed where the accumulated alpha < min_alpha.
 FloatImage RenderModelDepth(const splat::GaussianModel& model, const View& view, float min_alpha);
 
-// splat::ReadPly of `path`, or of `path`/point_cloud.ply for a folder.
-splat::GaussianModel LoadGaussianModel(const std::filesystem::path& path);
 
 }  // namespace smokegs::priors

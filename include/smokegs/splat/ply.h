@@ -19,4 +19,7 @@ void WritePly(const std::filesystem::path& path, const GaussianModel& model);
 // property or truncated data.
 GaussianModel ReadPly(const std::filesystem::path& path);
 
+// A trained model: a model folder (its point_cloud.ply) or a .ply file.
+GaussianModel ReadModel(const std::filesystem::path& path);
+
 }  // namespace smokegs::splat

@@ -6,6 +6,7 @@
 #include <nlohmann/json.hpp>
 
 #include "../command.h"
+#include "smokegs/splat/ply.h"
 #include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"
 #include "smokegs/io/image.h"
@@ -55,7 +56,7 @@ int RunDepthConsistency(int argc, char** argv) {
     const std::filesystem::path m(model_path);
     report = (std::filesystem::is_directory(m) ? m : m.parent_path()) / "depth_consistency.json";
   }
-  const splat::GaussianModel model = priors::LoadGaussianModel(model_path);
+  const splat::GaussianModel model = splat::ReadModel(model_path);
 
   priors::DepthErrorAccumulator all_sparse, all_dense;
   nlohmann::json views = nlohmann::json::array();

@@ -11,6 +11,7 @@
 #include <nlohmann/json.hpp>
 
 #include "../command.h"
+#include "smokegs/splat/ply.h"
 #include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"
 #include "smokegs/io/image.h"
@@ -55,7 +56,7 @@ int RunDepthPrior(int argc, char** argv) {
       manifest["source"] = {{"mesh", mesh_path}, {"triangles", mesh.triangles.size()}};
       return priors::DepthCaster::FromMesh(mesh);
     }
-    const splat::GaussianModel model = priors::LoadGaussianModel(model_path);
+    const splat::GaussianModel model = splat::ReadModel(model_path);
     const priors::Ellipsoids e = priors::GaussiansToEllipsoids(model, ellipsoid);
     manifest["source"] = {{"model", model_path}, {"gaussians", model.size()}, {"ellipsoids", e.size()},
                           {"min_opacity", ellipsoid.min_opacity}, {"sigma_scale", ellipsoid.sigma_scale}};

@@ -47,30 +47,13 @@ int RunRefine(int argc, char** argv) {
   if (HandleHelp(options, argc, argv)) return 0;
   ro.Check();
 
-  if (background == "white") {
-    ro.render.background[0] = ro.render.background[1] = ro.render.background[2] = 1.f;
-  } else if (background != "black") {
-    const auto parts = SplitList(background);
-    if (parts.size() != 3) throw Error("--Refine.background must be white, black or r,g,b");
-    for (int c = 0; c < 3; ++c) ro.render.background[c] = std::stof(parts[c]);
-  }
-  std::filesystem::path ply = model_path;
-  if (std::filesystem::is_directory(ply)) ply /= "point_cloud.ply";
-  const splat::GaussianModel model = splat::ReadPly(ply);
+  ParseColorOption("Refine.background", background, ro.render.background);
+  const splat::GaussianModel model = splat::ReadModel(model_path);
   ro.render.sh_degree = model.active_sh_degree;
 
   Scene scene = LoadSceneFromOptions(scene_path, image_path, input_path);
-  std::vector<View> views = scene.train_views;
-  const auto wanted_list = SplitList(images);
-  if (!wanted_list.empty()) {
-    std::set<std::string> wanted(wanted_list.begin(), wanted_list.end());
-    std::vector<View> kept;
-    for (const View& v : views) {
-      if (wanted.erase(v.name)) kept.push_back(v);
-    }
-    if (!wanted.empty()) throw Error("--Refine.images: no training view named '" + *wanted.begin() + "'");
-    views = std::move(kept);
-  }
+  std::vector<View> views =
+      SelectViewsByName(scene.train_views, SplitList(images), "Refine.images", "the training views");
   if (views.empty()) throw Error("refine: the scene has no training views");
 
   const std::filesystem::path out(output_path);

@@ -29,28 +29,11 @@ int RunRender(int argc, char** argv) {
   options.AddDefault("Render.background", &background, "white, black or r,g,b (match training)");
   if (HandleHelp(options, argc, argv)) return 0;
 
-  std::filesystem::path ply = model_path;
-  if (std::filesystem::is_directory(ply)) ply /= "point_cloud.ply";
-  const splat::GaussianModel model = splat::ReadPly(ply);
+  const splat::GaussianModel model = splat::ReadModel(model_path);
   splat::RenderOptions ro;
-  if (background == "white") {
-    ro.background[0] = ro.background[1] = ro.background[2] = 1.f;
-  } else if (background != "black") {
-    const auto parts = SplitList(background);
-    if (parts.size() != 3) throw Error("--Render.background must be white, black or r,g,b");
-    for (int c = 0; c < 3; ++c) ro.background[c] = std::stof(parts[c]);
-  }
-  std::vector<View> views = LoadCameraSet(input_path, split);
-  const auto wanted_list = SplitList(images);
-  if (!wanted_list.empty()) {
-    std::set<std::string> wanted(wanted_list.begin(), wanted_list.end());
-    std::vector<View> kept;
-    for (const View& v : views) {
-      if (wanted.erase(v.name)) kept.push_back(v);
-    }
-    if (!wanted.empty()) throw Error("--Render.images: no view named '" + *wanted.begin() + "' in " + input_path);
-    views = std::move(kept);
-  }
+  ParseColorOption("Render.background", background, ro.background);
+  const std::vector<View> views =
+      SelectViewsByName(LoadCameraSet(input_path, split), SplitList(images), "Render.images", input_path);
   const std::filesystem::path out(output_path);
   EnsureDirectory(out / "rgb");
   EnsureDirectory(out / "depth");

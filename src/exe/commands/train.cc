@@ -32,20 +32,6 @@ namespace {
 
 using splat::TrainOptions;
 
-void ParseBackground(const std::string& text, float out[3]) {
-  if (text == "white") { out[0] = out[1] = out[2] = 1.f; return; }
-  if (text == "black") { out[0] = out[1] = out[2] = 0.f; return; }
-  const auto parts = SplitList(text);
-  if (parts.size() != 3) throw Error("--Train.background must be white, black or r,g,b in [0,1], got '" + text + "'");
-  for (int c = 0; c < 3; ++c) {
-    try {
-      out[c] = std::stof(parts[c]);
-    } catch (...) {
-      throw Error("--Train.background: '" + parts[c] + "' is not a number");
-    }
-  }
-}
-
 splat::TrainView LoadTrainView(const View& view) {
   splat::TrainView tv;
   tv.name = view.name;
@@ -226,7 +212,7 @@ int RunTrain(int argc, char** argv) {
   if (log_every <= 0) throw Error("--Train.log_every must be > 0");
   o.seed = static_cast<uint64_t>(seed);
   o.max_gaussians = max_gaussians;
-  ParseBackground(background, o.background);
+  ParseColorOption("Train.background", background, o.background);
   o.Check();
 
   Scene scene = LoadSceneFromOptions(scene_path, image_path, input_path);
