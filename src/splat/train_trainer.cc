@@ -10,6 +10,34 @@
 #include "smokegs/io/file_util.h"
 
 namespace smokegs::splat {
+namespace {
+
+struct PhotometricLossTerms {
+  double l1 = 0, ssim = 1, loss = 0, se = 0;  // se: squared error of the clamped prediction
+};
+
+// (1 - lambda) L1 + lambda (1 - SSIM) of `pred` against `target` (n = width * height * 3);
+// d_pred is overwritten with the loss gradient.
+PhotometricLossTerms PhotometricLoss(const float* pred, const float* target, int width, int height,
+                                     float lambda, SsimWorkspace& ssim_ws, std::vector<float>& d_pred) {
+  const size_t nv = size_t(width) * height * 3;
+  d_pred.assign(nv, 0.f);
+  const float l1_scale = (1.f - lambda) / float(nv);
+  PhotometricLossTerms t;
+  for (size_t i = 0; i < nv; ++i) {
+    const float d = pred[i] - target[i];
+    t.l1 += std::abs(d);
+    const float rc = std::clamp(pred[i], 0.f, 1.f) - target[i];
+    t.se += double(rc) * rc;
+    d_pred[i] = d > 0 ? l1_scale : (d < 0 ? -l1_scale : 0.f);
+  }
+  t.l1 /= double(nv);
+  if (lambda > 0) t.ssim = Ssim(pred, target, width, height, ssim_ws, d_pred.data(), -lambda);
+  t.loss = (1 - lambda) * t.l1 + lambda * (1 - t.ssim);
+  return t;
+}
+
+}  // namespace
 
 void TrainOptions::Check() const {
   if (iterations < 0) throw Error("--Train.iterations must be >= 0");
@@ -160,28 +188,13 @@ StepStats Trainer::Step() {
     og.depth = d_depth_.data();
   } else {  // source: (1 - l) L1 + l (1 - SSIM) on the render
     const size_t nv = view.image.data.size();
-    d_rgb_.assign(nv, 0.f);
     const float lambda = options_.lambda_dssim;
-    const float l1_scale = (1.f - lambda) / float(nv);
-    double l1 = 0, se = 0;
-    const float* rgb = ctx_.rgb.data();
-    const float* target = view.image.data.data();
-    for (size_t i = 0; i < nv; ++i) {
-      const float d = rgb[i] - target[i];
-      l1 += std::abs(d);
-      const float rc = std::clamp(rgb[i], 0.f, 1.f) - target[i];
-      se += double(rc) * rc;
-      d_rgb_[i] = d > 0 ? l1_scale : (d < 0 ? -l1_scale : 0.f);
-    }
-    l1 /= double(nv);
-    double ssim = 1.0;
-    if (lambda > 0) {
-      ssim = Ssim(rgb, target, view.camera.width, view.camera.height, ssim_ws_, d_rgb_.data(), -lambda);
-    }
-    stats.l1 = l1;
-    stats.ssim = ssim;
-    stats.loss = (1 - lambda) * l1 + lambda * (1 - ssim);
-    const double mse = se / double(nv);
+    const PhotometricLossTerms t = PhotometricLoss(ctx_.rgb.data(), view.image.data.data(), view.camera.width,
+                                                   view.camera.height, lambda, ssim_ws_, d_rgb_);
+    stats.l1 = t.l1;
+    stats.ssim = t.ssim;
+    stats.loss = t.loss;
+    const double mse = t.se / double(nv);
     stats.psnr = mse > 0 ? 10 * std::log10(1 / mse) : 100;
     og.rgb = d_rgb_.data();
   }
@@ -238,21 +251,10 @@ void Trainer::SmokeLoss(int vi, StepStats& stats) {
                         transmission_.data());
 
   // Photometric loss on the composite vs the smoky frame.
-  const float lambda = options_.lambda_dssim;
-  const float l1_scale = (1.f - lambda) / float(nv);
-  d_composite_.assign(nv, 0.f);
-  double l1 = 0, se = 0;
-  for (size_t i = 0; i < nv; ++i) {
-    const float d = composite_[i] - target[i];
-    l1 += std::abs(d);
-    const float rc = std::clamp(composite_[i], 0.f, 1.f) - target[i];
-    se += double(rc) * rc;
-    d_composite_[i] = d > 0 ? l1_scale : (d < 0 ? -l1_scale : 0.f);
-  }
-  l1 /= double(nv);
-  double ssim = 1.0;
-  if (lambda > 0) ssim = Ssim(composite_.data(), target, width, height, ssim_ws_, d_composite_.data(), -lambda);
-  double loss = (1 - lambda) * l1 + lambda * (1 - ssim);
+  const PhotometricLossTerms photometric =
+      PhotometricLoss(composite_.data(), target, width, height, options_.lambda_dssim, ssim_ws_, d_composite_);
+  const double l1 = photometric.l1, se = photometric.se, ssim = photometric.ssim;
+  double loss = photometric.loss;
 
   // Clean prior: confidence-weighted L1 between the clean render and the pseudo-clean frame
   // (pixels the dehazer changed a lot are trusted less).
