@@ -85,3 +85,8 @@ add_test(NAME train_kill_resume_loop
   COMMAND ${PROJECT_SOURCE_DIR}/scripts/kill_resume_test.sh $<TARGET_FILE:smokegs> 20
           ${CMAKE_BINARY_DIR}/kill_resume_work)
 set_tests_properties(train_kill_resume_loop PROPERTIES TIMEOUT 600)
+# The same for the whole pipeline: SIGKILLs inside the source, a donor and a baseline.
+add_test(NAME pipeline_kill_resume
+  COMMAND ${PROJECT_SOURCE_DIR}/scripts/pipeline_kill_resume_test.sh $<TARGET_FILE:smokegs> 3
+          ${CMAKE_BINARY_DIR}/pipeline_kill_resume_work)
+set_tests_properties(pipeline_kill_resume PROPERTIES TIMEOUT 900)

@@ -117,6 +117,7 @@ int RunTrain(int argc, char** argv) {
   int seed = 0, test_every = 0, log_every = 10, eval_every = 1000, checkpoint_every = 1000;
   int stop_at = 0;
   bool clean_targets = false;
+  std::string target_path;
   int max_gaussians = 2000000, random_points = 100000, sh_degree = 3;
   std::string branch_name = "source", pseudo_clean_path, depth_prior_path, sparse_depth_path;
   TrainOptions o;
@@ -159,6 +160,9 @@ int RunTrain(int argc, char** argv) {
   options.AddDefault("Train.log_every", &log_every, "steps between train_log.jsonl lines");
   options.AddDefault("Train.eval_every", &eval_every, "steps between test-view PSNR evaluations (0: only at the end)");
   options.AddDefault("Train.checkpoint_every", &checkpoint_every, "steps between checkpoints (0: none)");
+  options.AddDefault("Train.target_path", &target_path,
+                     "folder whose images (same file names) replace the training targets, e.g. pseudo-clean frames "
+                     "for a RealX3D --scene_path (cameras and points stay the scene's)");
   options.AddDefault("Train.clean_targets", &clean_targets,
                      "RealX3D scene: train on the clean val/ frames instead of the smoky train/ ones");
   options.AddDefault("Train.stop_at", &stop_at,
@@ -220,6 +224,15 @@ int RunTrain(int argc, char** argv) {
   if (clean_targets) {
     if (!scene.HasCleanTrain()) throw Error("--Train.clean_targets: the scene has no clean val/ frames");
     for (size_t i = 0; i < scene.train_views.size(); ++i) scene.train_views[i].image_path = scene.train_clean_paths[i];
+  }
+  if (!target_path.empty()) {
+    if (clean_targets) throw Error("give --Train.target_path or --Train.clean_targets, not both");
+    for (View& v : scene.train_views) {
+      v.image_path = std::filesystem::path(target_path) / v.name;
+      if (!std::filesystem::exists(v.image_path)) {
+        throw FileError(v.image_path, "--Train.target_path has no image for training view " + v.name);
+      }
+    }
   }
   // Hold out views.
   const auto excluded = SplitList(exclude_images);
@@ -295,6 +308,20 @@ int RunTrain(int argc, char** argv) {
     trainer.LoadCheckpoint(checkpoint);
     std::fprintf(stderr, "train: resumed at step %d from %s\n", trainer.step(), checkpoint.string().c_str());
   }
+  // A diverged run (non-finite loss or parameters) stops before writing anything more:
+  // no point_cloud.ply, and the last good checkpoint stays as it is.
+  int checkpoint_step = resuming ? trainer.step() : -1;
+  auto save_checkpoint = [&] {
+    trainer.SaveCheckpoint(checkpoint);
+    checkpoint_step = trainer.step();
+  };
+  auto diverged = [&](const Error& e) {
+    std::fprintf(stderr, "\n");
+    return Error(std::string(e.what()) + "; " + (out / "point_cloud.ply").string() + " not written, " +
+                 (checkpoint_step >= 0 ? "the last checkpoint " + checkpoint.string() + " (step " +
+                                             std::to_string(checkpoint_step) + ") is kept"
+                                       : "no checkpoint of this run was written"));
+  };
   if (resuming && std::filesystem::exists(out / "train_log.jsonl")) {
     // Drop the lines of steps after the checkpoint (the interrupted run logged them).
     std::istringstream old(ReadFileToString(out / "train_log.jsonl"));
@@ -330,7 +357,12 @@ int RunTrain(int argc, char** argv) {
   int avg_count = 0;
   double test_psnr = std::nan("");
   while (trainer.step() < o.iterations) {
-    const splat::StepStats s = trainer.Step();
+    splat::StepStats s;
+    try {
+      s = trainer.Step();
+    } catch (const Error& e) {
+      throw diverged(e);
+    }
     loss_avg += s.loss;
     psnr_avg += s.psnr;
     ++avg_count;
@@ -367,15 +399,24 @@ int RunTrain(int argc, char** argv) {
       last_print = now;
     }
     if (s.step % log_every == 0) { loss_avg = psnr_avg = 0; avg_count = 0; }
-    if (checkpoint_every > 0 && s.step % checkpoint_every == 0 && !last) trainer.SaveCheckpoint(checkpoint);
+    try {
+      if (checkpoint_every > 0 && s.step % checkpoint_every == 0 && !last) save_checkpoint();
+      if (stop_at > 0 && s.step >= stop_at && !last) save_checkpoint();
+    } catch (const Error& e) {
+      throw diverged(e);
+    }
     if (stop_at > 0 && s.step >= stop_at && !last) {
-      trainer.SaveCheckpoint(checkpoint);
       std::fprintf(stderr, "\ntrain: stopped at step %d (--Train.stop_at); continue with --resume 1\n", s.step);
       return 0;
     }
   }
   std::fprintf(stderr, "\n");
   if (o.iterations == start_step) test_psnr = evaluate();
+  try {
+    trainer.model().Check();  // the last update may have left a non-finite parameter
+  } catch (const Error& e) {
+    throw diverged(Error("training diverged by step " + std::to_string(trainer.step()) + " (" + e.what() + ")"));
+  }
 
   splat::WritePly(out / "point_cloud.ply", trainer.model());
   WriteFileAtomic(out / "cameras.json", CamerasJson(train).dump(1));

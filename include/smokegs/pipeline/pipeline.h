@@ -1,0 +1,66 @@
+// The end-to-end method as workspace stages (stage.h), each a few `smokegs` commands:
+//
+//   dehaze [+ dehaze_ensemble] -> [sfm] -> source -> [refine] -> priors -> donors/<branch>
+//   -> donor_pool -> final (harmonized test views) -> [baselines/<name>] -> [eval] -> report
+//
+// Inputs: a RealX3D-layout scene (train/ smoky frames, test cameras, optional val/ and
+// test/ clean references, optional sparse/0), or a COLMAP workspace (smoky images +
+// model; the model's own views are restored). Options of the stage commands pass
+// through by section (--Train.*, --Dehaze.*, ...), see PassThroughSections().
+#pragma once
+
+#include <filesystem>
+#include <functional>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "smokegs/pipeline/stage.h"
+
+namespace smokegs::pipeline {
+
+struct PipelineOptions {
+  std::string scene_path;       // RealX3D scene, or:
+  std::string image_path;       // COLMAP workspace: smoky images
+  std::string input_path;       //   + model (folder) of those images
+  std::string reference_path;   // COLMAP workspace: optional clean references (file names as the images)
+  std::string workspace_path;
+  std::string poses = "given";  // given | sfm (COLMAP on the dehazed frames, Sim3 to the given cameras)
+  std::string refine = "auto";  // auto (on with sfm poses), on, off
+  std::vector<std::string> donors = {"ensemble_spatial", "depth_prior", "dual_depth", "depth_ensemble"};
+  std::vector<std::string> baselines;  // vanilla (+ oracle when clean frames exist), oracle
+  int iterations = 5000;        // source model and baselines (the method's 5,000)
+  int donor_iterations = 1000;  // each donor (the authors' donor recipe)
+  std::string lpips_model;      // ONNX for LPIPS in the evaluation (empty: LPIPS null)
+  std::string from_stage;       // restart point (that stage and every later one rerun)
+  int checkpoint_every = 250;   // trainers' checkpoint period (resume granularity)
+  // Stage options by section ("Train" -> {"--Train.seed", "3", ...}).
+  std::map<std::string, std::vector<std::string>> pass_through;
+  void Check() const;
+  bool HasScene() const { return !scene_path.empty(); }
+};
+
+// Sections a pipeline passes to its stage commands.
+const std::vector<std::string>& PassThroughSections();
+
+// True for "--<Section>.<key>" of a pass-through section.
+bool IsPassThroughOption(const std::string& arg);
+
+// Moves every `--<Section>.<key> <value>` of a pass-through section out of `args` into
+// options->pass_through (so the pipeline's own parser sees only its options).
+std::vector<std::string> ExtractPassThrough(const std::vector<std::string>& args, PipelineOptions* options);
+
+// The stages for these options (pure: reads the scene's layout, runs nothing).
+std::vector<Stage> BuildPipelineStages(const PipelineOptions& options);
+
+struct PipelineResult {
+  std::vector<StageRecord> stages;
+  std::filesystem::path final_dir, report_path, summary_path;  // summary: eval/summary.json, if evaluated
+};
+
+// Runs (or resumes) the pipeline with `smokegs` as the stage binary.
+PipelineResult RunPipeline(const PipelineOptions& options, const std::filesystem::path& smokegs,
+                           const std::function<void(const std::string&)>& log,
+                           const std::function<void(std::string_view)>& echo);
+
+}  // namespace smokegs::pipeline

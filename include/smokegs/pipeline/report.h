@@ -1,0 +1,41 @@
+// What a pipeline run leaves for people: eval/summary.json + summary.md (one row per
+// method), and a self-contained HTML report (metrics table, PSNR bar chart as inline SVG,
+// comparison strips as embedded JPEGs, stage timings and peak memory) per scene and per
+// batch.
+#pragma once
+
+#include <filesystem>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+namespace smokegs::pipeline {
+
+// Reads WS/eval/<method>/results.json for each method and writes WS/eval/summary.json
+// {"methods": [{"name", "PSNR", "SSIM", "LPIPS", "num_views"}...]} and summary.md.
+nlohmann::json WriteEvalSummary(const std::filesystem::path& workspace, const std::vector<std::string>& methods);
+
+// Markdown table of a summary.json (methods as rows).
+std::string FormatSummaryTable(const nlohmann::json& summary);
+
+// Stage records of a workspace from its manifests (every */manifest.json), in start order.
+nlohmann::json CollectStageManifests(const std::filesystem::path& workspace);
+
+// HTML escaping and base64 (exposed for tests).
+std::string HtmlEscape(const std::string& text);
+std::string Base64(const std::string& bytes);
+
+// `panels`: (method, folder of its test renders); the reference folder may be empty.
+void WriteSceneReport(const std::filesystem::path& workspace, const std::string& scene_name,
+                      const std::vector<std::pair<std::string, std::filesystem::path>>& panels,
+                      const std::filesystem::path& reference_dir, const std::filesystem::path& html_path);
+
+// A batch: one row per scene (methods as columns) and the mean row, from each scene's
+// eval/summary.json; returns the table as JSON and writes summary.md, summary.csv,
+// psnr_per_scene.svg/.png and report.html into `output_dir`.
+nlohmann::json WriteBatchSummary(const std::vector<std::pair<std::string, std::filesystem::path>>& scene_workspaces,
+                                 const std::filesystem::path& output_dir);
+
+}  // namespace smokegs::pipeline

@@ -1,0 +1,314 @@
+#include "smokegs/pipeline/report.h"
+
+#include <algorithm>
+#include <cmath>
+#include <ctime>
+#include <map>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <sstream>
+
+#include "smokegs/eval/plots.h"
+#include "smokegs/eval/view_names.h"
+#include "smokegs/io/error.h"
+#include "smokegs/io/file_util.h"
+#include "smokegs/io/image.h"
+
+namespace smokegs::pipeline {
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+std::string Number(const json& v, int decimals) {
+  if (!v.is_number()) return "–";
+  char buf[32];
+  std::snprintf(buf, sizeof(buf), "%.*f", decimals, v.get<double>());
+  return buf;
+}
+
+double NumberOr(const json& v, double fallback) { return v.is_number() ? v.get<double>() : fallback; }
+
+std::string JpegDataUri(const RgbImage& image) {
+  cv::Mat bgr;
+  cv::Mat rgb8;
+  ToMat(image).convertTo(rgb8, CV_8UC3, 255.0);
+  cv::cvtColor(rgb8, bgr, cv::COLOR_RGB2BGR);
+  std::vector<uchar> bytes;
+  cv::imencode(".jpg", bgr, bytes, {cv::IMWRITE_JPEG_QUALITY, 88});
+  return "data:image/jpeg;base64," + Base64(std::string(bytes.begin(), bytes.end()));
+}
+
+const char* kStyle =
+    "<style>body{font-family:sans-serif;margin:2em;max-width:1400px}table{border-collapse:collapse;margin:1em 0}"
+    "td,th{border:1px solid #ccc;padding:4px 10px;text-align:right}th{background:#f0f0f0}"
+    "td:first-child,th:first-child{text-align:left}tr.best td{font-weight:bold}img{max-width:100%}"
+    "h2{margin-top:1.6em}.note{color:#666}</style>";
+
+std::string StageTableHtml(const json& stages) {
+  std::ostringstream h;
+  h << "<table><tr><th>stage</th><th>status</th><th>seconds</th><th>peak memory (MB)</th><th>what</th></tr>";
+  double total = 0;
+  for (const json& s : stages) {
+    total += NumberOr(s.value("seconds", json()), 0);
+    h << "<tr><td>" << HtmlEscape(s.value("stage", "")) << "</td><td>" << HtmlEscape(s.value("status", ""))
+      << "</td><td>" << Number(s.value("seconds", json()), 1) << "</td><td>"
+      << (s.contains("peak_rss_bytes") ? Number(json(s["peak_rss_bytes"].get<double>() / 1e6), 0) : "–")
+      << "</td><td>" << HtmlEscape(s.value("summary", "")) << "</td></tr>";
+  }
+  h << "<tr><td>total</td><td></td><td>" << Number(json(total), 1) << "</td><td></td><td></td></tr></table>";
+  return h.str();
+}
+
+}  // namespace
+
+std::string HtmlEscape(const std::string& text) {
+  std::string out;
+  for (char c : text) {
+    switch (c) {
+      case '<': out += "&lt;"; break;
+      case '>': out += "&gt;"; break;
+      case '&': out += "&amp;"; break;
+      case '"': out += "&quot;"; break;
+      default: out += c;
+    }
+  }
+  return out;
+}
+
+std::string Base64(const std::string& bytes) {
+  static const char* table = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+  std::string out;
+  out.reserve((bytes.size() + 2) / 3 * 4);
+  size_t i = 0;
+  for (; i + 2 < bytes.size(); i += 3) {
+    const uint32_t v = (uint8_t(bytes[i]) << 16) | (uint8_t(bytes[i + 1]) << 8) | uint8_t(bytes[i + 2]);
+    for (int k = 3; k >= 0; --k) out += table[(v >> (6 * k)) & 63];
+  }
+  if (i < bytes.size()) {
+    uint32_t v = uint8_t(bytes[i]) << 16;
+    if (i + 1 < bytes.size()) v |= uint8_t(bytes[i + 1]) << 8;
+    out += table[(v >> 18) & 63];
+    out += table[(v >> 12) & 63];
+    out += i + 1 < bytes.size() ? table[(v >> 6) & 63] : '=';
+    out += '=';
+  }
+  return out;
+}
+
+json WriteEvalSummary(const fs::path& workspace, const std::vector<std::string>& methods) {
+  json summary = {{"methods", json::array()}};
+  for (const std::string& m : methods) {
+    const fs::path file = workspace / "eval" / m / "results.json";
+    if (!fs::exists(file)) continue;
+    const json r = json::parse(ReadFileToString(file));
+    summary["methods"].push_back({{"name", m}, {"PSNR", r.value("PSNR", json())}, {"SSIM", r.value("SSIM", json())},
+                                  {"LPIPS", r.value("LPIPS", json())}, {"num_views", r.value("num_views", 0)}});
+  }
+  // The method's headline: ours (final) against the plain 3DGS baseline.
+  double ours = NAN, vanilla = NAN;
+  for (const json& m : summary["methods"]) {
+    if (m["name"] == "final") ours = NumberOr(m["PSNR"], NAN);
+    if (m["name"] == "vanilla") vanilla = NumberOr(m["PSNR"], NAN);
+  }
+  if (std::isfinite(ours) && std::isfinite(vanilla)) summary["psnr_gain_over_vanilla"] = ours - vanilla;
+  WriteFileAtomic(workspace / "eval" / "summary.json", summary.dump(2) + "\n");
+  WriteFileAtomic(workspace / "eval" / "summary.md", FormatSummaryTable(summary));
+  return summary;
+}
+
+std::string FormatSummaryTable(const json& summary) {
+  std::ostringstream s;
+  s << "| method | PSNR | SSIM | LPIPS | views |\n|---|---:|---:|---:|---:|\n";
+  for (const json& m : summary.value("methods", json::array())) {
+    s << "| " << m.value("name", "") << " | " << Number(m.value("PSNR", json()), 2) << " | "
+      << Number(m.value("SSIM", json()), 4) << " | " << Number(m.value("LPIPS", json()), 4) << " | "
+      << m.value("num_views", 0) << " |\n";
+  }
+  if (summary.contains("psnr_gain_over_vanilla")) {
+    s << "\nfinal - vanilla PSNR: " << Number(summary["psnr_gain_over_vanilla"], 2) << " dB\n";
+  }
+  return s.str();
+}
+
+json CollectStageManifests(const fs::path& workspace) {
+  std::vector<json> stages;
+  if (!fs::exists(workspace)) return json::array();
+  for (auto it = fs::recursive_directory_iterator(workspace); it != fs::recursive_directory_iterator(); ++it) {
+    if (it->path().filename() != "manifest.json") continue;
+    try {
+      json m = json::parse(ReadFileToString(it->path()));
+      if (m.is_object() && m.contains("stage")) stages.push_back(m);
+    } catch (const json::exception&) {
+    }
+    if (it.depth() >= 2) it.disable_recursion_pending();
+  }
+  std::sort(stages.begin(), stages.end(), [](const json& a, const json& b) {
+    return a.value("started", "") < b.value("started", "");
+  });
+  return json(stages);
+}
+
+void WriteSceneReport(const fs::path& workspace, const std::string& scene_name,
+                      const std::vector<std::pair<std::string, fs::path>>& panels, const fs::path& reference_dir,
+                      const fs::path& html_path) {
+  std::ostringstream h;
+  h << "<!DOCTYPE html><html><head><meta charset=\"utf-8\"><title>SmokeGS report: " << HtmlEscape(scene_name)
+    << "</title>" << kStyle << "</head><body><h1>SmokeGS: " << HtmlEscape(scene_name) << "</h1>";
+  h << "<p class=\"note\">workspace " << HtmlEscape(fs::absolute(workspace).string()) << "</p>";
+  const fs::path summary_path = workspace / "eval" / "summary.json";
+  if (fs::exists(summary_path)) {
+    const json summary = json::parse(ReadFileToString(summary_path));
+    h << "<h2>Test views</h2><table><tr><th>method</th><th>PSNR</th><th>SSIM</th><th>LPIPS</th><th>views</th></tr>";
+    BarChart chart;
+    chart.title = scene_name + ": test PSNR";
+    chart.y_label = "PSNR (dB)";
+    chart.groups = {scene_name};
+    for (const json& m : summary["methods"]) {
+      h << "<tr" << (m["name"] == "final" ? " class=\"best\"" : "") << "><td>" << HtmlEscape(m.value("name", ""))
+        << "</td><td>" << Number(m["PSNR"], 2) << "</td><td>" << Number(m["SSIM"], 4) << "</td><td>"
+        << Number(m["LPIPS"], 4) << "</td><td>" << m.value("num_views", 0) << "</td></tr>";
+      chart.series.push_back(m.value("name", ""));
+      chart.values.push_back({NumberOr(m["PSNR"], NAN)});
+    }
+    h << "</table>";
+    if (summary.contains("psnr_gain_over_vanilla")) {
+      h << "<p>final − vanilla 3DGS: <b>" << Number(summary["psnr_gain_over_vanilla"], 2) << " dB</b></p>";
+    }
+    if (!chart.series.empty()) h << BarChartSvg(chart, 900, 360);
+  } else {
+    h << "<p class=\"note\">No clean references: nothing evaluated.</p>";
+  }
+  // Comparison strips: a few views, the headline methods side by side.
+  std::vector<std::pair<std::string, std::map<std::string, fs::path>>> indexed;
+  for (const auto& [name, dir] : panels) {
+    if (name.rfind("donor_", 0) == 0 && name != "donor_pool") continue;  // donors individually: table only
+    if (fs::exists(dir)) indexed.push_back({name, IndexImagesByViewKey(dir)});
+  }
+  if (!reference_dir.empty() && fs::exists(reference_dir)) indexed.push_back({"reference", IndexImagesByViewKey(reference_dir)});
+  if (!indexed.empty()) {
+    h << "<h2>Comparison strips</h2>";
+    int shown = 0;
+    for (const auto& [key, path] : indexed.front().second) {
+      if (shown++ >= 4) break;
+      std::vector<StripPanel> strip;
+      for (const auto& [name, files] : indexed) {
+        const auto it = files.find(key);
+        strip.push_back({name, it == files.end() ? RgbImage() : ReadImage(it->second)});
+      }
+      StripOptions so;
+      so.panel_height = 240;
+      h << "<h3>" << HtmlEscape(key) << "</h3><img src=\"" << JpegDataUri(ComposeStrip(strip, so)) << "\">";
+    }
+  }
+  h << "<h2>Stages</h2>" << StageTableHtml(CollectStageManifests(workspace));
+  h << "</body></html>\n";
+  WriteFileAtomic(html_path, h.str());
+}
+
+json WriteBatchSummary(const std::vector<std::pair<std::string, fs::path>>& scene_workspaces, const fs::path& output_dir) {
+  EnsureDirectory(output_dir);
+  std::vector<std::string> methods;
+  std::map<std::string, std::map<std::string, json>> rows;  // scene -> method -> entry
+  json missing = json::array();
+  for (const auto& [scene, ws] : scene_workspaces) {
+    const fs::path file = ws / "eval" / "summary.json";
+    if (!fs::exists(file)) {
+      missing.push_back(scene);
+      continue;
+    }
+    const json summary = json::parse(ReadFileToString(file));
+    for (const json& m : summary["methods"]) {
+      const std::string name = m.value("name", "");
+      if (std::find(methods.begin(), methods.end(), name) == methods.end()) methods.push_back(name);
+      rows[scene][name] = m;
+    }
+  }
+  json table = {{"methods", methods}, {"scenes", json::array()}, {"missing", missing}};
+  std::ostringstream md, csv;
+  md << "| scene |";
+  csv << "scene";
+  for (const std::string& m : methods) {
+    md << " " << m << " PSNR | " << m << " SSIM |";
+    csv << "," << m << "_PSNR," << m << "_SSIM";
+  }
+  md << "\n|---|";
+  for (size_t i = 0; i < methods.size(); ++i) md << "---:|---:|";
+  md << "\n";
+  csv << "\n";
+  std::map<std::string, std::pair<double, int>> psnr_sum, ssim_sum;
+  BarChart chart;
+  chart.title = "test PSNR per scene";
+  chart.y_label = "PSNR (dB)";
+  chart.series = methods;
+  chart.values.assign(methods.size(), {});
+  for (const auto& [scene, by_method] : rows) {
+    json entry = {{"scene", scene}};
+    md << "| " << scene << " |";
+    csv << scene;
+    chart.groups.push_back(scene);
+    for (size_t i = 0; i < methods.size(); ++i) {
+      const auto it = by_method.find(methods[i]);
+      const json p = it == by_method.end() ? json() : it->second.value("PSNR", json());
+      const json s = it == by_method.end() ? json() : it->second.value("SSIM", json());
+      entry[methods[i]] = {{"PSNR", p}, {"SSIM", s}};
+      md << " " << Number(p, 2) << " | " << Number(s, 4) << " |";
+      csv << "," << (p.is_number() ? Number(p, 4) : "") << "," << (s.is_number() ? Number(s, 5) : "");
+      if (p.is_number()) psnr_sum[methods[i]].first += p.get<double>(), psnr_sum[methods[i]].second++;
+      if (s.is_number()) ssim_sum[methods[i]].first += s.get<double>(), ssim_sum[methods[i]].second++;
+      chart.values[i].push_back(NumberOr(p, NAN));
+    }
+    md << "\n";
+    csv << "\n";
+    table["scenes"].push_back(entry);
+  }
+  json mean = {{"scene", "mean"}};
+  md << "| **mean** |";
+  csv << "mean";
+  for (const std::string& m : methods) {
+    const auto [ps, pn] = psnr_sum[m];
+    const auto [ss, sn] = ssim_sum[m];
+    const json p = pn ? json(ps / pn) : json();
+    const json s = sn ? json(ss / sn) : json();
+    mean[m] = {{"PSNR", p}, {"SSIM", s}};
+    md << " " << Number(p, 2) << " | " << Number(s, 4) << " |";
+    csv << "," << (pn ? Number(p, 4) : "") << "," << (sn ? Number(s, 5) : "");
+  }
+  md << "\n";
+  csv << "\n";
+  table["mean"] = mean;
+  if (!missing.empty()) md << "\nnot evaluated (no eval/summary.json): " << missing.dump() << "\n";
+  WriteFileAtomic(output_dir / "summary.json", table.dump(2) + "\n");
+  WriteFileAtomic(output_dir / "summary.md", md.str());
+  WriteFileAtomic(output_dir / "summary.csv", csv.str());
+  if (!chart.groups.empty() && !methods.empty()) {
+    WriteBarChart(chart, output_dir / "psnr_per_scene.svg", output_dir / "psnr_per_scene.png");
+  }
+  std::ostringstream h;
+  h << "<!DOCTYPE html><html><head><meta charset=\"utf-8\"><title>SmokeGS batch report</title>" << kStyle
+    << "</head><body><h1>SmokeGS batch: " << rows.size() << " scenes</h1><table><tr><th>scene</th>";
+  for (const std::string& m : methods) h << "<th>" << HtmlEscape(m) << " PSNR</th><th>SSIM</th>";
+  h << "</tr>";
+  for (const json& e : table["scenes"]) {
+    const std::string scene = e["scene"];
+    h << "<tr><td>" << HtmlEscape(scene) << "</td>";
+    for (const std::string& m : methods) h << "<td>" << Number(e[m]["PSNR"], 2) << "</td><td>" << Number(e[m]["SSIM"], 4) << "</td>";
+    h << "</tr>";
+  }
+  h << "<tr class=\"best\"><td>mean</td>";
+  for (const std::string& m : methods) h << "<td>" << Number(mean[m]["PSNR"], 2) << "</td><td>" << Number(mean[m]["SSIM"], 4) << "</td>";
+  h << "</tr></table>";
+  if (!chart.groups.empty() && !methods.empty()) h << BarChartSvg(chart, 960, 400);
+  for (const auto& [scene, ws] : scene_workspaces) {
+    const fs::path report = ws / "report" / "report.html";
+    if (fs::exists(report)) {
+      h << "<p><a href=\"" << HtmlEscape(fs::relative(report, output_dir).string()) << "\">" << HtmlEscape(scene)
+        << " report</a></p>";
+    }
+  }
+  h << "</body></html>\n";
+  WriteFileAtomic(output_dir / "report.html", h.str());
+  return table;
+}
+
+}  // namespace smokegs::pipeline

@@ -1,0 +1,249 @@
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <set>
+
+#include "smokegs/io/error.h"
+#include "smokegs/io/file_util.h"
+#include "smokegs/pipeline/batch.h"
+#include "smokegs/pipeline/pipeline.h"
+#include "smokegs/pipeline/process.h"
+#include "smokegs/pipeline/report.h"
+#include "smokegs/pipeline/stage.h"
+#include "test_util.h"
+
+namespace smokegs::pipeline {
+namespace {
+namespace fs = std::filesystem;
+using test::TempDir;
+
+void Write(const fs::path& p, const std::string& text) {
+  fs::create_directories(p.parent_path());
+  std::ofstream(p) << text;
+}
+
+TEST(Process, ReportsExitStatusSignalAndOutput) {
+  TempDir dir;
+  std::string echoed;
+  const ProcessResult ok = RunProcess({"/bin/sh", "-c", "echo out; echo err >&2"}, dir / "log.txt",
+                                      [&](std::string_view t) { echoed += t; });
+  EXPECT_TRUE(ok.ok());
+  EXPECT_EQ(ReadFileToString(dir / "log.txt"), "out\nerr\n");
+  EXPECT_EQ(echoed, "out\nerr\n");
+  EXPECT_GT(ok.peak_rss_bytes, 0);
+  const ProcessResult failed = RunProcess({"/bin/sh", "-c", "exit 3"}, dir / "log.txt");
+  EXPECT_EQ(failed.exit_code, 3);
+  EXPECT_EQ(failed.Describe(), "exit status 3");
+  const ProcessResult killed = RunProcess({"/bin/sh", "-c", "kill -9 $$"}, dir / "log.txt");
+  EXPECT_EQ(killed.signal, 9);
+  EXPECT_FALSE(killed.ok());
+  EXPECT_THROW(RunProcess({"/no/such/program"}, dir / "log.txt"), Error);
+}
+
+TEST(Stage, HashFollowsContentAndNames) {
+  TempDir dir;
+  Write(dir / "a/x.txt", "1");
+  const std::string h1 = HashPaths({dir / "a"});
+  EXPECT_EQ(h1, HashPaths({dir / "a"}));
+  Write(dir / "a/x.txt", "2");
+  const std::string h2 = HashPaths({dir / "a"});
+  EXPECT_NE(h1, h2);
+  Write(dir / "a/y.txt", "");
+  EXPECT_NE(h2, HashPaths({dir / "a"}));
+  EXPECT_NE(HashPaths({dir / "missing"}), HashPaths({dir / "missing2"}));
+}
+
+TEST(Stage, DecideAction) {
+  const nlohmann::json complete = {{"key", "k"}, {"status", "complete"}};
+  const nlohmann::json running = {{"key", "k"}, {"status", "running"}};
+  EXPECT_EQ(DecideStageAction(complete, "k", false), StageAction::kSkip);
+  EXPECT_EQ(DecideStageAction(complete, "other", false), StageAction::kFresh);
+  EXPECT_EQ(DecideStageAction(complete, "k", true), StageAction::kFresh);
+  EXPECT_EQ(DecideStageAction(running, "k", false), StageAction::kResume);
+  EXPECT_EQ(DecideStageAction(nullptr, "k", false), StageAction::kFresh);
+}
+
+// /bin/sh stands in for the smokegs binary: each "command" is `-c SCRIPT`.
+TEST(Stage, RunnerSkipsResumesAndRestarts) {
+  TempDir dir;
+  const fs::path ws = dir / "ws", counter = dir / "count";
+  auto count_script = [&](const std::string& stage) {
+    return "echo " + stage + " >> " + counter.string() + "; echo done > " + (ws / stage / "out.txt").string();
+  };
+  Write(dir / "input.txt", "v1");
+  std::vector<Stage> stages = {
+      {"a", {{"-c", count_script("a")}}, {}, {}, {dir / "input.txt"}, "first"},
+      {"b", {{"-c", count_script("b")}}, {}, {"a"}, {}, "second"},
+  };
+  std::vector<std::string> lines;
+  StageRunner runner(ws, "/bin/sh", [&](const std::string& l) { lines.push_back(l); }, {});
+  runner.Run(stages, "");
+  EXPECT_EQ(ReadFileToString(counter), "a\nb\n");
+  // Unchanged: both skipped.
+  auto records = runner.Run(stages, "");
+  EXPECT_TRUE(records[0].skipped && records[1].skipped);
+  EXPECT_EQ(ReadFileToString(counter), "a\nb\n");
+  // Forced from b: only b reruns.
+  runner.Run(stages, "b");
+  EXPECT_EQ(ReadFileToString(counter), "a\nb\nb\n");
+  // Input content changes: a reruns, and b (depends on a) too.
+  Write(dir / "input.txt", "v2");
+  runner.Run(stages, "");
+  EXPECT_EQ(ReadFileToString(counter), "a\nb\nb\na\nb\n");
+  // An interrupted stage (manifest still "running") is resumed in place: its folder is kept.
+  auto manifest = StageRunner::ReadManifest(ws / "b");
+  manifest["status"] = "running";
+  WriteFileAtomic(ws / "b" / "manifest.json", manifest.dump());
+  Write(ws / "b" / "partial.txt", "kept");
+  records = runner.Run(stages, "");
+  EXPECT_TRUE(records[0].skipped);
+  EXPECT_FALSE(records[1].skipped);
+  EXPECT_TRUE(fs::exists(ws / "b" / "partial.txt"));
+  // Changed options clear the folder.
+  stages[1].commands[0].push_back("extra");
+  runner.Run(stages, "");
+  EXPECT_FALSE(fs::exists(ws / "b" / "partial.txt"));
+  EXPECT_THROW(runner.Run(stages, "nope"), Error);
+}
+
+TEST(Stage, FailureNamesStageAndLog) {
+  TempDir dir;
+  StageRunner runner(dir / "ws", "/bin/sh", {}, {});
+  try {
+    runner.Run({{"broken", {{"-c", "echo boom >&2; exit 4"}}, {}, {}, {}, ""}}, "");
+    FAIL() << "expected an error";
+  } catch (const Error& e) {
+    const std::string what = e.what();
+    EXPECT_NE(what.find("broken"), std::string::npos) << what;
+    EXPECT_NE(what.find("exit status 4"), std::string::npos) << what;
+    EXPECT_NE(what.find("log.txt"), std::string::npos) << what;
+  }
+  EXPECT_EQ(ReadFileToString(dir / "ws" / "broken" / "log.txt"), "boom\n");
+  EXPECT_EQ(StageRunner::ReadManifest(dir / "ws" / "broken")["status"], "running");
+}
+
+TEST(Pipeline, PassThroughIsRoutedBySection) {
+  PipelineOptions o;
+  const auto rest = ExtractPassThrough({"--workspace_path", "w", "--Train.seed", "3", "--Dehaze.gamma", "1",
+                                        "--Pipeline.poses", "sfm"}, &o);
+  EXPECT_EQ(rest, (std::vector<std::string>{"--workspace_path", "w", "--Pipeline.poses", "sfm"}));
+  EXPECT_EQ(o.pass_through["Train"], (std::vector<std::string>{"--Train.seed", "3"}));
+  EXPECT_EQ(o.pass_through["Dehaze"], (std::vector<std::string>{"--Dehaze.gamma", "1"}));
+  EXPECT_THROW(ExtractPassThrough({"--Train.seed"}, &o), Error);
+}
+
+TEST(Pipeline, OptionsAreChecked) {
+  TempDir dir;
+  PipelineOptions o;
+  o.workspace_path = (dir / "ws").string();
+  EXPECT_THROW(o.Check(), Error);  // no input
+  o.scene_path = (dir / "nothing").string();
+  EXPECT_THROW(o.Check(), Error);  // not a scene
+}
+
+TEST(Report, Base64AndEscape) {
+  EXPECT_EQ(Base64(""), "");
+  EXPECT_EQ(Base64("f"), "Zg==");
+  EXPECT_EQ(Base64("fo"), "Zm8=");
+  EXPECT_EQ(Base64("foobar"), "Zm9vYmFy");
+  EXPECT_EQ(HtmlEscape("<a&\"b\">"), "&lt;a&amp;&quot;b&quot;&gt;");
+}
+
+TEST(Report, BatchSummaryMeans) {
+  TempDir dir;
+  auto summary = [](double ours, double vanilla) {
+    return nlohmann::json{{"methods", {{{"name", "final"}, {"PSNR", ours}, {"SSIM", 0.5}},
+                                       {{"name", "vanilla"}, {"PSNR", vanilla}, {"SSIM", 0.25}}}}}
+        .dump();
+  };
+  Write(dir / "ws/a/eval/summary.json", summary(20, 15));
+  Write(dir / "ws/b/eval/summary.json", summary(30, 20));
+  const auto table = WriteBatchSummary({{"a", dir / "ws/a"}, {"b", dir / "ws/b"}, {"c", dir / "ws/c"}}, dir / "out");
+  EXPECT_DOUBLE_EQ(table["mean"]["final"]["PSNR"].get<double>(), 25.0);
+  EXPECT_DOUBLE_EQ(table["mean"]["vanilla"]["PSNR"].get<double>(), 17.5);
+  EXPECT_EQ(table["missing"], nlohmann::json::array({"c"}));
+  for (const char* f : {"summary.md", "summary.csv", "psnr_per_scene.svg", "psnr_per_scene.png", "report.html"}) {
+    EXPECT_TRUE(fs::exists(dir / "out" / f)) << f;
+  }
+  EXPECT_NE(ReadFileToString(dir / "out/summary.md").find("| **mean** | 25.00 | 0.5000 | 17.50 | 0.2500 |"),
+            std::string::npos)
+      << ReadFileToString(dir / "out/summary.md");
+}
+
+TEST(Batch, SlurmScriptRunsOneScenePerTask) {
+  TempDir dir;
+  BatchOptions o;
+  o.scenes_root = (dir / "scenes").string();
+  o.workspace_root = (dir / "ws").string();
+  o.pipeline_args = {"--Pipeline.iterations", "100"};
+  const std::string script = SlurmScript(o, "/opt/smokegs", {dir / "scenes/a", dir / "scenes/b"});
+  EXPECT_NE(script.find("--array=0-$(( ${#SCENES[@]} - 1 ))"), std::string::npos);
+  EXPECT_NE(script.find("  'a'\n  'b'\n"), std::string::npos) << script;
+  EXPECT_NE(script.find("--dependency=afterany"), std::string::npos);
+  EXPECT_NE(script.find("'--Pipeline.iterations' '100'"), std::string::npos);
+  EXPECT_NE(script.find("--summarize_only 1"), std::string::npos);
+  // The script is valid bash.
+  WriteFileAtomic(dir / "run.sh", script);
+  EXPECT_EQ(test::RunCommand("bash -n " + (dir / "run.sh").string()), 0);
+}
+
+// End to end on the tiny synthetic scene with few iterations: the restored views carry the
+// test names, every method is evaluated, a second run skips everything, and the report is
+// self-contained.
+TEST(PipelineCli, TinySceneEndToEndAndRerunSkips) {
+  TempDir dir;
+  const std::string bin = test::SmokegsBinary();
+  ASSERT_EQ(test::RunCommand(bin + " synthesize_scene --output_path " + (dir / "scene").string() +
+                             " --preset tiny --seed 1 > /dev/null 2>&1"), 0);
+  const std::string cmd = bin + " pipeline --scene_path " + (dir / "scene/SmokeRoom").string() + " --workspace_path " +
+                          (dir / "ws").string() +
+                          " --Pipeline.iterations 150 --Pipeline.donor_iterations 60 --Pipeline.donors "
+                          "ensemble_spatial,depth_ensemble --Pipeline.baselines vanilla --Pipeline.quiet 1 "
+                          "--Train.eval_every 0";
+  std::string out;
+  ASSERT_EQ(test::RunCommand(cmd, &out), 0) << out;
+  for (const auto& entry : fs::directory_iterator(dir / "scene/SmokeRoom/test")) {
+    EXPECT_TRUE(fs::exists(dir / "ws/final" / entry.path().filename())) << entry.path().filename();
+  }
+  const auto summary = nlohmann::json::parse(ReadFileToString(dir / "ws/eval/summary.json"));
+  std::set<std::string> names;
+  for (const auto& m : summary["methods"]) names.insert(m["name"].get<std::string>());
+  for (const char* n : {"final", "source", "donor_ensemble_spatial", "donor_depth_ensemble", "donor_pool", "vanilla", "oracle"}) {
+    EXPECT_TRUE(names.count(n)) << n;
+  }
+  EXPECT_TRUE(summary.contains("psnr_gain_over_vanilla"));
+  const std::string html = ReadFileToString(dir / "ws/report/report.html");
+  EXPECT_NE(html.find("<svg"), std::string::npos);
+  EXPECT_NE(html.find("data:image/jpeg;base64,"), std::string::npos);
+  EXPECT_EQ(html.find("src=\"/"), std::string::npos);  // nothing linked from disk
+  const std::string final_before = ReadFileToString(dir / "ws/eval/summary.json");
+  ASSERT_EQ(test::RunCommand(cmd, &out), 0) << out;
+  EXPECT_EQ(out.find(": running"), std::string::npos) << out;
+  EXPECT_NE(out.find("up to date, skipped"), std::string::npos) << out;
+  EXPECT_EQ(ReadFileToString(dir / "ws/eval/summary.json"), final_before);
+  // A changed harmonize option reruns only the final stage and what follows it.
+  ASSERT_EQ(test::RunCommand(cmd + " --Harmonize.blur_sigma 0", &out), 0) << out;
+  EXPECT_NE(out.find("final: running"), std::string::npos) << out;
+  EXPECT_EQ(out.find("source: running"), std::string::npos) << out;
+  // A second pipeline on the same workspace is refused while the first holds it.
+  const WorkspaceLock held(dir / "ws");
+  EXPECT_NE(test::RunCommand(cmd, &out), 0);
+  EXPECT_NE(out.find("pid"), std::string::npos) << out;
+}
+
+TEST(PipelineCli, BadInputsAreClearErrors) {
+  TempDir dir;
+  const std::string bin = test::SmokegsBinary();
+  std::string out;
+  EXPECT_NE(test::RunCommand(bin + " pipeline --workspace_path " + (dir / "ws").string() + " --scene_path " +
+                             (dir / "none").string(), &out), 0);
+  EXPECT_NE(out.find("not a RealX3D-layout scene"), std::string::npos) << out;
+  EXPECT_NE(test::RunCommand(bin + " pipeline --workspace_path w --image_path x", &out), 0);
+  EXPECT_NE(out.find("--input_path"), std::string::npos) << out;
+  EXPECT_NE(test::RunCommand(bin + " batch --scenes_root " + dir.path().string() + " --workspace_root " +
+                             (dir / "../ws_b").string(), &out), 0);
+  EXPECT_NE(out.find("no RealX3D scenes"), std::string::npos) << out;
+}
+
+}  // namespace
+}  // namespace smokegs::pipeline
