@@ -146,7 +146,7 @@ int RunTrain(int argc, char** argv) {
   options.AddDefault("Train.sh_increase_every", &o.sh_increase_every, "active SH degree +1 every N steps");
   options.AddDefault("Train.densify", &o.densify, "adaptive density control");
   options.AddDefault("Train.densify_from", &o.densify_from, "");
-  options.AddDefault("Train.densify_until", &o.densify_until, "");
+  options.AddDefault("Train.densify_until", &o.densify_until, "last densification step (source branch default: min(15000, iterations / 2))");
   options.AddDefault("Train.densify_every", &o.densify_every, "");
   options.AddDefault("Train.densify_grad_threshold", &o.densify_grad_threshold, "view-space (NDC) gradient threshold");
   options.AddDefault("Train.percent_dense", &o.percent_dense, "clone below / split above this * extent");
@@ -196,6 +196,11 @@ int RunTrain(int argc, char** argv) {
   if (HandleHelp(options, argc, argv)) return 0;
   o.branch = splat::ParseTrainBranch(branch_name);
   if (!options.WasSet("Train.iterations")) o.iterations = splat::DefaultIterations(o.branch);
+  // INRIA densifies for the first half of its 30k steps; shorter runs keep that ratio
+  // (a 5,000-step run that densified until 15,000 would never settle, and its opacity
+  // reset at 3,000 would leave too few steps to recover). Donors (1,000 steps from a
+  // trained geometry's points) keep densifying to their end.
+  if (!options.WasSet("Train.densify_until") && o.branch == splat::TrainBranch::kSource) o.densify_until = std::min(o.densify_until, o.iterations / 2);
   if (!options.WasSet("Train.seed")) seed = static_cast<int>(splat::DefaultSeed(o.branch));
   const std::vector<std::string> pseudo_clean_dirs = SplitList(pseudo_clean_path);
   if (sparse_depth_path.empty()) sparse_depth_path = depth_prior_path;
