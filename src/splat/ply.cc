@@ -119,8 +119,10 @@ GaussianModel ReadPly(const std::filesystem::path& path) {
   }
   if (degree < 0) throw FileError(path, "PLY has " + std::to_string(rest) + " f_rest properties (need 0, 9, 24 or 45)");
   const size_t row = props.size();
+  if (row == 0) throw FileError(path, "PLY vertex element has no properties");
   const size_t data_begin = end + std::strlen("end_header\n");
-  if (bytes.size() - data_begin < count * row * sizeof(float)) {
+  // Bounded by the bytes there before allocating (count * row would wrap for a huge count).
+  if (count > (bytes.size() - data_begin) / (row * sizeof(float))) {
     throw FileError(path, "PLY data truncated: header says " + std::to_string(count) + " vertices of " +
                               std::to_string(row * 4) + " bytes, file has " +
                               std::to_string(bytes.size() - data_begin) + " data bytes");

@@ -43,13 +43,14 @@ void GaussianModel::Check() const {
       sh.size() != n * sh_stride() * 3) {
     throw Error("Gaussian model: parameter arrays disagree in size");
   }
+  if (!AllFinite()) throw Error("Gaussian model: a parameter is not finite");
+}
+
+bool GaussianModel::AllFinite() const {
   auto finite = [](const std::vector<float>& v) {
     return std::all_of(v.begin(), v.end(), [](float x) { return std::isfinite(x); });
   };
-  if (!finite(means) || !finite(log_scales) || !finite(quats) || !finite(opacity_logits) ||
-      !finite(sh)) {
-    throw Error("Gaussian model: a parameter is not finite");
-  }
+  return finite(means) && finite(log_scales) && finite(quats) && finite(opacity_logits) && finite(sh);
 }
 
 namespace {

@@ -2,7 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cctype>
 #include <cstring>
+#include <limits>
 #include <numeric>
 #include <sstream>
 
@@ -47,6 +49,16 @@ void TrainOptions::Check() const {
     throw Error("--Train densify_every, sh_increase_every and opacity_reset_every must be > 0");
   }
   if (max_gaussians <= 0) throw Error("--Train.max_gaussians must be > 0");
+  // (The means' rate decays log-linearly: both ends must be positive.)
+  if (!(lr_means > 0 && lr_means_final > 0 && std::isfinite(lr_means) && std::isfinite(lr_means_final))) {
+    throw Error("--Train.lr_means and --Train.lr_means_final must be positive numbers");
+  }
+  for (float lr : {lr_sh_dc, lr_opacity, lr_scales, lr_quats}) {
+    if (!(lr >= 0 && std::isfinite(lr))) throw Error("--Train learning rates must be finite and >= 0");
+  }
+  if (!(lr_sh_rest_divisor > 0 && std::isfinite(lr_sh_rest_divisor))) {
+    throw Error("--Train.lr_sh_rest_divisor must be > 0");
+  }
   for (float b : background) {
     if (!(b >= 0 && b <= 1)) throw Error("--Train.background components must be in [0, 1]");
   }
@@ -198,6 +210,12 @@ StepStats Trainer::Step() {
     stats.psnr = mse > 0 ? 10 * std::log10(1 / mse) : 100;
     og.rgb = d_rgb_.data();
   }
+  if (!std::isfinite(stats.loss)) {
+    // Checked before the update: a NaN gradient would poison every parameter it touches.
+    throw Error("training diverged at step " + std::to_string(iteration) + ": the loss is " +
+                (std::isnan(stats.loss) ? "NaN" : "infinite") + " (view " + view.name +
+                "; learning rates too high?)");
+  }
   BackwardOptions bo;
   bo.camera_grad = false;
   Backward(params, view.camera, ro, ctx_, og, grads_, bo);
@@ -226,6 +244,12 @@ StepStats Trainer::Step() {
   const size_t row = size_t(model_.sh_stride()) * 3;
   AdamStepTwoRates(model_.sh.data(), grads_.sh.data(), n, row, 3, options_.lr_sh_dc,
                    options_.lr_sh_dc / options_.lr_sh_rest_divisor, adam_sh_, cfg);
+  // The rasterizer culls non-finite Gaussians, so a parameter that overflowed would never
+  // show in the loss; it would end up in the PLY (which no reader accepts).
+  if (!model_.AllFinite()) {
+    throw Error("training diverged at step " + std::to_string(iteration) +
+                ": a Gaussian parameter is no longer finite (learning rates too high?)");
+  }
   step_ = iteration;
 
   if (densifying) {
@@ -471,6 +495,8 @@ void Trainer::ResetOpacity() {
 
 // ---- checkpoints ----
 namespace {
+// "SGSCKPT" + the format version. Version 1: the layout below (a donor branch appends
+// its smoke parameters).
 constexpr char kMagic[8] = {'S', 'G', 'S', 'C', 'K', 'P', 'T', '1'};
 
 template <typename T>
@@ -481,7 +507,7 @@ void PutVec(std::string& out, const std::vector<T>& v) {
   out.append(reinterpret_cast<const char*>(v.data()), v.size() * sizeof(T));
 }
 struct Reader {
-  const std::string& bytes;
+  std::string_view bytes;
   const std::filesystem::path& path;
   size_t pos = 0;
   void Need(size_t k) {
@@ -498,15 +524,38 @@ struct Reader {
   template <typename T>
   void GetVec(std::vector<T>& v) {
     const uint64_t k = Get<uint64_t>();
+    // Bounded by the bytes left before allocating.
     if (k > (bytes.size() - pos) / sizeof(T)) throw FileError(path, "checkpoint truncated");
     v.resize(k);
-    std::memcpy(v.data(), bytes.data() + pos, k * sizeof(T));
+    if (k) std::memcpy(v.data(), bytes.data() + pos, k * sizeof(T));
     pos += k * sizeof(T);
   }
+  void GetAdam(AdamState& s, size_t params, const std::string& what) {
+    GetVec(s.m);
+    GetVec(s.v);
+    s.step = Get<int64_t>();
+    // Empty (not stepped yet) or one moment per parameter; AdamStep indexes both.
+    if (s.m.size() != s.v.size() || (!s.m.empty() && s.m.size() != params) || s.step < 0) {
+      throw FileError(path, "checkpoint Adam state of " + what + " disagrees with the model size");
+    }
+    const bool finite = std::all_of(s.m.begin(), s.m.end(), [](float x) { return std::isfinite(x); }) &&
+                        std::all_of(s.v.begin(), s.v.end(), [](float x) { return std::isfinite(x) && x >= 0; });
+    if (!finite) throw FileError(path, "checkpoint Adam state of " + what + " is not finite");
+  }
 };
+
+bool AllFinite(const std::vector<float>& v) {
+  return std::all_of(v.begin(), v.end(), [](float x) { return std::isfinite(x); });
+}
 }  // namespace
 
 void Trainer::SaveCheckpoint(const std::filesystem::path& path) const {
+  try {
+    model_.Check();
+  } catch (const Error& e) {
+    throw Error("training diverged by step " + std::to_string(step_) + " (" + e.what() +
+                "); not writing " + path.string() + " over the last good checkpoint");
+  }
   std::string out(kMagic, 8);
   Put<int32_t>(out, step_);
   Put<uint64_t>(out, views_.size());
@@ -547,43 +596,69 @@ void Trainer::SaveCheckpoint(const std::filesystem::path& path) const {
 }
 
 void Trainer::LoadCheckpoint(const std::filesystem::path& path) {
-  const std::string bytes = ReadFileToString(path);
+  ParseCheckpoint(ReadFileToString(path), path);
+}
+
+void Trainer::ParseCheckpoint(std::string_view bytes, const std::filesystem::path& path) {
+  if (bytes.size() >= 8 && std::memcmp(bytes.data(), kMagic, 7) == 0 && bytes[7] != kMagic[7]) {
+    const unsigned char v = static_cast<unsigned char>(bytes[7]);
+    const std::string version = std::isprint(v) ? std::string(1, char(v)) : "0x" + std::to_string(int(v));
+    throw FileError(path, "checkpoint format version " + version + ", this smokegs reads version " +
+                              std::string(1, kMagic[7]) +
+                              " (written by another SmokeGS version; train afresh without --resume)");
+  }
   if (bytes.size() < 8 || std::memcmp(bytes.data(), kMagic, 8) != 0) {
     throw FileError(path, "not a SmokeGS training checkpoint");
   }
+  // Everything is parsed into locals and checked first: a bad file leaves the trainer as it was.
   Reader in{bytes, path, 8};
   const int step = in.Get<int32_t>();
+  if (step < 0 || step == std::numeric_limits<int32_t>::max()) {
+    throw FileError(path, "checkpoint step " + std::to_string(step) + " is out of range");
+  }
   const uint64_t num_views = in.Get<uint64_t>();
   if (num_views != views_.size()) {
     throw FileError(path, "checkpoint was written for " + std::to_string(num_views) +
                               " training views, this run has " + std::to_string(views_.size()));
   }
-  extent_ = in.Get<float>();
+  const float extent = in.Get<float>();
+  if (!(std::isfinite(extent) && extent > 0)) throw FileError(path, "checkpoint scene extent is not a positive number");
   GaussianModel m;
   m.max_sh_degree = in.Get<int32_t>();
   m.active_sh_degree = in.Get<int32_t>();
+  if (m.max_sh_degree != model_.max_sh_degree) {
+    throw FileError(path, "checkpoint has SH degree " + std::to_string(m.max_sh_degree) +
+                              ", this run --Train.sh_degree " + std::to_string(model_.max_sh_degree));
+  }
   std::vector<char> r;
   in.GetVec(r);
+  std::mt19937_64 engine;
   std::istringstream rng(std::string(r.begin(), r.end()));
-  rng >> rng_;
+  rng >> engine;
   if (!rng) throw FileError(path, "checkpoint RNG state is corrupt");
   for (auto* v : {&m.means, &m.log_scales, &m.quats, &m.opacity_logits, &m.sh}) in.GetVec(*v);
   try {
     m.Check();
   } catch (const Error& e) {
-    throw FileError(path, e.what());
+    throw FileError(path, std::string("checkpoint ") + e.what());
   }
-  for (AdamState* s : {&adam_means_, &adam_scales_, &adam_quats_, &adam_opacity_, &adam_sh_}) {
-    in.GetVec(s->m);
-    in.GetVec(s->v);
-    s->step = in.Get<int64_t>();
-  }
-  in.GetVec(grad_accum_);
-  in.GetVec(max_radii_);
-  in.GetVec(grad_count_);
-  if (grad_accum_.size() != m.size() || max_radii_.size() != m.size() || grad_count_.size() != m.size()) {
+  const size_t n = m.size();
+  AdamState adam_means, adam_scales, adam_quats, adam_opacity, adam_sh;
+  in.GetAdam(adam_means, 3 * n, "the means");
+  in.GetAdam(adam_scales, 3 * n, "the scales");
+  in.GetAdam(adam_quats, 4 * n, "the rotations");
+  in.GetAdam(adam_opacity, n, "the opacities");
+  in.GetAdam(adam_sh, m.sh.size(), "the SH coefficients");
+  std::vector<float> grad_accum, max_radii;
+  std::vector<int32_t> grad_count;
+  in.GetVec(grad_accum);
+  in.GetVec(max_radii);
+  in.GetVec(grad_count);
+  if (grad_accum.size() != n || max_radii.size() != n || grad_count.size() != n) {
     throw FileError(path, "checkpoint densification statistics disagree with the model size");
   }
+  std::vector<SmokeViewParams> smoke;
+  std::vector<AdamState> ab, ao, aa, ag;
   if (IsSmokeAware(options_.branch)) {
     if (in.pos == bytes.size()) {
       throw FileError(path, "checkpoint has no smoke parameters (written by a source-branch run), "
@@ -595,8 +670,11 @@ void Trainer::LoadCheckpoint(const std::filesystem::path& path) {
                                 ", this run is " + TrainBranchName(options_.branch));
     }
     if (in.Get<uint64_t>() != smoke_.size()) throw FileError(path, "checkpoint smoke parameters: wrong view count");
-    std::vector<SmokeViewParams> smoke(smoke_.size());
-    std::vector<AdamState> ab(smoke.size()), ao(smoke.size()), aa(smoke.size()), ag(smoke.size());
+    smoke.resize(smoke_.size());
+    ab.resize(smoke.size());
+    ao.resize(smoke.size());
+    aa.resize(smoke.size());
+    ag.resize(smoke.size());
     for (size_t v = 0; v < smoke.size(); ++v) {
       SmokeViewParams& p = smoke[v];
       p.beta = in.Get<float>();
@@ -604,28 +682,44 @@ void Trainer::LoadCheckpoint(const std::filesystem::path& path) {
       for (float& a : p.airlight) a = in.Get<float>();
       p.grid_size = in.Get<int32_t>();
       in.GetVec(p.grid);
+      const std::string view = "checkpoint smoke parameters of view " + std::to_string(v);
       if (p.grid.size() != size_t(std::max(p.grid_size, 0)) * std::max(p.grid_size, 0) ||
           (p.grid.empty() == UsesSpatialGrid(options_.branch))) {
         throw FileError(path, "checkpoint smoke grid of view " + std::to_string(v) + " is malformed");
       }
-      for (AdamState* s : {&ab[v], &ao[v], &aa[v], &ag[v]}) {
-        in.GetVec(s->m);
-        in.GetVec(s->v);
-        s->step = in.Get<int64_t>();
+      if (!std::isfinite(p.beta) || !std::isfinite(p.offset) || !std::isfinite(p.airlight[0]) ||
+          !std::isfinite(p.airlight[1]) || !std::isfinite(p.airlight[2]) || !AllFinite(p.grid)) {
+        throw FileError(path, view + " are not finite");
       }
+      in.GetAdam(ab[v], 1, "beta of view " + std::to_string(v));
+      in.GetAdam(ao[v], 1, "the depth offset of view " + std::to_string(v));
+      in.GetAdam(aa[v], 3, "the airlight of view " + std::to_string(v));
+      in.GetAdam(ag[v], p.grid.size(), "the smoke grid of view " + std::to_string(v));
     }
+  }
+  if (in.pos != bytes.size()) {
+    throw FileError(path, "checkpoint has trailing data (smoke parameters of a donor branch?); "
+                          "this run is --Train.branch " + TrainBranchName(options_.branch));
+  }
+  step_ = step;
+  extent_ = extent;
+  rng_ = engine;
+  model_ = std::move(m);
+  adam_means_ = std::move(adam_means);
+  adam_scales_ = std::move(adam_scales);
+  adam_quats_ = std::move(adam_quats);
+  adam_opacity_ = std::move(adam_opacity);
+  adam_sh_ = std::move(adam_sh);
+  grad_accum_ = std::move(grad_accum);
+  max_radii_ = std::move(max_radii);
+  grad_count_ = std::move(grad_count);
+  if (IsSmokeAware(options_.branch)) {
     smoke_ = std::move(smoke);
     adam_beta_ = std::move(ab);
     adam_offset_ = std::move(ao);
     adam_airlight_ = std::move(aa);
     adam_grid_ = std::move(ag);
   }
-  if (in.pos != bytes.size()) {
-    throw FileError(path, "checkpoint has trailing data (smoke parameters of a donor branch?); "
-                          "this run is --Train.branch " + TrainBranchName(options_.branch));
-  }
-  model_ = std::move(m);
-  step_ = step;
 }
 
 }  // namespace smokegs::splat

@@ -14,6 +14,14 @@ target_compile_options(smokegs_io_fuzz PUBLIC -fsanitize=fuzzer-no-link,address,
 target_include_directories(smokegs_io_fuzz PUBLIC ${SMOKEGS_COMMON_INCLUDES})
 target_link_libraries(smokegs_io_fuzz PUBLIC ${SMOKEGS_IO_DEPS})
 
+# The checkpoint reader restores into a Trainer: the whole splat module (minus the files
+# already above).
+file(GLOB splat_srcs CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/splat/*.cc)
+list(REMOVE_ITEM splat_srcs ${ply_srcs})
+add_library(smokegs_splat_fuzz STATIC ${splat_srcs})
+target_compile_options(smokegs_splat_fuzz PUBLIC -fsanitize=fuzzer-no-link,address,undefined -g -O1)
+target_link_libraries(smokegs_splat_fuzz PUBLIC smokegs_io_fuzz)
+
 file(GLOB fuzz_srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_fuzz.cc)
 foreach(src ${fuzz_srcs})
   get_filename_component(name ${src} NAME_WE)
@@ -21,4 +29,7 @@ foreach(src ${fuzz_srcs})
   target_compile_options(${name} PRIVATE ${fuzz_flags})
   target_link_options(${name} PRIVATE ${fuzz_flags})
   target_link_libraries(${name} PRIVATE smokegs_io_fuzz)
+  if(name STREQUAL "checkpoint_fuzz")
+    target_link_libraries(${name} PRIVATE smokegs_splat_fuzz)
+  endif()
 endforeach()

@@ -2,6 +2,7 @@
 // the smokegs binary on a broken input and checks a one-line error that names the file
 // and the problem, a non-zero exit, no partial output, and untouched inputs. Cases whose
 // documented behaviour is to proceed (grey-scale, 16-bit, several sparse/N) check that.
+#include <cstdlib>
 #include <functional>
 #include <map>
 
@@ -10,6 +11,7 @@
 
 #include "model_fixtures.h"
 #include "smokegs/io/colmap_model.h"
+#include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"
 #include "smokegs/io/image.h"
 #include "smokegs/io/transforms.h"
@@ -76,6 +78,38 @@ void WriteWorkspace(const fs::path& in, bool write_second_image, int second_widt
 }
 
 std::string Q(const fs::path& p) { return "'" + p.string() + "'"; }
+
+// The smokegs under test: $SMOKEGS_TEST_BINARY (scripts/test_asan.sh points it at an
+// ASan + UBSan build), else the one built beside this test.
+std::string Binary() {
+  const char* env = std::getenv("SMOKEGS_TEST_BINARY");
+  return env && *env ? env : test::SmokegsBinary();
+}
+
+// A transforms scene of two 16x12 PNG views in front of the origin (a tiny training set).
+void WriteTrainScene(const fs::path& in) {
+  std::vector<View> views;
+  EnsureDirectory(in / "images");
+  for (int k = 0; k < 2; ++k) {
+    View v;
+    v.name = k ? "b.png" : "a.png";
+    v.camera = {16, 12, 16, 16, 8, 6};
+    v.t = Eigen::Vector3d(0.2 * k, 0, 3);
+    RgbImage image(16, 12);
+    for (size_t i = 0; i < image.data.size(); ++i) image.data[i] = float((i * 7 + k * 3) % 11) / 10.f;
+    WritePng(in / "images" / v.name, image);
+    views.push_back(v);
+  }
+  WriteTransforms(TransformsFromViews(views, "images/"), in / "transforms.json");
+}
+
+// An INRIA-layout PLY header and `count` zero rows, with the listed properties only.
+std::string PlyWith(const std::vector<std::string>& properties, int count) {
+  std::string s = "ply\nformat binary_little_endian 1.0\nelement vertex " + std::to_string(count) + "\n";
+  for (const std::string& p : properties) s += "property float " + p + "\n";
+  s += "end_header\n";
+  return s + std::string(size_t(count) * properties.size() * 4, '\0');
+}
 
 std::vector<Case> Cases() {
   std::vector<Case> cases;
@@ -191,6 +225,27 @@ std::vector<Case> Cases() {
     // 1 KiB limit, SIGXFSZ ignored: writes fail with EFBIG like a full disk.
     return "__ulimit__" + convert(in / "m", out);
   }, 1, {"write failed"}});
+  cases.push_back({"PLY with missing properties (render)", [=](const fs::path& in, const fs::path& out) {
+    WriteTrainScene(in);
+    // An INRIA point cloud without its opacity column.
+    WriteFileAtomic(in / "model.ply", PlyWith({"x", "y", "z", "nx", "ny", "nz", "f_dc_0", "f_dc_1", "f_dc_2",
+                                              "scale_0", "scale_1", "scale_2", "rot_0", "rot_1", "rot_2", "rot_3"}, 3));
+    return "render --model_path " + Q(in / "model.ply") + " --input_path " + Q(in / "transforms.json") +
+           " --output_path " + Q(out);
+  }, 1, {"model.ply: PLY lacks the Gaussian property 'opacity'"}});
+  cases.push_back({"checkpoint from another format version (train --resume)", [=](const fs::path& in, const fs::path& out) {
+    WriteTrainScene(in);
+    // A real checkpoint of this scene, its format version byte ("SGSCKPT1") changed.
+    const std::string train = Binary() + " train --input_path " + Q(in / "transforms.json") + " --output_path " +
+                              Q(in / "model") + " --Train.iterations 10 --Train.random_points 40 --Train.stop_at 3";
+    std::string log;
+    if (test::RunCommand(train, &log) != 0) throw Error("setup: " + log);
+    std::string ckpt = ReadFileToString(in / "model" / "checkpoint.bin");
+    ckpt[7] = '2';
+    WriteFileAtomic(in / "model" / "checkpoint.bin", ckpt);
+    return "train --input_path " + Q(in / "transforms.json") + " --output_path " + Q(in / "model") +
+           " --Train.iterations 10 --Train.random_points 40 --resume 1";
+  }, 1, {"checkpoint.bin: checkpoint format version 2, this smokegs reads version 1"}});
   cases.push_back({"unknown option", [=](const fs::path& in, const fs::path& out) {
     return "model_info --input_path x --Model.colour red";
   }, 1, {"unknown option --Model.colour"}});
@@ -205,7 +260,7 @@ void PrintTo(const Case& c, std::ostream* os) { *os << c.name; }
 class BadInputMatrix : public ::testing::TestWithParam<Case> {};
 
 TEST_P(BadInputMatrix, ClearOneLineErrorNoPartialOutputInputsUntouched) {
-  if (!fs::exists(test::SmokegsBinary())) GTEST_SKIP() << "smokegs binary not built";
+  if (!fs::exists(Binary())) GTEST_SKIP() << "smokegs binary not built: " << Binary();
   const Case& c = GetParam();
   TempDir dir;
   const fs::path in = dir / "in";
@@ -213,14 +268,15 @@ TEST_P(BadInputMatrix, ClearOneLineErrorNoPartialOutputInputsUntouched) {
   EnsureDirectory(in);
   std::string args = c.setup(in, out);
   const auto before = Snapshot(in);
-  std::string command = test::SmokegsBinary() + " " + args;
+  std::string command = Binary() + " " + args;
   if (args.rfind("__ulimit__", 0) == 0) {
-    command = "bash -c \"trap '' XFSZ; ulimit -f 1; " + test::SmokegsBinary() + " " + args.substr(10) + "\"";
+    command = "bash -c \"trap '' XFSZ; ulimit -f 1; " + Binary() + " " + args.substr(10) + "\"";
   }
   std::string output;
   const int rc = test::RunCommand(command, &output);
   EXPECT_EQ(rc, c.expected_exit) << c.name << "\n" << output;
   for (const std::string& s : c.expected) EXPECT_NE(output.find(s), std::string::npos) << c.name << ": '" << s << "' in\n" << output;
+  EXPECT_EQ(output.find("Sanitizer"), std::string::npos) << c.name << ": sanitizer report\n" << output;
   EXPECT_EQ(Snapshot(in), before) << c.name << ": inputs changed";
   if (c.expected_exit != 0) {
     size_t error_lines = 0;

@@ -33,7 +33,10 @@ TEST(FuzzRegressions, EveryCommittedCrashInputIsACleanError) {
   ASSERT_TRUE(fs::is_directory(root)) << root;
   size_t cases = 0;
   for (const auto& dir : fs::directory_iterator(root)) {
-    const auto it = Parsers().find(dir.path().filename().string());
+    // Readers outside io replay theirs in tests/splat/checkpoint_robustness_test.cc.
+    const std::string target = dir.path().filename().string();
+    if (target == "checkpoint_fuzz" || target == "ply_fuzz") continue;
+    const auto it = Parsers().find(target);
     ASSERT_NE(it, Parsers().end()) << "no parser for " << dir.path();
     for (const auto& file : fs::directory_iterator(dir.path())) {
       const std::string bytes = ReadFileToString(file.path());

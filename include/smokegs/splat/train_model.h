@@ -27,6 +27,7 @@ struct GaussianModel {
   void Resize(size_t n);
   // Throws smokegs::Error when array sizes disagree or a value is not finite.
   void Check() const;
+  bool AllFinite() const;  // every parameter value is finite
   // Keeps the Gaussians with keep[i] != 0, in order.
   void Compact(const std::vector<uint8_t>& keep);
   // Appends Gaussian `src` of `from` (same max_sh_degree) to this model.

@@ -11,6 +11,7 @@
 #include <filesystem>
 #include <random>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "smokegs/io/image.h"
@@ -97,6 +98,9 @@ class Trainer {
           float scene_extent);
 
   // One optimisation step (render, loss, backward, Adam, schedules, densification).
+  // Throws smokegs::Error naming the step when the loss is not finite (the run diverged,
+  // e.g. from too high learning rates); the trainer's state is then unspecified and the
+  // last checkpoint is the last good state.
   StepStats Step();
   int step() const { return step_; }
   const GaussianModel& model() const { return model_; }
@@ -104,9 +108,17 @@ class Trainer {
   float scene_extent() const { return extent_; }
   // Learned per-view smoke parameters (donor branches; empty for source).
   const std::vector<SmokeViewParams>& smoke_params() const { return smoke_; }
-  // Everything needed for an exact resume; written atomically.
+  // Everything needed for an exact resume; written atomically. Throws smokegs::Error
+  // (writing nothing) when a parameter is no longer finite: a diverged run must not
+  // replace the last good checkpoint.
   void SaveCheckpoint(const std::filesystem::path& path) const;
+  // Restores a checkpoint of this run (same views, branch and SH degree). Throws
+  // smokegs::Error naming the file, and leaves the trainer unchanged, on anything else:
+  // another format version, truncation, sizes that disagree, non-finite values.
   void LoadCheckpoint(const std::filesystem::path& path);
+  // The same from the file's bytes (`source` names the file in errors; the fuzz target's
+  // entry point).
+  void ParseCheckpoint(std::string_view bytes, const std::filesystem::path& source);
 
  private:
   void Densify();
