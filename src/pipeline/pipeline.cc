@@ -159,7 +159,7 @@ std::vector<Stage> BuildPipelineStages(const PipelineOptions& o) {
   fs::path reference_dir;
   fs::path train_images;
   fs::path cameras;  // the training cameras' model (or JSON), for refine and priors
-  std::vector<fs::path> inputs;
+  std::vector<fs::path> inputs, clean_inputs;  // hashed by content: the smoky frames + cameras; the clean frames
   if (o.HasScene()) {
     const Scene s = LoadRealX3DScene(scene);
     test_views = s.test_views;
@@ -168,6 +168,7 @@ std::vector<Stage> BuildPipelineStages(const PipelineOptions& o) {
     train_images = scene / "train";
     cameras = fs::exists(scene / "sparse" / "0") ? scene / "sparse" / "0" : scene / "transforms_train.json";
     inputs = {scene / "train", scene / "transforms_train.json", scene / "transforms_test.json", scene / "sparse"};
+    if (has_clean_train) clean_inputs = {scene / "val", scene / "transforms_val.json"};
   } else {
     test_views = LoadCameraSet(o.input_path);
     if (!o.reference_path.empty()) reference_dir = o.reference_path;
@@ -224,7 +225,8 @@ std::vector<Stage> BuildPipelineStages(const PipelineOptions& o) {
   clean_scene_args = scene_args(false);
 
   auto train_and_render = [&](const std::string& name, Args train_args, int iterations, const std::vector<std::string>& deps,
-                              const std::string& summary, const std::set<std::string>& drop_train = {}) {
+                              const std::string& summary, const std::set<std::string>& drop_train = {},
+                              const std::vector<fs::path>& stage_inputs = {}) {
     Args train{"train", "--output_path", path(name + "/model"), "--resume", "1"};
     Append(train, train_args);
     Append(train, Section(o, "Train", drop_train));
@@ -234,7 +236,7 @@ std::vector<Stage> BuildPipelineStages(const PipelineOptions& o) {
     if (!HasPassThrough(o, "--Train.checkpoint_every")) Append(train, {"--Train.checkpoint_every", std::to_string(o.checkpoint_every)});
     Args render{"render", "--model_path", path(name + "/model"), "--input_path", test_cameras, "--output_path", path(name + "/render")};
     Append(render, Section(o, "Render"));
-    stages.push_back({name, {train, render}, {}, deps, {}, summary});
+    stages.push_back({name, {train, render}, {}, deps, stage_inputs, summary});
   };
 
   // 3. The sharp source model on the pseudo-clean frames.
@@ -309,12 +311,17 @@ std::vector<Stage> BuildPipelineStages(const PipelineOptions& o) {
       std::find(o.baselines.begin(), o.baselines.end(), "oracle") != o.baselines.end()) {
     throw Error("--Pipeline.baselines oracle: the scene has no clean val/ frames");
   }
+  std::vector<fs::path> oracle_inputs = inputs;
+  oracle_inputs.insert(oracle_inputs.end(), clean_inputs.begin(), clean_inputs.end());
   for (const std::string& b : {std::string("vanilla"), std::string("oracle")}) {
     if (!baselines.count(b)) continue;
     Args a = o.HasScene() ? Args{"--scene_path", scene.string()} : Args{"--image_path", train_images.string(), "--input_path", cameras.string()};
     if (b == "oracle") Append(a, {"--Train.clean_targets", "1"});
-    train_and_render("baselines/" + b, a, o.iterations, {pose_stage},
-                     b == "vanilla" ? "baseline: plain 3DGS on the smoky frames" : "oracle: 3DGS on the clean frames");
+    // Baselines use the given cameras (or the SfM ones), not the pseudo-clean frames.
+    const std::vector<std::string> deps = o.poses == "sfm" ? std::vector<std::string>{"sfm"} : std::vector<std::string>{};
+    train_and_render("baselines/" + b, a, o.iterations, deps,
+                     b == "vanilla" ? "baseline: plain 3DGS on the smoky frames" : "oracle: 3DGS on the clean frames",
+                     {}, b == "oracle" ? oracle_inputs : inputs);
     evaluated.push_back({b, path("baselines/" + b + "/render/rgb")});
   }
 
