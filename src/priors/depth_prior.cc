@@ -79,33 +79,28 @@ FloatImage DepthCaster::CastDepth(const View& view, const CastOptions& options) 
   if (cam.width <= 0 || cam.height <= 0 || !(cam.fx > 0) || !(cam.fy > 0)) {
     throw Error("depth prior: view '" + view.name + "' has an invalid camera");
   }
-  const int band = std::max(1, options.rows_per_batch);
+  // Whole multiples of 8 rows so that bands never cut the tracer's pixel tiles (at most
+  // 8 rows high) and leave packets part empty.
+  const int band = (std::max(1, options.rows_per_batch) + 7) / 8 * 8;
   FloatImage depth(cam.width, cam.height, 0.f);
-  const Eigen::Matrix3d Rt = view.R.transpose();
-  const Eigen::Vector3f origin = view.Center().cast<float>();
-  const Eigen::Matrix3f Rtf = Rt.cast<float>();
-  std::vector<embree::Ray> rays(size_t(band) * cam.width);
-  std::vector<embree::Hit> hits(rays.size());
+  embree::PinholeRays rays;
+  rays.origin = view.Center().cast<float>();
+  // Camera-space directions with z = 1: the hit distance t is then the camera z.
+  rays.camera_to_world = view.R.transpose().cast<float>();
+  rays.fx = cam.fx;
+  rays.fy = cam.fy;
+  rays.cx = cam.cx;
+  rays.cy = cam.cy;
+  rays.width = cam.width;
+  rays.height = cam.height;
+  // Rays are generated inside the tracer's tasks (4x4-pixel packets), straight into the
+  // image: the bands only bound the work between two synchronisation points.
   for (int y0 = 0; y0 < cam.height; y0 += band) {
-    const int rows = std::min(band, cam.height - y0);
-    const size_t count = size_t(rows) * cam.width;
-    for (int r = 0; r < rows; ++r) {
-      const double yc = (y0 + r + 0.5 - cam.cy) / cam.fy;
-      for (int x = 0; x < cam.width; ++x) {
-        // Camera-space direction with z = 1: the hit distance t is then the camera z.
-        const Eigen::Vector3f d_cam(float((x + 0.5 - cam.cx) / cam.fx), float(yc), 1.f);
-        embree::Ray& ray = rays[size_t(r) * cam.width + x];
-        ray.origin = origin;
-        ray.direction = Rtf * d_cam;
-        ray.tnear = 0.f;
-        ray.tfar = std::numeric_limits<float>::infinity();
-      }
-    }
-    scene_->Intersect(std::span<const embree::Ray>(rays.data(), count), std::span<embree::Hit>(hits.data(), count));
+    const int y1 = std::min(cam.height, y0 + band);
     float* out = depth.data.data() + size_t(y0) * cam.width;
-    for (size_t i = 0; i < count; ++i) {
-      out[i] = hits[i].valid() && std::isfinite(hits[i].t) ? hits[i].t : 0.f;
-    }
+    const size_t count = size_t(y1 - y0) * cam.width;
+    scene_->IntersectPinhole(rays, y0, y1, std::span<float>(out, count));
+    for (size_t i = 0; i < count; ++i) out[i] = std::isfinite(out[i]) ? out[i] : 0.f;
   }
   return depth;
 }

@@ -1,7 +1,8 @@
 // Thin adapter over Embree 3: a static scene of triangle meshes and analytic
 // ellipsoids (user geometry), closest-hit and any-hit (occlusion) queries, single rays
-// or whole batches in TBB parallel loops. The only file of the project that includes
-// Embree headers; everything above it speaks Eigen.
+// or whole batches in TBB parallel loops, and whole pinhole images traced as coherent
+// ray packets (IntersectPinhole). The only file of the project that includes Embree
+// headers; everything above it speaks Eigen.
 //
 //   embree::EmbreeScene scene;
 //   uint32_t floor = scene.AddTriangleMesh(vertices, triangles);
@@ -46,6 +47,28 @@ struct Hit {
   bool valid() const { return geom_id != kInvalidId; }
 };
 
+// Primary rays of a pinhole camera, one through each pixel centre:
+//   origin + t * camera_to_world * ((x + 0.5 - cx) / fx, (y + 0.5 - cy) / fy, 1),
+// so the t of a hit is the camera-space z of the hit point.
+struct PinholeRays {
+  Eigen::Vector3f origin = Eigen::Vector3f::Zero();
+  Eigen::Matrix3f camera_to_world = Eigen::Matrix3f::Identity();  // R^T of world->camera
+  double fx = 1.0, fy = 1.0, cx = 0.0, cy = 0.0;
+  int width = 0, height = 0;
+};
+
+// How IntersectPinhole() traces its rays:
+//   kSingle    rtcIntersect1 per ray (incoherent context), the reference path;
+//   kPacket4/8/16  rtcIntersect4/8/16 on 2x2 / 4x2 / 4x4 pixel tiles with a valid mask
+//              for tiles cut by the image border (coherent context);
+//   kStream    rtcIntersect1M on 8x8 pixel tiles (coherent context).
+// All trace the same rays and give the same hits (bit-identical on the reference host;
+// the tests allow float round-off inside Embree's kernels).
+enum class RayPacking { kSingle, kPacket4, kPacket8, kPacket16, kStream };
+// The fastest for both ellipsoids and meshes in tests/bench/priors_bench.cc
+// (BM_Pinhole_*, AVX-512 host): ~7x single rays on 500k ellipsoids, ~4x on a mesh.
+constexpr RayPacking kDefaultPacking = RayPacking::kPacket16;
+
 // Device + scene. Geometry ids are assigned 0, 1, 2, ... in the order of the Add*()
 // calls. Move-only.
 class EmbreeScene {
@@ -84,6 +107,13 @@ class EmbreeScene {
   // Batches, traced in parallel (TBB); hits/occluded must have rays.size() entries.
   void Intersect(std::span<const Ray> rays, std::span<Hit> hits) const;
   void Occluded(std::span<const Ray> rays, std::span<uint8_t> occluded) const;
+
+  // Closest-hit t of the rays through the pixels of rows [row_begin, row_end), written
+  // row-major into t, which must have (row_end - row_begin) * width entries; +inf where
+  // a ray hits nothing. Rays are generated inside the parallel (TBB) tasks, tile by tile,
+  // so no ray buffer is needed; results do not depend on the thread count.
+  void IntersectPinhole(const PinholeRays& rays, int row_begin, int row_end, std::span<float> t,
+                        RayPacking packing = kDefaultPacking) const;
 
  private:
   struct Impl;
