@@ -11,7 +11,7 @@
 #include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"
 #include "smokegs/io/scene.h"
-#include "smokegs/pipeline/process.h"
+#include "smokegs/pipeline/stage.h"
 #include "smokegs/pipeline/report.h"
 
 namespace smokegs::pipeline {
@@ -90,9 +90,9 @@ std::vector<BatchSceneResult> RunBatch(const BatchOptions& o, const fs::path& sm
       argv.insert(argv.end(), o.pipeline_args.begin(), o.pipeline_args.end());
       const fs::path log_path = r.workspace / "pipeline.log";
       try {
-        const ProcessResult p = RunProcess(argv, log_path);
+        const ProcessStatus p = RunLogged(argv, log_path);
         r.seconds = p.seconds;
-        r.ok = p.ok();
+        r.ok = p.Succeeded();
         if (!r.ok) r.error = "pipeline " + p.Describe() + ", see " + log_path.string();
       } catch (const std::exception& e) {
         r.error = e.what();

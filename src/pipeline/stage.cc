@@ -1,6 +1,7 @@
 #include "smokegs/pipeline/stage.h"
 
 #include <algorithm>
+#include <chrono>
 #include <cstdio>
 #include <fstream>
 #include <map>
@@ -80,6 +81,18 @@ std::string HashPaths(const std::vector<fs::path>& paths) {
   return Hex(h);
 }
 
+ProcessStatus RunLogged(const std::vector<std::string>& argv, const fs::path& log_path,
+                        const std::function<void(std::string_view)>& echo) {
+  if (log_path.has_parent_path()) EnsureDirectory(log_path.parent_path());
+  std::ofstream log(log_path, std::ios::app | std::ios::binary);
+  if (!log) throw FileError(log_path, "cannot open the log file for writing");
+  return RunProcessStreaming(argv, [&](std::string_view text) {
+    log.write(text.data(), std::streamsize(text.size()));
+    log.flush();
+    if (echo) echo(text);
+  });
+}
+
 StageAction DecideStageAction(const nlohmann::json& manifest, const std::string& key, bool forced) {
   if (forced || !manifest.is_object() || manifest.value("key", "") != key) return StageAction::kFresh;
   return manifest.value("status", "") == "complete" ? StageAction::kSkip : StageAction::kResume;
@@ -146,10 +159,10 @@ std::vector<StageRecord> StageRunner::Run(const std::vector<Stage>& stages, cons
     for (const auto& command : stage.commands) {
       std::vector<std::string> argv = {smokegs_.string()};
       argv.insert(argv.end(), command.begin(), command.end());
-      const ProcessResult result = RunProcess(argv, log_path, echo_);
+      const ProcessStatus result = RunLogged(argv, log_path, echo_);
       record.seconds += result.seconds;
       record.peak_rss_bytes = std::max(record.peak_rss_bytes, result.peak_rss_bytes);
-      if (!result.ok()) {
+      if (!result.Succeeded()) {
         throw Error("pipeline stage " + stage.name + ": `smokegs " + command.front() + "` failed (" +
                     result.Describe() + "); its output is in " + log_path.string());
       }

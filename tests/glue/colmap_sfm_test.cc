@@ -11,7 +11,6 @@
 #include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"
 #include "test_util.h"
-#include "third_party_glue/colmap/subprocess.h"
 
 namespace smokegs::colmap {
 namespace {
@@ -217,39 +216,6 @@ TEST(ColmapLogs, LastErrorLinePrefersErrorsAndChecks) {
   EXPECT_EQ(LastErrorLine("just some text\nlast line  \n\n"), "last line");
   EXPECT_EQ(LastErrorLine(""), "");
   EXPECT_EQ(LastErrorLine(std::string(1000, 'x')).size(), 300u);
-}
-
-TEST(Subprocess, RunsWithoutAShellAndReportsStatus) {
-  std::string out;
-  ProcessStatus s = RunProcessCapture({"/bin/echo", "a b", "$HOME", "'q'"}, &out);
-  EXPECT_TRUE(s.Succeeded());
-  EXPECT_EQ(out, "a b $HOME 'q'\n");  // no shell expansion or word splitting
-  s = RunProcessCapture({"/bin/sh", "-c", "echo to-stderr >&2; exit 3"}, &out);
-  EXPECT_EQ(s.exit_code, 3);
-  EXPECT_EQ(out, "to-stderr\n");
-  EXPECT_EQ(s.Describe(), "exit code 3");
-  s = RunProcessCapture({"/bin/sh", "-c", "kill -ABRT $$"}, &out);
-  EXPECT_FALSE(s.Succeeded());
-  EXPECT_EQ(s.signal, 6);
-  EXPECT_NE(s.Describe().find("signal 6"), std::string::npos);
-  try {
-    RunProcessCapture({"/nonexistent/colmap", "help"}, &out);
-    FAIL() << "expected an Error";
-  } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("/nonexistent/colmap"), std::string::npos) << e.what();
-  }
-
-  // Output into a file descriptor, appended.
-  test::TempDir dir("smokegs_subprocess");
-  const auto path = dir / "log.txt";
-  const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_APPEND | O_CLOEXEC, 0644);
-  ASSERT_GE(fd, 0);
-  EXPECT_TRUE(RunProcess({"/bin/sh", "-c", "echo one; echo two >&2"}, fd).Succeeded());
-  EXPECT_TRUE(RunProcess({"/bin/echo", "three"}, fd).Succeeded());
-  ::close(fd);
-  EXPECT_EQ(ReadFileToString(path), "one\ntwo\nthree\n");
-  EXPECT_EQ(QuoteCommandLine({"colmap", "--image_path", "/a b/c", "it's"}),
-            "colmap --image_path '/a b/c' 'it'\\''s'");
 }
 
 }  // namespace

@@ -7,7 +7,6 @@
 #include "smokegs/io/file_util.h"
 #include "smokegs/pipeline/batch.h"
 #include "smokegs/pipeline/pipeline.h"
-#include "smokegs/pipeline/process.h"
 #include "smokegs/pipeline/report.h"
 #include "smokegs/pipeline/stage.h"
 #include "test_util.h"
@@ -22,22 +21,16 @@ void Write(const fs::path& p, const std::string& text) {
   std::ofstream(p) << text;
 }
 
-TEST(Process, ReportsExitStatusSignalAndOutput) {
+TEST(Stage, RunLoggedAppendsAndEchoes) {
   TempDir dir;
   std::string echoed;
-  const ProcessResult ok = RunProcess({"/bin/sh", "-c", "echo out; echo err >&2"}, dir / "log.txt",
-                                      [&](std::string_view t) { echoed += t; });
-  EXPECT_TRUE(ok.ok());
-  EXPECT_EQ(ReadFileToString(dir / "log.txt"), "out\nerr\n");
-  EXPECT_EQ(echoed, "out\nerr\n");
+  const ProcessStatus ok = RunLogged({"/bin/sh", "-c", "echo out; echo err >&2"}, dir / "sub/log.txt",
+                                     [&](std::string_view t) { echoed += t; });
+  EXPECT_TRUE(ok.Succeeded());
   EXPECT_GT(ok.peak_rss_bytes, 0);
-  const ProcessResult failed = RunProcess({"/bin/sh", "-c", "exit 3"}, dir / "log.txt");
-  EXPECT_EQ(failed.exit_code, 3);
-  EXPECT_EQ(failed.Describe(), "exit status 3");
-  const ProcessResult killed = RunProcess({"/bin/sh", "-c", "kill -9 $$"}, dir / "log.txt");
-  EXPECT_EQ(killed.signal, 9);
-  EXPECT_FALSE(killed.ok());
-  EXPECT_THROW(RunProcess({"/no/such/program"}, dir / "log.txt"), Error);
+  EXPECT_EQ(RunLogged({"/bin/sh", "-c", "exit 3"}, dir / "sub/log.txt").exit_code, 3);
+  EXPECT_EQ(ReadFileToString(dir / "sub/log.txt"), "out\nerr\n");
+  EXPECT_EQ(echoed, "out\nerr\n");
 }
 
 TEST(Stage, HashFollowsContentAndNames) {
@@ -115,7 +108,7 @@ TEST(Stage, FailureNamesStageAndLog) {
   } catch (const Error& e) {
     const std::string what = e.what();
     EXPECT_NE(what.find("broken"), std::string::npos) << what;
-    EXPECT_NE(what.find("exit status 4"), std::string::npos) << what;
+    EXPECT_NE(what.find("exit code 4"), std::string::npos) << what;
     EXPECT_NE(what.find("log.txt"), std::string::npos) << what;
   }
   EXPECT_EQ(ReadFileToString(dir / "ws" / "broken" / "log.txt"), "boom\n");

@@ -15,7 +15,7 @@
 #include "smokegs/io/colmap_model.h"
 #include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"
-#include "third_party_glue/colmap/subprocess.h"
+#include "smokegs/io/process.h"
 
 namespace smokegs::colmap {
 

@@ -16,7 +16,7 @@
 
 #include <nlohmann/json.hpp>
 
-#include "smokegs/pipeline/process.h"
+#include "smokegs/io/process.h"
 
 namespace smokegs::pipeline {
 
@@ -24,6 +24,11 @@ namespace smokegs::pipeline {
 // sorted), as 16 hex digits. Missing paths hash as such (so appearing files change it).
 std::string HashPaths(const std::vector<std::filesystem::path>& paths);
 std::string HashString(const std::string& text);
+
+// Runs argv with its output appended to `log_path` (created with its folder) and, when
+// set, handed to `echo` as well.
+ProcessStatus RunLogged(const std::vector<std::string>& argv, const std::filesystem::path& log_path,
+                        const std::function<void(std::string_view)>& echo = {});
 
 struct Stage {
   std::string name;                                // folder under the workspace

@@ -9,7 +9,7 @@
 #include "smokegs/io/options.h"
 #include "smokegs/pipeline/batch.h"
 #include "smokegs/pipeline/pipeline.h"
-#include "smokegs/pipeline/process.h"
+#include "smokegs/io/process.h"
 #include "smokegs/pipeline/report.h"
 
 namespace smokegs {
@@ -58,7 +58,7 @@ int RunPipelineCommand(int argc, char** argv) {
   const auto echo = [quiet](std::string_view text) {
     if (!quiet) std::fwrite(text.data(), 1, text.size(), stderr);
   };
-  const pipeline::PipelineResult r = pipeline::RunPipeline(o, pipeline::SelfExecutable(), log, echo);
+  const pipeline::PipelineResult r = pipeline::RunPipeline(o, SelfExecutable(), log, echo);
   double seconds = 0;
   for (const auto& s : r.stages) seconds += s.skipped ? 0 : s.seconds;
   std::fprintf(stderr, "pipeline: finished (%.1f s this run); restored views in %s\n", seconds, r.final_dir.c_str());
@@ -100,14 +100,14 @@ int RunBatchCommand(int argc, char** argv) {
   const auto log = [](const std::string& line) { std::fprintf(stderr, "== %s\n", line.c_str()); };
   if (!emit_slurm.empty()) {
     const auto scenes = pipeline::FindScenes(o.scenes_root);
-    WriteFileAtomic(emit_slurm, pipeline::SlurmScript(o, pipeline::SelfExecutable(), scenes));
+    WriteFileAtomic(emit_slurm, pipeline::SlurmScript(o, SelfExecutable(), scenes));
     std::fprintf(stderr, "wrote %s (%zu scenes); submit with: bash %s\n", emit_slurm.c_str(), scenes.size(), emit_slurm.c_str());
     return 0;
   }
   if (summarize_only) {
     pipeline::SummarizeBatch(o);
   } else {
-    const auto results = pipeline::RunBatch(o, pipeline::SelfExecutable(), log);
+    const auto results = pipeline::RunBatch(o, SelfExecutable(), log);
     int failed = 0;
     for (const auto& r : results) failed += !r.ok;
     if (failed) std::fprintf(stderr, "batch: %d of %zu scenes failed (see their pipeline.log)\n", failed, results.size());
