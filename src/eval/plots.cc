@@ -23,19 +23,6 @@ cv::Scalar HexToBgr(const char* hex) {
   return cv::Scalar(b, g, r);
 }
 
-std::string XmlEscape(const std::string& s) {
-  std::string out;
-  for (char c : s) {
-    switch (c) {
-      case '&': out += "&amp;"; break;
-      case '<': out += "&lt;"; break;
-      case '>': out += "&gt;"; break;
-      case '"': out += "&quot;"; break;
-      default: out += c;
-    }
-  }
-  return out;
-}
 
 double NiceStep(double raw) {
   const double p = std::pow(10.0, std::floor(std::log10(raw)));
@@ -69,6 +56,20 @@ struct Layout {
 };
 
 }  // namespace
+
+std::string XmlEscape(const std::string& s) {
+  std::string out;
+  for (char c : s) {
+    switch (c) {
+      case '&': out += "&amp;"; break;
+      case '<': out += "&lt;"; break;
+      case '>': out += "&gt;"; break;
+      case '"': out += "&quot;"; break;
+      default: out += c;
+    }
+  }
+  return out;
+}
 
 void BarChart::Check() const {
   if (values.size() != series.size()) throw Error("bar chart: " + std::to_string(series.size()) + " series but " +

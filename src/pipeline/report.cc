@@ -51,30 +51,16 @@ std::string StageTableHtml(const json& stages) {
   double total = 0;
   for (const json& s : stages) {
     total += NumberOr(s.value("seconds", json()), 0);
-    h << "<tr><td>" << HtmlEscape(s.value("stage", "")) << "</td><td>" << HtmlEscape(s.value("status", ""))
+    h << "<tr><td>" << XmlEscape(s.value("stage", "")) << "</td><td>" << XmlEscape(s.value("status", ""))
       << "</td><td>" << Number(s.value("seconds", json()), 1) << "</td><td>"
       << (s.contains("peak_rss_bytes") ? Number(json(s["peak_rss_bytes"].get<double>() / 1e6), 0) : "–")
-      << "</td><td>" << HtmlEscape(s.value("summary", "")) << "</td></tr>";
+      << "</td><td>" << XmlEscape(s.value("summary", "")) << "</td></tr>";
   }
   h << "<tr><td>total</td><td></td><td>" << Number(json(total), 1) << "</td><td></td><td></td></tr></table>";
   return h.str();
 }
 
 }  // namespace
-
-std::string HtmlEscape(const std::string& text) {
-  std::string out;
-  for (char c : text) {
-    switch (c) {
-      case '<': out += "&lt;"; break;
-      case '>': out += "&gt;"; break;
-      case '&': out += "&amp;"; break;
-      case '"': out += "&quot;"; break;
-      default: out += c;
-    }
-  }
-  return out;
-}
 
 std::string Base64(const std::string& bytes) {
   static const char* table = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
@@ -153,9 +139,9 @@ void WriteSceneReport(const fs::path& workspace, const std::string& scene_name,
                       const std::vector<std::pair<std::string, fs::path>>& panels, const fs::path& reference_dir,
                       const fs::path& html_path) {
   std::ostringstream h;
-  h << "<!DOCTYPE html><html><head><meta charset=\"utf-8\"><title>SmokeGS report: " << HtmlEscape(scene_name)
-    << "</title>" << kStyle << "</head><body><h1>SmokeGS: " << HtmlEscape(scene_name) << "</h1>";
-  h << "<p class=\"note\">workspace " << HtmlEscape(fs::absolute(workspace).string()) << "</p>";
+  h << "<!DOCTYPE html><html><head><meta charset=\"utf-8\"><title>SmokeGS report: " << XmlEscape(scene_name)
+    << "</title>" << kStyle << "</head><body><h1>SmokeGS: " << XmlEscape(scene_name) << "</h1>";
+  h << "<p class=\"note\">workspace " << XmlEscape(fs::absolute(workspace).string()) << "</p>";
   const fs::path summary_path = workspace / "eval" / "summary.json";
   if (fs::exists(summary_path)) {
     const json summary = json::parse(ReadFileToString(summary_path));
@@ -165,7 +151,7 @@ void WriteSceneReport(const fs::path& workspace, const std::string& scene_name,
     chart.y_label = "PSNR (dB)";
     chart.groups = {scene_name};
     for (const json& m : summary["methods"]) {
-      h << "<tr" << (m["name"] == "final" ? " class=\"best\"" : "") << "><td>" << HtmlEscape(m.value("name", ""))
+      h << "<tr" << (m["name"] == "final" ? " class=\"best\"" : "") << "><td>" << XmlEscape(m.value("name", ""))
         << "</td><td>" << Number(m["PSNR"], 2) << "</td><td>" << Number(m["SSIM"], 4) << "</td><td>"
         << Number(m["LPIPS"], 4) << "</td><td>" << m.value("num_views", 0) << "</td></tr>";
       chart.series.push_back(m.value("name", ""));
@@ -198,7 +184,7 @@ void WriteSceneReport(const fs::path& workspace, const std::string& scene_name,
       }
       StripOptions so;
       so.panel_height = 240;
-      h << "<h3>" << HtmlEscape(key) << "</h3><img src=\"" << JpegDataUri(ComposeStrip(strip, so)) << "\">";
+      h << "<h3>" << XmlEscape(key) << "</h3><img src=\"" << JpegDataUri(ComposeStrip(strip, so)) << "\">";
     }
   }
   h << "<h2>Stages</h2>" << StageTableHtml(CollectStageManifests(workspace));
@@ -287,11 +273,11 @@ json WriteBatchSummary(const std::vector<std::pair<std::string, fs::path>>& scen
   std::ostringstream h;
   h << "<!DOCTYPE html><html><head><meta charset=\"utf-8\"><title>SmokeGS batch report</title>" << kStyle
     << "</head><body><h1>SmokeGS batch: " << rows.size() << " scenes</h1><table><tr><th>scene</th>";
-  for (const std::string& m : methods) h << "<th>" << HtmlEscape(m) << " PSNR</th><th>SSIM</th>";
+  for (const std::string& m : methods) h << "<th>" << XmlEscape(m) << " PSNR</th><th>SSIM</th>";
   h << "</tr>";
   for (const json& e : table["scenes"]) {
     const std::string scene = e["scene"];
-    h << "<tr><td>" << HtmlEscape(scene) << "</td>";
+    h << "<tr><td>" << XmlEscape(scene) << "</td>";
     for (const std::string& m : methods) h << "<td>" << Number(e[m]["PSNR"], 2) << "</td><td>" << Number(e[m]["SSIM"], 4) << "</td>";
     h << "</tr>";
   }
@@ -302,7 +288,7 @@ json WriteBatchSummary(const std::vector<std::pair<std::string, fs::path>>& scen
   for (const auto& [scene, ws] : scene_workspaces) {
     const fs::path report = ws / "report" / "report.html";
     if (fs::exists(report)) {
-      h << "<p><a href=\"" << HtmlEscape(fs::relative(report, output_dir).string()) << "\">" << HtmlEscape(scene)
+      h << "<p><a href=\"" << XmlEscape(fs::relative(report, output_dir).string()) << "\">" << XmlEscape(scene)
         << " report</a></p>";
     }
   }

@@ -7,6 +7,7 @@
 #include "smokegs/io/file_util.h"
 #include "smokegs/pipeline/batch.h"
 #include "smokegs/pipeline/pipeline.h"
+#include "smokegs/eval/plots.h"
 #include "smokegs/pipeline/report.h"
 #include "smokegs/pipeline/stage.h"
 #include "test_util.h"
@@ -134,12 +135,11 @@ TEST(Pipeline, OptionsAreChecked) {
   EXPECT_THROW(o.Check(), Error);  // not a scene
 }
 
-TEST(Report, Base64AndEscape) {
+TEST(Report, Base64) {
   EXPECT_EQ(Base64(""), "");
   EXPECT_EQ(Base64("f"), "Zg==");
   EXPECT_EQ(Base64("fo"), "Zm8=");
   EXPECT_EQ(Base64("foobar"), "Zm9vYmFy");
-  EXPECT_EQ(HtmlEscape("<a&\"b\">"), "&lt;a&amp;&quot;b&quot;&gt;");
 }
 
 TEST(Report, BatchSummaryMeans) {

@@ -23,6 +23,8 @@ struct BarChart {
 double BarChartAxisMax(const BarChart& chart);
 
 std::string BarChartSvg(const BarChart& chart, int width = 960, int height = 440);
+// &, <, >, " escaped (for SVG and HTML text and attribute values).
+std::string XmlEscape(const std::string& text);
 RgbImage RenderBarChart(const BarChart& chart, int width = 960, int height = 440);
 // Either path may be empty (skipped).
 void WriteBarChart(const BarChart& chart, const std::filesystem::path& svg_path,

@@ -23,8 +23,7 @@ std::string FormatSummaryTable(const nlohmann::json& summary);
 // Stage records of a workspace from its manifests (every */manifest.json), in start order.
 nlohmann::json CollectStageManifests(const std::filesystem::path& workspace);
 
-// HTML escaping and base64 (exposed for tests).
-std::string HtmlEscape(const std::string& text);
+// Base64 (for the report's embedded images; exposed for tests).
 std::string Base64(const std::string& bytes);
 
 // `panels`: (method, folder of its test renders); the reference folder may be empty.
