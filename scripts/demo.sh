@@ -5,8 +5,10 @@
 # vanilla 3DGS baseline (trained on the smoky frames) and the oracle (trained on the clean
 # frames), then prints the table. Re-running resumes / skips finished stages.
 # Environment: WORKSPACE (default build/demo), DEMO_PRESET (default), DEMO_ITERS (source
-# and baselines; default 2000, fewer than the method's 5,000 so the demo stays within
-# 20 minutes on 2 cores), DEMO_DONOR_ITERS (default 500, the recipe's 1,000 halved).
+# and baselines; default 1500, fewer than the method's 5,000 so the demo stays within
+# 20 minutes on 2 cores), DEMO_DONOR_ITERS (default 300, the recipe's 1,000 cut down),
+# DEMO_GAMMA (default 1: the method's gamma 0.5 brightening suits the dim real captures; on
+# this synthetic scene it costs 7 dB: pseudo-clean vs clean 12.40 dB at 0.5, 19.86 at 1).
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 "$ROOT/scripts/install_deps.sh"
@@ -14,8 +16,9 @@ ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 BIN="${BUILD_DIR:-$ROOT/build}/smokegs"
 WS="${WORKSPACE:-$ROOT/build/demo}"
 PRESET="${DEMO_PRESET:-default}"
-ITERS="${DEMO_ITERS:-2000}"
-DONOR_ITERS="${DEMO_DONOR_ITERS:-500}"
+ITERS="${DEMO_ITERS:-1500}"
+DONOR_ITERS="${DEMO_DONOR_ITERS:-300}"
+GAMMA="${DEMO_GAMMA:-1}"
 mkdir -p "$WS"
 SCENE="$WS/scene/SmokeRoom"
 if [ ! -d "$SCENE" ]; then
@@ -26,5 +29,5 @@ fi
 echo "== pipeline ($ITERS source/baseline iterations, $DONOR_ITERS per donor; the method uses 5000 / 1000)"
 "$BIN" pipeline --scene_path "$SCENE" --workspace_path "$WS/pipeline" \
   --Pipeline.baselines vanilla --Pipeline.iterations "$ITERS" --Pipeline.donor_iterations "$DONOR_ITERS" \
-  --Pipeline.quiet "${DEMO_QUIET:-0}"
+  --Dehaze.gamma "$GAMMA" --Pipeline.quiet "${DEMO_QUIET:-0}"
 echo "demo finished: restored views in $WS/pipeline/final, report $WS/pipeline/report/report.html"
