@@ -28,9 +28,12 @@ for m in "$SHARED"/workshop_colmap/sparse/0 "$SHARED"/fox_colmap/sparse/0; do
   seed cameras_binary_fuzz "$m/cameras.bin"
 done
 seed images_binary_fuzz "$SHARED/workshop_colmap/sparse/0/images.bin"
+# checkpoint_fuzz writes fresh seeds (checkpoints of its own tiny runs) into its corpus at
+# start-up, so the corpus follows the current checkpoint format.
+export SMOKEGS_CHECKPOINT_FUZZ_SEEDS="$BUILD/corpus/checkpoint_fuzz"
 mkdir -p "$BUILD/crashes"
 status=0
-printf "%-24s %10s %10s %8s %s\n" target execs execs/s cov result
+printf "%-24s %10s %10s %8s %8s %8s %s\n" target execs execs/s cov ft corpus result
 for exe in "$BUILD"/tests/fuzz/*_fuzz; do
   name="$(basename "$exe")"
   [ -n "$FILTER" ] && [[ "$name" != *"$FILTER"* ]] && continue
@@ -45,6 +48,8 @@ for exe in "$BUILD"/tests/fuzz/*_fuzz; do
   execs=$(grep -o 'stat::number_of_executed_units: *[0-9]*' "$log" | grep -o '[0-9]*$' || echo 0)
   rate=$(grep -o 'stat::average_exec_per_sec: *[0-9]*' "$log" | grep -o '[0-9]*$' || echo 0)
   cov=$(grep -o 'cov: [0-9]*' "$log" | tail -n1 | grep -o '[0-9]*' || echo 0)
-  printf "%-24s %10s %10s %8s %s\n" "$name" "$execs" "$rate" "$cov" "$result"
+  ft=$(grep -o 'ft: [0-9]*' "$log" | tail -n1 | grep -o '[0-9]*' || echo 0)
+  corp=$(grep -o 'corp: [0-9]*' "$log" | tail -n1 | grep -o '[0-9]*' || echo 0)
+  printf "%-24s %10s %10s %8s %8s %8s %s\n" "$name" "$execs" "$rate" "$cov" "$ft" "$corp" "$result"
 done
 exit $status

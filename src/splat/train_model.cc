@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <cstring>
 #include <random>
 #include <string>
 
@@ -46,11 +48,23 @@ void GaussianModel::Check() const {
   if (!AllFinite()) throw Error("Gaussian model: a parameter is not finite");
 }
 
+namespace {
+// Branch-free test of the exponent bits (all ones = Inf or NaN): it vectorises, unlike an
+// early-exit std::isfinite loop (5-8x slower on 59M floats); the trainer runs it every step.
+bool ArrayFinite(const std::vector<float>& v) {
+  uint32_t bad = 0;
+  for (const float x : v) {
+    uint32_t bits;
+    std::memcpy(&bits, &x, sizeof bits);
+    bad |= uint32_t((bits & 0x7f800000u) == 0x7f800000u);
+  }
+  return bad == 0;
+}
+}  // namespace
+
 bool GaussianModel::AllFinite() const {
-  auto finite = [](const std::vector<float>& v) {
-    return std::all_of(v.begin(), v.end(), [](float x) { return std::isfinite(x); });
-  };
-  return finite(means) && finite(log_scales) && finite(quats) && finite(opacity_logits) && finite(sh);
+  return ArrayFinite(means) && ArrayFinite(log_scales) && ArrayFinite(quats) && ArrayFinite(opacity_logits) &&
+         ArrayFinite(sh);
 }
 
 namespace {

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cctype>
+#include <cstdio>
 #include <cstring>
 #include <limits>
 #include <numeric>
@@ -602,7 +603,9 @@ void Trainer::LoadCheckpoint(const std::filesystem::path& path) {
 void Trainer::ParseCheckpoint(std::string_view bytes, const std::filesystem::path& path) {
   if (bytes.size() >= 8 && std::memcmp(bytes.data(), kMagic, 7) == 0 && bytes[7] != kMagic[7]) {
     const unsigned char v = static_cast<unsigned char>(bytes[7]);
-    const std::string version = std::isprint(v) ? std::string(1, char(v)) : "0x" + std::to_string(int(v));
+    char hex[8];
+    std::snprintf(hex, sizeof hex, "0x%02x", unsigned(v));
+    const std::string version = std::isprint(v) ? std::string(1, char(v)) : std::string(hex);
     throw FileError(path, "checkpoint format version " + version + ", this smokegs reads version " +
                               std::string(1, kMagic[7]) +
                               " (written by another SmokeGS version; train afresh without --resume)");

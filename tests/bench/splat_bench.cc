@@ -34,6 +34,7 @@
 #endif
 
 #include "smokegs/splat/rasterizer.h"
+#include "smokegs/splat/train_model.h"
 
 namespace {
 
@@ -323,6 +324,25 @@ void Args(benchmark::internal::Benchmark* b) {
 }
 
 BENCHMARK(BM_Render)->Apply(Args);
+
+// The trainer's per-step divergence check (GaussianModel::AllFinite, one pass over every
+// parameter) at SH degree 3: compare with BM_Render's fwd_ms + bwd_ms at the same n.
+void BM_ModelAllFinite(benchmark::State& state) {
+  smokegs::splat::GaussianModel m;
+  m.max_sh_degree = m.active_sh_degree = 3;
+  m.Resize(size_t(state.range(0)));
+  for (auto* v : {&m.means, &m.log_scales, &m.quats, &m.opacity_logits, &m.sh}) std::fill(v->begin(), v->end(), 0.5f);
+  bool finite = true;
+  for (auto _ : state) {
+    finite = m.AllFinite();
+    benchmark::DoNotOptimize(finite);
+  }
+  if (!finite) state.SkipWithError("model not finite");
+  const double bytes = double(m.means.size() + m.log_scales.size() + m.quats.size() + m.opacity_logits.size() +
+                              m.sh.size()) * sizeof(float);
+  state.SetBytesProcessed(int64_t(bytes) * state.iterations());
+}
+BENCHMARK(BM_ModelAllFinite)->Arg(200000)->Arg(1000000)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 }  // namespace
 
