@@ -101,7 +101,7 @@ std::vector<BatchSceneResult> RunBatch(const BatchOptions& o, const fs::path& sm
       if (log) {
         char buf[64];
         std::snprintf(buf, sizeof(buf), " (%.0f s)", r.seconds);
-        log("batch: " + scenes[i].filename().string() + (r.ok ? ": done" + std::string(buf) : ": FAILED: " + r.error));
+        log("batch: " + fs::relative(scenes[i], o.scenes_root).string() + (r.ok ? ": done" + std::string(buf) : ": FAILED: " + r.error));
       }
     }
   };
