@@ -129,6 +129,11 @@ Transforms ParseTransforms(std::string_view text, const fs::path& path) {
       f.camera.width = w;
       f.camera.height = h;
     } else {
+      // Range-check before the cast: a double outside int's range is undefined behaviour.
+      constexpr double kMaxSide = 1 << 20;
+      if (!(*in.w >= 1 && *in.w <= kMaxSide && *in.h >= 1 && *in.h <= kMaxSide)) {
+        throw FileError(path, where + "image size 'w'/'h' must be in [1, " + std::to_string(int(kMaxSide)) + "]");
+      }
       f.camera.width = static_cast<int>(*in.w);
       f.camera.height = static_cast<int>(*in.h);
     }

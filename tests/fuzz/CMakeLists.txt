@@ -10,7 +10,7 @@ file(GLOB io_srcs CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/io/*.cc)
 # The PLY reader and the model it fills (no rasterizer needed).
 set(ply_srcs ${PROJECT_SOURCE_DIR}/src/splat/ply.cc ${PROJECT_SOURCE_DIR}/src/splat/train_model.cc)
 add_library(smokegs_io_fuzz STATIC ${io_srcs} ${ply_srcs})
-target_compile_options(smokegs_io_fuzz PUBLIC -fsanitize=fuzzer-no-link,address,undefined -g -O1)
+target_compile_options(smokegs_io_fuzz PUBLIC -fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined -g -O1)
 target_include_directories(smokegs_io_fuzz PUBLIC ${SMOKEGS_COMMON_INCLUDES})
 target_link_libraries(smokegs_io_fuzz PUBLIC ${SMOKEGS_IO_DEPS})
 
@@ -19,7 +19,7 @@ target_link_libraries(smokegs_io_fuzz PUBLIC ${SMOKEGS_IO_DEPS})
 file(GLOB splat_srcs CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/splat/*.cc)
 list(REMOVE_ITEM splat_srcs ${ply_srcs})
 add_library(smokegs_splat_fuzz STATIC ${splat_srcs})
-target_compile_options(smokegs_splat_fuzz PUBLIC -fsanitize=fuzzer-no-link,address,undefined -g -O1)
+target_compile_options(smokegs_splat_fuzz PUBLIC -fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined -g -O1)
 target_link_libraries(smokegs_splat_fuzz PUBLIC smokegs_io_fuzz)
 
 file(GLOB fuzz_srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_fuzz.cc)

@@ -50,6 +50,20 @@ TEST(FuzzRegressions, EveryCommittedCrashInputIsACleanError) {
   EXPECT_GT(cases, 0u);
 }
 
+// Found by the 10-minute transforms_fuzz run: "w": 6e41 was cast to int (undefined).
+TEST(FuzzRegressions, ImageSizeOutsideIntRangeIsAClearError) {
+  for (const char* size : {"6e41", "-1e12", "0.5", "1e7"}) {
+    try {
+      ParseTransforms(std::string(R"({"fl_x": 100, "w": )") + size +
+                          R"(, "h": 10, "frames": [{"file_path": "a.png", "transform_matrix": [[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]}]})",
+                      "t.json");
+      FAIL() << size;
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find("must be in [1, 1048576]"), std::string::npos) << size << ": " << e.what();
+    }
+  }
+}
+
 TEST(FuzzRegressions, HugeJsonNumberIsMalformedJson) {
   try {
     ParseTransforms(R"({"fl_x": 1e999, "frames": []})", "t.json");
