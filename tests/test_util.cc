@@ -8,6 +8,11 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include "smokegs/io/file_util.h"
+#include "smokegs/io/image.h"
+#include "smokegs/io/transforms.h"
+#include "smokegs/io/view.h"
+
 namespace smokegs::test {
 
 TempDir::TempDir(const std::string& tag) {
@@ -58,6 +63,22 @@ int RunCommand(const std::string& command, std::string* output) {
 
 bool HaveProgram(const std::string& program) {
   return RunCommand("command -v " + program + " >/dev/null") == 0;
+}
+
+void WriteTinyTransformsScene(const std::filesystem::path& dir) {
+  std::vector<View> views;
+  EnsureDirectory(dir / "images");
+  for (int k = 0; k < 2; ++k) {
+    View v;
+    v.name = k ? "b.png" : "a.png";
+    v.camera = {16, 12, 16, 16, 8, 6};
+    v.t = Eigen::Vector3d(0.2 * k, 0, 3);
+    RgbImage image(16, 12);
+    for (size_t i = 0; i < image.data.size(); ++i) image.data[i] = float((i * 7 + k * 3) % 11) / 10.f;
+    WritePng(dir / "images" / v.name, image);
+    views.push_back(v);
+  }
+  WriteTransforms(TransformsFromViews(views, "images/"), dir / "transforms.json");
 }
 
 }  // namespace smokegs::test

@@ -32,6 +32,10 @@ int RunCommand(const std::string& command, std::string* output = nullptr);
 // True when `program` is on PATH.
 bool HaveProgram(const std::string& program);
 
+// A transforms scene of two 16x12 PNG views in front of the origin (a tiny training set):
+// dir/images/{a,b}.png + dir/transforms.json.
+void WriteTinyTransformsScene(const std::filesystem::path& dir);
+
 }  // namespace smokegs::test
 
 #define SMOKEGS_REQUIRE_SHARED(sub)                                                  \

@@ -86,22 +86,6 @@ std::string Binary() {
   return env && *env ? env : test::SmokegsBinary();
 }
 
-// A transforms scene of two 16x12 PNG views in front of the origin (a tiny training set).
-void WriteTrainScene(const fs::path& in) {
-  std::vector<View> views;
-  EnsureDirectory(in / "images");
-  for (int k = 0; k < 2; ++k) {
-    View v;
-    v.name = k ? "b.png" : "a.png";
-    v.camera = {16, 12, 16, 16, 8, 6};
-    v.t = Eigen::Vector3d(0.2 * k, 0, 3);
-    RgbImage image(16, 12);
-    for (size_t i = 0; i < image.data.size(); ++i) image.data[i] = float((i * 7 + k * 3) % 11) / 10.f;
-    WritePng(in / "images" / v.name, image);
-    views.push_back(v);
-  }
-  WriteTransforms(TransformsFromViews(views, "images/"), in / "transforms.json");
-}
 
 // An INRIA-layout PLY header and `count` zero rows, with the listed properties only.
 std::string PlyWith(const std::vector<std::string>& properties, int count) {
@@ -226,7 +210,7 @@ std::vector<Case> Cases() {
     return "__ulimit__" + convert(in / "m", out);
   }, 1, {"write failed"}});
   cases.push_back({"PLY with missing properties (render)", [=](const fs::path& in, const fs::path& out) {
-    WriteTrainScene(in);
+    test::WriteTinyTransformsScene(in);
     // An INRIA point cloud without its opacity column.
     WriteFileAtomic(in / "model.ply", PlyWith({"x", "y", "z", "nx", "ny", "nz", "f_dc_0", "f_dc_1", "f_dc_2",
                                               "scale_0", "scale_1", "scale_2", "rot_0", "rot_1", "rot_2", "rot_3"}, 3));
@@ -234,7 +218,7 @@ std::vector<Case> Cases() {
            " --output_path " + Q(out);
   }, 1, {"model.ply: PLY lacks the Gaussian property 'opacity'"}});
   cases.push_back({"checkpoint from another format version (train --resume)", [=](const fs::path& in, const fs::path& out) {
-    WriteTrainScene(in);
+    test::WriteTinyTransformsScene(in);
     // A real checkpoint of this scene, its format version byte ("SGSCKPT1") changed.
     const std::string train = Binary() + " train --input_path " + Q(in / "transforms.json") + " --output_path " +
                               Q(in / "model") + " --Train.iterations 10 --Train.random_points 40 --Train.stop_at 3";

@@ -35,19 +35,7 @@ TEST(TrainBadInput, DivergedRunStopsNamingTheStepAndKeepsTheLastGoodCheckpoint) 
   if (!fs::exists(Binary())) GTEST_SKIP() << "smokegs binary not built: " << Binary();
   test::TempDir dir;
   const fs::path in = dir / "in", model = dir / "model";
-  std::vector<View> views;
-  EnsureDirectory(in / "images");
-  for (int k = 0; k < 2; ++k) {
-    View v;
-    v.name = k ? "b.png" : "a.png";
-    v.camera = {16, 12, 16, 16, 8, 6};
-    v.t = Eigen::Vector3d(0.2 * k, 0, 3);
-    RgbImage image(16, 12);
-    for (size_t i = 0; i < image.data.size(); ++i) image.data[i] = float((i * 7 + k * 3) % 11) / 10.f;
-    WritePng(in / "images" / v.name, image);
-    views.push_back(v);
-  }
-  WriteTransforms(TransformsFromViews(views, "images/"), in / "transforms.json");
+  test::WriteTinyTransformsScene(in);
   const std::string train = Binary() + " train --input_path '" + (in / "transforms.json").string() +
                             "' --output_path '" + model.string() +
                             "' --Train.iterations 30 --Train.random_points 40 --Train.checkpoint_every 5";

@@ -21,6 +21,8 @@ std::string PassThroughHelp() {
   return sections;
 }
 
+void LogLine(const std::string& line) { std::fprintf(stderr, "== %s\n", line.c_str()); }
+
 int RunPipelineCommand(int argc, char** argv) {
   pipeline::PipelineOptions o;
   std::string donors = "ensemble_spatial,depth_prior,dual_depth,depth_ensemble", baselines;
@@ -54,11 +56,10 @@ int RunPipelineCommand(int argc, char** argv) {
   }
   o.donors = SplitList(donors);
   o.baselines = SplitList(baselines);
-  const auto log = [](const std::string& line) { std::fprintf(stderr, "== %s\n", line.c_str()); };
   const auto echo = [quiet](std::string_view text) {
     if (!quiet) std::fwrite(text.data(), 1, text.size(), stderr);
   };
-  const pipeline::PipelineResult r = pipeline::RunPipeline(o, SelfExecutable(), log, echo);
+  const pipeline::PipelineResult r = pipeline::RunPipeline(o, SelfExecutable(), LogLine, echo);
   double seconds = 0;
   for (const auto& s : r.stages) seconds += s.skipped ? 0 : s.seconds;
   std::fprintf(stderr, "pipeline: finished (%.1f s this run); restored views in %s\n", seconds, r.final_dir.c_str());
@@ -97,7 +98,6 @@ int RunBatchCommand(int argc, char** argv) {
     return 0;
   }
   o.Check();
-  const auto log = [](const std::string& line) { std::fprintf(stderr, "== %s\n", line.c_str()); };
   if (!emit_slurm.empty()) {
     const auto scenes = pipeline::FindScenes(o.scenes_root);
     WriteFileAtomic(emit_slurm, pipeline::SlurmScript(o, SelfExecutable(), scenes));
@@ -107,7 +107,7 @@ int RunBatchCommand(int argc, char** argv) {
   if (summarize_only) {
     pipeline::SummarizeBatch(o);
   } else {
-    const auto results = pipeline::RunBatch(o, SelfExecutable(), log);
+    const auto results = pipeline::RunBatch(o, SelfExecutable(), LogLine);
     int failed = 0;
     for (const auto& r : results) failed += !r.ok;
     if (failed) std::fprintf(stderr, "batch: %d of %zu scenes failed (see their pipeline.log)\n", failed, results.size());
