@@ -306,10 +306,9 @@ std::vector<Stage> BuildPipelineStages(const PipelineOptions& o) {
   if (!donor_renders.empty()) evaluated.push_back({"donor_pool", path("donor_pool/rgb")});
   std::set<std::string> baselines(o.baselines.begin(), o.baselines.end());
   if (baselines.count("vanilla") && has_clean_train) baselines.insert("oracle");
-  if (baselines.count("oracle") && !o.HasScene()) throw Error("--Pipeline.baselines oracle needs a RealX3D scene with clean val/ frames");
-  if (baselines.count("oracle") && !has_clean_train && !o.baselines.empty() &&
-      std::find(o.baselines.begin(), o.baselines.end(), "oracle") != o.baselines.end()) {
-    throw Error("--Pipeline.baselines oracle: the scene has no clean val/ frames");
+  // "vanilla" adds the oracle only when clean frames exist; asking for it without them is an error.
+  if (baselines.count("oracle") && !has_clean_train) {
+    throw Error("--Pipeline.baselines oracle needs a RealX3D scene with clean val/ frames");
   }
   std::vector<fs::path> oracle_inputs = inputs;
   oracle_inputs.insert(oracle_inputs.end(), clean_inputs.begin(), clean_inputs.end());

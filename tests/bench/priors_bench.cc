@@ -60,8 +60,8 @@ View BenchView() {
   return v;
 }
 
-void BM_CastDepth_1800x1200_500kEllipsoids(benchmark::State& state) {
-  static const DepthCaster caster = DepthCaster::FromEllipsoids(RandomEllipsoids(500000, 1));
+// One 1800x1200 frame per iteration; reports rays/s and the fraction of pixels hit.
+void CastDepthFrames(benchmark::State& state, const DepthCaster& caster) {
   const View view = BenchView();
   size_t hits = 0;
   for (auto _ : state) {
@@ -73,20 +73,16 @@ void BM_CastDepth_1800x1200_500kEllipsoids(benchmark::State& state) {
   state.counters["rays/s"] = benchmark::Counter(double(state.iterations()) * 1800 * 1200, benchmark::Counter::kIsRate);
   state.counters["hit_fraction"] = double(hits) / (1800.0 * 1200.0);
 }
+
+void BM_CastDepth_1800x1200_500kEllipsoids(benchmark::State& state) {
+  static const DepthCaster caster = DepthCaster::FromEllipsoids(RandomEllipsoids(500000, 1));
+  CastDepthFrames(state, caster);
+}
 BENCHMARK(BM_CastDepth_1800x1200_500kEllipsoids)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
 
 void BM_CastDepth_1800x1200_524kTriangleMesh(benchmark::State& state) {
   static const DepthCaster caster = DepthCaster::FromMesh(HeightField(512));
-  const View view = BenchView();
-  size_t hits = 0;
-  for (auto _ : state) {
-    const FloatImage depth = caster.CastDepth(view);
-    hits = 0;
-    for (float d : depth.data) hits += d > 0.f;
-    benchmark::DoNotOptimize(hits);
-  }
-  state.counters["rays/s"] = benchmark::Counter(double(state.iterations()) * 1800 * 1200, benchmark::Counter::kIsRate);
-  state.counters["hit_fraction"] = double(hits) / (1800.0 * 1200.0);
+  CastDepthFrames(state, caster);
 }
 BENCHMARK(BM_CastDepth_1800x1200_524kTriangleMesh)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
 
