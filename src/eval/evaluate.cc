@@ -5,7 +5,7 @@
 #include <sstream>
 
 #include "smokegs/eval/lpips.h"
-#include "smokegs/eval/view_names.h"
+#include "smokegs/io/view_names.h"
 #include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"
 

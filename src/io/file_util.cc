@@ -121,6 +121,11 @@ std::string LowerExtension(const fs::path& path) {
   return ext;
 }
 
+bool IsImageExtension(const std::string& lower_ext) {
+  return lower_ext == ".jpg" || lower_ext == ".jpeg" || lower_ext == ".png" ||
+         lower_ext == ".tif" || lower_ext == ".tiff" || lower_ext == ".bmp";
+}
+
 std::vector<fs::path> ListImageFiles(const fs::path& dir) {
   std::error_code ec;
   if (!fs::is_directory(dir, ec)) throw FileError(dir, "is not a folder");
@@ -129,11 +134,7 @@ std::vector<fs::path> ListImageFiles(const fs::path& dir) {
     if (!entry.is_regular_file()) continue;
     const std::string name = entry.path().filename().string();
     if (!name.empty() && name[0] == '.') continue;  // our temp files, hidden files
-    const std::string ext = LowerExtension(entry.path());
-    if (ext == ".jpg" || ext == ".jpeg" || ext == ".png" || ext == ".tif" || ext == ".tiff" ||
-        ext == ".bmp") {
-      files.push_back(entry.path());
-    }
+    if (IsImageExtension(LowerExtension(entry.path()))) files.push_back(entry.path());
   }
   std::sort(files.begin(), files.end());
   return files;

@@ -3,7 +3,7 @@
 #include <algorithm>
 #include <set>
 
-#include "smokegs/eval/view_names.h"
+#include "smokegs/io/view_names.h"
 #include "smokegs/harmonize/harmonize.h"
 #include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"

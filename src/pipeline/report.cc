@@ -9,7 +9,7 @@
 #include <sstream>
 
 #include "smokegs/eval/plots.h"
-#include "smokegs/eval/view_names.h"
+#include "smokegs/io/view_names.h"
 #include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"
 #include "smokegs/io/image.h"

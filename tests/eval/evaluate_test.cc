@@ -6,7 +6,6 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
-#include "smokegs/eval/view_names.h"
 #include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"
 #include "test_util.h"
@@ -23,25 +22,6 @@ RgbImage Pattern(int w, int h, float offset, uint32_t seed) {
       for (int c = 0; c < 3; ++c)
         image.pixel(x, y)[c] = std::clamp(0.5f + 0.3f * std::sin(0.4f * x + c) * std::cos(0.3f * y) + offset + u(rng), 0.f, 1.f);
   return image;
-}
-
-TEST(ViewNames, KeysMatchRealX3DAndRenderNames) {
-  EXPECT_EQ(ViewKey("0031.JPG"), "31");
-  EXPECT_EQ(ViewKey("test_0031.JPG.png"), "31");
-  EXPECT_EQ(ViewKey("/a/b/31.png"), "31");
-  EXPECT_EQ(ViewKey("render_00031.png"), "31");
-  EXPECT_EQ(ViewKey("DSC_0031.JPG"), "dsc_0031");
-  EXPECT_EQ(ViewKey("0000.png"), "0");
-  EXPECT_NE(ViewKey("0031.JPG"), ViewKey("0032.JPG"));
-  EXPECT_EQ(ViewKey("frame.v2.png"), "frame.v2");
-  EXPECT_EQ(StripImageExtensions("test_0031.JPG.png"), "test_0031");
-}
-
-TEST(ViewNames, DuplicateKeysAreAnError) {
-  test::TempDir tmp("names");
-  WritePng(tmp / "0031.png", RgbImage(2, 2, 0.5f));
-  WritePng(tmp / "test_0031.JPG.png", RgbImage(2, 2, 0.5f));
-  EXPECT_THROW(IndexImagesByViewKey(tmp.path()), Error);
 }
 
 class EvalFolders : public ::testing::Test {

@@ -48,12 +48,6 @@ void WriteModel(const fs::path& dir, bool binary, const std::function<void(Recon
   else WriteReconstructionText(m, dir);
 }
 
-std::string Replace(std::string s, const std::string& from, const std::string& to) {
-  const auto pos = s.find(from);
-  if (pos != std::string::npos) s.replace(pos, from.size(), to);
-  return s;
-}
-
 // A one-camera PINHOLE model of two 8x6 images and their files.
 void WriteWorkspace(const fs::path& in, bool write_second_image, int second_width = 8) {
   Reconstruction m;

@@ -97,7 +97,7 @@ struct HarmonizeSummary {
 std::string HarmonizedFileName(const std::string& source_name, const std::string& format);
 
 // Harmonizes every image in `source_dir` against the same-named views (matched with
-// ViewKey, see smokegs/eval/view_names.h) in each donor folder, writing to `output_dir`.
+// ViewKey, see smokegs/io/view_names.h) in each donor folder, writing to `output_dir`.
 // A view missing from a donor folder is an error unless `allow_missing` (then that donor
 // is left out for the view and a note is added). Refuses to write into an input folder.
 HarmonizeSummary HarmonizeFolders(const std::filesystem::path& source_dir,

@@ -41,6 +41,9 @@ std::vector<fs::path> ListImageFiles(const fs::path& dir);
 // Lower-cased extension with the dot (".jpg").
 std::string LowerExtension(const fs::path& path);
 
+// True for the image extensions we read, given lower-cased with the dot (".jpg").
+bool IsImageExtension(const std::string& lower_ext);
+
 // Exclusive lock on a workspace folder for the lifetime of the object: a second smokegs
 // process on the same folder is refused with an Error naming the owner's pid, instead of
 // silently interleaving writes. The lock is an flock on <dir>/.smokegs.lock, so it is

@@ -49,7 +49,10 @@ Ellipsoids GaussiansToEllipsoids(const splat::GaussianModel& model, const Ellips
 
 // Camera-space z from a closest-hit query of the ray through the pixel centre.
 struct CastOptions {
-  int rows_per_batch = 64;  // rays are generated and traced in row bands (bounded memory)
+  // Rows traced between two synchronisation points (rounded up to a multiple of 8, the
+  // tracer's tile height). Rays are generated inside the tracer's tasks, so memory does
+  // not depend on it.
+  int rows_per_batch = 64;
 };
 
 class DepthCaster {
