@@ -89,6 +89,9 @@ TEST_F(TrainCli, TrainsResumesExactlyAndRenders) {
   ASSERT_EQ(RunCommand(Train("a", ""), &log), 0) << log;
   EXPECT_NE(log.find("step 40/40"), std::string::npos) << log;
   EXPECT_NE(log.find("test PSNR"), std::string::npos) << log;  // v0 is held out
+  // Not a terminal: plain progress lines (one per evaluation at least), no \r live line.
+  EXPECT_EQ(log.find('\r'), std::string::npos) << log;
+  EXPECT_NE(log.find("step 20/40"), std::string::npos) << log;
   for (const char* f : {"point_cloud.ply", "cameras.json", "options.json", "train_log.jsonl", "checkpoint.bin"}) {
     EXPECT_TRUE(fs::exists(dir_ / "a" / f)) << f;
   }

@@ -15,6 +15,8 @@
 #include <sstream>
 #include <string>
 
+#include <unistd.h>
+
 #include <nlohmann/json.hpp>
 
 #include "../command.h"
@@ -357,6 +359,11 @@ int RunTrain(int argc, char** argv) {
   using Clock = std::chrono::steady_clock;
   const auto start = Clock::now();
   auto last_print = start;
+  // A terminal gets one live line (\r, 4 updates a second); a pipe or file (the
+  // pipeline's log.txt, a batch job's log) gets a plain line every 10 s and at each
+  // evaluation, so that logs stay readable line by line.
+  const bool live_progress = isatty(STDERR_FILENO) == 1;
+  const double print_interval_s = live_progress ? 0.25 : 10.0;
   const int start_step = trainer.step();
   double loss_avg = 0, psnr_avg = 0;
   int avg_count = 0;
@@ -394,12 +401,14 @@ int RunTrain(int argc, char** argv) {
       if (do_eval && !std::isnan(test_psnr)) line["test_psnr"] = test_psnr;
       log << line.dump() << "\n" << std::flush;
     }
-    if (std::chrono::duration<double>(now - last_print).count() > 0.25 || last) {
-      std::fprintf(stderr, "\rstep %d/%d  loss %.4f  PSNR %.2f  #G %zu  %.1f it/s  ETA %s", s.step,
+    if (std::chrono::duration<double>(now - last_print).count() > print_interval_s || last ||
+        (do_eval && !live_progress)) {
+      std::fprintf(stderr, "%sstep %d/%d  loss %.4f  PSNR %.2f  #G %zu  %.1f it/s  ETA %s",
+                   live_progress ? "\r" : "", s.step,
                    o.iterations, loss_avg / avg_count, psnr_avg / avg_count, s.num_gaussians, its,
                    FormatSeconds((o.iterations - s.step) / std::max(its, 1e-9)).c_str());
       if (!std::isnan(test_psnr)) std::fprintf(stderr, "  test PSNR %.2f", test_psnr);
-      std::fprintf(stderr, "   ");
+      std::fprintf(stderr, live_progress ? "   " : "\n");
       std::fflush(stderr);
       last_print = now;
     }
@@ -411,11 +420,12 @@ int RunTrain(int argc, char** argv) {
       throw diverged(e);
     }
     if (stop_at > 0 && s.step >= stop_at && !last) {
-      std::fprintf(stderr, "\ntrain: stopped at step %d (--Train.stop_at); continue with --resume 1\n", s.step);
+      std::fprintf(stderr, "%strain: stopped at step %d (--Train.stop_at); continue with --resume 1\n",
+                   live_progress ? "\n" : "", s.step);
       return 0;
     }
   }
-  std::fprintf(stderr, "\n");
+  if (live_progress) std::fprintf(stderr, "\n");
   if (o.iterations == start_step) test_psnr = evaluate();
   try {
     trainer.model().Check();  // the last update may have left a non-finite parameter
