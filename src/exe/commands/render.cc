@@ -1,5 +1,6 @@
 // smokegs render: RGB (PNG) and depth (float32 TIFF, camera-space z, 0 where empty) of a
 // trained model for any camera set, as OUT/rgb/<stem>.png and OUT/depth/<stem>.tiff.
+#include <chrono>
 #include <cstdio>
 #include <set>
 #include <string>
@@ -29,16 +30,20 @@ int RunRender(int argc, char** argv) {
   options.AddDefault("Render.background", &background, "white, black or r,g,b (match training)");
   if (HandleHelp(options, argc, argv)) return 0;
 
+  const std::filesystem::path out(output_path);
+  // A camera-set folder (RealX3D scene, COLMAP model) is never written into.
+  if (std::filesystem::is_directory(input_path)) CheckOutputNotInsideInput(out, input_path);
   const splat::GaussianModel model = splat::ReadModel(model_path);
   splat::RenderOptions ro;
   ParseColorOption("Render.background", background, ro.background);
   const std::vector<View> views =
       SelectViewsByName(LoadCameraSet(input_path, split), SplitList(images), "Render.images", input_path);
-  const std::filesystem::path out(output_path);
   EnsureDirectory(out / "rgb");
   EnsureDirectory(out / "depth");
   splat::RasterContext ctx;
-  for (const View& v : views) {
+  for (size_t k = 0; k < views.size(); ++k) {
+    const View& v = views[k];
+    const auto start = std::chrono::steady_clock::now();
     const splat::Camera camera = splat::Camera::FromView(v);
     splat::RenderModel(model, camera, ro, ctx);
     RgbImage rgb(camera.width, camera.height);
@@ -48,6 +53,9 @@ int RunRender(int argc, char** argv) {
     const std::string stem = std::filesystem::path(v.name).stem().string();
     WritePng(out / "rgb" / (stem + ".png"), rgb);
     WriteFloatTiff(out / "depth" / (stem + ".tiff"), depth);
+    std::fprintf(stderr, "render [%zu/%zu] %s  %dx%d  %.2f s\n", k + 1, views.size(), v.name.c_str(),
+                 camera.width, camera.height,
+                 std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
   }
   std::fprintf(stderr, "render: %zu views of %zu Gaussians -> %s\n", views.size(), model.size(),
                output_path.c_str());
