@@ -218,6 +218,13 @@ std::vector<Case> Cases() {
     return "render --model_path " + Q(in / "model.ply") + " --input_path " + Q(in / "sparse") +
            " --output_path " + Q(in / "sparse" / "renders");
   }, 1, {"inside", "inputs are never overwritten"}});
+  cases.push_back({"refine output folder holding the input model", [=](const fs::path& in, const fs::path& out) {
+    WriteWorkspace(in, true);
+    WriteFileAtomic(in / "model.ply", PlyWith({"x", "y", "z", "f_dc_0", "f_dc_1", "f_dc_2", "opacity", "scale_0",
+                                              "scale_1", "scale_2", "rot_0", "rot_1", "rot_2", "rot_3"}, 1));
+    return "refine --model_path " + Q(in / "model.ply") + " --image_path " + Q(in / "images") +
+           " --input_path " + Q(in / "sparse") + " --output_path " + Q(in);
+  }, 1, {"OUT/sparse would replace the input model", "inputs are never overwritten"}});
   cases.push_back({"checkpoint from another format version (train --resume)", [=](const fs::path& in, const fs::path& out) {
     test::WriteTinyTransformsScene(in);
     // A real checkpoint of this scene, its format version byte ("SGSCKPT1") changed.

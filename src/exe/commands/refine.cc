@@ -46,6 +46,15 @@ int RunRefine(int argc, char** argv) {
   options.AddDefault("Refine.background", &background, "white, black or r,g,b (match training)");
   if (HandleHelp(options, argc, argv)) return 0;
   ro.Check();
+  const std::filesystem::path out(output_path);
+  // OUT/sparse must never replace a scene's own sparse/ (or write into the image folder).
+  for (const auto& p : {scene_path, image_path, input_path}) {
+    if (!p.empty() && std::filesystem::is_directory(p)) CheckOutputNotInsideInput(out, p);
+  }
+  if (!input_path.empty() && IsSameOrInside(input_path, out / "sparse")) {
+    throw Error("output path " + output_path + ": OUT/sparse would replace the input model " + input_path +
+                "; choose another output folder (inputs are never overwritten)");
+  }
 
   ParseColorOption("Refine.background", background, ro.render.background);
   const splat::GaussianModel model = splat::ReadModel(model_path);
@@ -56,7 +65,6 @@ int RunRefine(int argc, char** argv) {
       SelectViewsByName(scene.train_views, SplitList(images), "Refine.images", "the training views");
   if (views.empty()) throw Error("refine: the scene has no training views");
 
-  const std::filesystem::path out(output_path);
   EnsureDirectory(out);
   std::vector<refine::NamedExposure> table;
   nlohmann::json summary = nlohmann::json::array();
