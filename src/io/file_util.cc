@@ -115,6 +115,13 @@ void CheckOutputNotInsideInput(const fs::path& output, const fs::path& input) {
   }
 }
 
+void CheckInputNotWrittenOver(const fs::path& input, const fs::path& written_dir) {
+  if (IsSameOrInside(input, written_dir)) {
+    throw Error("output folder " + written_dir.string() + " would replace the input " + input.string() +
+                "; choose another output folder (inputs are never overwritten)");
+  }
+}
+
 std::string LowerExtension(const fs::path& path) {
   std::string ext = path.extension().string();
   std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });

@@ -76,6 +76,8 @@ Eigen::Vector2d Undistorter::UndistortPoint(const Eigen::Vector2d& distorted) co
 
 size_t UndistortWorkspace(const fs::path& image_dir, const fs::path& model_dir, const fs::path& output_dir) {
   CheckOutputNotInsideInput(output_dir, image_dir);
+  CheckInputNotWrittenOver(image_dir, output_dir / "images");
+  CheckInputNotWrittenOver(model_dir, output_dir / "sparse");
   std::string note;
   Reconstruction model = ReadReconstruction(ResolveModelPath(model_dir, &note));
   std::map<uint32_t, Undistorter> undistorters;

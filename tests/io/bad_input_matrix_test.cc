@@ -224,7 +224,12 @@ std::vector<Case> Cases() {
                                               "scale_1", "scale_2", "rot_0", "rot_1", "rot_2", "rot_3"}, 1));
     return "refine --model_path " + Q(in / "model.ply") + " --image_path " + Q(in / "images") +
            " --input_path " + Q(in / "sparse") + " --output_path " + Q(in);
-  }, 1, {"OUT/sparse would replace the input model", "inputs are never overwritten"}});
+  }, 1, {"would replace the input", "inputs are never overwritten"}});
+  cases.push_back({"undistort output is the workspace it reads (would replace images/)", [=](const fs::path& in, const fs::path& out) {
+    WriteWorkspace(in, true);
+    return "undistort --image_path " + Q(in / "images") + " --input_path " + Q(in / "sparse") +
+           " --output_path " + Q(in);
+  }, 1, {"would replace the input", "inputs are never overwritten"}});
   cases.push_back({"checkpoint from another format version (train --resume)", [=](const fs::path& in, const fs::path& out) {
     test::WriteTinyTransformsScene(in);
     // A real checkpoint of this scene, its format version byte ("SGSCKPT1") changed.

@@ -117,6 +117,11 @@ TEST(Undistort, WorkspaceWritesPinholeModelAndImages) {
   EXPECT_TRUE(fs::exists(dir / "out" / "images" / "a.png"));
   EXPECT_NE(out.images.at(1).points2D[0].x, 30.5);
   EXPECT_THROW(UndistortWorkspace(dir / "images", dir / "sparse", dir / "images" / "x"), Error);
+  // The workspace itself as output would replace images/ and sparse/ with their undistorted copies.
+  const std::string before = ReadFileToString(dir / "images" / "a.png");
+  EXPECT_THROW(UndistortWorkspace(dir / "images", dir / "sparse", dir.path()), Error);
+  EXPECT_EQ(ReadFileToString(dir / "images" / "a.png"), before);
+  EXPECT_EQ(ReadReconstruction(dir / "sparse").cameras.at(1).model_id, model.cameras.at(1).model_id);
 }
 
 }  // namespace

@@ -35,6 +35,10 @@ bool IsSameOrInside(const fs::path& path, const fs::path& dir);
 // output inside input), naming both.
 void CheckOutputNotInsideInput(const fs::path& output, const fs::path& input);
 
+// Throws when `input` is `written_dir` (a folder an output step fills) or lies inside it,
+// so that the step would replace the input's files, naming both.
+void CheckInputNotWrittenOver(const fs::path& input, const fs::path& written_dir);
+
 // Image files (jpg/jpeg/png/tif/tiff/bmp, any case) directly inside `dir`, sorted by name.
 std::vector<fs::path> ListImageFiles(const fs::path& dir);
 

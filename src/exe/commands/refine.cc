@@ -51,10 +51,7 @@ int RunRefine(int argc, char** argv) {
   for (const auto& p : {scene_path, image_path, input_path}) {
     if (!p.empty() && std::filesystem::is_directory(p)) CheckOutputNotInsideInput(out, p);
   }
-  if (!input_path.empty() && IsSameOrInside(input_path, out / "sparse")) {
-    throw Error("output path " + output_path + ": OUT/sparse would replace the input model " + input_path +
-                "; choose another output folder (inputs are never overwritten)");
-  }
+  if (!input_path.empty()) CheckInputNotWrittenOver(input_path, out / "sparse");
 
   ParseColorOption("Refine.background", background, ro.render.background);
   const splat::GaussianModel model = splat::ReadModel(model_path);
