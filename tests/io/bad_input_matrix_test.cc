@@ -89,6 +89,12 @@ std::string PlyWith(const std::vector<std::string>& properties, int count) {
   return s + std::string(size_t(count) * properties.size() * 4, '\0');
 }
 
+// A valid one-Gaussian PLY (SH degree 0): for cases that must fail before the model matters.
+std::string OneGaussianPly() {
+  return PlyWith({"x", "y", "z", "f_dc_0", "f_dc_1", "f_dc_2", "opacity", "scale_0", "scale_1", "scale_2",
+                  "rot_0", "rot_1", "rot_2", "rot_3"}, 1);
+}
+
 std::vector<Case> Cases() {
   std::vector<Case> cases;
   auto convert = [](const fs::path& model, const fs::path& out) {
@@ -213,15 +219,13 @@ std::vector<Case> Cases() {
   }, 1, {"model.ply: PLY lacks the Gaussian property 'opacity'"}});
   cases.push_back({"render output inside the camera-set folder", [=](const fs::path& in, const fs::path& out) {
     WriteWorkspace(in, true);
-    WriteFileAtomic(in / "model.ply", PlyWith({"x", "y", "z", "f_dc_0", "f_dc_1", "f_dc_2", "opacity", "scale_0",
-                                              "scale_1", "scale_2", "rot_0", "rot_1", "rot_2", "rot_3"}, 1));
+    WriteFileAtomic(in / "model.ply", OneGaussianPly());
     return "render --model_path " + Q(in / "model.ply") + " --input_path " + Q(in / "sparse") +
            " --output_path " + Q(in / "sparse" / "renders");
   }, 1, {"inside", "inputs are never overwritten"}});
   cases.push_back({"refine output folder holding the input model", [=](const fs::path& in, const fs::path& out) {
     WriteWorkspace(in, true);
-    WriteFileAtomic(in / "model.ply", PlyWith({"x", "y", "z", "f_dc_0", "f_dc_1", "f_dc_2", "opacity", "scale_0",
-                                              "scale_1", "scale_2", "rot_0", "rot_1", "rot_2", "rot_3"}, 1));
+    WriteFileAtomic(in / "model.ply", OneGaussianPly());
     return "refine --model_path " + Q(in / "model.ply") + " --image_path " + Q(in / "images") +
            " --input_path " + Q(in / "sparse") + " --output_path " + Q(in);
   }, 1, {"would replace the input", "inputs are never overwritten"}});
