@@ -89,7 +89,8 @@ std::string PlyWith(const std::vector<std::string>& properties, int count) {
   return s + std::string(size_t(count) * properties.size() * 4, '\0');
 }
 
-// A valid one-Gaussian PLY (SH degree 0): for cases that must fail before the model matters.
+// A one-row PLY with the INRIA SH-degree-0 properties (all zeros): for cases that must
+// fail before the model is read.
 std::string OneGaussianPly() {
   return PlyWith({"x", "y", "z", "f_dc_0", "f_dc_1", "f_dc_2", "opacity", "scale_0", "scale_1", "scale_2",
                   "rot_0", "rot_1", "rot_2", "rot_3"}, 1);
