@@ -46,6 +46,20 @@ std::string NowIso() {
   return buf;
 }
 
+// Only folders this runner made (holding a manifest.json, or nothing) are ever cleared: a
+// user's own folder that happens to carry a stage's name is refused, never deleted.
+void CheckStageFolderIsOurs(const fs::path& dir) {
+  std::error_code ec;
+  if (!fs::exists(dir, ec)) return;
+  if (!fs::is_directory(dir, ec)) {
+    throw FileError(dir, "is in the way of a pipeline stage folder; move it or choose another --workspace_path");
+  }
+  if (!fs::exists(dir / "manifest.json", ec) && !fs::is_empty(dir, ec)) {
+    throw FileError(dir, "exists but is not a SmokeGS stage folder (no manifest.json), so the pipeline will "
+                         "not clear it; move it or choose another --workspace_path");
+  }
+}
+
 }  // namespace
 
 std::string HashString(const std::string& text) {
@@ -119,6 +133,8 @@ std::vector<StageRecord> StageRunner::Run(const std::vector<Stage>& stages, cons
     for (const Stage& s : stages) names += (names.empty() ? "" : ", ") + s.name;
     throw Error("--Pipeline.from_stage: no stage named '" + force_from + "' (stages: " + names + ")");
   }
+  // Before any stage runs, so that a refused workspace is left as it was.
+  for (const Stage& s : stages) CheckStageFolderIsOurs(workspace_ / s.name);
   std::map<std::string, std::string> keys;
   std::vector<StageRecord> records;
   bool forcing = false;

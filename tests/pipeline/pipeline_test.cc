@@ -100,6 +100,31 @@ TEST(Stage, RunnerSkipsResumesAndRestarts) {
   EXPECT_THROW(runner.Run(stages, "nope"), Error);
 }
 
+TEST(Stage, UserFolderWithAStageNameIsNeverCleared) {
+  TempDir dir;
+  const fs::path ws = dir / "ws";
+  Write(ws / "b" / "my_notes.txt", "the user's own file");
+  EnsureDirectory(ws / "a");  // empty: as left by a kill before its manifest was written
+  StageRunner runner(ws, "/bin/sh", {}, {});
+  const std::vector<Stage> stages = {
+      {"a", {{"-c", "echo a > " + (ws / "a" / "out.txt").string()}}, {}, {}, {}, ""},
+      {"b", {{"-c", "true"}}, {}, {"a"}, {}, ""},
+  };
+  try {
+    runner.Run(stages, "");
+    FAIL() << "expected an error";
+  } catch (const Error& e) {
+    const std::string what = e.what();
+    EXPECT_NE(what.find((ws / "b").string()), std::string::npos) << what;
+    EXPECT_NE(what.find("not a SmokeGS stage folder"), std::string::npos) << what;
+  }
+  EXPECT_EQ(ReadFileToString(ws / "b" / "my_notes.txt"), "the user's own file");
+  EXPECT_FALSE(fs::exists(ws / "a" / "out.txt"));  // refused before any stage ran
+  fs::remove_all(ws / "b");
+  runner.Run(stages, "");
+  EXPECT_EQ(ReadFileToString(ws / "a" / "out.txt"), "a\n");
+}
+
 TEST(Stage, FailureNamesStageAndLog) {
   TempDir dir;
   StageRunner runner(dir / "ws", "/bin/sh", {}, {});
