@@ -153,6 +153,17 @@ TEST_F(SfmCliTest, EmptyFolderIsAClearError) {
   EXPECT_FALSE(fs::exists(ws / "sfm_summary.json"));
 }
 
+TEST_F(SfmCliTest, AUsersOwnModelInTheWorkspaceIsRefusedNotReplaced) {
+  const fs::path ws = dir_->path() / "ws_user_model";
+  fs::create_directories(ws / "sparse" / "0");
+  std::ofstream(ws / "sparse" / "0" / "cameras.txt") << "# the user's own model\n";
+  const auto before = Snapshot(ws);
+  std::string log;
+  EXPECT_NE(test::RunCommand(Sfm(scene_ / "val", ws), &log), 0);
+  EXPECT_NE(log.find((ws / "sparse").string() + ": exists and was not written by smokegs sfm"), std::string::npos) << log;
+  EXPECT_EQ(Snapshot(ws), before);
+}
+
 TEST_F(SfmCliTest, GarbageImagesAreAClearErrorWithTheLogKept) {
   const fs::path garbage = dir_->path() / "garbage";
   fs::create_directories(garbage);

@@ -449,6 +449,16 @@ SfmSummary RunSfm(const fs::path& image_path_in, const fs::path& workspace, cons
                                          "' folder, which smokegs sfm replaces; use another --workspace_path");
     }
   }
+  // Earlier products are replaced only when an earlier smokegs sfm wrote them: a user's
+  // own model or database in the workspace is refused, not deleted.
+  const fs::path products_marker = workspace / ".smokegs_sfm_products";
+  const bool earlier_products_are_ours = fs::exists(products_marker) || fs::exists(workspace / "sfm_summary.json");
+  for (const char* product : {"sparse", "sparse_all", "database.db"}) {
+    if (!earlier_products_are_ours && fs::exists(workspace / product)) {
+      throw FileError(workspace / product, "exists and was not written by smokegs sfm, which replaces it: "
+                                           "move it away or use another --workspace_path");
+    }
+  }
   EnsureDirectory(workspace);
   WorkspaceLock lock(workspace);
   const bool will_undistort = !IsPinholeModel(options.camera_model);
@@ -571,6 +581,7 @@ SfmSummary RunSfm(const fs::path& image_path_in, const fs::path& workspace, cons
   summary.image_path = needs_undistortion ? fs::absolute(workspace / "images") : image_path;
 
   // 5. Publish: replace the previous run's products, the summary last.
+  WriteFileAtomic(products_marker, "sparse/, sparse_all/ and database.db were written by smokegs sfm\n");
   RemoveIfExists(workspace / "sfm_summary.json");
   RemoveIfExists(workspace / "database.db");
   Rename(database, workspace / "database.db");
