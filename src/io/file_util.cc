@@ -115,6 +115,13 @@ void CheckOutputNotInsideInput(const fs::path& output, const fs::path& input) {
   }
 }
 
+void CheckOutputNotInsideInputFolders(const fs::path& output, std::initializer_list<fs::path> inputs) {
+  for (const fs::path& input : inputs) {
+    std::error_code ec;
+    if (!input.empty() && fs::is_directory(input, ec)) CheckOutputNotInsideInput(output, input);
+  }
+}
+
 void CheckInputNotWrittenOver(const fs::path& input, const fs::path& written_dir) {
   if (IsSameOrInside(input, written_dir)) {
     throw Error("output folder " + written_dir.string() + " would replace the input " + input.string() +
@@ -122,11 +129,12 @@ void CheckInputNotWrittenOver(const fs::path& input, const fs::path& written_dir
   }
 }
 
-std::string LowerExtension(const fs::path& path) {
-  std::string ext = path.extension().string();
-  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
-  return ext;
+std::string ToLowerAscii(std::string text) {
+  std::transform(text.begin(), text.end(), text.begin(), [](unsigned char c) { return std::tolower(c); });
+  return text;
 }
+
+std::string LowerExtension(const fs::path& path) { return ToLowerAscii(path.extension().string()); }
 
 bool IsImageExtension(const std::string& lower_ext) {
   return lower_ext == ".jpg" || lower_ext == ".jpeg" || lower_ext == ".png" ||

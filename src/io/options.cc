@@ -7,6 +7,7 @@
 #include <sstream>
 
 #include "smokegs/io/error.h"
+#include "smokegs/io/file_util.h"
 
 namespace smokegs {
 namespace {
@@ -114,8 +115,7 @@ void OptionManager::Assign(Option& option, const std::string& value) {
         if constexpr (std::is_same_v<T, std::string>) {
           *p = value;
         } else if constexpr (std::is_same_v<T, bool>) {
-          std::string v = value;
-          std::transform(v.begin(), v.end(), v.begin(), ::tolower);
+          const std::string v = ToLowerAscii(value);
           if (v == "1" || v == "true" || v == "yes" || v == "on") *p = true;
           else if (v == "0" || v == "false" || v == "no" || v == "off") *p = false;
           else throw Error(where + "expected 0/1 or true/false, got '" + value + "'");

@@ -12,17 +12,14 @@ std::string StripImageExtensions(std::string name) {
   while (true) {
     const auto dot = name.rfind('.');
     if (dot == std::string::npos || dot == 0) return name;
-    // Lower-cased by hand: fs::path(".png").extension() is empty (a dot file's stem).
-    std::string ext = name.substr(dot);
-    std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
-    if (!IsImageExtension(ext)) return name;
+    // Not LowerExtension: fs::path(".png").extension() is empty (a dot file's stem).
+    if (!IsImageExtension(ToLowerAscii(name.substr(dot)))) return name;
     name.resize(dot);
   }
 }
 
 std::string ViewKey(const std::string& file_name) {
-  std::string key = StripImageExtensions(std::filesystem::path(file_name).filename().string());
-  std::transform(key.begin(), key.end(), key.begin(), [](unsigned char c) { return std::tolower(c); });
+  std::string key = ToLowerAscii(StripImageExtensions(std::filesystem::path(file_name).filename().string()));
   for (const std::string prefix : {"test_", "train_", "val_", "render_", "pred_", "gt_"}) {
     if (key.size() > prefix.size() && key.compare(0, prefix.size(), prefix) == 0) {
       key = key.substr(prefix.size());

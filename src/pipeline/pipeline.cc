@@ -142,9 +142,7 @@ void PipelineOptions::Check() const {
   if (iterations <= 0 || donor_iterations <= 0) throw Error("--Pipeline iteration counts must be > 0");
   if (checkpoint_every <= 0) throw Error("--Pipeline.checkpoint_every must be > 0");
   const fs::path ws(workspace_path);
-  for (const std::string& in : {scene_path, image_path, input_path}) {
-    if (!in.empty() && fs::is_directory(in)) CheckOutputNotInsideInput(ws, in);
-  }
+  CheckOutputNotInsideInputFolders(ws, {scene_path, image_path, input_path});
 }
 
 std::vector<Stage> BuildPipelineStages(const PipelineOptions& o) {

@@ -4,6 +4,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <functional>
+#include <initializer_list>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -35,12 +36,19 @@ bool IsSameOrInside(const fs::path& path, const fs::path& dir);
 // output inside input), naming both.
 void CheckOutputNotInsideInput(const fs::path& output, const fs::path& input);
 
+// CheckOutputNotInsideInput for each input that names an existing folder; empty paths and
+// files (a transforms .json, a .ply) are skipped.
+void CheckOutputNotInsideInputFolders(const fs::path& output, std::initializer_list<fs::path> inputs);
+
 // Throws when `input` is `written_dir` (a folder an output step fills) or lies inside it,
 // so that the step would replace the input's files, naming both.
 void CheckInputNotWrittenOver(const fs::path& input, const fs::path& written_dir);
 
 // Image files (jpg/jpeg/png/tif/tiff/bmp, any case) directly inside `dir`, sorted by name.
 std::vector<fs::path> ListImageFiles(const fs::path& dir);
+
+// ASCII lower case.
+std::string ToLowerAscii(std::string text);
 
 // Lower-cased extension with the dot (".jpg").
 std::string LowerExtension(const fs::path& path);

@@ -45,7 +45,7 @@ int RunDepthPrior(int argc, char** argv) {
   if (model_path.empty() && mesh_path.empty()) throw Error("depth_prior: give --model_path or --mesh_path");
 
   const std::filesystem::path out(output_path);
-  if (std::filesystem::is_directory(input_path)) CheckOutputNotInsideInput(out, input_path);
+  CheckOutputNotInsideInputFolders(out, {input_path});
   const priors::CameraSetWithPoints cameras = priors::LoadCameraSetWithPoints(input_path, split);
 
   const auto t0 = std::chrono::steady_clock::now();

@@ -48,9 +48,7 @@ int RunRefine(int argc, char** argv) {
   ro.Check();
   const std::filesystem::path out(output_path);
   // OUT/sparse must never replace a scene's own sparse/ (or write into the image folder).
-  for (const auto& p : {scene_path, image_path, input_path}) {
-    if (!p.empty() && std::filesystem::is_directory(p)) CheckOutputNotInsideInput(out, p);
-  }
+  CheckOutputNotInsideInputFolders(out, {scene_path, image_path, input_path});
   if (!input_path.empty()) CheckInputNotWrittenOver(input_path, out / "sparse");
 
   ParseColorOption("Refine.background", background, ro.render.background);

@@ -32,7 +32,7 @@ int RunRender(int argc, char** argv) {
 
   const std::filesystem::path out(output_path);
   // A camera-set folder (RealX3D scene, COLMAP model) is never written into.
-  if (std::filesystem::is_directory(input_path)) CheckOutputNotInsideInput(out, input_path);
+  CheckOutputNotInsideInputFolders(out, {input_path});
   const splat::GaussianModel model = splat::ReadModel(model_path);
   splat::RenderOptions ro;
   ParseColorOption("Render.background", background, ro.background);

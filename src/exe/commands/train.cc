@@ -266,9 +266,7 @@ int RunTrain(int argc, char** argv) {
   const std::filesystem::path out(output_path);
   // A second smokegs process on the same model folder is refused, not interleaved.
   const WorkspaceLock workspace_lock(out);
-  for (const auto& p : {scene_path, image_path, input_path}) {
-    if (!p.empty() && std::filesystem::is_directory(p)) CheckOutputNotInsideInput(out, p);
-  }
+  CheckOutputNotInsideInputFolders(out, {scene_path, image_path, input_path});
 
   std::vector<splat::TrainView> views;
   std::vector<splat::Camera> cameras;
