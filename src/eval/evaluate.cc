@@ -85,7 +85,7 @@ void FinalizeMeans(EvalResult* r) {
 }
 
 EvalResult EvaluateFolders(const std::filesystem::path& prediction_dir, const std::filesystem::path& reference_dir,
-                           const EvalOptions& options, LpipsModel* lpips) {
+                           const EvalOptions& options, LpipsModel* lpips, const PredictionTransform& transform) {
   options.Check();
   EvalResult result;
   const SsimOptions ssim = SsimOptions::FromName(options.ssim_window);
@@ -108,7 +108,7 @@ EvalResult EvaluateFolders(const std::filesystem::path& prediction_dir, const st
                                         " but its reference " + p.reference.string() + " is " +
                                         std::to_string(ref.width) + "x" + std::to_string(ref.height));
     }
-    result.views.push_back(EvaluatePair(p.name, pred, ref, ssim, lpips));
+    result.views.push_back(EvaluatePair(p.name, transform ? transform(pred, ref) : pred, ref, ssim, lpips));
   }
   FinalizeMeans(&result);
   return result;

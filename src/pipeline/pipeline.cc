@@ -17,6 +17,7 @@ using Args = std::vector<std::string>;
 
 namespace {
 
+const std::string kColorOracleStage = "diagnostics/color_oracle";
 const std::set<std::string> kDonorBranches = {"ensemble_spatial", "depth_prior", "dual_depth", "depth_ensemble"};
 
 bool UsesDepth(const std::string& branch) { return branch != "ensemble_spatial"; }
@@ -298,10 +299,25 @@ std::vector<Stage> BuildPipelineStages(const PipelineOptions& o) {
                       "LAB Reinhard harmonization against the donor ensemble"});
   }
 
+  // 7b. Diagnostic that READS THE REFERENCE (never a result): the source render
+  // Reinhard-transferred to the clean test view's own LAB statistics, through the same
+  // blur and JPEG as final. final vs color_oracle shows how much of the remaining error
+  // is global colour, i.e. what a perfect clean-colour estimate would give.
+  if (!reference_dir.empty()) {
+    Args h{"harmonize", "--source_path", path("source/render/rgb"), "--reference_paths", reference_dir.string(),
+           "--output_path", path(kColorOracleStage)};
+    Append(h, Section(o, "Harmonize", {"--Harmonize.include_source"}));
+    Append(h, {"--Harmonize.include_source", "0"});
+    stages.push_back({kColorOracleStage, {h}, [test_views](const fs::path& dir) { RenameToTestNames(dir, test_views); },
+                      {"source"}, {reference_dir},
+                      "DIAGNOSTIC (reads the clean references): source render with the reference's LAB statistics"});
+  }
+
   // 8. Baselines.
   std::vector<std::pair<std::string, std::string>> evaluated = {{"final", path("final")}, {"source", path("source/render/rgb")}};
   for (const std::string& b : o.donors) evaluated.push_back({"donor_" + b, path("donors/" + b + "/render/rgb")});
   if (!donor_renders.empty()) evaluated.push_back({"donor_pool", path("donor_pool/rgb")});
+  if (!reference_dir.empty()) evaluated.push_back({"color_oracle", path(kColorOracleStage)});
   std::set<std::string> baselines(o.baselines.begin(), o.baselines.end());
   if (baselines.count("vanilla") && has_clean_train) baselines.insert("oracle");
   // "vanilla" adds the oracle only when clean frames exist; asking for it without them is an error.

@@ -82,14 +82,35 @@ std::string Base64(const std::string& bytes) {
   return out;
 }
 
+const char* const kReferenceDiagnosticNote =
+    "color_oracle (diagnostic) reads the clean references: the source render given each reference's own LAB "
+    "statistics. It shows how much of the error is global colour; it is not a result.";
+
+bool IsReferenceDiagnostic(const std::string& method) { return method == "color_oracle"; }
+
+std::string MethodLabel(const std::string& method) {
+  return IsReferenceDiagnostic(method) ? method + " (diagnostic)" : method;
+}
+
+namespace {
+bool HasReferenceDiagnostic(const json& methods) {
+  for (const json& m : methods) {
+    if (IsReferenceDiagnostic(m.is_string() ? m.get<std::string>() : m.value("name", ""))) return true;
+  }
+  return false;
+}
+}  // namespace
+
 json WriteEvalSummary(const fs::path& workspace, const std::vector<std::string>& methods) {
   json summary = {{"methods", json::array()}};
   for (const std::string& m : methods) {
     const fs::path file = workspace / "eval" / m / "results.json";
     if (!fs::exists(file)) continue;
     const json r = json::parse(ReadFileToString(file));
-    summary["methods"].push_back({{"name", m}, {"PSNR", r.value("PSNR", json())}, {"SSIM", r.value("SSIM", json())},
-                                  {"LPIPS", r.value("LPIPS", json())}, {"num_views", r.value("num_views", 0)}});
+    json row = {{"name", m}, {"PSNR", r.value("PSNR", json())}, {"SSIM", r.value("SSIM", json())},
+                {"LPIPS", r.value("LPIPS", json())}, {"num_views", r.value("num_views", 0)}};
+    if (IsReferenceDiagnostic(m)) row["diagnostic"] = kReferenceDiagnosticNote;
+    summary["methods"].push_back(row);
   }
   // The method's headline: ours (final) against the plain 3DGS baseline.
   double ours = NAN, vanilla = NAN;
@@ -107,13 +128,14 @@ std::string FormatSummaryTable(const json& summary) {
   std::ostringstream s;
   s << "| method | PSNR | SSIM | LPIPS | views |\n|---|---:|---:|---:|---:|\n";
   for (const json& m : summary.value("methods", json::array())) {
-    s << "| " << m.value("name", "") << " | " << Number(m.value("PSNR", json()), 2) << " | "
+    s << "| " << MethodLabel(m.value("name", "")) << " | " << Number(m.value("PSNR", json()), 2) << " | "
       << Number(m.value("SSIM", json()), 4) << " | " << Number(m.value("LPIPS", json()), 4) << " | "
       << m.value("num_views", 0) << " |\n";
   }
   if (summary.contains("psnr_gain_over_vanilla")) {
     s << "\nfinal - vanilla PSNR: " << Number(summary["psnr_gain_over_vanilla"], 2) << " dB\n";
   }
+  if (HasReferenceDiagnostic(summary.value("methods", json::array()))) s << "\n" << kReferenceDiagnosticNote << "\n";
   return s.str();
 }
 
@@ -151,13 +173,14 @@ void WriteSceneReport(const fs::path& workspace, const std::string& scene_name,
     chart.y_label = "PSNR (dB)";
     chart.groups = {scene_name};
     for (const json& m : summary["methods"]) {
-      h << "<tr" << (m["name"] == "final" ? " class=\"best\"" : "") << "><td>" << XmlEscape(m.value("name", ""))
+      h << "<tr" << (m["name"] == "final" ? " class=\"best\"" : "") << "><td>" << XmlEscape(MethodLabel(m.value("name", "")))
         << "</td><td>" << Number(m["PSNR"], 2) << "</td><td>" << Number(m["SSIM"], 4) << "</td><td>"
         << Number(m["LPIPS"], 4) << "</td><td>" << m.value("num_views", 0) << "</td></tr>";
-      chart.series.push_back(m.value("name", ""));
+      chart.series.push_back(MethodLabel(m.value("name", "")));
       chart.values.push_back({NumberOr(m["PSNR"], NAN)});
     }
     h << "</table>";
+    if (HasReferenceDiagnostic(summary["methods"])) h << "<p class=\"note\">" << XmlEscape(kReferenceDiagnosticNote) << "</p>";
     if (summary.contains("psnr_gain_over_vanilla")) {
       h << "<p>final − vanilla 3DGS: <b>" << Number(summary["psnr_gain_over_vanilla"], 2) << " dB</b></p>";
     }
@@ -169,6 +192,7 @@ void WriteSceneReport(const fs::path& workspace, const std::string& scene_name,
   std::vector<std::pair<std::string, std::map<std::string, fs::path>>> indexed;
   for (const auto& [name, dir] : panels) {
     if (name.rfind("donor_", 0) == 0 && name != "donor_pool") continue;  // donors individually: table only
+    if (IsReferenceDiagnostic(name)) continue;  // diagnostics: table only
     if (fs::exists(dir)) indexed.push_back({name, IndexImagesByViewKey(dir)});
   }
   if (!reference_dir.empty() && fs::exists(reference_dir)) indexed.push_back({"reference", IndexImagesByViewKey(reference_dir)});
@@ -215,7 +239,7 @@ json WriteBatchSummary(const std::vector<std::pair<std::string, fs::path>>& scen
   md << "| scene |";
   csv << "scene";
   for (const std::string& m : methods) {
-    md << " " << m << " PSNR | " << m << " SSIM |";
+    md << " " << MethodLabel(m) << " PSNR | " << MethodLabel(m) << " SSIM |";
     csv << "," << m << "_PSNR," << m << "_SSIM";
   }
   md << "\n|---|";
@@ -226,7 +250,7 @@ json WriteBatchSummary(const std::vector<std::pair<std::string, fs::path>>& scen
   BarChart chart;
   chart.title = "test PSNR per scene";
   chart.y_label = "PSNR (dB)";
-  chart.series = methods;
+  for (const std::string& m : methods) chart.series.push_back(MethodLabel(m));
   chart.values.assign(methods.size(), {});
   for (const auto& [scene, by_method] : rows) {
     json entry = {{"scene", scene}};
@@ -265,6 +289,7 @@ json WriteBatchSummary(const std::vector<std::pair<std::string, fs::path>>& scen
   table["mean"] = mean;
   if (!missing.empty()) md << "\nnot evaluated (no eval/summary.json): " << missing.dump() << "\n";
   WriteFileAtomic(output_dir / "summary.json", table.dump(2) + "\n");
+  if (HasReferenceDiagnostic(json(methods))) md << "\n" << kReferenceDiagnosticNote << "\n";
   WriteFileAtomic(output_dir / "summary.md", md.str());
   WriteFileAtomic(output_dir / "summary.csv", csv.str());
   if (!chart.groups.empty() && !methods.empty()) {
@@ -273,7 +298,7 @@ json WriteBatchSummary(const std::vector<std::pair<std::string, fs::path>>& scen
   std::ostringstream h;
   h << "<!DOCTYPE html><html><head><meta charset=\"utf-8\"><title>SmokeGS batch report</title>" << kStyle
     << "</head><body><h1>SmokeGS batch: " << rows.size() << " scenes</h1><table><tr><th>scene</th>";
-  for (const std::string& m : methods) h << "<th>" << XmlEscape(m) << " PSNR</th><th>SSIM</th>";
+  for (const std::string& m : methods) h << "<th>" << XmlEscape(MethodLabel(m)) << " PSNR</th><th>SSIM</th>";
   h << "</tr>";
   for (const json& e : table["scenes"]) {
     const std::string scene = e["scene"];
@@ -284,6 +309,7 @@ json WriteBatchSummary(const std::vector<std::pair<std::string, fs::path>>& scen
   h << "<tr class=\"best\"><td>mean</td>";
   for (const std::string& m : methods) h << "<td>" << Number(mean[m]["PSNR"], 2) << "</td><td>" << Number(mean[m]["SSIM"], 4) << "</td>";
   h << "</tr></table>";
+  if (HasReferenceDiagnostic(json(methods))) h << "<p class=\"note\">" << XmlEscape(kReferenceDiagnosticNote) << "</p>";
   if (!chart.groups.empty() && !methods.empty()) h << BarChartSvg(chart, 960, 400);
   for (const auto& [scene, ws] : scene_workspaces) {
     const fs::path report = ws / "report" / "report.html";

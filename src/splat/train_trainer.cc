@@ -46,9 +46,10 @@ void TrainOptions::Check() const {
   if (iterations < 0) throw Error("--Train.iterations must be >= 0");
   if (lambda_dssim < 0 || lambda_dssim > 1) throw Error("--Train.lambda_dssim must be in [0, 1]");
   if (!(target_gamma > 0)) throw Error("--Train.target_gamma must be > 0");
-  if (densify_every <= 0 || sh_increase_every <= 0 || opacity_reset_every <= 0) {
-    throw Error("--Train densify_every, sh_increase_every and opacity_reset_every must be > 0");
+  if (densify_every <= 0 || sh_increase_every <= 0) {
+    throw Error("--Train densify_every and sh_increase_every must be > 0");
   }
+  if (opacity_reset_every < 0) throw Error("--Train.opacity_reset_every must be >= 0 (0: no reset)");
   if (max_gaussians <= 0) throw Error("--Train.max_gaussians must be > 0");
   // (The means' rate decays log-linearly: both ends must be positive.)
   if (!(lr_means > 0 && lr_means_final > 0 && std::isfinite(lr_means) && std::isfinite(lr_means_final))) {
@@ -255,7 +256,7 @@ StepStats Trainer::Step() {
 
   if (densifying) {
     if (iteration > options_.densify_from && iteration % options_.densify_every == 0) Densify();
-    if (iteration % options_.opacity_reset_every == 0) ResetOpacity();
+    if (options_.opacity_reset_every > 0 && iteration % options_.opacity_reset_every == 0) ResetOpacity();
   }
   stats.num_gaussians = model_.size();
   return stats;
@@ -471,7 +472,7 @@ void Trainer::Densify() {
   std::vector<float> radii = max_radii_;
   radii.resize(n + m, 0.f);
   // Prune: transparent, and (after the first opacity reset) oversized.
-  const bool prune_size = step_ > options_.opacity_reset_every;
+  const bool prune_size = options_.opacity_reset_every > 0 && step_ > options_.opacity_reset_every;
   const float min_logit = InverseSigmoid(options_.prune_opacity);
   for (size_t i = 0; i < n + m; ++i) {
     if (model_.opacity_logits[i] < min_logit) keep[i] = 0;

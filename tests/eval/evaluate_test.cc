@@ -106,6 +106,38 @@ TEST_F(EvalFolders, SizeMismatchNamesTheFile) {
   }
 }
 
+TEST_F(EvalFolders, TransformIsAppliedToEachPredictionWithItsReference) {
+  const EvalResult plain = EvaluateFolders(tmp_ / "pred", tmp_ / "scene" / "test", EvalOptions{}, nullptr);
+  // Halfway to the reference: every view's error halves (+6.02 dB).
+  const auto halfway = [](const RgbImage& pred, const RgbImage& ref) {
+    RgbImage out = pred;
+    for (size_t i = 0; i < out.data.size(); ++i) out.data[i] = 0.5f * (pred.data[i] + ref.data[i]);
+    return out;
+  };
+  const EvalResult moved = EvaluateFolders(tmp_ / "pred", tmp_ / "scene" / "test", EvalOptions{}, nullptr, halfway);
+  ASSERT_EQ(moved.views.size(), plain.views.size());
+  for (size_t i = 0; i < plain.views.size(); ++i) {
+    EXPECT_NEAR(moved.views[i].psnr - plain.views[i].psnr, 20 * std::log10(2.0), 1e-3) << plain.views[i].name;
+  }
+}
+
+TEST_F(EvalFolders, ColorOracleDiagnosticIsLabelledAndRemovesTheColourOffset) {
+  if (!std::filesystem::exists(test::SmokegsBinary())) GTEST_SKIP() << "smokegs binary not built";
+  std::string out;
+  const std::string cmd = test::SmokegsBinary() + " evaluate --pred_path " + (tmp_ / "pred").string() +
+                          " --scene_path " + (tmp_ / "scene").string() + " --output_path " + (tmp_ / "res").string() +
+                          " --Eval.color_oracle 1";
+  ASSERT_EQ(test::RunCommand(cmd, &out), 0) << out;
+  EXPECT_NE(out.find("color_oracle (DIAGNOSTIC: reads the references, not a result)"), std::string::npos) << out;
+  const auto plain = nlohmann::json::parse(ReadFileToString(tmp_ / "res" / "results.json"));
+  const auto oracle = nlohmann::json::parse(ReadFileToString(tmp_ / "res" / "color_oracle" / "results.json"));
+  // The predictions are the references' pattern with other noise and a brightness offset:
+  // given the references' statistics, the offset goes and PSNR rises.
+  EXPECT_GT(oracle["PSNR"].get<double>(), plain["PSNR"].get<double>() + 3);
+  EXPECT_NE(oracle["notes"].dump().find("DIAGNOSTIC"), std::string::npos) << oracle.dump();
+  EXPECT_FALSE(plain.contains("notes") && plain["notes"].dump().find("DIAGNOSTIC") != std::string::npos);
+}
+
 TEST_F(EvalFolders, Cli) {
   if (!std::filesystem::exists(test::SmokegsBinary())) GTEST_SKIP() << "smokegs binary not built";
   std::string out;

@@ -230,7 +230,21 @@ TEST(PipelineCli, TinySceneEndToEndAndRerunSkips) {
     EXPECT_TRUE(names.count(n)) << n;
   }
   EXPECT_TRUE(summary.contains("psnr_gain_over_vanilla"));
+  // The colour diagnostic reads the references: evaluated, and labelled as such wherever
+  // it is shown (never a bare method row).
+  ASSERT_TRUE(names.count("color_oracle"));
+  for (const auto& m : summary["methods"]) {
+    EXPECT_EQ(m.contains("diagnostic"), m["name"] == "color_oracle") << m.dump();
+  }
+  for (const auto& entry : fs::directory_iterator(dir / "scene/SmokeRoom/test")) {
+    EXPECT_TRUE(fs::exists(dir / "ws/diagnostics/color_oracle" / entry.path().filename())) << entry.path().filename();
+  }
+  const std::string md = ReadFileToString(dir / "ws/eval/summary.md");
+  EXPECT_NE(md.find("| color_oracle (diagnostic) |"), std::string::npos) << md;
+  EXPECT_NE(md.find("reads the clean references"), std::string::npos) << md;
   const std::string html = ReadFileToString(dir / "ws/report/report.html");
+  EXPECT_NE(html.find("color_oracle (diagnostic)"), std::string::npos);
+  EXPECT_NE(html.find("it is not a result"), std::string::npos);
   EXPECT_NE(html.find("<svg"), std::string::npos);
   EXPECT_NE(html.find("data:image/jpeg;base64,"), std::string::npos);
   EXPECT_EQ(html.find("src=\"/"), std::string::npos);  // nothing linked from disk

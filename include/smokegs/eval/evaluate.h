@@ -11,6 +11,7 @@
 #pragma once
 
 #include <filesystem>
+#include <functional>
 #include <optional>
 #include <string>
 #include <vector>
@@ -69,9 +70,14 @@ ViewMetrics EvaluatePair(const std::string& name, const RgbImage& prediction, co
 // Means are over views (PSNR mean of per-view PSNRs, as 3DGS and RealX3D report).
 void FinalizeMeans(EvalResult* result);
 
-// Reads, matches, evaluates. `lpips` may be null (LPIPS then null).
+// Maps a prediction before it is scored, given its reference (e.g. the color_oracle
+// diagnostic: the prediction with the reference's own colour statistics).
+using PredictionTransform = std::function<RgbImage(const RgbImage& prediction, const RgbImage& reference)>;
+
+// Reads, matches, evaluates. `lpips` may be null (LPIPS then null). With `transform`, each
+// prediction is scored as transform(prediction, reference).
 EvalResult EvaluateFolders(const std::filesystem::path& prediction_dir, const std::filesystem::path& reference_dir,
-                           const EvalOptions& options, LpipsModel* lpips);
+                           const EvalOptions& options, LpipsModel* lpips, const PredictionTransform& transform = {});
 
 nlohmann::json ResultsJson(const EvalResult& result);
 nlohmann::json PerViewJson(const EvalResult& result);

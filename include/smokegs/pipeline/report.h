@@ -17,6 +17,13 @@ namespace smokegs::pipeline {
 // {"methods": [{"name", "PSNR", "SSIM", "LPIPS", "num_views"}...]} and summary.md.
 nlohmann::json WriteEvalSummary(const std::filesystem::path& workspace, const std::vector<std::string>& methods);
 
+// Methods that read the clean references (color_oracle): diagnostics of where the error
+// is, never results. Tables and charts show them under MethodLabel (" (diagnostic)"
+// appended) with kReferenceDiagnosticNote beneath.
+bool IsReferenceDiagnostic(const std::string& method);
+std::string MethodLabel(const std::string& method);
+extern const char* const kReferenceDiagnosticNote;
+
 // Markdown table of a summary.json (methods as rows).
 std::string FormatSummaryTable(const nlohmann::json& summary);
 

@@ -47,8 +47,10 @@ struct TrainOptions {
   int densify_every = 100;
   float densify_grad_threshold = 2e-4f;  // in NDC units (INRIA)
   float percent_dense = 0.01f;           // clone below, split above this * extent
-  int opacity_reset_every = 3000;
+  int opacity_reset_every = 3000;        // 0: never (DeriveSchedule: runs under 15,000 steps)
   float prune_opacity = 0.005f;
+  // The defaults above are INRIA's 30,000-step schedule; `smokegs train` replaces them by
+  // DeriveSchedule(iterations) (train_schedule.h) unless given explicitly.
   float prune_screen_size = 20.f;  // px, applied after the first opacity reset
   float prune_world_size = 0.1f;   // * extent, applied after the first opacity reset
   int64_t max_gaussians = 2000000;  // memory cap (see kBytesPerGaussian)

@@ -1,10 +1,12 @@
 // smokegs evaluate: PSNR (float and 8-bit), SSIM, LPIPS of predictions vs references.
+#include <filesystem>
 #include <iostream>
 #include <memory>
 
 #include "../command.h"
 #include "smokegs/eval/evaluate.h"
 #include "smokegs/eval/lpips.h"
+#include "smokegs/harmonize/harmonize.h"
 #include "smokegs/io/error.h"
 #include "smokegs/io/options.h"
 
@@ -13,6 +15,7 @@ namespace {
 
 int RunEvaluate(int argc, char** argv) {
   std::string pred_path, ref_path, scene_path, output_path;
+  bool color_oracle = false;
   EvalOptions o;
   OptionManager options("evaluate",
                         "Evaluate predicted views against clean references: PSNR on float and on 8-bit\n"
@@ -29,6 +32,10 @@ int RunEvaluate(int argc, char** argv) {
   options.AddDefault("Eval.match_by_order", &o.match_by_order, "pair sorted file lists when no view names match");
   options.AddDefault("Eval.allow_missing", &o.allow_missing, "skip references that have no prediction");
   options.AddDefault("Eval.scene_name", &o.scene_name, "scene name for eval_test.json (default: from the reference path)");
+  options.AddDefault("Eval.color_oracle", &color_oracle,
+                     "also score the predictions given each reference's own LAB mean/std (Reinhard transfer) into "
+                     "OUT/color_oracle/: a DIAGNOSTIC that reads the reference (how much error is global colour), "
+                     "never a result");
   if (HandleHelp(options, argc, argv)) return 0;
   o.Check();
   if (ref_path.empty() == scene_path.empty()) throw Error("give exactly one of --ref_path and --scene_path");
@@ -48,6 +55,15 @@ int RunEvaluate(int argc, char** argv) {
   std::cout << "SSIM: " << result.ssim_description << "\n" << FormatEvalTable(result);
   WriteEvalFiles(result, output_path);
   std::cout << "wrote results.json, per_view.json, eval_test.json to " << output_path << "\n";
+  if (color_oracle) {
+    const auto to_reference_colours = [](const RgbImage& pred, const RgbImage& ref) { return ReinhardTransfer(pred, ref); };
+    EvalResult oracle = EvaluateFolders(pred_path, ref_path, o, lpips.get(), to_reference_colours);
+    oracle.notes.push_back("DIAGNOSTIC, reads the references: predictions given each reference's LAB statistics");
+    const std::filesystem::path dir = std::filesystem::path(output_path) / "color_oracle";
+    WriteEvalFiles(oracle, dir);
+    std::cout << "color_oracle (DIAGNOSTIC: reads the references, not a result): PSNR " << oracle.psnr << " SSIM "
+              << oracle.ssim << " -> " << dir.string() << "\n";
+  }
   return 0;
 }
 

@@ -26,6 +26,7 @@
 #include "smokegs/io/options.h"
 #include "smokegs/io/scene.h"
 #include "smokegs/splat/ply.h"
+#include "smokegs/splat/train_schedule.h"
 #include "smokegs/splat/train_trainer.h"
 #include "third_party_glue/flann/knn.h"
 
@@ -112,6 +113,48 @@ std::string FormatSeconds(double s) {
   return buf;
 }
 
+// The value following `--name` in argv, or "" (read before the options are registered:
+// the schedule's defaults, shown by -h, depend on the run length and branch).
+std::string PrescanOption(int argc, char** argv, const std::string& name) {
+  for (int i = 1; i + 1 < argc; ++i) {
+    if (argv[i] == "--" + name) return argv[i + 1];
+  }
+  return "";
+}
+
+// The derived schedule of `o.iterations` steps of `o.branch`, except what the user gave.
+void ApplyDerivedSchedule(const OptionManager* options, TrainOptions& o) {
+  splat::ApplySchedule(splat::DeriveSchedule(o.iterations, o.branch),
+                       [options](const std::string& name) { return options && options->WasSet(name); }, o);
+}
+
+// Whether the run settled: the mean logged loss and the Gaussian count over the last
+// tenth of the steps against the tenth before (from train_log.jsonl, so a resumed run
+// reports the whole run).
+nlohmann::json SettlingSummary(const std::filesystem::path& log_path, int iterations) {
+  const int tenth = std::max(1, iterations / 10);
+  double sum[2] = {0, 0};
+  int count[2] = {0, 0};
+  int64_t gaussians[2] = {0, 0};
+  std::istringstream log(ReadFileToString(log_path));
+  std::string line;
+  while (std::getline(log, line)) {
+    const auto j = nlohmann::json::parse(line, nullptr, false);
+    if (j.is_discarded() || !j.contains("step") || !j.contains("loss")) continue;
+    const int step = j["step"].get<int>();
+    const int window = step > iterations - tenth ? 1 : step > iterations - 2 * tenth ? 0 : -1;
+    if (window < 0) continue;
+    sum[window] += j["loss"].get<double>();
+    ++count[window];
+    gaussians[window] = j.value("num_gaussians", int64_t(0));
+  }
+  if (count[0] == 0 || count[1] == 0) return nullptr;
+  const double before = sum[0] / count[0], last = sum[1] / count[1];
+  return {{"steps", {iterations - 2 * tenth + 1, iterations}}, {"loss_previous_tenth", before},
+          {"loss_last_tenth", last}, {"loss_change", last / before - 1},
+          {"gaussians_previous_tenth", gaussians[0]}, {"gaussians_last_tenth", gaussians[1]}};
+}
+
 int RunTrain(int argc, char** argv) {
   std::string scene_path, image_path, input_path, output_path, background = "white";
   std::string exclude_images;
@@ -124,6 +167,17 @@ int RunTrain(int argc, char** argv) {
   std::string branch_name = "source", pseudo_clean_path, depth_prior_path, sparse_depth_path;
   TrainOptions o;
   splat::SmokeOptions& so = o.smoke;
+  // Defaults of the schedule options as derived for this command line (-h shows them);
+  // set again below from the parsed values. Malformed values are reported by Parse.
+  try {
+    const std::string branch_arg = PrescanOption(argc, argv, "Train.branch");
+    if (!branch_arg.empty()) o.branch = splat::ParseTrainBranch(branch_arg);
+    const std::string iterations_arg = PrescanOption(argc, argv, "Train.iterations");
+    o.iterations = iterations_arg.empty() ? splat::DefaultIterations(o.branch) : std::stoi(iterations_arg);
+  } catch (const std::exception&) {
+    o.branch = splat::TrainBranch::kSource;
+  }
+  ApplyDerivedSchedule(nullptr, o);
   OptionManager options("train",
                         "Train a 3D Gaussian Splatting model (INRIA recipe on the CPU rasterizer). "
                         "Writes OUT/point_cloud.ply, cameras.json, options.json, train_log.jsonl.");
@@ -145,14 +199,14 @@ int RunTrain(int argc, char** argv) {
   options.AddDefault("Train.lr_opacity", &o.lr_opacity, "");
   options.AddDefault("Train.lr_scales", &o.lr_scales, "");
   options.AddDefault("Train.lr_quats", &o.lr_quats, "");
-  options.AddDefault("Train.sh_increase_every", &o.sh_increase_every, "active SH degree +1 every N steps");
+  options.AddDefault("Train.sh_increase_every", &o.sh_increase_every, "active SH degree +1 every N steps (derived: iterations / 10, at most 1000)");
   options.AddDefault("Train.densify", &o.densify, "adaptive density control");
-  options.AddDefault("Train.densify_from", &o.densify_from, "");
-  options.AddDefault("Train.densify_until", &o.densify_until, "last densification step (source branch default: min(15000, iterations / 2))");
-  options.AddDefault("Train.densify_every", &o.densify_every, "");
+  options.AddDefault("Train.densify_from", &o.densify_from, "first densification step (derived: min(500, iterations / 5))");
+  options.AddDefault("Train.densify_until", &o.densify_until, "densification stops here (derived: min(15000, iterations / 2); the rest settles)");
+  options.AddDefault("Train.densify_every", &o.densify_every, "steps between densifications (derived: iterations / 20 in [10, 100])");
   options.AddDefault("Train.densify_grad_threshold", &o.densify_grad_threshold, "view-space (NDC) gradient threshold");
   options.AddDefault("Train.percent_dense", &o.percent_dense, "clone below / split above this * extent");
-  options.AddDefault("Train.opacity_reset_every", &o.opacity_reset_every, "");
+  options.AddDefault("Train.opacity_reset_every", &o.opacity_reset_every, "0 = never (derived: iterations / 10 from 15,000 steps, else 0)");
   options.AddDefault("Train.prune_opacity", &o.prune_opacity, "");
   options.AddDefault("Train.max_gaussians", &max_gaussians,
                      "cap on the count (about " + std::to_string(splat::kBytesPerGaussian) + " bytes each while training)");
@@ -187,7 +241,7 @@ int RunTrain(int argc, char** argv) {
   options.AddDefault("Smoke.lr_offset", &so.lr_offset, "");
   options.AddDefault("Smoke.lr_airlight", &so.lr_airlight, "");
   options.AddDefault("Smoke.lr_grid", &so.lr_grid, "");
-  options.AddDefault("Smoke.warmup", &so.warmup, "steps before the smoke parameters start to learn");
+  options.AddDefault("Smoke.warmup", &so.warmup, "steps before the smoke parameters start to learn (derived: min(200, iterations / 5))");
   options.AddDefault("Smoke.min_beta", &so.min_beta, "floor of beta");
   options.AddDefault("Smoke.clean_prior_weight", &so.clean_prior_weight, "weight of the confidence-weighted L1 to the pseudo-clean frame");
   options.AddDefault("Smoke.confidence_floor", &so.confidence_floor, "floor of the confidence (1 - |pseudo_clean - smoky|)^2");
@@ -198,11 +252,8 @@ int RunTrain(int argc, char** argv) {
   if (HandleHelp(options, argc, argv)) return 0;
   o.branch = splat::ParseTrainBranch(branch_name);
   if (!options.WasSet("Train.iterations")) o.iterations = splat::DefaultIterations(o.branch);
-  // INRIA densifies for the first half of its 30k steps; shorter runs keep that ratio
-  // (a 5,000-step run that densified until 15,000 would never settle, and its opacity
-  // reset at 3,000 would leave too few steps to recover). Donors (1,000 steps from a
-  // trained geometry's points) keep densifying to their end.
-  if (!options.WasSet("Train.densify_until") && o.branch == splat::TrainBranch::kSource) o.densify_until = std::min(o.densify_until, o.iterations / 2);
+  // The schedule scales with the run length (train_schedule.h); explicit options win.
+  ApplyDerivedSchedule(&options, o);
   if (!options.WasSet("Train.seed")) seed = static_cast<int>(splat::DefaultSeed(o.branch));
   const std::vector<std::string> pseudo_clean_dirs = SplitList(pseudo_clean_path);
   if (sparse_depth_path.empty()) sparse_depth_path = depth_prior_path;
@@ -306,6 +357,7 @@ int RunTrain(int argc, char** argv) {
     std::fprintf(stderr, "train: no SfM points; %zu random Gaussians in the camera bounds\n", model.size());
   }
 
+  std::fprintf(stderr, "train: schedule: %s\n", splat::DescribeSchedule(o).c_str());
   splat::Trainer trainer(std::move(model), std::move(views), o, extent);
   const auto checkpoint = out / "checkpoint.bin";
   const bool resuming = resume && std::filesystem::exists(checkpoint);
@@ -434,7 +486,18 @@ int RunTrain(int argc, char** argv) {
   splat::WritePly(out / "point_cloud.ply", trainer.model());
   WriteFileAtomic(out / "cameras.json", CamerasJson(train).dump(1));
   nlohmann::json opts = options.Values();
-  nlohmann::json summary = {{"options", opts}, {"scene_extent", extent},
+  const nlohmann::json schedule = {{"iterations", o.iterations},
+                                   {"densify_from", o.densify_from},
+                                   {"densify_until", o.densify_until},
+                                   {"densify_every", o.densify_every},
+                                   {"densify_grad_threshold", o.densify_grad_threshold},
+                                   {"opacity_reset_every", o.opacity_reset_every},
+                                   {"sh_increase_every", o.sh_increase_every},
+                                   {"lr_means", o.lr_means},
+                                   {"lr_means_final", o.lr_means_final},
+                                   {"smoke_warmup", o.smoke.warmup},
+                                   {"text", splat::DescribeSchedule(o)}};
+  nlohmann::json summary = {{"options", opts}, {"schedule", schedule}, {"scene_extent", extent},
                             {"num_gaussians", trainer.model().size()},
                             {"train_views", train.size()}, {"test_views", test.size()}};
   nlohmann::json test_names = nlohmann::json::array();
@@ -452,6 +515,17 @@ int RunTrain(int argc, char** argv) {
     summary["branch"] = branch_name;
   }
   if (!std::isnan(test_psnr)) summary["test_psnr"] = test_psnr;
+  log.close();
+  const nlohmann::json settling = SettlingSummary(out / "train_log.jsonl", o.iterations);
+  if (!settling.is_null()) {
+    summary["settling"] = settling;
+    std::fprintf(stderr,
+                 "train: settling: mean loss %.5f over the last tenth of the steps vs %.5f the tenth before "
+                 "(%+.1f %%); %lld Gaussians (were %lld)\n",
+                 settling["loss_last_tenth"].get<double>(), settling["loss_previous_tenth"].get<double>(),
+                 100 * settling["loss_change"].get<double>(), settling["gaussians_last_tenth"].get<long long>(),
+                 settling["gaussians_previous_tenth"].get<long long>());
+  }
   WriteFileAtomic(out / "options.json", summary.dump(1));
   if (checkpoint_every > 0) trainer.SaveCheckpoint(checkpoint);
   std::fprintf(stderr, "train: %zu Gaussians -> %s", trainer.model().size(),
