@@ -51,6 +51,12 @@ void DehazeOptions::Check() const {
   if (!(airlight_fraction > 0.0 && airlight_fraction <= 1.0)) {
     fail("airlight_fraction", "must be in (0, 1], got " + Text(airlight_fraction));
   }
+  if (!(airlight_clip > 0.0 && airlight_clip <= 1.0)) {
+    fail("airlight_clip", "must be in (0, 1] (1 = keep every pixel), got " + Text(airlight_clip));
+  }
+  if (airlight_scope != "frame" && airlight_scope != "scene") {
+    fail("airlight_scope", "must be 'frame' or 'scene', got '" + airlight_scope + "'");
+  }
   if (airlight_method != "brightest" && airlight_method != "mean") {
     fail("airlight_method", "must be 'brightest' or 'mean', got '" + airlight_method + "'");
   }
@@ -145,6 +151,24 @@ Airlight EstimateAirlight(const RgbImage& image, const FloatImage& dark,
   // the threshold bin in one pass so only that bin's ties need sorting (a full
   // nth_element over all pixels would cost more than the rest of the pipeline's steps).
   const float* d = dark.data.data();
+  std::vector<float> unclipped;  // dark with the clipped pixels sent to the bottom
+  if (options.airlight_clip < 1.0) {
+    // Clipped: the patch (dark channel) or the pixel itself (its darkest channel: the rim
+    // of a window, whose patch reaches outside it) at or above the clip level.
+    const float clip = float(options.airlight_clip);
+    const float* px = image.data.data();
+    unclipped.assign(d, d + total);
+    size_t kept = 0;
+    for (size_t i = 0; i < total; ++i) {
+      const float own = std::min({px[3 * i], px[3 * i + 1], px[3 * i + 2]});
+      if (unclipped[i] >= clip || own >= clip) unclipped[i] = -1.f;  // below every real value
+      else ++kept;
+    }
+    if (kept > 0) {
+      count = std::min(count, kept);
+      d = unclipped.data();
+    }
+  }
   float lo = d[0], hi = d[0];
   for (size_t i = 1; i < total; ++i) {
     lo = std::min(lo, d[i]);
@@ -302,16 +326,33 @@ DehazeResult Dehaze(const RgbImage& image, const DehazeOptions& options) {
   return result;
 }
 
+Airlight MedianAirlight(const std::vector<Airlight>& frames) {
+  if (frames.empty()) throw Error("MedianAirlight: no frames");
+  Airlight median{};
+  std::vector<float> values(frames.size());
+  for (int c = 0; c < 3; ++c) {
+    for (size_t i = 0; i < frames.size(); ++i) values[i] = frames[i][c];
+    std::sort(values.begin(), values.end());
+    const size_t n = values.size();
+    median[c] = n % 2 ? values[n / 2] : 0.5f * (values[n / 2 - 1] + values[n / 2]);
+  }
+  return median;
+}
+
 void DehazeInto(const RgbImage& image, const DehazeOptions& options, DehazeResult* result,
-                DehazeWorkspace* ws) {
+                DehazeWorkspace* ws, const Airlight* given_airlight) {
   if (!result || !ws) throw Error("DehazeInto: missing result or workspace");
   CheckRgb(image, "Dehaze");
   options.Check();
   for (float v : image.data) {
     if (!std::isfinite(v)) throw Error("Dehaze: input image contains NaN or Inf values");
   }
-  DarkChannelInto(image, options.patch_size, &ws->dark);
-  result->A = EstimateAirlight(image, ws->dark, options);
+  if (given_airlight) {
+    result->A = *given_airlight;
+  } else {
+    DarkChannelInto(image, options.patch_size, &ws->dark);
+    result->A = EstimateAirlight(image, ws->dark, options);
+  }
   EstimateTransmissionInto(image, result->A, options, &ws->raw_transmission);
   GreyInto(image, &ws->grey);
   GuidedFilterInto(ws->grey, ws->raw_transmission, options.GuidedWindow(), options.guided_eps,

@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cstdio>
 #include <mutex>
+#include <optional>
 #include <set>
 #include <vector>
 
@@ -66,6 +67,8 @@ nlohmann::json OptionsJson(const DehazeOptions& o) {
                         {"Dehaze.omega", o.omega},
                         {"Dehaze.airlight_fraction", o.airlight_fraction},
                         {"Dehaze.airlight_method", o.airlight_method},
+                        {"Dehaze.airlight_clip", o.airlight_clip},
+                        {"Dehaze.airlight_scope", o.airlight_scope},
                         {"Dehaze.guided_radius", o.guided_radius},
                         {"Dehaze.guided_window", o.guided_window},
                         {"Dehaze.guided_eps", o.guided_eps},
@@ -114,13 +117,49 @@ DehazeFolderSummary DehazeFolder(const DehazeFolderOptions& folder_options,
   };
   tbb::enumerable_thread_specific<Buffers> buffers;
 
+  tbb::task_arena arena(folder_options.num_threads > 0 ? folder_options.num_threads
+                                                       : tbb::task_arena::automatic);
+  auto for_each_file = [&](const auto& body) {
+    arena.execute([&] {
+      tbb::parallel_for(tbb::blocked_range<size_t>(0, files.size(), 1),
+                        [&](const tbb::blocked_range<size_t>& range) {
+                          for (size_t i = range.begin(); i != range.end(); ++i) body(i);
+                        });
+    });
+  };
+
+  // "scene" scope: every frame's own estimate first, then one A (their median) for all.
+  std::optional<Airlight> scene_airlight;
+  std::vector<Airlight> frame_airlight;
+  if (options.airlight_scope == "scene") {
+    frame_airlight.resize(files.size());
+    for_each_file([&](size_t i) {
+      try {
+        const RgbImage image = ReadImage(files[i]);
+        frame_airlight[i] = EstimateAirlight(image, DarkChannel(image, options.patch_size), options);
+      } catch (const std::exception& e) {
+        errors[i] = e.what();
+      }
+    });
+    std::vector<Airlight> estimated;
+    for (size_t i = 0; i < files.size(); ++i) {
+      if (errors[i].empty()) estimated.push_back(frame_airlight[i]);
+    }
+    if (!estimated.empty()) scene_airlight = MedianAirlight(estimated);
+    if (scene_airlight && folder_options.progress) {
+      std::fprintf(stderr, "dehaze: scene airlight A = (%.3f, %.3f, %.3f), median over %zu frames\n",
+                   (*scene_airlight)[0], (*scene_airlight)[1], (*scene_airlight)[2], estimated.size());
+    }
+  }
+
   auto process = [&](size_t i) {
     const fs::path& in = files[i];
+    if (!errors[i].empty()) return;  // failed while estimating the scene airlight
     try {
       ImageFileInfo info;
       const RgbImage image = ReadImage(in, &info);
       Buffers& buf = buffers.local();
-      DehazeInto(image, options, &buf.result, &buf.workspace);
+      DehazeInto(image, options, &buf.result, &buf.workspace, scene_airlight ? &*scene_airlight : nullptr);
       const DehazeResult& result = buf.result;
       WriteLikeInput(out_dir / in.filename(), result.J, info.bit_depth);
       if (folder_options.write_transmission) {
@@ -146,14 +185,7 @@ DehazeFolderSummary DehazeFolder(const DehazeFolderOptions& folder_options,
     }
   };
 
-  tbb::task_arena arena(folder_options.num_threads > 0 ? folder_options.num_threads
-                                                       : tbb::task_arena::automatic);
-  arena.execute([&] {
-    tbb::parallel_for(tbb::blocked_range<size_t>(0, files.size(), 1),
-                      [&](const tbb::blocked_range<size_t>& range) {
-                        for (size_t i = range.begin(); i != range.end(); ++i) process(i);
-                      });
-  });
+  for_each_file(process);
 
   size_t failed = 0;
   std::string first_error;
@@ -172,10 +204,19 @@ DehazeFolderSummary DehazeFolder(const DehazeFolderOptions& folder_options,
     images[name] = {airlight[i][0], airlight[i][1], airlight[i][2]};
     summary.airlight[name] = airlight[i];
   }
-  const nlohmann::json doc = {{"airlight_order", "RGB"},
-                              {"input_path", summary.input_dir.string()},
-                              {"options", OptionsJson(options)},
-                              {"images", images}};
+  nlohmann::json doc = {{"airlight_order", "RGB"},
+                        {"input_path", summary.input_dir.string()},
+                        {"options", OptionsJson(options)},
+                        {"images", images}};
+  if (scene_airlight) {
+    // "images" holds the A used (the scene's); the frames' own estimates beside it.
+    doc["scene_airlight"] = {(*scene_airlight)[0], (*scene_airlight)[1], (*scene_airlight)[2]};
+    nlohmann::json frames = nlohmann::json::object();
+    for (size_t i = 0; i < files.size(); ++i) {
+      frames[files[i].filename().string()] = {frame_airlight[i][0], frame_airlight[i][1], frame_airlight[i][2]};
+    }
+    doc["frame_airlight"] = frames;
+  }
   WriteFileAtomic(out_dir / "airlight.json", doc.dump(1) + "\n");
   return summary;
 }

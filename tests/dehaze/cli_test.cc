@@ -187,6 +187,37 @@ TEST(DehazeCli, BadOptionsAndMissingInputAreErrors) {
   EXPECT_NE(log.find("Dehaze.guided_radius"), std::string::npos) << log;
 }
 
+TEST(DehazeFolderLibrary, SceneScopeUsesOneAirlightForEveryFrame) {
+  // Three frames of one smoke with slightly different estimates: "scene" dehazes all of
+  // them with the per-channel median, recorded beside the frames' own estimates.
+  test::TempDir tmp("dehaze_scene_scope");
+  const fs::path in = tmp / "in";
+  fs::create_directories(in);
+  const Airlight veils[] = {{0.80f, 0.80f, 0.80f}, {0.84f, 0.76f, 0.70f}, {0.90f, 0.70f, 0.75f}};
+  for (int i = 0; i < 3; ++i) {
+    WritePng(in / ("f" + std::to_string(i) + ".png"), test::MakeSyntheticHaze(90, 60, veils[i]).hazy);
+  }
+  DehazeFolderOptions f;
+  f.image_path = in;
+  f.output_path = tmp / "frame";
+  f.progress = false;
+  DehazeOptions o;
+  const auto per_frame = DehazeFolder(f, o);
+  o.airlight_scope = "scene";
+  f.output_path = tmp / "scene";
+  const auto scene = DehazeFolder(f, o);
+  std::vector<Airlight> estimates;
+  for (const auto& [name, a] : per_frame.airlight) estimates.push_back(a);
+  const Airlight median = MedianAirlight(estimates);
+  for (const auto& [name, a] : scene.airlight) EXPECT_EQ(a, median) << name;
+  const auto doc = nlohmann::json::parse(ReadFileToString(tmp / "scene" / "airlight.json"));
+  EXPECT_FLOAT_EQ(doc["scene_airlight"][1].get<float>(), median[1]);
+  EXPECT_FLOAT_EQ(doc["frame_airlight"]["f2.png"][0].get<float>(), per_frame.airlight.at("f2.png")[0]);
+  EXPECT_EQ(doc["options"]["Dehaze.airlight_scope"], "scene");
+  // f0's own estimate is far from the median: its pseudo-clean frame changes.
+  EXPECT_NE(ReadFileToString(tmp / "frame" / "f0.png"), ReadFileToString(tmp / "scene" / "f0.png"));
+}
+
 TEST(DehazeFolderLibrary, GreyAndTinyImagesInAFolder) {
   // Library-level (no binary needed): a grey-scale PNG and a 1-pixel PNG go through.
   test::TempDir tmp("dehaze_folder_lib");

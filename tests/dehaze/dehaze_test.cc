@@ -89,6 +89,57 @@ TEST(Airlight, BrightestAndMeanPickTheHaziestRegion) {
   }
 }
 
+TEST(Airlight, ClippedEmittersAreNotTakenForTheAirlight) {
+  // A warm veil (known A) with a clipped white "window": the plain estimate takes the
+  // window; with airlight_clip the veil's own colour is found again.
+  const Airlight A = {0.86f, 0.78f, 0.66f};
+  auto s = MakeSyntheticHaze(240, 180, A);
+  for (int y = 10; y < 50; ++y) {
+    for (int x = 150; x < 200; ++x) {
+      float* p = s.hazy.pixel(x, y);
+      p[0] = p[1] = p[2] = 1.f;
+    }
+  }
+  DehazeOptions o;
+  const FloatImage dark = DarkChannel(s.hazy, o.patch_size);
+  const Airlight plain = EstimateAirlight(s.hazy, dark, o);
+  for (int c = 0; c < 3; ++c) EXPECT_FLOAT_EQ(plain[c], 1.f);  // fooled by the window
+  o.airlight_clip = 0.97;
+  const Airlight robust = EstimateAirlight(s.hazy, dark, o);
+  for (int c = 0; c < 3; ++c) EXPECT_NEAR(robust[c], A[c], 0.03) << "channel " << c;
+  // Everything clipped: all pixels are candidates again (no empty set).
+  RgbImage white(20, 20, 1.f);
+  const Airlight w = EstimateAirlight(white, DarkChannel(white, o.patch_size), o);
+  for (int c = 0; c < 3; ++c) EXPECT_FLOAT_EQ(w[c], 1.f);
+  o.airlight_clip = 0;
+  EXPECT_THROW(o.Check(), Error);
+  o.airlight_clip = 1;
+  o.airlight_scope = "room";
+  EXPECT_THROW(o.Check(), Error);
+}
+
+TEST(Airlight, MedianOfFramesAndGivenAirlight) {
+  const Airlight m = MedianAirlight({{0.9f, 0.1f, 0.5f}, {0.7f, 0.3f, 0.4f}, {0.8f, 0.2f, 0.9f}});
+  EXPECT_FLOAT_EQ(m[0], 0.8f);
+  EXPECT_FLOAT_EQ(m[1], 0.2f);
+  EXPECT_FLOAT_EQ(m[2], 0.5f);
+  const Airlight even = MedianAirlight({{0.2f, 0.2f, 0.2f}, {0.4f, 0.6f, 0.8f}});
+  EXPECT_FLOAT_EQ(even[1], 0.4f);
+  EXPECT_THROW(MedianAirlight({}), Error);
+  // A given airlight is used as is: the same as estimating when it is the estimate.
+  const auto s = MakeSyntheticHaze(120, 90, {0.8f, 0.85f, 0.9f});
+  DehazeOptions o;
+  DehazeResult estimated, given;
+  DehazeWorkspace ws;
+  DehazeInto(s.hazy, o, &estimated, &ws);
+  DehazeInto(s.hazy, o, &given, &ws, &estimated.A);
+  EXPECT_EQ(given.J.data, estimated.J.data);
+  const Airlight other = {0.5f, 0.5f, 0.5f};
+  DehazeInto(s.hazy, o, &given, &ws, &other);
+  EXPECT_EQ(given.A, other);
+  EXPECT_NE(given.J.data, estimated.J.data);
+}
+
 TEST(Airlight, BrightestTakesTheBrightestCandidateAndMeanAveragesThem) {
   // 100x100 = 10000 pixels, 0.1 % -> 10 candidates. A flat dark image with an 8x8 bright
   // block (dark channel 0.6 over 64 > 10 pixels of its inner part) with one extra-bright

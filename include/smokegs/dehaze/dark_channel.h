@@ -69,6 +69,14 @@ struct DehazeOptions {
   double omega = 0.95;               // fraction of haze removed, (0, 1]
   double airlight_fraction = 0.001;  // top fraction of dark-channel pixels (0.1 %)
   std::string airlight_method = "brightest";  // "brightest" (He et al.) or "mean" (He-Zhang)
+  // Pixels whose dark channel or own darkest channel is at or above this are not airlight
+  // candidates: clipped windows and lamps (near white in every channel) are brighter than
+  // any smoke. 1 = keep every pixel
+  // (the method). When every pixel is excluded, all are used again.
+  double airlight_clip = 1.0;
+  // "frame": A per image (the method). "scene": one smoke, one A for a folder: the per-channel
+  // median of the frames' own estimates (DehazeFolder; a single image is its own scene).
+  std::string airlight_scope = "frame";
   int guided_radius = 61;            // guided-filter radius r: window 2r+1
   int guided_window = 0;             // > 0: explicit OpenCV-anchored box width (reference: 60)
   double guided_eps = 1e-3;          // guided-filter regulariser (guide in [0,1])
@@ -132,7 +140,11 @@ struct DehazeWorkspace {
 // Dehaze() writing into *result and reusing its buffers and the workspace's: on a run of
 // same-size frames nothing is allocated after the first (fresh pages are expensive:
 // see tests/bench/dehaze_bench.cc). Same output as Dehaze().
+// With `given_airlight`, A is not estimated (result->A = *given_airlight).
 void DehazeInto(const RgbImage& image, const DehazeOptions& options, DehazeResult* result,
-                DehazeWorkspace* workspace);
+                DehazeWorkspace* workspace, const Airlight* given_airlight = nullptr);
+
+// Per-channel median of per-frame airlights (the "scene" scope). Throws on an empty list.
+Airlight MedianAirlight(const std::vector<Airlight>& frames);
 
 }  // namespace smokegs
