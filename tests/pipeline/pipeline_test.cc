@@ -230,6 +230,14 @@ TEST(PipelineCli, TinySceneEndToEndAndRerunSkips) {
     EXPECT_TRUE(names.count(n)) << n;
   }
   EXPECT_TRUE(summary.contains("psnr_gain_over_vanilla"));
+  // The schedule scales with the run: even 60-step donors densify (the fixed INRIA
+  // schedule started at step 500), then settle.
+  for (const char* donor : {"ensemble_spatial", "depth_ensemble"}) {
+    const auto model = nlohmann::json::parse(ReadFileToString(dir / "ws/donors" / donor / "model/options.json"));
+    EXPECT_GT(model["num_gaussians"].get<int64_t>(), model["initial_gaussians"].get<int64_t>()) << donor;
+    EXPECT_EQ(model["schedule"]["densify_until"].get<int>(), 30) << donor;
+    EXPECT_TRUE(model.contains("settling")) << donor;
+  }
   // The colour diagnostic reads the references: evaluated, and labelled as such wherever
   // it is shown (never a bare method row).
   ASSERT_TRUE(names.count("color_oracle"));

@@ -358,6 +358,7 @@ int RunTrain(int argc, char** argv) {
   }
 
   std::fprintf(stderr, "train: schedule: %s\n", splat::DescribeSchedule(o).c_str());
+  const size_t initial_gaussians = model.size();
   splat::Trainer trainer(std::move(model), std::move(views), o, extent);
   const auto checkpoint = out / "checkpoint.bin";
   const bool resuming = resume && std::filesystem::exists(checkpoint);
@@ -499,6 +500,7 @@ int RunTrain(int argc, char** argv) {
                                    {"text", splat::DescribeSchedule(o)}};
   nlohmann::json summary = {{"options", opts}, {"schedule", schedule}, {"scene_extent", extent},
                             {"num_gaussians", trainer.model().size()},
+                            {"initial_gaussians", initial_gaussians},
                             {"train_views", train.size()}, {"test_views", test.size()}};
   nlohmann::json test_names = nlohmann::json::array();
   for (const View& v : test) test_names.push_back(v.name);
