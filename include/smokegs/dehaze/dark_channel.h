@@ -71,8 +71,8 @@ struct DehazeOptions {
   std::string airlight_method = "brightest";  // "brightest" (He et al.) or "mean" (He-Zhang)
   // Pixels whose dark channel or own darkest channel is at or above this are not airlight
   // candidates: clipped windows and lamps (near white in every channel) are brighter than
-  // any smoke. 1 = keep every pixel
-  // (the method). When every pixel is excluded, all are used again.
+  // any smoke. 1 = keep every pixel (the method). When every pixel is excluded, all are
+  // used again.
   double airlight_clip = 1.0;
   // "frame": A per image (the method). "scene": one smoke, one A for a folder: the per-channel
   // median of the frames' own estimates (DehazeFolder; a single image is its own scene).

@@ -31,7 +31,8 @@ int RunDehaze(int argc, char** argv) {
                      "brightest (He et al.: the brightest candidate) or mean (He-Zhang "
                      "dehaze.py: mean of the candidates)");
   options.AddDefault("Dehaze.airlight_clip", &dehaze.airlight_clip,
-                     "dark-channel values >= this (clipped windows, lamps) are not airlight candidates; 1 = keep all");
+                     "pixels whose dark channel or own darkest channel is >= this (clipped windows, lamps) are "
+                     "not airlight candidates; 1 = keep all");
   options.AddDefault("Dehaze.airlight_scope", &dehaze.airlight_scope,
                      "frame (A per image, the method) or scene (one A: the median of the frames' estimates)");
   options.AddDefault("Dehaze.guided_radius", &dehaze.guided_radius,
