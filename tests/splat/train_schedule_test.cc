@@ -44,9 +44,9 @@ struct Expected {
 
 TEST(TrainSchedule, ShortRunsGrowEarlyAndSettle) {
   const Expected table[] = {
-      {300, 60, 150, 15, 0, 30, 60},
-      {500, 100, 250, 25, 0, 50, 100},
-      {1000, 200, 500, 50, 0, 100, 200},
+      {300, 60, 150, 30, 0, 30, 60},
+      {500, 100, 250, 50, 0, 50, 100},
+      {1000, 200, 500, 100, 0, 100, 200},
       {5000, 500, 2500, 100, 0, 500, 200},
       {15000, 500, 7500, 100, 1500, 1000, 200},
   };
@@ -84,7 +84,7 @@ TEST(TrainSchedule, ExplicitOptionsWin) {
   EXPECT_EQ(o.densify_from, 7);
   EXPECT_EQ(o.opacity_reset_every, 123);
   EXPECT_EQ(o.densify_until, 250);
-  EXPECT_EQ(o.densify_every, 25);
+  EXPECT_EQ(o.densify_every, 50);
   EXPECT_EQ(o.sh_increase_every, 50);
   EXPECT_NO_THROW(o.Check());
   // 0 = no reset is a valid setting; negative is not.
@@ -99,7 +99,7 @@ TEST(TrainSchedule, DescriptionNamesEveryPart) {
   o.iterations = 500;
   ApplySchedule(DeriveSchedule(500, TrainBranch::kSource), [](const std::string&) { return false; }, o);
   const std::string text = DescribeSchedule(o);
-  EXPECT_NE(text.find("densify 100..250 every 25"), std::string::npos) << text;
+  EXPECT_NE(text.find("densify 100..250 every 50"), std::string::npos) << text;
   EXPECT_NE(text.find("no opacity reset"), std::string::npos) << text;
   EXPECT_NE(text.find("SH +1 every 50"), std::string::npos) << text;
 }
@@ -117,7 +117,7 @@ TEST(TrainScheduleCli, HelpShowsTheDerivedValuesAndOptionsJsonRecordsThem) {
     return help.substr(at, eol - at);
   };
   EXPECT_NE(default_of("Train.densify_until").find("(default: 250)"), std::string::npos) << help;
-  EXPECT_NE(default_of("Train.densify_every").find("(default: 25)"), std::string::npos) << help;
+  EXPECT_NE(default_of("Train.densify_every").find("(default: 50)"), std::string::npos) << help;
   EXPECT_NE(default_of("Train.opacity_reset_every").find("(default: 0)"), std::string::npos) << help;
   std::string donor_help;
   ASSERT_EQ(test::RunCommand(test::SmokegsBinary() + " train --Train.branch depth_prior -h", &donor_help), 0);

@@ -39,7 +39,7 @@ void ApplySchedule(const TrainSchedule& schedule,
                    const std::function<bool(const std::string& option)>& explicitly_set,
                    TrainOptions& options);
 
-// One line for logs: "densify 100..250 every 25, no opacity reset, SH +1 every 50, ...".
+// One line for logs: "densify 100..250 every 50, no opacity reset, SH +1 every 50, ...".
 std::string DescribeSchedule(const TrainOptions& options);
 
 }  // namespace smokegs::splat
