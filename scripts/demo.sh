@@ -7,8 +7,9 @@
 # Environment: WORKSPACE (default build/demo), DEMO_PRESET (default), DEMO_ITERS (source
 # and baselines; default 1500, fewer than the method's 5,000 so the demo stays within
 # 20 minutes on 2 cores), DEMO_DONOR_ITERS (default 300, the recipe's 1,000 cut down),
-# DEMO_GAMMA (default 1: the method's gamma 0.5 brightening suits the dim real captures; on
-# this synthetic scene it costs 7 dB: pseudo-clean vs clean 12.40 dB at 0.5, 19.86 at 1).
+# DEMO_GAMMA (default: the method's 0.5; the realistic default scene, like real smoke
+# photographs, wants it: its pseudo-clean frames are 18.7 dB from the clean ones at 0.5 and
+# 14.4 at 1. The classic look, `synthesize_scene --Synth.look classic`, wanted 1).
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 "$ROOT/scripts/install_deps.sh"
@@ -18,7 +19,8 @@ WS="${WORKSPACE:-$ROOT/build/demo}"
 PRESET="${DEMO_PRESET:-default}"
 ITERS="${DEMO_ITERS:-1500}"
 DONOR_ITERS="${DEMO_DONOR_ITERS:-300}"
-GAMMA="${DEMO_GAMMA:-1}"
+GAMMA_ARGS=()
+[ -n "${DEMO_GAMMA:-}" ] && GAMMA_ARGS=(--Dehaze.gamma "$DEMO_GAMMA")
 mkdir -p "$WS"
 SCENE="$WS/scene/SmokeRoom"
 if [ ! -d "$SCENE" ]; then
@@ -29,5 +31,5 @@ fi
 echo "== pipeline ($ITERS source/baseline iterations, $DONOR_ITERS per donor; the method uses 5000 / 1000)"
 "$BIN" pipeline --scene_path "$SCENE" --workspace_path "$WS/pipeline" \
   --Pipeline.baselines vanilla --Pipeline.iterations "$ITERS" --Pipeline.donor_iterations "$DONOR_ITERS" \
-  --Dehaze.gamma "$GAMMA" --Pipeline.quiet "${DEMO_QUIET:-0}"
+  "${GAMMA_ARGS[@]}" --Pipeline.quiet "${DEMO_QUIET:-0}"
 echo "demo finished: restored views in $WS/pipeline/final, report $WS/pipeline/report/report.html"

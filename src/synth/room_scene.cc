@@ -528,6 +528,52 @@ RoomScene BuildRoomScene(uint64_t seed) {
   return scene;
 }
 
+void RoomLighting::Check() const {
+  if (!(tint.allFinite() && tint.minCoeff() >= 0.f && power >= 0.f && window_radiance >= 0.f && bulb_radiance >= 0.f &&
+        std::isfinite(power) && std::isfinite(window_radiance) && std::isfinite(bulb_radiance))) {
+    throw Error("room lighting: tint, power and radiances must be finite and >= 0");
+  }
+}
+
+void ApplyLighting(const RoomLighting& lighting, uint64_t seed, RoomScene* scene) {
+  lighting.Check();
+  const Vector3f gain = lighting.power * lighting.tint;
+  for (Light& light : scene->lights) light.intensity = light.intensity.cwiseProduct(gain);
+  scene->ambient_tint = scene->ambient_tint.cwiseProduct(gain);
+  RandomStream rng(seed, 7);  // not the layout's stream: the layout stays as it was
+  const Vector3f lo = scene->room_min, hi = scene->room_max;
+  if (lighting.window_radiance > 0.f) {
+    // Daylight through a window in the back (north) wall, which every camera faces.
+    SceneObject window;
+    window.name = "window";
+    window.shape = Shape::kQuad;
+    const float hx = float(rng.Uniform(0.5, 0.8)), hz = float(rng.Uniform(0.35, 0.5));
+    const float x = float(rng.Uniform(lo.x() + hx + 0.4f, hi.x() - hx - 0.4f));
+    const float z = float(rng.Uniform(1.35, 1.75));
+    window.centre = {x, hi.y() - 0.01f, std::min(z, hi.z() - hz - 0.2f)};
+    window.rotation = FrameFromNormal({0, -1, 0});
+    window.half_size = {hx, hz, 0.f};
+    window.material.colour_a = window.material.colour_b = Vector3f::Constant(0.02f);
+    window.material.emission = lighting.window_radiance * Vector3f(0.96f, 0.99f, 1.f);
+    scene->objects.push_back(window);
+  }
+  if (lighting.bulb_radiance > 0.f) {
+    // A bulb just above each point light, so that nothing the light shines on is shadowed
+    // by its own bulb; its colour is the light's.
+    for (size_t k = 0; k < scene->lights.size(); ++k) {
+      const Light& light = scene->lights[k];
+      SceneObject bulb;
+      bulb.name = "bulb_" + std::to_string(k);
+      bulb.shape = Shape::kEllipsoid;
+      bulb.half_size = Vector3f::Constant(0.07f);
+      bulb.centre = light.position + Vector3f(0, 0, 0.11f);
+      bulb.material.colour_a = bulb.material.colour_b = Vector3f::Constant(0.02f);
+      bulb.material.emission = lighting.bulb_radiance * light.intensity / light.intensity.maxCoeff();
+      scene->objects.push_back(bulb);
+    }
+  }
+}
+
 namespace {
 
 const char* ShapeName(Shape s) {
@@ -563,6 +609,9 @@ nlohmann::ordered_json RoomScene::ToJson() const {
   j["room_max"] = Vec(room_max);
   j["look_at"] = Vec(look_at);
   j["ambient"] = ambient;
+  if (ambient_tint != Vector3f::Ones()) j["ambient_tint"] = Vec(ambient_tint);
+  if (albedo_saturation != 1.f) j["albedo_saturation"] = albedo_saturation;
+  if (albedo_floor > 0.f) j["albedo_floor"] = albedo_floor;
   j["specular_scale"] = specular_scale;
   j["lights"] = nlohmann::ordered_json::array();
   for (const Light& l : lights) j["lights"].push_back({{"position", Vec(l.position)}, {"intensity", Vec(l.intensity)}});
@@ -581,6 +630,7 @@ nlohmann::ordered_json RoomScene::ToJson() const {
                       {"scale", o.material.scale},
                       {"specular", o.material.specular},
                       {"seed", o.material.seed}};
+    if (!o.material.emission.isZero()) jo["material"]["emission"] = Vec(o.material.emission);
     j["objects"].push_back(jo);
   }
   return j;
@@ -752,7 +802,13 @@ Vector3f SceneTracer::Albedo(const SurfaceHit& hit) const {
       break;
     }
   }
-  return PatternAlbedo(o.material, u, v);
+  Vector3f albedo = PatternAlbedo(o.material, u, v);
+  if (scene_.albedo_saturation != 1.f) {
+    const float grey = albedo.dot(Vector3f(0.2126f, 0.7152f, 0.0722f));
+    albedo = (Vector3f::Constant(grey) + scene_.albedo_saturation * (albedo - Vector3f::Constant(grey))).cwiseMax(0.f);
+  }
+  if (scene_.albedo_floor > 0.f) albedo = Vector3f::Constant(scene_.albedo_floor) + (1.f - scene_.albedo_floor) * albedo;
+  return albedo;
 }
 
 Vector3f SceneTracer::Shade(const SurfaceHit& hit, const Vector3f& eye) const {
@@ -761,7 +817,7 @@ Vector3f SceneTracer::Shade(const SurfaceHit& hit, const Vector3f& eye) const {
   const float specular = o.material.specular * scene_.specular_scale;
   const Vector3f n = hit.normal;
   const Vector3f to_eye = (eye - hit.position).normalized();
-  Vector3f diffuse = Vector3f::Constant(scene_.ambient);
+  Vector3f diffuse = scene_.ambient * scene_.ambient_tint;
   Vector3f spec = Vector3f::Zero();
   const Vector3f origin = hit.position + 1e-3f * n;
   for (const Light& light : scene_.lights) {
@@ -780,7 +836,7 @@ Vector3f SceneTracer::Shade(const SurfaceHit& hit, const Vector3f& eye) const {
       spec += light.intensity * (specular * c16 * c16 / d2);
     }
   }
-  return albedo.cwiseProduct(diffuse) + spec;
+  return albedo.cwiseProduct(diffuse) + spec + o.material.emission;
 }
 
 }  // namespace smokegs::synth

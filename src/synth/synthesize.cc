@@ -33,6 +33,7 @@ constexpr Preset kPresets[] = {
     {"small", 320, 240, 16, 4, 800},
     {"default", 640, 480, 24, 4, 1500},
     {"realx3d", 1800, 1200, 24, 4, 3000},
+    {"bench", 320, 240, 20, 4, 1000},
 };
 
 const Preset* FindPreset(const std::string& name) {
@@ -52,7 +53,7 @@ std::string Stem(const std::string& name) { return fs::path(name).stem().string(
 }  // namespace
 
 const std::vector<std::string>& PresetNames() {
-  static const std::vector<std::string> names = {"tiny", "small", "default", "realx3d"};
+  static const std::vector<std::string> names = {"tiny", "small", "default", "realx3d", "bench"};
   return names;
 }
 
@@ -71,7 +72,8 @@ void SynthOptions::Check() const {
     if (!ok) throw Error("invalid synthesis option: " + what);
   };
   require(FindPreset(preset) != nullptr,
-          "preset '" + preset + "' is unknown (use tiny, small, default or realx3d)");
+          "preset '" + preset + "' is unknown (use tiny, small, default, realx3d or bench)");
+  require(look == "realistic" || look == "classic", "look '" + look + "' is unknown (use realistic or classic)");
   require(!scene_name.empty() && scene_name.find('/') == std::string::npos && scene_name != "." &&
               scene_name != "..",
           "scene_name must be a plain folder name");
@@ -119,6 +121,7 @@ SynthOptions SynthOptions::Resolved() const {
 
 nlohmann::ordered_json SynthOptions::ToJson() const {
   return {{"preset", preset},
+          {"look", look},
           {"scene_name", scene_name},
           {"seed", seed},
           {"width", width},
@@ -197,21 +200,139 @@ std::vector<Capture> MakeCaptures(const SynthOptions& o, const RoomScene& scene)
   return captures;
 }
 
+SceneLook MakeSceneLook(const SynthOptions& o) {
+  SceneLook look;
+  if (o.look == "realistic") {
+    // Calibrated to real smoke photographs (RealX3D, two views of one room with clean
+    // references): the smoky frame is brighter than the clean one, has about half its
+    // contrast, a warm veil, and clipped windows and lamps that put the brightest-pixel
+    // airlight near white while the veil is warm.
+    look.lighting.tint = Eigen::Vector3f(1.f, 0.76f, 0.52f);  // tungsten
+    look.lighting.power = 2.4f;
+    look.lighting.window_radiance = 12.f;
+    look.lighting.bulb_radiance = 30.f;
+    look.albedo_saturation = 0.25f;
+    look.albedo_floor = 0.13f;
+    look.airlight_a = Eigen::Vector3f(0.90f, 0.76f, 0.60f);  // smoke lit by the warm lights
+    look.airlight_b = Eigen::Vector3f(0.82f, 0.72f, 0.62f);
+    look.density_scale = 2.8;
+  }
+  if (o.preset == "bench") {
+    // Scenes nobody tuned to: every seed varies the smoke's colour, density and
+    // heterogeneity and the light's colour and power around the look (the layout varies
+    // with the seed anyway). Its own stream: the layout of a seed stays the same.
+    RandomStream rng(uint64_t(o.seed), 23);
+    const float light_warmth = float(rng.Uniform(0.0, 1.0));
+    look.lighting.tint = Eigen::Vector3f::Ones() + light_warmth * (look.lighting.tint - Eigen::Vector3f::Ones());
+    look.lighting.power *= float(rng.Uniform(0.8, 1.25));
+    if (rng.Uniform() < 0.25) look.lighting.window_radiance = 0.f;
+    const float veil_warmth = float(rng.Uniform(-0.3, 1.2));  // < 0: a slightly cool veil
+    const float veil_level = float(rng.Uniform(0.8, 1.15));
+    const Eigen::Vector3f warm(1.f, 0.82f, 0.62f), neutral(0.86f, 0.86f, 0.86f);
+    look.airlight_a = veil_level * (neutral + veil_warmth * (warm - neutral)).cwiseMax(0.05f);
+    look.airlight_b = 0.93f * look.airlight_a;
+    look.density_scale *= std::exp(rng.Uniform(std::log(0.6), std::log(1.8)));
+    look.noise_scale = rng.Uniform(0.5, 1.6);
+    look.extra_plumes = rng.UniformInt(-2, 2);
+  }
+  return look;
+}
+
+nlohmann::ordered_json SceneLook::ToJson() const {
+  auto vec = [](const Eigen::Vector3f& v) { return nlohmann::ordered_json{v.x(), v.y(), v.z()}; };
+  return {{"albedo_saturation", albedo_saturation},
+          {"albedo_floor", albedo_floor},
+          {"light_tint", vec(lighting.tint)},
+          {"light_power", lighting.power},
+          {"window_radiance", lighting.window_radiance},
+          {"bulb_radiance", lighting.bulb_radiance},
+          {"airlight_a", vec(airlight_a)},
+          {"airlight_b", vec(airlight_b)},
+          {"density_scale", density_scale},
+          {"noise_scale", noise_scale},
+          {"extra_plumes", extra_plumes}};
+}
+
+nlohmann::ordered_json ImageStatistics::ToJson() const {
+  auto vec = [](const Eigen::Vector3d& v) { return nlohmann::ordered_json{v.x(), v.y(), v.z()}; };
+  return {{"smoky_mean_rgb", vec(smoky_mean)},
+          {"clean_mean_rgb", vec(clean_mean)},
+          {"smoky_std", smoky_std},
+          {"clean_std", clean_std},
+          {"smoky_clipped_fraction", smoky_clipped},
+          {"clean_clipped_fraction", clean_clipped},
+          {"smoky_vs_clean_psnr", smoky_vs_clean_psnr}};
+}
+
 namespace {
 
+// Running sums for ImageStatistics over the train views.
+struct StatisticsAccumulator {
+  struct Sums {
+    Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+    double sum_sq = 0;
+    size_t clipped = 0;
+    void Add(const RgbImage& image) {
+      for (size_t i = 0; i < image.num_pixels(); ++i) {
+        const float* p = image.data.data() + 3 * i;
+        bool clip = false;
+        for (int k = 0; k < 3; ++k) {
+          sum[k] += p[k];
+          sum_sq += double(p[k]) * p[k];
+          clip = clip || p[k] >= 254.f / 255.f;
+        }
+        clipped += clip;
+      }
+    }
+  };
+  Sums smoky, clean;
+  size_t pixels = 0, views = 0;
+  double psnr_sum = 0;
+
+  void Add(const RgbImage& smoky_image, const RgbImage& clean_image) {
+    smoky.Add(smoky_image);
+    clean.Add(clean_image);
+    pixels += smoky_image.num_pixels();
+    psnr_sum += Psnr(smoky_image, clean_image);
+    ++views;
+  }
+  ImageStatistics Finish() const {
+    ImageStatistics s;
+    if (pixels == 0) return s;
+    const double n = double(pixels);
+    auto finish = [&](const Sums& sums, Eigen::Vector3d* mean, double* std_dev, double* clipped) {
+      *mean = sums.sum / n;
+      const double pooled_mean = mean->mean();
+      *std_dev = std::sqrt(std::max(0.0, sums.sum_sq / (3 * n) - pooled_mean * pooled_mean));
+      *clipped = double(sums.clipped) / n;
+    };
+    finish(smoky, &s.smoky_mean, &s.smoky_std, &s.smoky_clipped);
+    finish(clean, &s.clean_mean, &s.clean_std, &s.clean_clipped);
+    s.smoky_vs_clean_psnr = psnr_sum / double(views);
+    return s;
+  }
+};
+
 SmokeParams MakeSmokeParams(const SynthOptions& o) {
+  const SceneLook look = MakeSceneLook(o);
   SmokeParams p;
-  p.density = float(SmokeLevelDensity(o.smoke) * o.density);
-  p.noise_amount = float(o.noise_amount);
-  p.num_plumes = o.num_plumes;
+  p.density = float(SmokeLevelDensity(o.smoke) * o.density * look.density_scale);
+  p.noise_amount = float(std::min(3.0, o.noise_amount * look.noise_scale));
+  p.num_plumes = std::clamp(o.num_plumes + look.extra_plumes, 0, 16);
   p.drift_per_view = float(o.drift);
   p.airlight_variation = float(o.airlight_variation);
+  p.airlight_a = look.airlight_a;
+  p.airlight_b = look.airlight_b;
   return p;
 }
 
 RoomScene MakeRoom(const SynthOptions& o) {
   RoomScene scene = BuildRoomScene(uint64_t(o.seed));
   scene.specular_scale = float(o.specular);
+  const SceneLook look = MakeSceneLook(o);
+  scene.albedo_saturation = look.albedo_saturation;
+  scene.albedo_floor = look.albedo_floor;
+  ApplyLighting(look.lighting, uint64_t(o.seed), &scene);
   return scene;
 }
 
@@ -482,6 +603,7 @@ SynthesisResult SceneSynthesizer::Write(const fs::path& output_path, std::ostrea
 
   std::vector<std::vector<uint8_t>> unreliable;
   std::vector<View> train_views, val_views, test_views;
+  StatisticsAccumulator statistics;
   double sum_T = 0;
   size_t num_T = 0;
   for (size_t i = 0; i < captures_.size(); ++i) {
@@ -498,6 +620,7 @@ SynthesisResult SceneSynthesizer::Write(const fs::path& output_path, std::ostrea
       WriteJpeg(stage / "val" / c.view.name, r.clean, jpeg);
       WriteFloatTiff(stage / "depth/train" / (stem + ".tiff"), r.depth);
       WriteFloatTiff(stage / "transmission/train" / (stem + ".tiff"), r.transmission);
+      statistics.Add(r.smoky, r.clean);
       for (float t : r.transmission.data) sum_T += t;
       num_T += r.transmission.data.size();
       unreliable.push_back(std::move(r.unreliable));
@@ -553,6 +676,9 @@ SynthesisResult SceneSynthesizer::Write(const fs::path& output_path, std::ostrea
                        {"num_observations", stats.num_observations},
                        {"mean_track_length", stats.mean_track_length}};
   j["mean_train_transmission"] = num_T ? sum_T / double(num_T) : 1.0;
+  j["look"] = MakeSceneLook(options_).ToJson();
+  const ImageStatistics image_statistics = statistics.Finish();
+  j["image_statistics"] = image_statistics.ToJson();
   WriteFileAtomic(stage / "scene.json", j.dump(2) + "\n");
 
   // Swap the finished scene into place.
@@ -573,11 +699,18 @@ SynthesisResult SceneSynthesizer::Write(const fs::path& output_path, std::ostrea
   result.num_points3D = stats.num_points3D;
   result.num_observations = stats.num_observations;
   result.mean_transmission = num_T ? sum_T / double(num_T) : 1.0;
+  result.statistics = image_statistics;
   if (log) {
-    char line[200];
-    std::snprintf(line, sizeof(line), "  wrote %s: %zu points3D, %zu observations, mean transmission %.3f, %.1f s\n",
+    char line[400];
+    const ImageStatistics& st = image_statistics;
+    std::snprintf(line, sizeof(line),
+                  "  wrote %s: %zu points3D, %zu observations, mean transmission %.3f, %.1f s\n"
+                  "  smoky vs clean %.2f dB; mean RGB smoky %.2f %.2f %.2f, clean %.2f %.2f %.2f; "
+                  "std smoky %.3f, clean %.3f; clipped smoky %.3f, clean %.3f\n",
                   final_dir.string().c_str(), result.num_points3D, result.num_observations,
-                  result.mean_transmission, seconds());
+                  result.mean_transmission, seconds(), st.smoky_vs_clean_psnr, st.smoky_mean.x(), st.smoky_mean.y(),
+                  st.smoky_mean.z(), st.clean_mean.x(), st.clean_mean.y(), st.clean_mean.z(), st.smoky_std,
+                  st.clean_std, st.smoky_clipped, st.clean_clipped);
     *log << line << std::flush;
   }
   return result;

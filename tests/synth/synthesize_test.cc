@@ -46,7 +46,8 @@ TEST(SynthOptions, PresetsResolveAndBadValuesThrow) {
     int w, h, n, m;
   };
   for (const Expect& e : {Expect{"tiny", 96, 64, 6, 2}, Expect{"small", 320, 240, 16, 4},
-                          Expect{"default", 640, 480, 24, 4}, Expect{"realx3d", 1800, 1200, 24, 4}}) {
+                          Expect{"default", 640, 480, 24, 4}, Expect{"realx3d", 1800, 1200, 24, 4},
+                          Expect{"bench", 320, 240, 20, 4}}) {
     SynthOptions o;
     o.preset = e.name;
     const SynthOptions r = o.Resolved();
@@ -65,6 +66,7 @@ TEST(SynthOptions, PresetsResolveAndBadValuesThrow) {
   };
   throws([](SynthOptions& b) { b.preset = "huge"; });
   throws([](SynthOptions& b) { b.smoke = "fog"; });
+  throws([](SynthOptions& b) { b.look = "noir"; });
   throws([](SynthOptions& b) { b.density = -1; });
   throws([](SynthOptions& b) { b.width = 100; });  // height missing
   throws([](SynthOptions& b) { b.num_train = 1; });
@@ -340,6 +342,43 @@ TEST(SceneSynthesizer, SmokyVersusCleanPsnrFollowsDensity) {
   EXPECT_LT(psnr["medium"], 14.0);
   EXPECT_GT(psnr["light"], psnr["medium"] + 1.0);
   EXPECT_LT(psnr["heavy"], psnr["medium"] - 1.0);
+}
+
+TEST(SceneLook, BenchVariesWithTheSeedAndKeepsTheLayout) {
+  SynthOptions o;
+  o.preset = "bench";
+  std::set<double> densities;
+  for (int seed = 0; seed < 6; ++seed) {
+    o.seed = seed;
+    const SceneLook look = MakeSceneLook(o.Resolved());
+    densities.insert(look.density_scale);
+    EXPECT_EQ(look.ToJson().dump(), MakeSceneLook(o.Resolved()).ToJson().dump());  // a function of the seed
+  }
+  EXPECT_EQ(densities.size(), 6u);
+  // The realistic look alone does not depend on the seed; the classic look is the old one.
+  SynthOptions a, b;
+  a.preset = b.preset = "default";
+  b.seed = 5;
+  EXPECT_EQ(MakeSceneLook(a.Resolved()).ToJson().dump(), MakeSceneLook(b.Resolved()).ToJson().dump());
+  a.look = "classic";
+  const SceneLook classic = MakeSceneLook(a.Resolved());
+  EXPECT_EQ(classic.lighting.window_radiance, 0.f);
+  EXPECT_EQ(classic.airlight_a, SmokeParams().airlight_a);
+  EXPECT_EQ(classic.density_scale, 1.0);
+  // The layout of a seed is the same whatever the look: the emitters come on top.
+  o = Tiny(4);
+  o.preset = "bench";
+  const SceneSynthesizer bench(o);
+  o.look = "classic";
+  o.preset = "tiny";
+  const SceneSynthesizer plain(o);
+  std::vector<std::string> bench_names, plain_names;
+  for (const SceneObject& obj : bench.scene().objects) {
+    if (obj.material.emission.isZero()) bench_names.push_back(obj.name);
+  }
+  for (const SceneObject& obj : plain.scene().objects) plain_names.push_back(obj.name);
+  EXPECT_EQ(bench_names, plain_names);
+  EXPECT_GT(bench.scene().objects.size(), plain.scene().objects.size());
 }
 
 TEST(SynthesizeSceneCommand, WritesTheLayoutAndRejectsBadOptions) {

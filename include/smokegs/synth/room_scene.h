@@ -41,6 +41,7 @@ struct Material {
   float scale = 0.05f;  // metres per pattern cell
   float specular = 0.f;
   uint64_t seed = 0;
+  Eigen::Vector3f emission = Eigen::Vector3f::Zero();  // linear radiance (windows, bulbs)
 };
 
 struct SceneObject {
@@ -67,6 +68,13 @@ struct RoomScene {
   std::vector<SceneObject> objects;
   std::vector<Light> lights;
   float ambient = 0.25f;
+  Eigen::Vector3f ambient_tint = Eigen::Vector3f::Ones();
+  // Scales every albedo's chroma about its luminance (1 = as built; real rooms are mostly
+  // unsaturated plaster, wood and fabric, which is where the dark channel prior struggles).
+  float albedo_saturation = 1.f;
+  // Lifts the darkest albedo to this (linear; 0 = as built): real paints and fabrics are
+  // rarely black, so a real clean room has a high dark channel.
+  float albedo_floor = 0.f;
   float specular_scale = 1.f;  // multiplies every material's specular
 
   nlohmann::ordered_json ToJson() const;
@@ -77,6 +85,23 @@ Eigen::Vector3f PatternAlbedo(const Material& material, float u, float v);
 
 // A random but plausible layout for `seed`.
 RoomScene BuildRoomScene(uint64_t seed);
+
+// How the room is lit beyond its layout. The defaults leave BuildRoomScene's lights as
+// they are; the realistic look of real smoke photographs is warm tungsten light and
+// emitters that clip (a daylit window in the back wall, a bulb at each light), which is
+// what fools a brightest-pixel airlight estimate.
+struct RoomLighting {
+  Eigen::Vector3f tint = Eigen::Vector3f::Ones();  // multiplies every light and the ambient
+  float power = 1.f;                               // multiplies every light and the ambient
+  float window_radiance = 0.f;                     // linear; 0 = no window
+  float bulb_radiance = 0.f;                       // linear; 0 = no bulbs
+
+  void Check() const;  // throws Error on invalid values
+};
+
+// Applies `lighting` to a built room; the window's place follows `seed` (its own random
+// stream, so the layout of a seed does not change with the lighting).
+void ApplyLighting(const RoomLighting& lighting, uint64_t seed, RoomScene* scene);
 
 struct SurfaceHit {
   bool valid = false;

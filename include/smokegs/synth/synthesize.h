@@ -31,7 +31,11 @@
 namespace smokegs::synth {
 
 struct SynthOptions {
-  std::string preset = "small";        // tiny | small | default | realx3d
+  std::string preset = "small";        // tiny | small | default | realx3d | bench
+  // realistic: warm tungsten light, a daylit window and bulbs that clip, a bright warm
+  // veil (calibrated to real smoke photographs, see SceneLook); classic: the neutral look
+  // of earlier versions (cool-grey airlight, no emitters).
+  std::string look = "realistic";
   std::string scene_name = "SmokeRoom";
   int seed = 0;
   // 0 (num_test: -1) = the preset's value.
@@ -66,6 +70,35 @@ struct SynthOptions {
   nlohmann::ordered_json ToJson() const;
 };
 
+// What the look (and, for the bench preset, the seed) makes of the lighting and the smoke.
+struct SceneLook {
+  RoomLighting lighting;
+  float albedo_saturation = 1.f;  // RoomScene::albedo_saturation
+  float albedo_floor = 0.f;       // RoomScene::albedo_floor
+  Eigen::Vector3f airlight_a{0.78f, 0.76f, 0.72f};  // linear radiance of lit smoke
+  Eigen::Vector3f airlight_b{0.55f, 0.62f, 0.78f};
+  double density_scale = 1.0;  // multiplies the smoke level's extinction
+  double noise_scale = 1.0;    // multiplies the heterogeneity
+  int extra_plumes = 0;        // added to num_plumes (at least 0 in all)
+
+  nlohmann::ordered_json ToJson() const;
+};
+// A pure function of look, preset and seed; the bench preset draws the smoke colour,
+// density, heterogeneity, plumes and lighting from the seed around the look.
+SceneLook MakeSceneLook(const SynthOptions& resolved);
+
+// Mean colour, contrast and clipping of the smoky train frames against their clean val/
+// counterparts: the relations of real smoke photographs (smoky brighter, about half the
+// contrast) can be checked on them.
+struct ImageStatistics {
+  Eigen::Vector3d smoky_mean = Eigen::Vector3d::Zero(), clean_mean = Eigen::Vector3d::Zero();  // encoded [0, 1]
+  double smoky_std = 0, clean_std = 0;          // pooled over channels and pixels
+  double smoky_clipped = 0, clean_clipped = 0;  // fraction of pixels with a channel >= 254/255
+  double smoky_vs_clean_psnr = 0;               // mean over the train views, dB
+
+  nlohmann::ordered_json ToJson() const;
+};
+
 // Multiplier of the named smoke level (none 0, haze 0.25, light 0.5, medium 1,
 // heavy 1.8, dense 3); throws Error for unknown names.
 double SmokeLevelDensity(const std::string& level);
@@ -93,6 +126,7 @@ struct SynthesisResult {
   size_t num_points3D = 0;
   size_t num_observations = 0;
   double mean_transmission = 0;  // over all train pixels
+  ImageStatistics statistics;
 };
 
 class SceneSynthesizer {

@@ -1,0 +1,86 @@
+// The synthetic generator's realistic look, calibrated against what the method's first
+// stage (the dark channel prior) makes of real smoke photographs. Here rather than in
+// tests/synth because it needs both modules.
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <string>
+
+#include <gtest/gtest.h>
+
+#include "smokegs/dehaze/dark_channel.h"
+#include "smokegs/synth/synthesize.h"
+
+namespace smokegs::synth {
+namespace {
+
+// What the dark channel prior makes of a look's smoky frames, against their clean frames.
+struct LookMeasurement {
+  Eigen::Vector3d smoky_mean = Eigen::Vector3d::Zero(), clean_mean = Eigen::Vector3d::Zero();
+  double smoky_std = 0, clean_std = 0;
+  double dcp_psnr_gamma_half = 0, dcp_psnr_gamma_one = 0;
+  double airlight_min_channel = 0;  // the DCP's estimate, mean over the frames
+};
+
+LookMeasurement MeasureLook(const std::string& look) {
+  SynthOptions o;
+  o.preset = "small";
+  o.look = look;
+  o.num_train = 6;
+  o.num_test = 0;
+  const SceneSynthesizer synth(o);
+  const size_t views = synth.captures().size();
+  LookMeasurement m;
+  double smoky_sq = 0, clean_sq = 0, pixels = 0;
+  for (size_t i = 0; i < views; ++i) {
+    const RenderedView r = synth.Render(i, true);
+    for (size_t p = 0; p < r.clean.num_pixels(); ++p) {
+      for (int k = 0; k < 3; ++k) {
+        const double s = r.smoky.data[3 * p + size_t(k)], c = r.clean.data[3 * p + size_t(k)];
+        m.smoky_mean[k] += s;
+        m.clean_mean[k] += c;
+        smoky_sq += s * s;
+        clean_sq += c * c;
+      }
+    }
+    pixels += double(r.clean.num_pixels());
+    DehazeOptions dcp;
+    dcp.gamma = 1.0;
+    const DehazeResult one = Dehaze(r.smoky, dcp);
+    dcp.gamma = 0.5;
+    const DehazeResult half = Dehaze(r.smoky, dcp);
+    m.dcp_psnr_gamma_one += Psnr(one.J, r.clean) / double(views);
+    m.dcp_psnr_gamma_half += Psnr(half.J, r.clean) / double(views);
+    m.airlight_min_channel += std::min({one.A[0], one.A[1], one.A[2]}) / double(views);
+  }
+  m.smoky_mean /= pixels;
+  m.clean_mean /= pixels;
+  m.smoky_std = std::sqrt(smoky_sq / (3 * pixels) - std::pow(m.smoky_mean.mean(), 2));
+  m.clean_std = std::sqrt(clean_sq / (3 * pixels) - std::pow(m.clean_mean.mean(), 2));
+  std::printf("[ look ] %-9s smoky %.2f %.2f %.2f (std %.3f) clean %.2f %.2f %.2f (std %.3f) DCP gamma 0.5 %.2f dB, "
+              "gamma 1 %.2f dB, airlight min channel %.2f\n",
+              look.c_str(), m.smoky_mean.x(), m.smoky_mean.y(), m.smoky_mean.z(), m.smoky_std, m.clean_mean.x(),
+              m.clean_mean.y(), m.clean_mean.z(), m.clean_std, m.dcp_psnr_gamma_half, m.dcp_psnr_gamma_one,
+              m.airlight_min_channel);
+  return m;
+}
+
+// The relations of real smoke photographs (RealX3D, issue 16): smoky brighter than clean
+// with about half its contrast and a warm veil; clipped windows and lamps put the
+// brightest-pixel airlight near white; after the dark channel prior, gamma 0.5 beats
+// gamma 1. The classic look keeps the opposite gamma relation it always had.
+TEST(SceneLook, RealisticSmokeKeepsTheRelationsOfRealPhotographs) {
+  const LookMeasurement real = MeasureLook("realistic");
+  for (int k = 0; k < 3; ++k) EXPECT_GT(real.smoky_mean[k], real.clean_mean[k] + 0.08) << k;
+  EXPECT_GT(real.smoky_mean.x(), real.smoky_mean.z() + 0.05);  // warm veil
+  EXPECT_LT(real.smoky_std, 0.75 * real.clean_std);
+  // Near white, far above the warm veil's blue (frames at the ends of the arc miss the window).
+  EXPECT_GT(real.airlight_min_channel, 0.9);
+  EXPECT_GT(real.airlight_min_channel, real.smoky_mean.z() + 0.15);
+  EXPECT_GT(real.dcp_psnr_gamma_half, real.dcp_psnr_gamma_one + 1.0);
+  const LookMeasurement classic = MeasureLook("classic");
+  EXPECT_GT(classic.dcp_psnr_gamma_one, classic.dcp_psnr_gamma_half);
+}
+
+}  // namespace
+}  // namespace smokegs::synth
