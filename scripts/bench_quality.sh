@@ -11,14 +11,19 @@
 # Environment: BENCH_ROOT (default build/bench_quality; finished scenes and stages are
 # reused, so a re-run resumes), BENCH_ITERS / BENCH_DONOR_ITERS (default: the method's
 # 5000 / 1000), BENCH_JOBS (scenes at once, default 1), BENCH_ARGS (extra pipeline
-# options, e.g. "--Dehaze.gamma 1"; use a fresh BENCH_ROOT per configuration).
+# options, e.g. "--Dehaze.gamma 1"; use a fresh BENCH_ROOT per configuration),
+# SMOKEGS_BIN (run this binary instead of building build/smokegs).
 # color_oracle reads the clean references: a diagnostic of how much error is global
 # colour, never a result.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 N="${1:-4}"
-"$ROOT/scripts/build.sh" >/dev/null
-BIN="${BUILD_DIR:-$ROOT/build}/smokegs"
+if [ -n "${SMOKEGS_BIN:-}" ]; then
+  BIN="$SMOKEGS_BIN"  # a given binary (e.g. a copy that a rebuild cannot replace mid-run)
+else
+  "$ROOT/scripts/build.sh" >/dev/null
+  BIN="${BUILD_DIR:-$ROOT/build}/smokegs"
+fi
 OUT="${BENCH_ROOT:-$ROOT/build/bench_quality}"
 ITERS="${BENCH_ITERS:-5000}"
 DONOR_ITERS="${BENCH_DONOR_ITERS:-1000}"
