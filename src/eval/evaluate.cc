@@ -90,6 +90,9 @@ EvalResult EvaluateFolders(const std::filesystem::path& prediction_dir, const st
   EvalResult result;
   const SsimOptions ssim = SsimOptions::FromName(options.ssim_window);
   result.ssim_description = ssim.Describe();
+  result.ssim_convention = options.ssim_window == "gaussian" ? "inria"
+                           : options.ssim_window == "uniform" ? "skimage"
+                                                               : options.ssim_window;
   if (lpips) result.lpips_model = lpips->path().string();
   result.scene = options.scene_name;
   if (result.scene.empty()) {
@@ -129,6 +132,7 @@ nlohmann::json ResultsJson(const EvalResult& r) {
   j["LPIPS"] = Num(r.lpips);
   j["num_views"] = r.views.size();
   j["ssim_window"] = r.ssim_description;
+  j["ssim_convention"] = r.ssim_convention;
   j["lpips_model"] = r.lpips_model.empty() ? nlohmann::json(nullptr) : nlohmann::json(r.lpips_model);
   if (!r.notes.empty()) j["notes"] = r.notes;
   return j;

@@ -58,10 +58,19 @@ SsimOptions SsimOptions::Skimage() {
   return o;
 }
 
+SsimOptions SsimOptions::Torchmetrics() {
+  SsimOptions o;
+  o.border = Border::kReflect101;
+  o.crop_border = true;
+  return o;
+}
+
 SsimOptions SsimOptions::FromName(const std::string& name) {
-  if (name == "gaussian") return Inria();
-  if (name == "uniform") return Skimage();
-  throw Error("--Eval.ssim_window must be gaussian (11x11, sigma 1.5, INRIA 3DGS) or uniform (7x7, scikit-image), got '" +
+  if (name == "torchmetrics") return Torchmetrics();
+  if (name == "inria" || name == "gaussian") return Inria();
+  if (name == "skimage" || name == "uniform") return Skimage();
+  throw Error("--Eval.ssim_window must be torchmetrics (11x11 Gaussian, border cropped: the RealX3D / NTIRE scorer), "
+              "inria (11x11 Gaussian, zero padding, whole map: 3DGS papers) or skimage (7x7 uniform), got '" +
               name + "'");
 }
 

@@ -111,6 +111,10 @@ json WriteEvalSummary(const fs::path& workspace, const std::vector<std::string>&
                 {"LPIPS", r.value("LPIPS", json())}, {"num_views", r.value("num_views", 0)}};
     if (IsReferenceDiagnostic(m)) row["diagnostic"] = kReferenceDiagnosticNote;
     summary["methods"].push_back(row);
+    if (r.contains("ssim_window") && !summary.contains("ssim_window")) {
+      summary["ssim_window"] = r["ssim_window"];
+      if (r.contains("ssim_convention")) summary["ssim_convention"] = r["ssim_convention"];
+    }
   }
   // The method's headline: ours (final) against the plain 3DGS baseline.
   double ours = NAN, vanilla = NAN;
@@ -134,6 +138,10 @@ std::string FormatSummaryTable(const json& summary) {
   }
   if (summary.contains("psnr_gain_over_vanilla")) {
     s << "\nfinal - vanilla PSNR: " << Number(summary["psnr_gain_over_vanilla"], 2) << " dB\n";
+  }
+  if (summary.contains("ssim_convention")) {
+    s << "\nSSIM: " << summary["ssim_convention"].get<std::string>() << " convention ("
+      << summary.value("ssim_window", "") << ")\n";
   }
   if (HasReferenceDiagnostic(summary.value("methods", json::array()))) s << "\n" << kReferenceDiagnosticNote << "\n";
   return s.str();

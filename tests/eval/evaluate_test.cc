@@ -53,7 +53,7 @@ TEST_F(EvalFolders, MetricsAndFiles) {
     const RgbImage p = ReadImage(tmp_ / "pred" / ("test_00" + std::string(i == 0 ? "31" : i == 1 ? "40" : "52") + ".JPG.png"));
     const RgbImage q = ReadImage(tmp_ / "scene" / "test" / (std::string(i == 0 ? "0031" : i == 1 ? "0040" : "0052") + ".JPG"));
     EXPECT_NEAR(r.views[i].psnr, Psnr(p, q), 1e-9);
-    EXPECT_NEAR(r.views[i].ssim, Ssim(p, q), 1e-9);
+    EXPECT_NEAR(r.views[i].ssim, Ssim(p, q, SsimOptions::Torchmetrics()), 1e-9);  // the default
     mean += r.views[i].psnr / 3;
   }
   EXPECT_NEAR(r.psnr, mean, 1e-9);
@@ -155,6 +155,14 @@ TEST_F(EvalFolders, Cli) {
   const auto uni = nlohmann::json::parse(ReadFileToString(tmp_ / "res" / "results.json"));
   EXPECT_NE(uni["SSIM"].get<double>(), results["SSIM"].get<double>());
   EXPECT_NE(uni["ssim_window"].get<std::string>().find("uniform 7x7"), std::string::npos);
+  EXPECT_EQ(uni["ssim_convention"].get<std::string>(), "skimage");
+  // The default is the benchmark scorer's convention, named in results.json.
+  EXPECT_EQ(results["ssim_convention"].get<std::string>(), "torchmetrics");
+  EXPECT_NEAR(results["SSIM"].get<double>(), r.ssim, 1e-9);
+  ASSERT_EQ(test::RunCommand(cmd + " --Eval.ssim_window inria", &out), 0) << out;
+  const auto inria = nlohmann::json::parse(ReadFileToString(tmp_ / "res" / "results.json"));
+  EXPECT_NE(inria["SSIM"].get<double>(), results["SSIM"].get<double>());
+  EXPECT_EQ(inria["ssim_convention"].get<std::string>(), "inria");
   // Errors: both reference options, a missing LPIPS model.
   EXPECT_NE(test::RunCommand(cmd + " --ref_path " + (tmp_ / "scene" / "test").string(), &out), 0);
   EXPECT_NE(test::RunCommand(cmd + " --Eval.lpips_model " + (tmp_ / "none.onnx").string(), &out), 0);

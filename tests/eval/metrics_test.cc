@@ -38,7 +38,7 @@ void ImagePair(int w, int h, uint32_t seed, RgbImage* a, RgbImage* b) {
 }
 
 // --- direct SSIM --------------------------------------------------------------------
-enum class Pad { kZero, kScipyReflect };
+enum class Pad { kZero, kScipyReflect, kTorchReflect };
 
 double DirectSsim(const RgbImage& X, const RgbImage& Y, const std::vector<double>& w1d, Pad pad, bool crop,
                   bool sample_cov) {
@@ -50,6 +50,11 @@ double DirectSsim(const RgbImage& X, const RgbImage& Y, const std::vector<double
         *inside = false;
         return 0.0;
       }
+    } else if (pad == Pad::kTorchReflect) {  // torch 'reflect': d c b | a b c d | c b a
+      if (x < 0) x = -x;
+      if (x >= W) x = 2 * W - x - 2;
+      if (y < 0) y = -y;
+      if (y >= H) y = 2 * H - y - 2;
     } else {  // scipy.ndimage 'reflect': d c b a | a b c d | d c b a
       if (x < 0) x = -x - 1;
       if (x >= W) x = 2 * W - x - 1;
@@ -149,6 +154,25 @@ TEST(Ssim, SkimageUniformMatchesDirect) {
   std::printf("SSIM uniform: %.12f direct %.12f\n", got, direct);
   // The two conventions really differ on the same pair.
   EXPECT_GT(std::abs(got - Ssim(a, b, SsimOptions::Inria())), 1e-3);
+}
+
+// The RealX3D / NTIRE scorer's convention (torchmetrics): Gaussian 11x11, sigma 1.5, torch
+// reflect padding, the padded border cropped before the mean.
+TEST(Ssim, TorchmetricsMatchesDirect) {
+  RgbImage a, b;
+  ImagePair(33, 24, 5, &a, &b);
+  const double direct = DirectSsim(a, b, Gaussian1d(11, 1.5), Pad::kTorchReflect, true, false);
+  const double got = Ssim(a, b, SsimOptions::Torchmetrics());
+  EXPECT_NEAR(got, direct, 1e-9);
+  std::printf("SSIM torchmetrics: %.12f direct %.12f inria %.12f\n", got, direct, Ssim(a, b, SsimOptions::Inria()));
+  // The crop leaves only windows inside the image, so the padding mode does not matter...
+  EXPECT_NEAR(got, DirectSsim(a, b, Gaussian1d(11, 1.5), Pad::kZero, true, false), 1e-9);
+  // ...but dropping the border windows does: it is not INRIA's whole zero-padded map.
+  EXPECT_GT(std::abs(got - Ssim(a, b, SsimOptions::Inria())), 1e-3);
+  EXPECT_NEAR(Ssim(a, a, SsimOptions::Torchmetrics()), 1.0, 1e-12);
+  EXPECT_EQ(SsimOptions::FromName("torchmetrics").Describe(), SsimOptions::Torchmetrics().Describe());
+  EXPECT_EQ(SsimOptions::FromName("inria").Describe(), SsimOptions::FromName("gaussian").Describe());
+  EXPECT_EQ(SsimOptions::FromName("skimage").Describe(), SsimOptions::FromName("uniform").Describe());
 }
 
 TEST(Ssim, RandomImagesNearZeroAndErrors) {

@@ -250,6 +250,9 @@ TEST(PipelineCli, TinySceneEndToEndAndRerunSkips) {
   const std::string md = ReadFileToString(dir / "ws/eval/summary.md");
   EXPECT_NE(md.find("| color_oracle (diagnostic) |"), std::string::npos) << md;
   EXPECT_NE(md.find("reads the clean references"), std::string::npos) << md;
+  // The benchmark scorer's SSIM convention is the default, and the table says so.
+  EXPECT_EQ(summary["ssim_convention"], "torchmetrics");
+  EXPECT_NE(md.find("SSIM: torchmetrics convention"), std::string::npos) << md;
   const std::string html = ReadFileToString(dir / "ws/report/report.html");
   EXPECT_NE(html.find("color_oracle (diagnostic)"), std::string::npos);
   EXPECT_NE(html.find("it is not a result"), std::string::npos);

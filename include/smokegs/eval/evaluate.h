@@ -25,7 +25,7 @@ namespace smokegs {
 class LpipsModel;
 
 struct EvalOptions {
-  std::string ssim_window = "gaussian";  // gaussian (INRIA 11x11 s1.5) | uniform (skimage 7x7)
+  std::string ssim_window = "torchmetrics";  // torchmetrics (the benchmark's scorer) | inria | skimage
   std::string lpips_model;               // ONNX file; empty = LPIPS not computed (null)
   bool match_by_order = false;           // pair sorted file lists when no names match
   bool allow_missing = false;            // references without a prediction are skipped, not errors
@@ -58,6 +58,7 @@ struct EvalResult {
   double psnr = 0, psnr_8bit = 0, ssim = 0;
   std::optional<double> lpips;
   std::string ssim_description;
+  std::string ssim_convention;  // the --Eval.ssim_window name: torchmetrics | inria | skimage
   std::string lpips_model;  // empty when not computed
   std::string scene;
   std::vector<std::string> notes;

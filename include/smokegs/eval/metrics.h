@@ -6,7 +6,12 @@
 //                  map (gaussian-splatting's utils/loss_utils.ssim, used by most 3DGS papers);
 //      Skimage() — 7x7 uniform window, sample covariance (N/(N-1)), scipy "reflect"
 //                  borders, (7-1)/2 pixels cropped before the mean: skimage.metrics.
-//                  structural_similarity(..., channel_axis=-1, data_range=1) defaults.
+//                  structural_similarity(..., channel_axis=-1, data_range=1) defaults;
+//      Torchmetrics() — 11x11 Gaussian window, sigma 1.5, torch "reflect" (= reflect-101)
+//                  padding by 5, then those 5 pixels cropped before the mean: torchmetrics'
+//                  structural_similarity_index_measure(data_range=1), what the RealX3D /
+//                  NTIRE 3DRR scorer computes. The crop removes every window that touched
+//                  the padding, so it is the mean over the windows inside the image.
 //    Colour images: the mean over the three channels' SSIM.
 #pragma once
 
@@ -39,7 +44,8 @@ struct SsimOptions {
 
   static SsimOptions Inria();
   static SsimOptions Skimage();
-  // "gaussian" -> Inria(), "uniform" -> Skimage(); throws Error otherwise.
+  static SsimOptions Torchmetrics();
+  // "torchmetrics", "inria" (or "gaussian"), "skimage" (or "uniform"); throws Error otherwise.
   static SsimOptions FromName(const std::string& name);
   std::string Describe() const;  // one line for reports
   void Check() const;

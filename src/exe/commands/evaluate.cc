@@ -26,7 +26,7 @@ int RunEvaluate(int argc, char** argv) {
   options.AddDefault("ref_path", &ref_path, "folder of reference images");
   options.AddDefault("scene_path", &scene_path, "a RealX3D scene: its test/ folder holds the references");
   options.AddDefault("output_path", &output_path, "folder for the result files (default: pred_path)");
-  options.AddDefault("Eval.ssim_window", &o.ssim_window, "gaussian (11x11, sigma 1.5, INRIA 3DGS) or uniform (7x7, skimage)");
+  options.AddDefault("Eval.ssim_window", &o.ssim_window, "SSIM convention: torchmetrics (11x11 Gaussian sigma 1.5, border windows dropped: the RealX3D / NTIRE 3DRR scorer), inria (11x11 Gaussian, zero padding, whole map: gaussian-splatting's metrics) or skimage (7x7 uniform, sample covariance)");
   options.AddDefault("Eval.lpips_model", &o.lpips_model,
                      "LPIPS AlexNet ONNX file (scripts/export_lpips_onnx.py); empty: LPIPS is null");
   options.AddDefault("Eval.match_by_order", &o.match_by_order, "pair sorted file lists when no view names match");
