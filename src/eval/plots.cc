@@ -1,8 +1,11 @@
 #include "smokegs/eval/plots.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <functional>
 #include <sstream>
+#include <vector>
 
 #include <opencv2/imgproc.hpp>
 
@@ -36,15 +39,44 @@ std::string Fmt(double v, int prec) {
   return b;
 }
 
+// Legend entries flow left to right and wrap onto new rows before the right edge (nine
+// methods do not fit one row of a 900-pixel chart). `text_width` measures a label in the
+// renderer's font.
+struct LegendLayout {
+  static constexpr double kRowHeight = 18, kSwatch = 16, kGap = 12;
+  std::vector<double> x;
+  std::vector<int> row;
+  int rows = 0;
+  LegendLayout(const BarChart& c, double left, double right_edge, const std::function<double(const std::string&)>& text_width) {
+    double lx = left;
+    int r = 0;
+    for (const std::string& name : c.series) {
+      const double w = kSwatch + text_width(name) + kGap;
+      if (lx > left && lx + w > right_edge) {
+        ++r;
+        lx = left;
+      }
+      x.push_back(lx);
+      row.push_back(r);
+      lx += w;
+    }
+    rows = c.series.empty() ? 0 : r + 1;
+  }
+};
+
 // Geometry shared by the SVG and PNG renderers.
 struct Layout {
   double left = 64, right = 16, top = 44, bottom = 96;
   double plot_w = 0, plot_h = 0, axis_max = 1, step = 1;
   double group_w = 0, bar_w = 0;
   int label_prec = 2;
-  Layout(const BarChart& c, int width, int height) {
+  LegendLayout legend;
+  Layout(const BarChart& c, int width, int height, const std::function<double(const std::string&)>& text_width)
+      : legend(c, 64, width - 16.0, text_width) {
+    // The legend's extra rows come out of the plot's height.
+    bottom += LegendLayout::kRowHeight * std::max(0, legend.rows - 1);
     plot_w = width - left - right;
-    plot_h = height - top - bottom;
+    plot_h = std::max(10.0, height - top - bottom);
     axis_max = BarChartAxisMax(c);
     step = NiceStep(axis_max / 5.0);
     group_w = plot_w / std::max<size_t>(1, c.groups.size());
@@ -53,6 +85,7 @@ struct Layout {
   }
   double BarX(size_t g, size_t s) const { return left + g * group_w + group_w * 0.1 + s * bar_w; }
   double Y(double v) const { return top + plot_h * (1.0 - std::clamp(v / axis_max, 0.0, 1.0)); }
+  double LegendY(size_t s) const { return top + plot_h + 62 + LegendLayout::kRowHeight * legend.row[s]; }
 };
 
 }  // namespace
@@ -92,7 +125,8 @@ double BarChartAxisMax(const BarChart& chart) {
 
 std::string BarChartSvg(const BarChart& c, int width, int height) {
   c.Check();
-  const Layout L(c, width, height);
+  // 12-px sans-serif: about 7 px per character (a conservative average).
+  const Layout L(c, width, height, [](const std::string& t) { return 7.0 * double(t.size()); });
   std::ostringstream s;
   s << "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"" << width << "\" height=\"" << height
     << "\" viewBox=\"0 0 " << width << " " << height << "\" font-family=\"sans-serif\">\n";
@@ -133,13 +167,11 @@ std::string BarChartSvg(const BarChart& c, int width, int height) {
       << "\" text-anchor=\"middle\" font-size=\"12\">" << XmlEscape(c.groups[g]) << "</text>\n";
   }
   // Legend.
-  double lx = L.left;
-  const double ly = height - 34;
   for (size_t sidx = 0; sidx < c.series.size(); ++sidx) {
+    const double lx = L.legend.x[sidx], ly = L.LegendY(sidx);
     s << "<rect x=\"" << lx << "\" y=\"" << ly << "\" width=\"12\" height=\"12\" fill=\"" << kPalette[sidx % kPaletteSize]
       << "\"/>\n<text x=\"" << lx + 16 << "\" y=\"" << ly + 11 << "\" font-size=\"12\">" << XmlEscape(c.series[sidx])
       << "</text>\n";
-    lx += 28 + 7.0 * c.series[sidx].size();
   }
   s << "</svg>\n";
   return s.str();
@@ -147,9 +179,12 @@ std::string BarChartSvg(const BarChart& c, int width, int height) {
 
 RgbImage RenderBarChart(const BarChart& c, int width, int height) {
   c.Check();
-  const Layout L(c, width, height);
-  cv::Mat img(height, width, CV_8UC3, cv::Scalar(255, 255, 255));
   const int font = cv::FONT_HERSHEY_SIMPLEX;
+  const Layout L(c, width, height, [&](const std::string& t) {
+    int base = 0;
+    return double(cv::getTextSize(t, font, 0.45, 1, &base).width);
+  });
+  cv::Mat img(height, width, CV_8UC3, cv::Scalar(255, 255, 255));
   auto text = [&](const std::string& t, double x, double y, double scale, bool centre, bool right_align = false) {
     int base = 0;
     const cv::Size sz = cv::getTextSize(t, font, scale, 1, &base);
@@ -178,13 +213,10 @@ RgbImage RenderBarChart(const BarChart& c, int width, int height) {
   cv::line(img, {int(L.left), int(L.top)}, {int(L.left), int(L.top + L.plot_h)}, cv::Scalar(0, 0, 0));
   for (size_t g = 0; g < c.groups.size(); ++g) text(c.groups[g], L.left + (g + 0.5) * L.group_w, L.top + L.plot_h + 20, 0.45, true);
   text(c.y_label, 4, L.top - 10, 0.4, false);
-  double lx = L.left;
-  const double ly = height - 34;
   for (size_t sidx = 0; sidx < c.series.size(); ++sidx) {
+    const double lx = L.legend.x[sidx], ly = L.LegendY(sidx);
     cv::rectangle(img, cv::Rect(int(lx), int(ly), 12, 12), HexToBgr(kPalette[sidx % kPaletteSize]), cv::FILLED);
     text(c.series[sidx], lx + 16, ly + 11, 0.45, false);
-    int base = 0;
-    lx += 28 + cv::getTextSize(c.series[sidx], font, 0.45, 1, &base).width;
   }
   cv::Mat rgb, f;
   cv::cvtColor(img, rgb, cv::COLOR_BGR2RGB);

@@ -168,7 +168,7 @@ std::vector<StageRecord> StageRunner::Run(const std::vector<Stage>& stages, cons
            (stage.summary.empty() ? "" : " -- " + stage.summary));
     }
     nlohmann::json manifest = {{"stage", stage.name}, {"key", key}, {"status", "running"},
-                               {"commands", stage.commands}, {"depends_on", stage.depends_on},
+                               {"summary", stage.summary}, {"commands", stage.commands}, {"depends_on", stage.depends_on},
                                {"started", NowIso()}};
     WriteFileAtomic(dir / "manifest.json", manifest.dump(2) + "\n");
     const fs::path log_path = dir / "log.txt";

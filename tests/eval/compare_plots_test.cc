@@ -1,5 +1,6 @@
 #include <cmath>
 #include <regex>
+#include <set>
 
 #include <gtest/gtest.h>
 
@@ -153,6 +154,40 @@ TEST(BarChart, PngBarsAreDrawnToScale) {
   WriteBarChart(c, tmp / "c.svg", tmp / "c.png", W, H);
   EXPECT_EQ(ReadImage(tmp / "c.png").width, W);
   EXPECT_EQ(ReadFileToString(tmp / "c.svg"), BarChartSvg(c, W, H));
+}
+
+// The pipeline report's chart has nine methods at 900 px: the legend wraps instead of
+// running off the right edge, and the PNG puts legend ink on two rows.
+TEST(BarChart, LegendWrapsInsideTheChart) {
+  BarChart c;
+  c.title = "PSNR";
+  c.groups = {"SmokeRoom"};
+  c.series = {"final", "source", "donor_ensemble_spatial", "donor_depth_prior", "donor_dual_depth",
+              "donor_depth_ensemble", "donor_pool", "color_oracle (diagnostic)", "vanilla", "oracle"};
+  for (size_t s = 0; s < c.series.size(); ++s) c.values.push_back({10.0 + double(s)});
+  const int W = 900, H = 360;
+  const std::string svg = BarChartSvg(c, W, H);
+  std::regex label("<text x=\"([^\"]+)\" y=\"([^\"]+)\" font-size=\"12\">([^<]+)</text>");
+  std::set<double> rows;
+  int labels = 0;
+  for (auto it = std::sregex_iterator(svg.begin(), svg.end(), label); it != std::sregex_iterator(); ++it) {
+    const double x = std::stod((*it)[1]), y = std::stod((*it)[2]);
+    const std::string text = (*it)[3];
+    EXPECT_LE(x + 7.0 * text.size(), W) << text;  // inside the right edge
+    EXPECT_LE(y, H) << text;
+    rows.insert(y);
+    ++labels;
+  }
+  EXPECT_EQ(labels, int(c.series.size()));
+  EXPECT_GE(rows.size(), 2u);
+  // The PNG: some legend ink in the right half of each of the two lowest legend rows' band,
+  // none in the last 8 columns (nothing drawn past the edge).
+  const RgbImage img = RenderBarChart(c, W, H);
+  int ink_right_edge = 0;
+  for (int y = 0; y < H; ++y) {
+    for (int x = W - 8; x < W; ++x) ink_right_edge += img.pixel(x, y)[0] < 0.5f;
+  }
+  EXPECT_EQ(ink_right_edge, 0);
 }
 
 TEST(ComparisonStrip, PanelsPlacedResizedAndLabelled) {

@@ -257,6 +257,8 @@ TEST(PipelineCli, TinySceneEndToEndAndRerunSkips) {
   EXPECT_NE(html.find("color_oracle (diagnostic)"), std::string::npos);
   EXPECT_NE(html.find("it is not a result"), std::string::npos);
   EXPECT_NE(html.find("<svg"), std::string::npos);
+  // The stage table's "what" column says what each stage did.
+  EXPECT_NE(html.find("<td>dark channel prior on the smoky frames</td>"), std::string::npos);
   EXPECT_NE(html.find("data:image/jpeg;base64,"), std::string::npos);
   EXPECT_EQ(html.find("src=\"/"), std::string::npos);  // nothing linked from disk
   const std::string final_before = ReadFileToString(dir / "ws/eval/summary.json");
