@@ -23,7 +23,9 @@ GAMMA_ARGS=()
 [ -n "${DEMO_GAMMA:-}" ] && GAMMA_ARGS=(--Dehaze.gamma "$DEMO_GAMMA")
 mkdir -p "$WS"
 SCENE="$WS/scene/SmokeRoom"
-if [ ! -d "$SCENE" ]; then
+# A scene from an older version (before the realistic look) is regenerated: the pipeline's
+# defaults are measured on the realistic one (its stages see new inputs and rerun).
+if [ ! -d "$SCENE" ] || ! grep -q '"look": "realistic"' "$SCENE/scene.json" 2>/dev/null; then
   echo "== synthesize_scene --preset $PRESET -> $SCENE"
   "$BIN" synthesize_scene --output_path "$WS/scene" --preset "$PRESET" --seed 0
 fi
