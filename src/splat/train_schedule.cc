@@ -18,10 +18,11 @@ TrainSchedule DeriveSchedule(int iterations, TrainBranch /*branch*/) {
   // Longer runs than INRIA's keep its absolute schedule (the extra steps settle).
   const int n = std::clamp(iterations, 1, kInriaIterations);
   TrainSchedule s;
-  // INRIA densifies every 100 steps; a short run refines more often so that it gets three
-  // rounds (500 steps: every 50), but never below 10 steps of gradient statistics. Every
-  // N/20 (six rounds) measured +0.9 dB on fox at 500 steps for 3.3x the Gaussians and
-  // 1.8x the time per step; three rounds keep the per-step cost near the SfM model's.
+  // INRIA densifies every 100 steps; a short run refines more often (500 steps: every 50),
+  // but never below 10 steps of gradient statistics. Rounds fall strictly between from and
+  // until (as INRIA), so a short run gets two (500 steps: at 150 and 200). Every N/20 (five
+  // rounds) measured +0.9 dB on fox at 500 steps for 3.3x the Gaussians and 1.8x the time
+  // per step; two rounds keep the per-step cost near the SfM model's.
   s.densify_every = std::clamp(RoundToMultiple(n / 10, 5), 10, 100);
   // Growth starts once the SfM points have been fitted for a while (INRIA: 500 steps;
   // 1/5 of a short run), and stops at half the run, leaving the second half to settle.
