@@ -90,9 +90,7 @@ EvalResult EvaluateFolders(const std::filesystem::path& prediction_dir, const st
   EvalResult result;
   const SsimOptions ssim = SsimOptions::FromName(options.ssim_window);
   result.ssim_description = ssim.Describe();
-  result.ssim_convention = options.ssim_window == "gaussian" ? "inria"
-                           : options.ssim_window == "uniform" ? "skimage"
-                                                               : options.ssim_window;
+  result.ssim_convention = SsimOptions::CanonicalName(options.ssim_window);
   if (lpips) result.lpips_model = lpips->path().string();
   result.scene = options.scene_name;
   if (result.scene.empty()) {

@@ -65,10 +65,17 @@ SsimOptions SsimOptions::Torchmetrics() {
   return o;
 }
 
+std::string SsimOptions::CanonicalName(const std::string& name) {
+  if (name == "gaussian") return "inria";
+  if (name == "uniform") return "skimage";
+  return name;
+}
+
 SsimOptions SsimOptions::FromName(const std::string& name) {
-  if (name == "torchmetrics") return Torchmetrics();
-  if (name == "inria" || name == "gaussian") return Inria();
-  if (name == "skimage" || name == "uniform") return Skimage();
+  const std::string canonical = CanonicalName(name);
+  if (canonical == "torchmetrics") return Torchmetrics();
+  if (canonical == "inria") return Inria();
+  if (canonical == "skimage") return Skimage();
   throw Error("--Eval.ssim_window must be torchmetrics (11x11 Gaussian, border cropped: the RealX3D / NTIRE scorer), "
               "inria (11x11 Gaussian, zero padding, whole map: 3DGS papers) or skimage (7x7 uniform), got '" +
               name + "'");

@@ -72,7 +72,7 @@ struct Layout {
   int label_prec = 2;
   LegendLayout legend;
   Layout(const BarChart& c, int width, int height, const std::function<double(const std::string&)>& text_width)
-      : legend(c, 64, width - 16.0, text_width) {
+      : legend(c, left, width - right, text_width) {  // left/right are initialised first
     // The legend's extra rows come out of the plot's height.
     bottom += LegendLayout::kRowHeight * std::max(0, legend.rows - 1);
     plot_w = width - left - right;

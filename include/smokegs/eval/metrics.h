@@ -47,6 +47,8 @@ struct SsimOptions {
   static SsimOptions Torchmetrics();
   // "torchmetrics", "inria" (or "gaussian"), "skimage" (or "uniform"); throws Error otherwise.
   static SsimOptions FromName(const std::string& name);
+  // The convention's own name for any name FromName accepts ("gaussian" -> "inria").
+  static std::string CanonicalName(const std::string& name);
   std::string Describe() const;  // one line for reports
   void Check() const;
 };
