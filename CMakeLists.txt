@@ -99,8 +99,9 @@ smokegs_add_glue(flann DEPS smokegs_io flann::flann_cpp)
 smokegs_add_glue(ceres DEPS smokegs_io Ceres::ceres)
 
 smokegs_add_module(dehaze DEPS smokegs_io)
-smokegs_add_module(splat DEPS smokegs_io)
-smokegs_add_module(synth DEPS smokegs_io $<TARGET_NAME_IF_EXISTS:smokegs_glue_embree>)
+smokegs_add_module(splat DEPS smokegs_io smokegs_glue_flann)  # FLANN: initial Gaussian scales
+# synth reports its scenes' smoky-vs-clean PSNR with eval's metric.
+smokegs_add_module(synth DEPS smokegs_io smokegs_eval $<TARGET_NAME_IF_EXISTS:smokegs_glue_embree>)
 smokegs_add_module(priors DEPS smokegs_io $<TARGET_NAME_IF_EXISTS:smokegs_splat>
   $<TARGET_NAME_IF_EXISTS:smokegs_glue_embree>)
 smokegs_add_module(eval DEPS smokegs_io)

@@ -8,6 +8,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"
 #include "smokegs/io/image.h"
 #include "smokegs/io/transforms.h"
@@ -79,6 +80,34 @@ void WriteTinyTransformsScene(const std::filesystem::path& dir) {
     views.push_back(v);
   }
   WriteTransforms(TransformsFromViews(views, "images/"), dir / "transforms.json");
+}
+
+std::string ErrorMessage(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+::testing::AssertionResult ThrowsErrorContaining(const std::function<void()>& f,
+                                                 std::initializer_list<std::string_view> needles) {
+  bool threw = false;
+  std::string what;
+  try {
+    f();
+  } catch (const Error& e) {
+    threw = true;
+    what = e.what();
+  }
+  if (!threw) return ::testing::AssertionFailure() << "no smokegs::Error was thrown";
+  for (std::string_view needle : needles) {
+    if (what.find(needle) == std::string::npos) {
+      return ::testing::AssertionFailure() << "the error does not contain '" << needle << "': " << what;
+    }
+  }
+  return ::testing::AssertionSuccess();
 }
 
 }  // namespace smokegs::test

@@ -2,7 +2,12 @@
 #pragma once
 
 #include <filesystem>
+#include <functional>
+#include <initializer_list>
 #include <string>
+#include <string_view>
+
+#include <gtest/gtest.h>
 
 namespace smokegs::test {
 
@@ -36,7 +41,21 @@ bool HaveProgram(const std::string& program);
 // dir/images/{a,b}.png + dir/transforms.json.
 void WriteTinyTransformsScene(const std::filesystem::path& dir);
 
+// The message of the smokegs::Error that `f` throws, or "" when it throws none (any
+// other exception propagates and fails the test).
+std::string ErrorMessage(const std::function<void()>& f);
+
+// Success when `f` throws a smokegs::Error whose message contains every needle; the
+// failure message shows what was thrown. Use through EXPECT_ERROR_CONTAINS.
+::testing::AssertionResult ThrowsErrorContaining(const std::function<void()>& f,
+                                                 std::initializer_list<std::string_view> needles);
+
 }  // namespace smokegs::test
+
+// EXPECT_ERROR_CONTAINS(statement, "needle", ...): the statement throws smokegs::Error
+// and its message names every needle (a file, an option, the problem).
+#define EXPECT_ERROR_CONTAINS(statement, ...) \
+  EXPECT_TRUE(::smokegs::test::ThrowsErrorContaining([&] { statement; }, {__VA_ARGS__}))
 
 #define SMOKEGS_REQUIRE_SHARED(sub)                                                  \
   do {                                                                               \

@@ -29,9 +29,7 @@ double MeanSquaredError(const RgbImage& a, const RgbImage& b) {
 }
 
 double Psnr(const RgbImage& prediction, const RgbImage& reference, double max_value) {
-  const double mse = MeanSquaredError(prediction, reference);
-  if (mse == 0) return std::numeric_limits<double>::infinity();
-  return 10.0 * std::log10(max_value * max_value / mse);
+  return PsnrFromMse(MeanSquaredError(prediction, reference), max_value);
 }
 
 double Psnr8Bit(const RgbImage& prediction, const RgbImage& reference) {
@@ -41,9 +39,7 @@ double Psnr8Bit(const RgbImage& prediction, const RgbImage& reference) {
     const int d = int(QuantizeTo8Bit(prediction.data[i])) - int(QuantizeTo8Bit(reference.data[i]));
     sum += uint64_t(d * d);
   }
-  if (sum == 0) return std::numeric_limits<double>::infinity();
-  const double mse = double(sum) / double(prediction.data.size());
-  return 10.0 * std::log10(255.0 * 255.0 / mse);
+  return PsnrFromMse(double(sum) / double(prediction.data.size()), 255.0);
 }
 
 SsimOptions SsimOptions::Inria() { return SsimOptions{}; }

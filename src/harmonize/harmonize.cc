@@ -1,42 +1,17 @@
 #include "smokegs/harmonize/harmonize.h"
 
 #include <cmath>
+#include <cstdio>
 #include <map>
 #include <set>
 
 #include <opencv2/imgproc.hpp>
-#include <tbb/blocked_range.h>
-#include <tbb/parallel_for.h>
 
 #include "smokegs/io/view_names.h"
 #include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"
 
 namespace smokegs {
-
-RgbImage GeometricMean(const std::vector<const RgbImage*>& images, float epsilon) {
-  if (images.empty()) throw Error("GeometricMean: no images");
-  if (!(epsilon > 0.f)) throw Error("GeometricMean: epsilon must be > 0");
-  const RgbImage& first = *images.front();
-  for (const RgbImage* image : images) {
-    if (image->width != first.width || image->height != first.height) {
-      throw Error("GeometricMean: images differ in size (" + std::to_string(first.width) + "x" +
-                  std::to_string(first.height) + " vs " + std::to_string(image->width) + "x" +
-                  std::to_string(image->height) + ")");
-    }
-  }
-  RgbImage out(first.width, first.height);
-  const float inv_k = 1.f / static_cast<float>(images.size());
-  const size_t n = out.data.size();
-  tbb::parallel_for(tbb::blocked_range<size_t>(0, n, 16384), [&](const tbb::blocked_range<size_t>& r) {
-    for (size_t i = r.begin(); i < r.end(); ++i) {
-      float sum = 0.f;
-      for (const RgbImage* image : images) sum += std::log(std::max(image->data[i], epsilon));
-      out.data[i] = std::exp(sum * inv_k);
-    }
-  });
-  return out;
-}
 
 ChannelStats ComputeChannelStats(const LabImage& image) {
   ChannelStats stats;
@@ -109,6 +84,9 @@ RgbImage GaussianBlur(const RgbImage& image, double sigma, double truncate) {
 
 void HarmonizeOptions::Check() const {
   if (!(epsilon > 0.0)) throw Error("--Harmonize.epsilon must be > 0");
+  if (!(min_donor_contrast >= 0.0 && min_donor_contrast <= 1.0)) {
+    throw Error("--Harmonize.min_donor_contrast must be in [0,1] (0 = keep every donor)");
+  }
   if (!(blur_sigma >= 0.0)) throw Error("--Harmonize.blur_sigma must be >= 0 (0 = off)");
   if (!(blur_truncate > 0.0)) throw Error("--Harmonize.blur_truncate must be > 0");
   if (format != "jpg" && format != "png") throw Error("--Harmonize.format must be jpg or png, got '" + format + "'");
@@ -136,19 +114,42 @@ JpegOptions HarmonizeOptions::Jpeg() const {
   return j;
 }
 
+namespace {
+
+void CheckSameSize(const RgbImage& source, const RgbImage& donor) {
+  if (donor.width != source.width || donor.height != source.height) {
+    throw Error("donor render is " + std::to_string(donor.width) + "x" + std::to_string(donor.height) +
+                " but the source is " + std::to_string(source.width) + "x" + std::to_string(source.height));
+  }
+}
+
+}  // namespace
+
+double DonorContrastRatio(const RgbImage& source, const RgbImage& donor) {
+  CheckSameSize(source, donor);
+  const double source_l = ComputeChannelStats(RgbToLab(source)).stddev[0];
+  const double donor_l = ComputeChannelStats(RgbToLab(donor)).stddev[0];
+  return source_l > 0.0 ? donor_l / source_l : 1.0;
+}
+
 RgbImage HarmonizeView(const RgbImage& source, const std::vector<RgbImage>& donors,
-                       const HarmonizeOptions& options) {
+                       const HarmonizeOptions& options, std::vector<bool>* kept) {
   options.Check();
   std::vector<const RgbImage*> renders;
   if (options.include_source) renders.push_back(&source);
-  for (const RgbImage& d : donors) {
-    if (d.width != source.width || d.height != source.height) {
-      throw Error("donor render is " + std::to_string(d.width) + "x" + std::to_string(d.height) +
-                  " but the source is " + std::to_string(source.width) + "x" +
-                  std::to_string(source.height));
+  if (kept) kept->assign(donors.size(), true);
+  for (size_t i = 0; i < donors.size(); ++i) {
+    CheckSameSize(source, donors[i]);
+    if (options.min_donor_contrast > 0.0 &&
+        DonorContrastRatio(source, donors[i]) < options.min_donor_contrast) {
+      if (kept) (*kept)[i] = false;
+      continue;
     }
-    renders.push_back(&d);
+    renders.push_back(&donors[i]);
   }
+  // Every donor veiled and the source not averaged in: fall back to the source alone
+  // (an identity transfer) rather than to nothing.
+  if (renders.empty() && !donors.empty()) renders.push_back(&source);
   if (renders.empty()) throw Error("harmonize: no donors and --Harmonize.include_source 0: nothing to average");
   const RgbImage reference = GeometricMean(renders, static_cast<float>(options.epsilon));
   const RgbImage transferred = ReinhardTransfer(source, reference, options.Reinhard());
@@ -210,7 +211,17 @@ HarmonizeSummary HarmonizeFolders(const std::filesystem::path& source_dir,
                                std::to_string(source.width) + "x" + std::to_string(source.height));
       }
     }
-    const RgbImage result = HarmonizeView(source, donor_images, options);
+    std::vector<bool> kept;
+    const RgbImage result = HarmonizeView(source, donor_images, options, &kept);
+    for (size_t d = 0; d < kept.size(); ++d) {
+      if (!kept[d]) {
+        char ratio[64];
+        std::snprintf(ratio, sizeof ratio, "%.2f < %.2f", DonorContrastRatio(source, donor_images[d]),
+                      options.min_donor_contrast);
+        summary.notes.push_back(view.name + ": " + view.donor_paths[d].string() +
+                                " left out of the reference (L* contrast vs the source " + ratio + ": still veiled)");
+      }
+    }
     const auto out_path = output_dir / view.name;
     if (options.format == "png") WritePng(out_path, result, options.png_bit_depth);
     else WriteJpeg(out_path, result, options.Jpeg());

@@ -306,7 +306,8 @@ std::vector<Stage> BuildPipelineStages(const PipelineOptions& o) {
   if (!reference_dir.empty()) {
     Args h{"harmonize", "--source_path", path("source/render/rgb"), "--reference_paths", reference_dir.string(),
            "--output_path", path(kColorOracleStage)};
-    Append(h, Section(o, "Harmonize", {"--Harmonize.include_source"}));
+    // The clean view is the only "donor" here: the veil test must not drop it.
+    Append(h, Section(o, "Harmonize", {"--Harmonize.include_source", "--Harmonize.min_donor_contrast"}));
     Append(h, {"--Harmonize.include_source", "0"});
     stages.push_back({kColorOracleStage, {h}, [test_views](const fs::path& dir) { RenameToTestNames(dir, test_views); },
                       {"source"}, {reference_dir},

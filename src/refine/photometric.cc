@@ -6,6 +6,7 @@
 #include <Eigen/Geometry>
 
 #include "smokegs/io/error.h"
+#include "smokegs/io/view.h"
 #include "third_party_glue/ceres/ceres_solvers.h"
 
 namespace smokegs::refine {
@@ -264,11 +265,9 @@ Level FullLevel(const View& view, const RgbImage& target, double clip_margin) {
 void CheckInputs(const splat::GaussianParams& gaussians, const View& view, const RgbImage& target) {
   if (gaussians.count == 0) throw Error(view.name + ": the model has no Gaussians");
   if (target.empty()) throw Error(view.name + ": empty target image");
-  if (target.width != view.camera.width || target.height != view.camera.height) {
-    throw Error(view.name + ": target image is " + std::to_string(target.width) + "x" +
-                std::to_string(target.height) + " but the camera is " +
-                std::to_string(view.camera.width) + "x" + std::to_string(view.camera.height));
-  }
+  const std::string mismatch =
+      CameraSizeMismatch("target image", target.width, target.height, view.camera.width, view.camera.height);
+  if (!mismatch.empty()) throw Error(view.name + ": " + mismatch);
 }
 
 }  // namespace
@@ -352,8 +351,7 @@ ViewRefinement RefineViewPhotometric(const splat::GaussianParams& gaussians, con
         se += r * r;
       }
     }
-    const double mse = se / (3.0 * double(levels[0].num_valid));
-    *psnr = mse > 0 ? 10 * std::log10(1.0 / mse) : 99.0;
+    *psnr = PsnrFromMse(se / (3.0 * double(levels[0].num_valid)));
     result.renders += p.renders();
     return cost / double(levels[0].num_valid);
   };

@@ -58,24 +58,6 @@ void SmokeOptions::Check() const {
   if (!(confidence_floor >= 0 && confidence_floor <= 1)) throw Error("--Smoke.confidence_floor must be in [0, 1]");
 }
 
-RgbImage GeometricMean(const std::vector<RgbImage>& images) {
-  if (images.empty()) throw Error("GeometricMean: no images");
-  const RgbImage& first = images.front();
-  std::vector<double> log_sum(first.data.size(), 0.0);
-  for (const RgbImage& image : images) {
-    if (image.width != first.width || image.height != first.height) {
-      throw Error("GeometricMean: images of different sizes (" + std::to_string(first.width) + "x" +
-                  std::to_string(first.height) + " and " + std::to_string(image.width) + "x" +
-                  std::to_string(image.height) + ")");
-    }
-    for (size_t i = 0; i < log_sum.size(); ++i) log_sum[i] += std::log(std::max(double(image.data[i]), 1e-4));
-  }
-  RgbImage out(first.width, first.height);
-  const double k = double(images.size());
-  for (size_t i = 0; i < log_sum.size(); ++i) out.data[i] = static_cast<float>(std::exp(log_sum[i] / k));
-  return out;
-}
-
 SmokeViewParams SmokeViewParams::Initial(const SmokeOptions& o, bool spatial) {
   SmokeViewParams p;
   p.beta = o.init_beta;

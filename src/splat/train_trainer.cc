@@ -11,6 +11,7 @@
 
 #include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"
+#include "smokegs/io/view.h"
 
 namespace smokegs::splat {
 namespace {
@@ -101,8 +102,7 @@ double Psnr(const float* rendered, const RgbImage& target) {
     const double d = r - target.data[i];
     se += d * d;
   }
-  const double mse = se / double(std::max<size_t>(n, 1));
-  return mse > 0 ? 10.0 * std::log10(1.0 / mse) : 100.0;
+  return PsnrFromMse(se / double(std::max<size_t>(n, 1)));
 }
 
 Trainer::Trainer(GaussianModel model, std::vector<TrainView> views, const TrainOptions& options,
@@ -115,22 +115,18 @@ Trainer::Trainer(GaussianModel model, std::vector<TrainView> views, const TrainO
   if (!(extent_ > 0)) throw Error("Trainer: scene extent must be > 0");
   for (TrainView& v : views_) {
     v.camera.Check();
-    if (v.image.width != v.camera.width || v.image.height != v.camera.height) {
-      throw Error("Trainer: image of view " + v.name + " is " + std::to_string(v.image.width) + "x" +
-                  std::to_string(v.image.height) + " but its camera is " +
-                  std::to_string(v.camera.width) + "x" + std::to_string(v.camera.height));
-    }
+    const std::string mismatch =
+        CameraSizeMismatch("image of view " + v.name, v.image.width, v.image.height, v.camera.width, v.camera.height);
+    if (!mismatch.empty()) throw Error("Trainer: " + mismatch);
     if (options_.target_gamma != 1.f) {
       for (float& x : v.image.data) x = std::pow(std::max(x, 0.f), options_.target_gamma);
     }
     if (!IsSmokeAware(options_.branch)) continue;
     const std::string branch = TrainBranchName(options_.branch);
     auto check_size = [&](int w, int h, const char* what) {
-      if (w != v.camera.width || h != v.camera.height) {
-        throw Error("Trainer: " + std::string(what) + " of view " + v.name + " is " + std::to_string(w) +
-                    "x" + std::to_string(h) + " but its camera is " + std::to_string(v.camera.width) +
-                    "x" + std::to_string(v.camera.height));
-      }
+      const std::string mismatch =
+          CameraSizeMismatch(std::string(what) + " of view " + v.name, w, h, v.camera.width, v.camera.height);
+      if (!mismatch.empty()) throw Error("Trainer: " + mismatch);
     };
     if (options_.smoke.clean_prior_weight > 0) {
       if (v.pseudo_clean.empty()) {
@@ -208,8 +204,7 @@ StepStats Trainer::Step() {
     stats.l1 = t.l1;
     stats.ssim = t.ssim;
     stats.loss = t.loss;
-    const double mse = t.se / double(nv);
-    stats.psnr = mse > 0 ? 10 * std::log10(1 / mse) : 100;
+    stats.psnr = PsnrFromMse(t.se / double(nv));
     og.rgb = d_rgb_.data();
   }
   if (!std::isfinite(stats.loss)) {
@@ -347,8 +342,7 @@ void Trainer::SmokeLoss(int vi, StepStats& stats) {
     stats.l1 = l1;
     stats.ssim = ssim;
     stats.loss = loss;
-    const double mse = se / double(nv);
-    stats.psnr = mse > 0 ? 10 * std::log10(1 / mse) : 100;
+    stats.psnr = PsnrFromMse(se / double(nv));
     return;
   }
   AdamConfig cfg;
@@ -370,8 +364,7 @@ void Trainer::SmokeLoss(int vi, StepStats& stats) {
   stats.l1 = l1;
   stats.ssim = ssim;
   stats.loss = loss;
-  const double mse = se / double(nv);
-  stats.psnr = mse > 0 ? 10 * std::log10(1 / mse) : 100;
+  stats.psnr = PsnrFromMse(se / double(nv));
 }
 
 namespace {

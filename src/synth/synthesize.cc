@@ -10,6 +10,7 @@
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
+#include "smokegs/eval/metrics.h"
 #include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"
 #include "smokegs/io/transforms.h"
@@ -716,17 +717,5 @@ SynthesisResult SceneSynthesizer::Write(const fs::path& output_path, std::ostrea
   return result;
 }
 
-double Psnr(const RgbImage& a, const RgbImage& b) {
-  if (a.width != b.width || a.height != b.height || a.data.size() != b.data.size() || a.data.empty()) {
-    throw Error("Psnr: images differ in size");
-  }
-  double se = 0;
-  for (size_t i = 0; i < a.data.size(); ++i) {
-    const double d = double(a.data[i]) - double(b.data[i]);
-    se += d * d;
-  }
-  const double mse = se / double(a.data.size());
-  return mse <= 0 ? std::numeric_limits<double>::infinity() : 10.0 * std::log10(1.0 / mse);
-}
 
 }  // namespace smokegs::synth

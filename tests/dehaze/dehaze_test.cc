@@ -48,12 +48,7 @@ TEST(DehazeOptions, CheckNamesTheBadOption) {
   auto message = [](auto mutate) {
     DehazeOptions o;
     mutate(o);
-    try {
-      o.Check();
-    } catch (const Error& e) {
-      return std::string(e.what());
-    }
-    return std::string("no error");
+    return test::ErrorMessage([&] { o.Check(); });
   };
   EXPECT_NE(message([](DehazeOptions& o) { o.patch_size = 0; }).find("Dehaze.patch_size"), std::string::npos);
   EXPECT_NE(message([](DehazeOptions& o) { o.omega = 1.5; }).find("Dehaze.omega"), std::string::npos);
@@ -360,12 +355,7 @@ TEST(DehazeBadInput, UnreadableImageIsAnErrorNamingTheFile) {
   test::TempDir dir("dehaze_bad");
   const auto path = dir / "broken.png";
   { std::FILE* f = std::fopen(path.c_str(), "wb"); std::fputs("not a png", f); std::fclose(f); }
-  try {
-    ReadImage(path);
-    FAIL() << "no error";
-  } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("broken.png"), std::string::npos) << e.what();
-  }
+  EXPECT_ERROR_CONTAINS(ReadImage(path), "broken.png");
 }
 
 }  // namespace

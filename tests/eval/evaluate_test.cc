@@ -98,12 +98,7 @@ TEST_F(EvalFolders, MissingAndUnmatched) {
 
 TEST_F(EvalFolders, SizeMismatchNamesTheFile) {
   WritePng(tmp_ / "pred" / "test_0040.JPG.png", RgbImage(10, 10, 0.5f));
-  try {
-    EvaluateFolders(tmp_ / "pred", tmp_ / "scene" / "test", EvalOptions{}, nullptr);
-    FAIL();
-  } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("test_0040.JPG.png"), std::string::npos) << e.what();
-  }
+  EXPECT_ERROR_CONTAINS(EvaluateFolders(tmp_ / "pred", tmp_ / "scene" / "test", EvalOptions{}, nullptr), "test_0040.JPG.png");
 }
 
 TEST_F(EvalFolders, TransformIsAppliedToEachPredictionWithItsReference) {

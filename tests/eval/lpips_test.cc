@@ -208,12 +208,7 @@ TEST(Lpips, BadModelsAreClearErrors) {
   WriteFileAtomic(tmp / "garbage.onnx", "not a protobuf at all");
   EXPECT_THROW(LpipsModel(tmp / "garbage.onnx"), Error);
   WriteFileAtomic(tmp / "noheads.onnx", BuildOnnx(RandomWeights(1), /*with_heads=*/false));
-  try {
-    LpipsModel m(tmp / "noheads.onnx");
-    FAIL() << "expected an error";
-  } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("linear heads"), std::string::npos) << e.what();
-  }
+  EXPECT_ERROR_CONTAINS(LpipsModel m(tmp / "noheads.onnx"), "linear heads");
 }
 
 TEST(Lpips, EvaluateCliReportsLpipsFromTheModel) {

@@ -146,14 +146,7 @@ TEST(ColmapCommandLines, AutoMatcherGoesSequentialAboveTheThreshold) {
 TEST(ColmapOptions, CheckNamesTheBadOption) {
   SfmOptions ok;
   EXPECT_NO_THROW(ok.Check());
-  auto message = [](SfmOptions o) {
-    try {
-      o.Check();
-    } catch (const Error& e) {
-      return std::string(e.what());
-    }
-    return std::string();
-  };
+  auto message = [](SfmOptions o) { return test::ErrorMessage([&] { o.Check(); }); };
   SfmOptions o = ok;
   o.matcher = "vocab";
   EXPECT_NE(message(o).find("--SfM.matcher"), std::string::npos);

@@ -38,35 +38,6 @@ RgbImage CastImage(int w, int h, float veil, float r, float g, float b, uint32_t
 }
 
 // ---------------------------------------------------------------------------
-// Geometric mean
-// ---------------------------------------------------------------------------
-TEST(GeometricMean, KnownInputs) {
-  RgbImage a(2, 1), b(2, 1), c(2, 1);
-  a.data = {0.1f, 0.25f, 0.0f, 1.0f, 0.5f, 0.9f};
-  b.data = {0.2f, 1.00f, 1.0f, 1.0f, 0.5f, 0.9f};
-  c.data = {0.4f, 0.0625f, 1.0f, 1.0f, 0.5f, 0.1f};
-  const RgbImage m = GeometricMean({&a, &b, &c}, 1e-7f);
-  EXPECT_NEAR(m.data[0], 0.2f, 1e-6);                       // cbrt(0.1*0.2*0.4)
-  EXPECT_NEAR(m.data[1], 0.25f, 1e-6);                      // cbrt(0.25*1*0.0625)
-  EXPECT_NEAR(m.data[2], std::cbrt(1e-7), 1e-7);            // zero floored at epsilon
-  EXPECT_NEAR(m.data[3], 1.0f, 1e-6);
-  EXPECT_NEAR(m.data[4], 0.5f, 1e-6);
-  EXPECT_NEAR(m.data[5], std::cbrt(0.9 * 0.9 * 0.1), 1e-6);
-  // Two images: sqrt.
-  const RgbImage m2 = GeometricMean({&a, &b});
-  EXPECT_NEAR(m2.data[1], 0.5f, 1e-6);
-  // A single image is itself (above epsilon).
-  const RgbImage m1 = GeometricMean({&a});
-  EXPECT_NEAR(m1.data[0], 0.1f, 1e-6);
-}
-
-TEST(GeometricMean, RejectsBadInput) {
-  RgbImage a(2, 2), b(3, 2);
-  EXPECT_THROW(GeometricMean({&a, &b}), Error);
-  EXPECT_THROW(GeometricMean({}), Error);
-}
-
-// ---------------------------------------------------------------------------
 // Reinhard
 // ---------------------------------------------------------------------------
 TEST(Reinhard, OutputHasReferenceStatisticsBeforeClipping) {
@@ -330,12 +301,77 @@ TEST(HarmonizeFolders, Errors) {
   // Size mismatch names the file.
   WritePng(tmp / "d1" / "0002.png", RgbImage(5, 5, 0.5f));
   HarmonizeOptions ok;
-  try {
-    HarmonizeFolders(tmp / "src", {tmp / "d1"}, tmp / "out2", ok);
-    FAIL() << "expected an error";
-  } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("0002.png"), std::string::npos) << e.what();
+  EXPECT_ERROR_CONTAINS(HarmonizeFolders(tmp / "src", {tmp / "d1"}, tmp / "out2", ok), "0002.png");
+}
+
+// ---------------------------------------------------------------------------
+// The veil test (min_donor_contrast)
+// ---------------------------------------------------------------------------
+
+// I = t J + (1 - t) A per pixel: the single-scattering veil of transmission t.
+RgbImage Veiled(const RgbImage& clean, float t, std::array<float, 3> airlight) {
+  RgbImage out = clean;
+  for (size_t i = 0; i < out.data.size(); ++i) out.data[i] = t * clean.data[i] + (1 - t) * airlight[i % 3];
+  return out;
+}
+
+TEST(VeilTest, ContrastRatioTracksTheTransmission) {
+  const RgbImage clean = CastImage(48, 36, 0.f, 0.9f, 0.7f, 0.5f, 61);
+  EXPECT_NEAR(DonorContrastRatio(clean, clean), 1.0, 1e-9);
+  double previous = 1.0;
+  for (float t : {0.8f, 0.6f, 0.4f}) {
+    const double r = DonorContrastRatio(clean, Veiled(clean, t, {0.9f, 0.8f, 0.7f}));
+    // L* is not linear in sRGB, so the ratio follows t only roughly; it must fall with t.
+    EXPECT_LT(r, previous) << t;
+    EXPECT_NEAR(r, t, 0.15) << t;
+    previous = r;
   }
+  EXPECT_THROW(DonorContrastRatio(clean, RgbImage(10, 10, 0.5f)), Error);
+}
+
+TEST(VeilTest, VeiledDonorsLeaveTheReference) {
+  const RgbImage source = CastImage(48, 36, 0.f, 0.9f, 0.7f, 0.5f, 62);
+  const RgbImage clean_donor = CastImage(48, 36, 0.f, 0.8f, 0.7f, 0.6f, 63);
+  const RgbImage veiled_donor = Veiled(CastImage(48, 36, 0.f, 0.8f, 0.7f, 0.6f, 64), 0.5f, {0.9f, 0.8f, 0.7f});
+  HarmonizeOptions paper;
+  paper.blur_sigma = 0;
+  HarmonizeOptions tested = paper;
+  tested.min_donor_contrast = 0.8;
+  std::vector<bool> kept;
+  const RgbImage got = HarmonizeView(source, {clean_donor, veiled_donor}, tested, &kept);
+  EXPECT_EQ(kept, (std::vector<bool>{true, false}));
+  const RgbImage without_veiled = HarmonizeView(source, {clean_donor}, paper);
+  for (size_t i = 0; i < got.data.size(); ++i) ASSERT_FLOAT_EQ(got.data[i], without_veiled.data[i]) << i;
+  // The paper's recipe (0) keeps it, and that changes the result.
+  const RgbImage with_veiled = HarmonizeView(source, {clean_donor, veiled_donor}, paper, &kept);
+  EXPECT_EQ(kept, (std::vector<bool>{true, true}));
+  double diff = 0;
+  for (size_t i = 0; i < got.data.size(); ++i) diff += std::abs(with_veiled.data[i] - got.data[i]);
+  EXPECT_GT(diff / got.data.size(), 0.005);
+  // Every donor veiled and the source not averaged in: the source alone (identity).
+  tested.include_source = false;
+  const RgbImage alone = HarmonizeView(source, {veiled_donor}, tested, &kept);
+  EXPECT_EQ(kept, (std::vector<bool>{false}));
+  for (size_t i = 0; i < alone.data.size(); ++i) ASSERT_NEAR(alone.data[i], source.data[i], 1e-4) << i;
+}
+
+TEST(VeilTest, OptionIsCheckedAndLeftOutDonorsAreNoted) {
+  HarmonizeOptions o;
+  o.min_donor_contrast = 1.5;
+  EXPECT_ERROR_CONTAINS(o.Check(), "--Harmonize.min_donor_contrast");
+  o.min_donor_contrast = -0.1;
+  EXPECT_ERROR_CONTAINS(o.Check(), "--Harmonize.min_donor_contrast");
+  test::TempDir tmp("harm_veil");
+  std::filesystem::create_directories(tmp / "src");
+  std::filesystem::create_directories(tmp / "veiled");
+  const RgbImage source = CastImage(32, 24, 0.f, 0.9f, 0.7f, 0.5f, 65);
+  WritePng(tmp / "src" / "0001.png", source);
+  WritePng(tmp / "veiled" / "0001.png", Veiled(source, 0.4f, {0.9f, 0.8f, 0.7f}));
+  o.min_donor_contrast = 0.8;
+  const HarmonizeSummary s = HarmonizeFolders(tmp / "src", {tmp / "veiled"}, tmp / "out", o);
+  ASSERT_EQ(s.notes.size(), 1u);
+  EXPECT_NE(s.notes[0].find((tmp / "veiled").string()), std::string::npos) << s.notes[0];
+  EXPECT_NE(s.notes[0].find("still veiled"), std::string::npos) << s.notes[0];
 }
 
 // ---------------------------------------------------------------------------

@@ -154,15 +154,6 @@ TEST(ColmapModel, StatisticsMatchDefinitions) {
 
 // --- bad input -------------------------------------------------------------
 
-void ExpectErrorContaining(const std::function<void()>& f, const std::string& needle) {
-  try {
-    f();
-    FAIL() << "expected an Error containing '" << needle << "'";
-  } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
-  }
-}
-
 TEST(ColmapModelErrors, TruncatedBinaryAtEveryCutNamesTheFile) {
   TempDir dir;
   WriteReconstructionBinary(RandomModel(11, 3, 6), dir / "m");
@@ -173,7 +164,7 @@ TEST(ColmapModelErrors, TruncatedBinaryAtEveryCutNamesTheFile) {
       TempDir d2;
       fs::copy(dir / "m", d2.path(), fs::copy_options::recursive);
       WriteFileAtomic(d2 / f, full.substr(0, cut));
-      ExpectErrorContaining([&] { ReadReconstructionBinary(d2.path()); }, f);
+      EXPECT_ERROR_CONTAINS(ReadReconstructionBinary(d2.path()), f);
     }
   }
 }
@@ -185,7 +176,7 @@ TEST(ColmapModelErrors, OversizedCountIsRejectedBeforeAllocating) {
   const uint64_t huge = uint64_t(1) << 60;
   std::memcpy(bytes.data(), &huge, 8);
   WriteFileAtomic(dir / "points3D.bin", bytes);
-  ExpectErrorContaining([&] { ReadReconstructionBinary(dir.path()); }, "points3D.bin: corrupt");
+  EXPECT_ERROR_CONTAINS(ReadReconstructionBinary(dir.path()), "points3D.bin: corrupt");
 }
 
 TEST(ColmapModelErrors, UnknownModelIdInBinary) {
@@ -195,7 +186,7 @@ TEST(ColmapModelErrors, UnknownModelIdInBinary) {
   const int32_t bad = 42;
   std::memcpy(bytes.data() + 8 + 4, &bad, 4);  // first camera's model id
   WriteFileAtomic(dir / "cameras.bin", bytes);
-  ExpectErrorContaining([&] { ReadReconstructionBinary(dir.path()); }, "unknown model id 42");
+  EXPECT_ERROR_CONTAINS(ReadReconstructionBinary(dir.path()), "unknown model id 42");
 }
 
 TEST(ColmapModelErrors, TextProblemsNameFileAndLine) {
@@ -203,13 +194,13 @@ TEST(ColmapModelErrors, TextProblemsNameFileAndLine) {
   WriteReconstructionText(RandomModel(14, 2, 2), dir.path());
   const std::string cameras = ReadFileToString(dir / "cameras.txt");
   WriteFileAtomic(dir / "cameras.txt", cameras + "77 PINHOLE 640 480 1 2 3\n");
-  ExpectErrorContaining([&] { ReadReconstructionText(dir.path()); }, "PINHOLE needs 4 parameters");
+  EXPECT_ERROR_CONTAINS(ReadReconstructionText(dir.path()), "PINHOLE needs 4 parameters");
   WriteFileAtomic(dir / "cameras.txt", cameras + "77 FISHEYE_X 640 480 1 2 3\n");
-  ExpectErrorContaining([&] { ReadReconstructionText(dir.path()); }, "unknown camera model 'FISHEYE_X'");
+  EXPECT_ERROR_CONTAINS(ReadReconstructionText(dir.path()), "unknown camera model 'FISHEYE_X'");
   WriteFileAtomic(dir / "cameras.txt", cameras + "77 PINHOLE 640 480 1 nan 3 4\n");
-  ExpectErrorContaining([&] { ReadReconstructionText(dir.path()); }, "non-finite");
+  EXPECT_ERROR_CONTAINS(ReadReconstructionText(dir.path()), "non-finite");
   WriteFileAtomic(dir / "cameras.txt", cameras + "77 PINHOLE 640 480 1 2x 3 4\n");
-  ExpectErrorContaining([&] { ReadReconstructionText(dir.path()); }, "cameras.txt: line");
+  EXPECT_ERROR_CONTAINS(ReadReconstructionText(dir.path()), "cameras.txt: line");
 }
 
 TEST(ColmapModelErrors, BrokenCrossReferences) {
@@ -218,31 +209,31 @@ TEST(ColmapModelErrors, BrokenCrossReferences) {
     Reconstruction m = RandomModel(15, 3, 4);
     m.points3D.begin()->second.track.push_back({12345, 0});
     WriteReconstructionText(m, dir / "a");
-    ExpectErrorContaining([&] { ReadReconstruction(dir / "a"); }, "track names missing image 12345");
+    EXPECT_ERROR_CONTAINS(ReadReconstruction(dir / "a"), "track names missing image 12345");
   }
   {
     Reconstruction m = RandomModel(16, 3, 4);
     m.points3D.begin()->second.track.push_back({m.images.begin()->first, 9999});
     WriteReconstructionBinary(m, dir / "b");
-    ExpectErrorContaining([&] { ReadReconstruction(dir / "b"); }, "point2D 9999");
+    EXPECT_ERROR_CONTAINS(ReadReconstruction(dir / "b"), "point2D 9999");
   }
   {
     Reconstruction m = RandomModel(17, 3, 4);
     m.images.begin()->second.camera_id = 500;
     WriteReconstructionBinary(m, dir / "c");
-    ExpectErrorContaining([&] { ReadReconstruction(dir / "c"); }, "missing camera 500");
+    EXPECT_ERROR_CONTAINS(ReadReconstruction(dir / "c"), "missing camera 500");
   }
   {
     Reconstruction m = RandomModel(18, 3, 4);
     m.images.begin()->second.tvec[1] = std::numeric_limits<double>::infinity();
     WriteReconstructionBinary(m, dir / "d");
-    ExpectErrorContaining([&] { ReadReconstruction(dir / "d"); }, "non-finite translation");
+    EXPECT_ERROR_CONTAINS(ReadReconstruction(dir / "d"), "non-finite translation");
   }
   {
     Reconstruction m = RandomModel(19, 3, 4);
     m.points3D.begin()->second.xyz[0] = std::nan("");
     WriteReconstructionBinary(m, dir / "e");
-    ExpectErrorContaining([&] { ReadReconstruction(dir / "e"); }, "non-finite position");
+    EXPECT_ERROR_CONTAINS(ReadReconstruction(dir / "e"), "non-finite position");
   }
 }
 

@@ -9,6 +9,7 @@
 #include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"
 #include "smokegs/io/transforms.h"
+#include "test_util.h"
 
 namespace smokegs {
 namespace {
@@ -53,24 +54,16 @@ TEST(FuzzRegressions, EveryCommittedCrashInputIsACleanError) {
 // Found by the 10-minute transforms_fuzz run: "w": 6e41 was cast to int (undefined).
 TEST(FuzzRegressions, ImageSizeOutsideIntRangeIsAClearError) {
   for (const char* size : {"6e41", "-1e12", "0.5", "1e7"}) {
-    try {
-      ParseTransforms(std::string(R"({"fl_x": 100, "w": )") + size +
-                          R"(, "h": 10, "frames": [{"file_path": "a.png", "transform_matrix": [[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]}]})",
-                      "t.json");
-      FAIL() << size;
-    } catch (const Error& e) {
-      EXPECT_NE(std::string(e.what()).find("must be in [1, 1048576]"), std::string::npos) << size << ": " << e.what();
-    }
+    EXPECT_ERROR_CONTAINS(ParseTransforms(std::string(R"({"fl_x": 100, "w": )") + size +
+                                              R"(, "h": 10, "frames": [{"file_path": "a.png", "transform_matrix": [[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]}]})",
+                                          "t.json"),
+                          "must be in [1, 1048576]")
+        << size;
   }
 }
 
 TEST(FuzzRegressions, HugeJsonNumberIsMalformedJson) {
-  try {
-    ParseTransforms(R"({"fl_x": 1e999, "frames": []})", "t.json");
-    FAIL();
-  } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("t.json: malformed JSON"), std::string::npos) << e.what();
-  }
+  EXPECT_ERROR_CONTAINS(ParseTransforms(R"({"fl_x": 1e999, "frames": []})", "t.json"), "t.json: malformed JSON");
 }
 
 }  // namespace

@@ -125,12 +125,7 @@ TEST(Image, FloatTiffRoundTripIsLossless) {
 
 TEST(Image, ErrorsNameTheFile) {
   TempDir dir;
-  try {
-    ReadImage(dir / "missing.png");
-    FAIL();
-  } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("missing.png: image file does not exist"), std::string::npos);
-  }
+  EXPECT_ERROR_CONTAINS(ReadImage(dir / "missing.png"), "missing.png: image file does not exist");
   WriteFileAtomic(dir / "junk.jpg", "not a jpeg at all");
   EXPECT_THROW(ReadImage(dir / "junk.jpg"), Error);
   EXPECT_THROW(WritePng(dir / "nofolder" / "x.png", Gradient(4, 4)), Error);

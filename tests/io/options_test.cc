@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include "smokegs/io/error.h"
+#include "test_util.h"
 
 namespace smokegs {
 namespace {
@@ -46,12 +47,7 @@ TEST(Options, DefaultsStayWhenNotGiven) {
 TEST(Options, ErrorsSayWhatIsWrong) {
   auto message = [](std::vector<std::string> args) {
     Fixture f;
-    try {
-      f.options.Parse(args);
-    } catch (const Error& e) {
-      return std::string(e.what());
-    }
-    return std::string("no error");
+    return test::ErrorMessage([&] { f.options.Parse(args); });
   };
   EXPECT_NE(message({"--input_path", "a", "--Train.iters", "3"}).find("unknown option --Train.iters"), std::string::npos);
   EXPECT_NE(message({}).find("missing required option(s) --input_path"), std::string::npos);

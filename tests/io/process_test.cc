@@ -28,12 +28,7 @@ TEST(Process, RunsWithoutAShellAndReportsStatus) {
   EXPECT_FALSE(s.Succeeded());
   EXPECT_EQ(s.signal, 6);
   EXPECT_NE(s.Describe().find("signal 6"), std::string::npos);
-  try {
-    RunProcessCapture({"/nonexistent/colmap", "help"}, &out);
-    FAIL() << "expected an Error";
-  } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("/nonexistent/colmap"), std::string::npos) << e.what();
-  }
+  EXPECT_ERROR_CONTAINS(RunProcessCapture({"/nonexistent/colmap", "help"}, &out), "/nonexistent/colmap");
 
   // Output into a file descriptor, appended.
   test::TempDir dir("smokegs_subprocess");

@@ -99,13 +99,7 @@ TEST(Transforms, MalformedFilesAreClearErrors) {
   TempDir dir;
   auto expect = [&](const std::string& text, const std::string& needle) {
     WriteFileAtomic(dir / "bad.json", text);
-    try {
-      ReadTransforms(dir / "bad.json");
-      ADD_FAILURE() << "no error for " << text;
-    } catch (const Error& e) {
-      EXPECT_NE(std::string(e.what()).find("bad.json"), std::string::npos);
-      EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
-    }
+    EXPECT_ERROR_CONTAINS(ReadTransforms(dir / "bad.json"), "bad.json", needle);
   };
   expect("{\"frames\": [", "malformed JSON");
   expect("[1,2]", "JSON object");
@@ -189,26 +183,14 @@ TEST(Scene, ColmapWorkspaceErrors) {
   const auto views = RandomViews(3, 7);
   WriteDummyImages(dir / "images", {views[0], views[1]});
   WriteReconstructionText(ReconstructionFromViews(views), dir / "sparse" / "0");
-  try {
-    LoadColmapScene(dir / "images", dir / "sparse");
-    FAIL();
-  } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("0003.JPG"), std::string::npos) << e.what();
-    EXPECT_NE(std::string(e.what()).find("missing"), std::string::npos) << e.what();
-  }
+  EXPECT_ERROR_CONTAINS(LoadColmapScene(dir / "images", dir / "sparse"), "0003.JPG", "missing");
   // A distorted camera is refused with the model name and the fix.
   Reconstruction model = ReconstructionFromViews({views[0]});
   Camera& cam = model.cameras.begin()->second;
   cam.model_id = 2;  // SIMPLE_RADIAL
   cam.params = {10, 4, 3, 0.05};
   WriteReconstructionBinary(model, dir / "distorted");
-  try {
-    LoadColmapScene(dir / "images", dir / "distorted");
-    FAIL();
-  } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("SIMPLE_RADIAL"), std::string::npos) << e.what();
-    EXPECT_NE(std::string(e.what()).find("image_undistorter"), std::string::npos) << e.what();
-  }
+  EXPECT_ERROR_CONTAINS(LoadColmapScene(dir / "images", dir / "distorted"), "SIMPLE_RADIAL", "image_undistorter");
 }
 
 TEST(Scene, SharedWorkshopDenseLoadsAndSparseIsRefused) {

@@ -89,13 +89,7 @@ TEST(Undistort, FisheyeIsRefusedWithTheFix) {
   cam.width = 10;
   cam.height = 10;
   cam.params = {5, 5, 5, 5, 0.1, 0, 0, 0};
-  try {
-    Undistorter u(cam);
-    FAIL();
-  } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("OPENCV_FISHEYE"), std::string::npos);
-    EXPECT_NE(std::string(e.what()).find("colmap image_undistorter"), std::string::npos);
-  }
+  EXPECT_ERROR_CONTAINS(Undistorter u(cam), "OPENCV_FISHEYE", "colmap image_undistorter");
 }
 
 TEST(Undistort, WorkspaceWritesPinholeModelAndImages) {

@@ -110,14 +110,7 @@ TEST(Stage, UserFolderWithAStageNameIsNeverCleared) {
       {"a", {{"-c", "echo a > " + (ws / "a" / "out.txt").string()}}, {}, {}, {}, ""},
       {"b", {{"-c", "true"}}, {}, {"a"}, {}, ""},
   };
-  try {
-    runner.Run(stages, "");
-    FAIL() << "expected an error";
-  } catch (const Error& e) {
-    const std::string what = e.what();
-    EXPECT_NE(what.find((ws / "b").string()), std::string::npos) << what;
-    EXPECT_NE(what.find("not a SmokeGS stage folder"), std::string::npos) << what;
-  }
+  EXPECT_ERROR_CONTAINS(runner.Run(stages, ""), (ws / "b").string(), "not a SmokeGS stage folder");
   EXPECT_EQ(ReadFileToString(ws / "b" / "my_notes.txt"), "the user's own file");
   EXPECT_FALSE(fs::exists(ws / "a" / "out.txt"));  // refused before any stage ran
   fs::remove_all(ws / "b");
@@ -128,15 +121,7 @@ TEST(Stage, UserFolderWithAStageNameIsNeverCleared) {
 TEST(Stage, FailureNamesStageAndLog) {
   TempDir dir;
   StageRunner runner(dir / "ws", "/bin/sh", {}, {});
-  try {
-    runner.Run({{"broken", {{"-c", "echo boom >&2; exit 4"}}, {}, {}, {}, ""}}, "");
-    FAIL() << "expected an error";
-  } catch (const Error& e) {
-    const std::string what = e.what();
-    EXPECT_NE(what.find("broken"), std::string::npos) << what;
-    EXPECT_NE(what.find("exit code 4"), std::string::npos) << what;
-    EXPECT_NE(what.find("log.txt"), std::string::npos) << what;
-  }
+  EXPECT_ERROR_CONTAINS(runner.Run({{"broken", {{"-c", "echo boom >&2; exit 4"}}, {}, {}, {}, ""}}, ""), "broken", "exit code 4", "log.txt");
   EXPECT_EQ(ReadFileToString(dir / "ws" / "broken" / "log.txt"), "boom\n");
   EXPECT_EQ(StageRunner::ReadManifest(dir / "ws" / "broken")["status"], "running");
 }

@@ -9,6 +9,7 @@
 #include <gtest/gtest.h>
 
 #include "smokegs/dehaze/dark_channel.h"
+#include "smokegs/eval/metrics.h"
 #include "smokegs/synth/synthesize.h"
 
 namespace smokegs::synth {

@@ -8,7 +8,6 @@
 
 #include "smokegs/io/colmap_model.h"
 #include "smokegs/io/error.h"
-#include "smokegs/priors/depth_loss.h"
 #include "smokegs/priors/depth_metrics.h"
 #include "smokegs/priors/depth_prior.h"
 #include "smokegs/priors/mesh.h"
@@ -270,86 +269,6 @@ TEST(DepthMetrics, KnownValues) {
   EXPECT_NEAR(merged.Stats().abs_rel, (0.9 + 1.0) / 6, 1e-12);
   EXPECT_NEAR(CompareDepthAtSamples(p, {{0.5f, 0.5f, 1.f}, {1.9f, 0.2f, 2.f}}).Stats().abs_rel, (1 + 0.5) / 2, 1e-12);
   EXPECT_THROW(CompareDepthMaps(p, FloatImage(1, 2)), Error);
-}
-
-// dL/dr against central differences (float inputs, double loss); the perturbation is the
-// representable one, so the check is tight.
-void CheckGradient(bool fit) {
-  std::mt19937 rng(3);
-  std::uniform_real_distribution<float> u(0.f, 1.f);
-  const size_t n = 200;
-  std::vector<float> r(n), p(n), mask(n);
-  for (size_t i = 0; i < n; ++i) {
-    p[i] = u(rng) < 0.15f ? 0.f : 0.5f + 3 * u(rng);
-    r[i] = fit ? 2.f * p[i] + 0.7f + 0.6f * (u(rng) - 0.5f) : p[i] + 0.5f * (u(rng) - 0.5f) + 0.01f;
-    mask[i] = u(rng) < 0.1f ? 0.f : 1.f;
-  }
-  DepthLossOptions o;
-  o.weight = 0.7;
-  o.fit_scale_shift = fit;
-  // L1 has a kink at residual 0: move every residual at least 0.01 away from it, so a
-  // step of h = 1e-3 (which moves other residuals by ~h/n through the fit) never crosses.
-  for (int pass = 0; pass < 5; ++pass) {
-    const DepthLossResult f = DepthLoss(r, p, mask, o, nullptr);
-    for (size_t i = 0; i < n; ++i) {
-      const float e = r[i] - float(f.scale * p[i] + f.shift);
-      if (std::abs(e) < 0.01f) r[i] += e >= 0 ? 0.02f : -0.02f;
-    }
-  }
-  std::vector<float> grad;
-  const DepthLossResult res = DepthLoss(r, p, mask, o, &grad);
-  double min_abs_e = 1e9;
-  for (size_t i = 0; i < n; ++i) {
-    if (p[i] > 0 && mask[i] > 0.5f) min_abs_e = std::min(min_abs_e, std::abs(r[i] - (res.scale * p[i] + res.shift)));
-  }
-  ASSERT_GT(min_abs_e, 2e-3);
-  EXPECT_EQ(res.fitted, fit);
-  if (fit) {
-    EXPECT_NEAR(res.scale, 2.0, 0.1);
-    EXPECT_NEAR(res.shift, 0.7, 0.2);
-  }
-  double max_rel = 0;
-  int checked = 0;
-  for (size_t i = 0; i < n; ++i) {
-    const float h = 1e-3f;
-    std::vector<float> rp = r, rm = r;
-    rp[i] += h;
-    rm[i] -= h;
-    const double lp = DepthLoss(rp, p, mask, o, nullptr).loss, lm = DepthLoss(rm, p, mask, o, nullptr).loss;
-    const double fd = (lp - lm) / (double(rp[i]) - double(rm[i]));
-    const bool valid = p[i] > 0 && mask[i] > 0.5f;
-    if (!valid) {
-      EXPECT_EQ(grad[i], 0.f);
-      EXPECT_EQ(fd, 0.0);
-      continue;
-    }
-    const double scale = std::max(std::abs(fd), o.weight / double(res.num_valid));
-    max_rel = std::max(max_rel, std::abs(fd - grad[i]) / scale);
-    EXPECT_LT(std::abs(fd - grad[i]) / scale, 2e-3) << "pixel " << i << " fd " << fd << " analytic " << grad[i];
-    ++checked;
-  }
-  EXPECT_GT(checked, 100);
-  EXPECT_LT(max_rel, 2e-3) << "fit=" << fit;
-  std::printf("depth loss FD (fit=%d): max rel error %.2e over %d pixels\n", int(fit), max_rel, checked);
-}
-
-TEST(DepthLoss, GradientMatchesFiniteDifferences) { CheckGradient(false); }
-TEST(DepthLoss, GradientWithScaleShiftFitMatchesFiniteDifferences) { CheckGradient(true); }
-
-TEST(DepthLoss, ValuesAndFit) {
-  // Prior = (r - 1) / 2 exactly: with the fit the loss vanishes, without it it is mean |r - p|.
-  const std::vector<float> r = {2, 3, 5, 9}, p = {0.5f, 1, 2, 4};
-  DepthLossOptions o;
-  EXPECT_NEAR(DepthLoss(r, p, {}, o, nullptr).loss, (1.5 + 2 + 3 + 5) / 4, 1e-9);
-  o.fit_scale_shift = true;
-  const DepthLossResult f = DepthLoss(r, p, {}, o, nullptr);
-  EXPECT_NEAR(f.loss, 0, 1e-6);
-  EXPECT_NEAR(f.scale, 2, 1e-9);
-  EXPECT_NEAR(f.shift, 1, 1e-9);
-  // Constant prior: the fit is degenerate and is not applied.
-  EXPECT_FALSE(DepthLoss(r, std::vector<float>{1, 1, 1, 1}, {}, o, nullptr).fitted);
-  EXPECT_EQ(DepthLoss(r, std::vector<float>{0, 0, 0, 0}, {}, o, nullptr).num_valid, 0u);
-  EXPECT_THROW(DepthLoss(r, std::vector<float>{1, 1}, {}, o, nullptr), Error);
 }
 
 }  // namespace

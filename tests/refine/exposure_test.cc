@@ -107,13 +107,7 @@ TEST(Exposure, BadInputIsAnError) {
   const RgbImage src = Texture(32, 32, 1);
   EXPECT_THROW(FitAffineExposure(RgbImage(), src), Error);
   EXPECT_THROW(FitAffineExposure(src, RgbImage(16, 16, 0.5f)), Error);
-  try {
-    FitAffineExposure(RgbImage(32, 32, 0.5f), src, {}, nullptr, "donor_3");
-    FAIL() << "flat source accepted";
-  } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("donor_3"), std::string::npos) << e.what();
-    EXPECT_NE(std::string(e.what()).find("flat"), std::string::npos) << e.what();
-  }
+  EXPECT_ERROR_CONTAINS(FitAffineExposure(RgbImage(32, 32, 0.5f), src, {}, nullptr, "donor_3"), "donor_3", "flat");
   // Fully clipped target: no usable samples.
   EXPECT_THROW(FitAffineExposure(src, RgbImage(32, 32, 1.0f)), Error);
 }

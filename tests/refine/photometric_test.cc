@@ -8,6 +8,7 @@
 
 #include "smokegs/io/error.h"
 #include "smokegs/splat/train_model.h"
+#include "test_util.h"
 
 namespace smokegs::refine {
 namespace {
@@ -180,13 +181,7 @@ TEST(Photometric, BadInputIsAnError) {
   const TestScene scene = MakeScene(1);
   const View view = MakeView(48, 36);
   PhotometricRefineOptions options;
-  try {
-    RefineViewPhotometric(scene.model.Params(), view, RgbImage(), options);
-    FAIL() << "empty target accepted";
-  } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("view_0.png"), std::string::npos) << e.what();
-    EXPECT_NE(std::string(e.what()).find("empty"), std::string::npos) << e.what();
-  }
+  EXPECT_ERROR_CONTAINS(RefineViewPhotometric(scene.model.Params(), view, RgbImage(), options), "view_0.png", "empty");
   EXPECT_THROW(RefineViewPhotometric(scene.model.Params(), view, RgbImage(40, 36, 0.5f), options), Error);
   EXPECT_THROW(RefineViewPhotometric(splat::GaussianParams{}, view, RgbImage(48, 36, 0.5f), options), Error);
   // A camera looking away from the scene: nothing to align against.

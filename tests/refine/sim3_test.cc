@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 
 #include "smokegs/io/error.h"
+#include "test_util.h"
 
 namespace smokegs::refine {
 namespace {
@@ -104,12 +105,7 @@ TEST(Sim3, DegenerateInputIsAnError) {
   EXPECT_THROW(AlignPointSets(two, two), Error);
   std::vector<Eigen::Vector3d> line;
   for (int i = 0; i < 10; ++i) line.emplace_back(i, 2 * i, -i);
-  try {
-    AlignPointSets(line, line);
-    FAIL() << "collinear centres accepted";
-  } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("collinear"), std::string::npos) << e.what();
-  }
+  EXPECT_ERROR_CONTAINS(AlignPointSets(line, line), "collinear");
   std::vector<Eigen::Vector3d> same(5, Eigen::Vector3d(1, 2, 3));
   EXPECT_THROW(AlignPointSets(same, same), Error);
   std::vector<Eigen::Vector3d> three = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}};
@@ -178,13 +174,7 @@ TEST(Sim3, AlignsModelToReferenceCamerasByName) {
 
   // Two matched names only: a clear error naming the model.
   std::vector<View> few(reference.begin(), reference.begin() + 2);
-  try {
-    AlignModelToCameras(sfm, few, {}, "sfm_model");
-    FAIL() << "two matches accepted";
-  } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("sfm_model"), std::string::npos) << e.what();
-    EXPECT_NE(std::string(e.what()).find("at least 3"), std::string::npos) << e.what();
-  }
+  EXPECT_ERROR_CONTAINS(AlignModelToCameras(sfm, few, {}, "sfm_model"), "sfm_model", "at least 3");
   Reconstruction empty = sfm;
   empty.images.clear();
   EXPECT_THROW(AlignModelToCameras(empty, reference, {}, "empty"), Error);

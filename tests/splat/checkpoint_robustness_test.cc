@@ -19,15 +19,6 @@ namespace {
 
 const fs::path kFuzzDir = fs::path(SMOKEGS_SOURCE_DIR) / "tests" / "fuzz";
 
-std::string ErrorOf(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "";
-}
-
 // A checkpoint of the source fuzz run after 8 steps (the committed seed's recipe).
 std::string SourceCheckpoint(const fs::path& dir) {
   Trainer t = fuzz::CheckpointFuzzTrainer(TrainBranch::kSource);
@@ -51,7 +42,7 @@ TEST(CheckpointFuzz, CommittedSeedsRestoreIntoExactlyOneFuzzRun) {
     int accepted = 0;
     for (TrainBranch branch : fuzz::CheckpointFuzzBranches()) {
       Trainer t = fuzz::CheckpointFuzzTrainer(branch);
-      if (!ErrorOf([&] { t.ParseCheckpoint(bytes, f.path()); }).empty()) continue;
+      if (!test::ErrorMessage([&] { t.ParseCheckpoint(bytes, f.path()); }).empty()) continue;
       ++accepted;
       EXPECT_EQ(t.step(), 8) << f.path();
       t.Step();
@@ -70,13 +61,13 @@ TEST(FuzzRegressions, EveryCommittedSplatCrashInputIsACleanError) {
     for (const auto& f : fs::directory_iterator(dir)) {
       ++cases;
       if (std::string(target) == "ply_fuzz") {
-        EXPECT_NE(ErrorOf([&] { (void)ReadPly(f.path()); }), "") << f.path();
+        EXPECT_NE(test::ErrorMessage([&] { (void)ReadPly(f.path()); }), "") << f.path();
         continue;
       }
       const std::string bytes = ReadFileToString(f.path());
       for (TrainBranch branch : fuzz::CheckpointFuzzBranches()) {
         Trainer t = fuzz::CheckpointFuzzTrainer(branch);
-        const std::string error = ErrorOf([&] {
+        const std::string error = test::ErrorMessage([&] {
           t.ParseCheckpoint(bytes, f.path());
           for (int i = 0; i < 2; ++i) t.Step();
         });
@@ -92,10 +83,10 @@ TEST(CheckpointReader, AnotherFormatVersionIsNamed) {
   std::string bytes = SourceCheckpoint(dir.path());
   bytes[7] = '2';
   Trainer t = fuzz::CheckpointFuzzTrainer(TrainBranch::kSource);
-  EXPECT_EQ(ErrorOf([&] { t.ParseCheckpoint(bytes, "m/checkpoint.bin"); }),
+  EXPECT_EQ(test::ErrorMessage([&] { t.ParseCheckpoint(bytes, "m/checkpoint.bin"); }),
             "m/checkpoint.bin: checkpoint format version 2, this smokegs reads version 1 "
             "(written by another SmokeGS version; train afresh without --resume)");
-  EXPECT_EQ(ErrorOf([&] { t.ParseCheckpoint("PNG\r\n....", "x.bin"); }), "x.bin: not a SmokeGS training checkpoint");
+  EXPECT_EQ(test::ErrorMessage([&] { t.ParseCheckpoint("PNG\r\n....", "x.bin"); }), "x.bin: not a SmokeGS training checkpoint");
 }
 
 TEST(CheckpointReader, EveryTruncationIsAnErrorAndLeavesTheTrainerAsItWas) {
@@ -104,7 +95,7 @@ TEST(CheckpointReader, EveryTruncationIsAnErrorAndLeavesTheTrainerAsItWas) {
   Trainer t = fuzz::CheckpointFuzzTrainer(TrainBranch::kSource);
   const Trainer before = t;
   for (size_t n = 0; n < bytes.size(); n += (n < 64 || n + 2048 > bytes.size()) ? 1 : 97) {
-    const std::string error = ErrorOf([&] { t.ParseCheckpoint(std::string_view(bytes).substr(0, n), "c.bin"); });
+    const std::string error = test::ErrorMessage([&] { t.ParseCheckpoint(std::string_view(bytes).substr(0, n), "c.bin"); });
     ASSERT_NE(error, "") << "prefix of " << n << " bytes accepted";
     ASSERT_TRUE(SameState(t, before)) << "prefix of " << n << " bytes changed the trainer";
   }
@@ -125,7 +116,7 @@ TEST(CheckpointReader, CountsAreBoundedByTheBytesLeft) {
   const uint64_t huge = uint64_t(1) << 61;  // floats: 8 EiB from a 7 KB file
   std::memcpy(bytes.data() + MeansOffset(bytes), &huge, 8);
   Trainer t = fuzz::CheckpointFuzzTrainer(TrainBranch::kSource);
-  EXPECT_EQ(ErrorOf([&] { t.ParseCheckpoint(bytes, "c.bin"); }), "c.bin: checkpoint truncated");
+  EXPECT_EQ(test::ErrorMessage([&] { t.ParseCheckpoint(bytes, "c.bin"); }), "c.bin: checkpoint truncated");
 }
 
 TEST(CheckpointReader, AdamMomentsOfTheWrongLengthAreRefused) {
@@ -147,7 +138,7 @@ TEST(CheckpointReader, AdamMomentsOfTheWrongLengthAreRefused) {
   broken += bytes.substr(pos + 8, (k - 1) * 4);
   broken += bytes.substr(pos + 8 + k * 4);
   Trainer t = fuzz::CheckpointFuzzTrainer(TrainBranch::kSource);
-  EXPECT_EQ(ErrorOf([&] { t.ParseCheckpoint(broken, "c.bin"); }),
+  EXPECT_EQ(test::ErrorMessage([&] { t.ParseCheckpoint(broken, "c.bin"); }),
             "c.bin: checkpoint Adam state of the means disagrees with the model size");
 }
 
@@ -157,7 +148,7 @@ TEST(CheckpointReader, ANonFiniteParameterIsRefused) {
   const float nan = std::numeric_limits<float>::quiet_NaN();
   std::memcpy(bytes.data() + MeansOffset(bytes) + 8, &nan, 4);
   Trainer t = fuzz::CheckpointFuzzTrainer(TrainBranch::kSource);
-  EXPECT_EQ(ErrorOf([&] { t.ParseCheckpoint(bytes, "c.bin"); }),
+  EXPECT_EQ(test::ErrorMessage([&] { t.ParseCheckpoint(bytes, "c.bin"); }),
             "c.bin: checkpoint Gaussian model: a parameter is not finite");
 }
 
@@ -167,7 +158,7 @@ TEST(CheckpointReader, AnotherShDegreeIsNamed) {
   const int32_t degree = 3;
   std::memcpy(bytes.data() + 24, &degree, 4);
   Trainer t = fuzz::CheckpointFuzzTrainer(TrainBranch::kSource);
-  EXPECT_EQ(ErrorOf([&] { t.ParseCheckpoint(bytes, "c.bin"); }),
+  EXPECT_EQ(test::ErrorMessage([&] { t.ParseCheckpoint(bytes, "c.bin"); }),
             "c.bin: checkpoint has SH degree 3, this run --Train.sh_degree 1");
 }
 
@@ -177,7 +168,7 @@ TEST(Trainer, ANonFiniteLossStopsTrainingNamingTheStepBeforeTheUpdate) {
   for (TrainView& v : views) v.image.data[17] = std::numeric_limits<float>::quiet_NaN();
   Trainer t(fuzz::CheckpointFuzzModel(), views, fuzz::CheckpointFuzzOptions(TrainBranch::kSource), 1.f);
   const GaussianModel before = t.model();
-  const std::string error = ErrorOf([&] { t.Step(); });
+  const std::string error = test::ErrorMessage([&] { t.Step(); });
   EXPECT_EQ(error.rfind("training diverged at step 1: the loss is NaN (view ", 0), 0u) << error;
   EXPECT_EQ(t.model().means, before.means);  // stopped before the NaN gradient was applied
   EXPECT_EQ(t.model().sh, before.sh);
@@ -191,12 +182,12 @@ TEST(Trainer, AParameterOverflowStopsTrainingAndNoCheckpointIsWritten) {
   o.lr_scales = 1e38f;
   Trainer t(fuzz::CheckpointFuzzModel(), fuzz::CheckpointFuzzViews(), o, 1.f);
   std::string error;
-  for (int i = 0; i < 20 && error.empty(); ++i) error = ErrorOf([&] { t.Step(); });
+  for (int i = 0; i < 20 && error.empty(); ++i) error = test::ErrorMessage([&] { t.Step(); });
   ASSERT_NE(error, "") << "the run did not diverge";
   EXPECT_EQ(error, "training diverged at step " + std::to_string(t.step() + 1) +
                        ": a Gaussian parameter is no longer finite (learning rates too high?)");
   test::TempDir dir;
-  EXPECT_NE(ErrorOf([&] { t.SaveCheckpoint(dir / "c.bin"); }).find("not writing"), std::string::npos);
+  EXPECT_NE(test::ErrorMessage([&] { t.SaveCheckpoint(dir / "c.bin"); }).find("not writing"), std::string::npos);
   EXPECT_TRUE(fs::is_empty(dir.path()));
 }
 

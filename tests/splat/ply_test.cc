@@ -100,13 +100,7 @@ TEST(Ply, CorruptFilesAreClearErrors) {
   const std::string ok = ReadFileToString(dir / "ok.ply");
   auto expect_error = [&](const std::string& name, const std::string& bytes, const std::string& what) {
     WriteFileAtomic(dir / name, bytes);
-    try {
-      ReadPly(dir / name);
-      ADD_FAILURE() << name << " was accepted";
-    } catch (const Error& e) {
-      EXPECT_NE(std::string(e.what()).find(name), std::string::npos) << e.what();
-      EXPECT_NE(std::string(e.what()).find(what), std::string::npos) << e.what();
-    }
+    EXPECT_ERROR_CONTAINS(ReadPly(dir / name), name, what);
   };
   expect_error("truncated.ply", ok.substr(0, ok.size() - 7), "truncated");
   expect_error("text.ply", "hello world\n", "not a PLY");

@@ -108,20 +108,6 @@ TEST(SmokeComposite, BranchNames) {
   EXPECT_NE(DefaultSeed(TrainBranch::kDualDepth), DefaultSeed(TrainBranch::kEnsembleSpatial));
 }
 
-TEST(SmokeComposite, GeometricMeanOfDehazeVariants) {
-  RgbImage a(2, 1), b(2, 1);
-  a.data = {0.25f, 0.5f, 1.f, 0.f, 0.9f, 0.4f};
-  b.data = {1.f, 0.5f, 0.25f, 0.5f, 0.1f, 0.9f};
-  const RgbImage g = GeometricMean({a, b});
-  EXPECT_NEAR(g.data[0], 0.5f, 1e-6);
-  EXPECT_NEAR(g.data[1], 0.5f, 1e-6);
-  EXPECT_NEAR(g.data[2], 0.5f, 1e-6);
-  EXPECT_NEAR(g.data[3], std::sqrt(1e-4 * 0.5), 1e-6);  // zero floored at 1e-4
-  EXPECT_NEAR(g.data[5], 0.6f, 1e-6);
-  EXPECT_THROW(GeometricMean({a, RgbImage(1, 1)}), Error);
-  EXPECT_THROW(GeometricMean({}), Error);
-}
-
 // ---- a tiny scene behind known smoke ----
 GaussianModel GroundTruth() {
   std::mt19937_64 rng(11);

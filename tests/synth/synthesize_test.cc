@@ -9,6 +9,7 @@
 #include <gtest/gtest.h>
 #include <tbb/global_control.h>
 
+#include "smokegs/eval/metrics.h"
 #include "smokegs/io/colmap_model.h"
 #include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"

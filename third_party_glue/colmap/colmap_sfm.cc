@@ -15,6 +15,7 @@
 #include "smokegs/io/colmap_model.h"
 #include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"
+#include "smokegs/io/format.h"
 #include "smokegs/io/process.h"
 
 namespace smokegs::colmap {
@@ -410,12 +411,6 @@ void CopyModelAsBinary(const fs::path& from, const fs::path& to) {
   } else {
     WriteReconstructionBinary(ReadReconstruction(from), to);
   }
-}
-
-std::string FormatSeconds(double s) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.1f s", s);
-  return buf;
 }
 
 std::string FormatNumber(double v) {

@@ -4,6 +4,9 @@
 //   2. Reinhard transfer in CIE-LAB: per channel z' = s_ref/s_src (z - m_src) + m_ref,
 //      means and population standard deviations over the whole image; back to sRGB,
 //      clipped to [0,1]; optional blend with the source and an a/b-only mode;
+//      optionally (min_donor_contrast > 0, not the paper's recipe) donors whose L*
+//      contrast is well below the source's are left out of a view's reference: a veil
+//      (I = J t + A (1 - t)) scales contrast by t, so such a donor still carries smoke;
 //   3. a light Gaussian blur (sigma 0.35 px) against residual splatting artefacts;
 //   4. JPEG quality 95, 4:2:0, baseline (or lossless PNG).
 #pragma once
@@ -14,6 +17,7 @@
 #include <vector>
 
 #include "smokegs/harmonize/lab.h"
+#include "smokegs/io/geometric_mean.h"  // GeometricMean, the reference
 #include "smokegs/io/image.h"
 
 namespace smokegs {
@@ -21,11 +25,6 @@ namespace smokegs {
 // ---------------------------------------------------------------------------
 // Building blocks
 // ---------------------------------------------------------------------------
-
-// Per-pixel, per-channel geometric mean of same-sized images. Values are floored at
-// `epsilon` before the log so black pixels do not send the mean to zero. Throws Error
-// when the list is empty or sizes differ.
-RgbImage GeometricMean(const std::vector<const RgbImage*>& images, float epsilon = 1e-7f);
 
 // Per-channel mean and population standard deviation (accumulated in double).
 struct ChannelStats {
@@ -63,6 +62,9 @@ struct HarmonizeOptions {
   double alpha = 1.0;
   bool ab_only = false;
   double min_stddev = 1e-6;
+  // Leave a donor out of a view's reference when std(L*) of its render is below this
+  // fraction of the source render's (0 = keep every donor, the paper's recipe).
+  double min_donor_contrast = 0.0;
   double blur_sigma = 0.35;     // 0 = off
   double blur_truncate = 4.0;
   std::string format = "jpg";   // "jpg" or "png"
@@ -76,10 +78,16 @@ struct HarmonizeOptions {
   JpegOptions Jpeg() const;
 };
 
+// std(L*) of a donor render over std(L*) of the source render of the same view: the
+// veil test behind min_donor_contrast (about t for a donor that still shows smoke of
+// transmission t; about 1 for a clean one). Sizes must match.
+double DonorContrastRatio(const RgbImage& source, const RgbImage& donor);
+
 // Reference, transfer and blur for one view (no file I/O). Donor images must have the
 // source's size. With no donors and include_source the reference is the source itself.
+// `kept`, when given, receives per donor whether it entered the reference.
 RgbImage HarmonizeView(const RgbImage& source, const std::vector<RgbImage>& donors,
-                       const HarmonizeOptions& options);
+                       const HarmonizeOptions& options, std::vector<bool>* kept = nullptr);
 
 struct HarmonizedView {
   std::string name;                       // output file name

@@ -4,7 +4,9 @@
 // atomically (temp file + rename).
 #pragma once
 
+#include <cmath>
 #include <cstdint>
+#include <limits>
 #include <filesystem>
 #include <string>
 #include <vector>
@@ -84,6 +86,13 @@ FloatImage FloatFromMat(const cv::Mat& mat);  // CV_32FC1
 inline uint8_t QuantizeTo8Bit(float v) {
   const float c = v < 0.f ? 0.f : (v > 1.f ? 1.f : v);
   return static_cast<uint8_t>(c * 255.f + 0.5f);
+}
+
+// PSNR in dB of a mean squared error of values in [0, max_value]: the one formula every
+// metric, log line and scene statistic uses. A perfect match (mse 0) is +infinity.
+inline double PsnrFromMse(double mse, double max_value = 1.0) {
+  if (!(mse > 0.0)) return std::numeric_limits<double>::infinity();
+  return 10.0 * std::log10(max_value * max_value / mse);
 }
 
 }  // namespace smokegs

@@ -27,4 +27,13 @@ struct View {
   Eigen::Vector3d Center() const { return -R.transpose() * t; }
 };
 
+// The one wording of "this image does not fit its view's camera" (images, pseudo-clean
+// frames, depth maps): "<what> is WxH but its camera is CWxCH", or "" when they fit.
+inline std::string CameraSizeMismatch(const std::string& what, int width, int height, int camera_width,
+                                      int camera_height) {
+  if (width == camera_width && height == camera_height) return "";
+  return what + " is " + std::to_string(width) + "x" + std::to_string(height) + " but its camera is " +
+         std::to_string(camera_width) + "x" + std::to_string(camera_height);
+}
+
 }  // namespace smokegs

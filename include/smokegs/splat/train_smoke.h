@@ -63,11 +63,6 @@ struct SmokeOptions {
   void Check() const;
 };
 
-// Per-pixel geometric mean of same-size images (values floored at 1e-4 before the log):
-// the depth_ensemble clean prior from several dark-channel-prior variants. Throws
-// smokegs::Error on an empty list or a size mismatch.
-RgbImage GeometricMean(const std::vector<RgbImage>& images);
-
 // Learned smoke parameters of one view.
 struct SmokeViewParams {
   float beta = 0.18f;

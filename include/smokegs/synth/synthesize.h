@@ -159,7 +159,4 @@ class SceneSynthesizer {
   std::vector<Capture> captures_;
 };
 
-// PSNR in dB between two images of equal size (values in [0,1]).
-double Psnr(const RgbImage& a, const RgbImage& b);
-
 }  // namespace smokegs::synth

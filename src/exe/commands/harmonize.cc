@@ -27,6 +27,10 @@ int RunHarmonize(int argc, char** argv) {
                      "average the source render into the reference (the method's K = source + donors)");
   options.AddDefault("Harmonize.alpha", &o.alpha, "blend: alpha * transferred + (1 - alpha) * source, in LAB");
   options.AddDefault("Harmonize.ab_only", &o.ab_only, "transfer only a*/b*, keep the source's L*");
+  options.AddDefault("Harmonize.min_donor_contrast", &o.min_donor_contrast,
+                     "leave a donor out of a view's reference when its std(L*) is below this fraction\n"
+                     "of the source render's: a donor that keeps the veil has less contrast (0 = keep\n"
+                     "every donor, the paper's recipe)");
   options.AddDefault("Harmonize.min_stddev", &o.min_stddev,
                      "source channels flatter than this are only shifted, not scaled");
   options.AddDefault("Harmonize.blur_sigma", &o.blur_sigma, "Gaussian blur sigma in pixels (0 = off)");

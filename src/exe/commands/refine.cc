@@ -67,12 +67,9 @@ int RunRefine(int argc, char** argv) {
   for (View& view : views) {
     if (view.image_path.empty()) throw Error(view.name + ": no image file for this view");
     const RgbImage target = ReadImage(view.image_path);
-    if (target.width != view.camera.width || target.height != view.camera.height) {
-      throw FileError(view.image_path, "image is " + std::to_string(target.width) + "x" +
-                                           std::to_string(target.height) + " but its camera is " +
-                                           std::to_string(view.camera.width) + "x" +
-                                           std::to_string(view.camera.height));
-    }
+    const std::string mismatch =
+        CameraSizeMismatch("image", target.width, target.height, view.camera.width, view.camera.height);
+    if (!mismatch.empty()) throw FileError(view.image_path, mismatch);
     const refine::ViewRefinement r = refine::RefineViewPhotometric(model.Params(), view, target, ro);
     view.R = r.R;
     view.t = r.t;
