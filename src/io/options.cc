@@ -207,7 +207,12 @@ std::string OptionManager::Help() const {
     if (o.required) out << " (required)";
     else out << " (default: " << (o.default_text.empty() ? "\"\"" : o.default_text) << ")";
     out << "\n";
-    if (!o.help.empty()) out << "      " << o.help << "\n";
+    if (!o.help.empty()) {
+      // Multi-line help: every line indented under its option.
+      std::string help = o.help;
+      for (size_t at = help.find('\n'); at != std::string::npos; at = help.find('\n', at + 7)) help.replace(at, 1, "\n      ");
+      out << "      " << help << "\n";
+    }
   }
   return out.str();
 }

@@ -3,13 +3,15 @@
 #include <algorithm>
 #include <set>
 
-#include "smokegs/io/view_names.h"
 #include "smokegs/harmonize/harmonize.h"
 #include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"
 #include "smokegs/io/image.h"
+#include "smokegs/io/layout.h"
 #include "smokegs/io/scene.h"
+#include "smokegs/io/view_names.h"
 #include "smokegs/pipeline/report.h"
+#include "smokegs/splat/train_smoke.h"
 
 namespace smokegs::pipeline {
 namespace fs = std::filesystem;
@@ -18,9 +20,10 @@ using Args = std::vector<std::string>;
 namespace {
 
 const std::string kColorOracleStage = "diagnostics/color_oracle";
-const std::set<std::string> kDonorBranches = {"ensemble_spatial", "depth_prior", "dual_depth", "depth_ensemble"};
-
-bool UsesDepth(const std::string& branch) { return branch != "ensemble_spatial"; }
+// The donors' traits come from the trainer's branch table (splat/train_smoke.h).
+const splat::TrainBranchTraits& DonorTraits(const std::string& branch) {
+  return splat::Traits(splat::ParseTrainBranch(branch));
+}
 
 void Append(Args& to, const Args& from) { to.insert(to.end(), from.begin(), from.end()); }
 
@@ -65,7 +68,7 @@ void RenameToTestNames(const fs::path& dir, const std::vector<View>& test_views)
 void WriteDonorPool(const std::vector<fs::path>& render_dirs, const fs::path& dir) {
   std::vector<std::map<std::string, fs::path>> indexed;
   for (const fs::path& d : render_dirs) indexed.push_back(IndexImagesByViewKey(d));
-  EnsureDirectory(dir / "rgb");
+  EnsureDirectory(dir / layout::kRgb);
   for (const auto& [key, first_path] : indexed.front()) {
     std::vector<RgbImage> images;
     for (size_t k = 0; k < indexed.size(); ++k) {
@@ -75,7 +78,7 @@ void WriteDonorPool(const std::vector<fs::path>& render_dirs, const fs::path& di
     }
     std::vector<const RgbImage*> pointers;
     for (const RgbImage& im : images) pointers.push_back(&im);
-    WriteImage(dir / "rgb" / (StripImageExtensions(first_path.filename().string()) + ".png"), GeometricMean(pointers));
+    WriteImage(layout::RgbFile(dir, StripImageExtensions(first_path.filename().string())), GeometricMean(pointers));
   }
 }
 
@@ -131,10 +134,10 @@ void PipelineOptions::Check() const {
   if (refine != "auto" && refine != "on" && refine != "off") {
     throw Error("--Pipeline.refine must be auto, on or off, not '" + refine + "'");
   }
+  const std::vector<std::string> known = splat::DonorBranchNames();
   for (const std::string& d : donors) {
-    if (!kDonorBranches.count(d)) {
-      throw Error("--Pipeline.donors: unknown donor '" + d +
-                  "' (ensemble_spatial, depth_prior, dual_depth, depth_ensemble)");
+    if (std::find(known.begin(), known.end(), d) == known.end()) {
+      throw Error("--Pipeline.donors: unknown donor '" + d + "' (" + splat::JoinNames(known) + ")");
     }
   }
   for (const std::string& b : baselines) {
@@ -184,7 +187,8 @@ std::vector<Stage> BuildPipelineStages(const PipelineOptions& o) {
   stages.push_back({"dehaze", {Args{"dehaze", "--image_path", train_images.string(), "--output_path", pseudo_clean}},
                     {}, {}, inputs, "dark channel prior on the smoky frames"});
   Append(stages.back().commands[0], Section(o, "Dehaze"));
-  const bool ensemble = std::find(o.donors.begin(), o.donors.end(), "depth_ensemble") != o.donors.end();
+  const bool ensemble = std::any_of(o.donors.begin(), o.donors.end(),
+                                    [](const std::string& d) { return DonorTraits(d).ensemble_prior; });
   std::string ensemble_clean = pseudo_clean;
   if (ensemble) {
     Stage st{"dehaze_ensemble", {}, {}, {"dehaze"}, {}, "DCP variants (patch 7 and 31) for the depth_ensemble clean prior"};
@@ -233,7 +237,7 @@ std::vector<Stage> BuildPipelineStages(const PipelineOptions& o) {
       Append(train, {"--Train.iterations", std::to_string(iterations)});
     }
     if (!HasPassThrough(o, "--Train.checkpoint_every")) Append(train, {"--Train.checkpoint_every", std::to_string(o.checkpoint_every)});
-    Args render{"render", "--model_path", path(name + "/model"), "--input_path", test_cameras, "--output_path", path(name + "/render")};
+    Args render{"render", "--model_path", path(name + "/model"), "--input_path", test_cameras, "--output_path", path(name + "/" + layout::kRender)};
     Append(render, Section(o, "Render"));
     stages.push_back({name, {train, render}, {}, deps, stage_inputs, summary});
   };
@@ -254,7 +258,8 @@ std::vector<Stage> BuildPipelineStages(const PipelineOptions& o) {
   smoky_scene_args = scene_args(true);
 
   // 5. Depth priors: Embree ray casting of the source model, sparse COLMAP depth.
-  const bool any_depth = std::any_of(o.donors.begin(), o.donors.end(), UsesDepth);
+  const bool any_depth = std::any_of(o.donors.begin(), o.donors.end(),
+                                     [](const std::string& d) { return DonorTraits(d).depth_prior; });
   if (any_depth) {
     Args d{"depth_prior", "--model_path", path("source/model"), "--input_path",
            cameras == scene / "transforms_train.json" ? scene.string() : cameras.string(), "--output_path", path("priors")};
@@ -267,18 +272,19 @@ std::vector<Stage> BuildPipelineStages(const PipelineOptions& o) {
   std::vector<fs::path> donor_renders;
   for (const std::string& branch : o.donors) {
     Args a = smoky_scene_args;
-    Append(a, {"--Train.branch", branch, "--Train.pseudo_clean_path", branch == "depth_ensemble" ? ensemble_clean : pseudo_clean});
+    const splat::TrainBranchTraits& traits = DonorTraits(branch);
+    Append(a, {"--Train.branch", branch, "--Train.pseudo_clean_path", traits.ensemble_prior ? ensemble_clean : pseudo_clean});
     std::vector<std::string> deps = {"source", cameras_stage};
-    if (UsesDepth(branch)) {
+    if (traits.depth_prior) {
       Append(a, {"--Train.depth_prior_path", path("priors")});
       deps.push_back("priors");
     }
-    if (branch == "depth_ensemble") deps.push_back("dehaze_ensemble");
+    if (traits.ensemble_prior) deps.push_back("dehaze_ensemble");
     Args smoke = Section(o, "Smoke");
     Append(a, smoke);
     train_and_render("donors/" + branch, a, o.donor_iterations, deps, "donor " + branch + " (smoke-aware)",
                      {"--Train.iterations", "--Train.seed", "--Train.branch"});
-    donor_renders.push_back(ws / "donors" / branch / "render" / "rgb");
+    donor_renders.push_back(layout::RenderRgbDir(ws / "donors" / branch));
   }
   std::vector<std::string> donor_stages;
   for (const std::string& b : o.donors) donor_stages.push_back("donors/" + b);
@@ -291,7 +297,7 @@ std::vector<Stage> BuildPipelineStages(const PipelineOptions& o) {
   {
     std::string refs;
     for (const fs::path& d : donor_renders) refs += (refs.empty() ? "" : ",") + d.string();
-    Args h{"harmonize", "--source_path", path("source/render/rgb"), "--reference_paths", refs, "--output_path", path("final")};
+    Args h{"harmonize", "--source_path", layout::RenderRgbDir(ws / "source").string(), "--reference_paths", refs, "--output_path", path("final")};
     Append(h, Section(o, "Harmonize"));
     std::vector<std::string> deps = donor_stages;
     deps.push_back("source");
@@ -304,7 +310,7 @@ std::vector<Stage> BuildPipelineStages(const PipelineOptions& o) {
   // blur and JPEG as final. final vs color_oracle shows how much of the remaining error
   // is global colour, i.e. what a perfect clean-colour estimate would give.
   if (!reference_dir.empty()) {
-    Args h{"harmonize", "--source_path", path("source/render/rgb"), "--reference_paths", reference_dir.string(),
+    Args h{"harmonize", "--source_path", layout::RenderRgbDir(ws / "source").string(), "--reference_paths", reference_dir.string(),
            "--output_path", path(kColorOracleStage)};
     // The clean view is the only "donor" here: the veil test must not drop it.
     Append(h, Section(o, "Harmonize", {"--Harmonize.include_source", "--Harmonize.min_donor_contrast"}));
@@ -315,9 +321,9 @@ std::vector<Stage> BuildPipelineStages(const PipelineOptions& o) {
   }
 
   // 8. Baselines.
-  std::vector<std::pair<std::string, std::string>> evaluated = {{"final", path("final")}, {"source", path("source/render/rgb")}};
-  for (const std::string& b : o.donors) evaluated.push_back({"donor_" + b, path("donors/" + b + "/render/rgb")});
-  if (!donor_renders.empty()) evaluated.push_back({"donor_pool", path("donor_pool/rgb")});
+  std::vector<std::pair<std::string, std::string>> evaluated = {{"final", path("final")}, {"source", layout::RenderRgbDir(ws / "source").string()}};
+  for (const std::string& b : o.donors) evaluated.push_back({"donor_" + b, layout::RenderRgbDir(ws / "donors" / b).string()});
+  if (!donor_renders.empty()) evaluated.push_back({"donor_pool", (ws / "donor_pool" / layout::kRgb).string()});
   if (!reference_dir.empty()) evaluated.push_back({"color_oracle", path(kColorOracleStage)});
   std::set<std::string> baselines(o.baselines.begin(), o.baselines.end());
   if (baselines.count("vanilla") && has_clean_train) baselines.insert("oracle");
@@ -336,7 +342,7 @@ std::vector<Stage> BuildPipelineStages(const PipelineOptions& o) {
     train_and_render("baselines/" + b, a, o.iterations, deps,
                      b == "vanilla" ? "baseline: plain 3DGS on the smoky frames" : "oracle: 3DGS on the clean frames",
                      {}, b == "oracle" ? oracle_inputs : inputs);
-    evaluated.push_back({b, path("baselines/" + b + "/render/rgb")});
+    evaluated.push_back({b, layout::RenderRgbDir(ws / "baselines" / b).string()});
   }
 
   // 9. Evaluation against the clean references.

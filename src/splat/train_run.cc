@@ -16,6 +16,7 @@
 #include "smokegs/io/file_util.h"
 #include "smokegs/io/geometric_mean.h"
 #include "smokegs/io/image.h"
+#include "smokegs/io/layout.h"
 #include "smokegs/io/scene.h"
 #include "smokegs/io/view.h"
 #include "smokegs/splat/ply.h"
@@ -68,10 +69,10 @@ void LoadDonorPriors(const View& view, const std::vector<std::string>& pseudo_cl
     return d;
   };
   if (UsesDepthPrior(branch) && !depth_prior_dir.empty()) {
-    tv.depth_prior = read_depth(fs::path(depth_prior_dir) / "depth" / (stem + ".tiff"));
+    tv.depth_prior = read_depth(layout::DepthFile(depth_prior_dir, stem));
   }
   if (UsesSparseDepth(branch) && !sparse_depth_dir.empty()) {
-    tv.sparse_depth = read_depth(fs::path(sparse_depth_dir) / "sparse_depth" / (stem + ".tiff"));
+    tv.sparse_depth = read_depth(layout::SparseDepthFile(sparse_depth_dir, stem));
   }
 }
 

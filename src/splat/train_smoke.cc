@@ -7,39 +7,60 @@
 
 namespace smokegs::splat {
 
-namespace {
-constexpr struct { TrainBranch branch; const char* name; } kBranches[] = {
-    {TrainBranch::kSource, "source"},
-    {TrainBranch::kEnsembleSpatial, "ensemble_spatial"},
-    {TrainBranch::kDepthPrior, "depth_prior"},
-    {TrainBranch::kDualDepth, "dual_depth"},
-    {TrainBranch::kDepthEnsemble, "depth_ensemble"},
-};
-}  // namespace
+const std::vector<TrainBranchTraits>& TrainBranches() {
+  // branch, name, smoke-aware, grid, depth prior, sparse depth, ensemble prior, seed, summary
+  static const std::vector<TrainBranchTraits> kTable = {
+      {TrainBranch::kSource, "source", false, false, false, false, false, 0, "plain 3DGS on the given targets"},
+      {TrainBranch::kEnsembleSpatial, "ensemble_spatial", true, true, false, false, false, 0,
+       "smoke-aware, spatial transmission grid"},
+      {TrainBranch::kDepthPrior, "depth_prior", true, false, true, false, false, 0,
+       "smoke-aware, ray-cast depth prior"},
+      {TrainBranch::kDualDepth, "dual_depth", true, false, true, true, false, 1,
+       "smoke-aware, ray-cast and sparse COLMAP depth"},
+      {TrainBranch::kDepthEnsemble, "depth_ensemble", true, false, true, false, true, 0,
+       "smoke-aware, depth prior, clean prior from a DCP ensemble"},
+  };
+  return kTable;
+}
+
+const TrainBranchTraits& Traits(TrainBranch branch) {
+  for (const TrainBranchTraits& t : TrainBranches()) {
+    if (t.branch == branch) return t;
+  }
+  throw Error("unknown training branch");
+}
+
+std::vector<std::string> DonorBranchNames() {
+  std::vector<std::string> names;
+  for (const TrainBranchTraits& t : TrainBranches()) {
+    if (t.smoke_aware) names.push_back(t.name);
+  }
+  return names;
+}
+
+std::string JoinNames(const std::vector<std::string>& names, const std::string& separator) {
+  std::string out;
+  for (const std::string& n : names) out += (out.empty() ? "" : separator) + n;
+  return out;
+}
 
 TrainBranch ParseTrainBranch(const std::string& name) {
-  for (const auto& b : kBranches) {
-    if (name == b.name) return b.branch;
+  std::vector<std::string> all;
+  for (const TrainBranchTraits& t : TrainBranches()) {
+    if (name == t.name) return t.branch;
+    all.push_back(t.name);
   }
-  throw Error("--Train.branch must be source, ensemble_spatial, depth_prior, dual_depth or "
-              "depth_ensemble, got '" + name + "'");
+  throw Error("--Train.branch must be one of " + JoinNames(all) + ", got '" + name + "'");
 }
 
-std::string TrainBranchName(TrainBranch branch) {
-  for (const auto& b : kBranches) {
-    if (branch == b.branch) return b.name;
-  }
-  return "unknown";
-}
-
-bool IsSmokeAware(TrainBranch b) { return b != TrainBranch::kSource; }
-bool UsesSpatialGrid(TrainBranch b) { return b == TrainBranch::kEnsembleSpatial; }
-bool UsesDepthPrior(TrainBranch b) {
-  return b == TrainBranch::kDepthPrior || b == TrainBranch::kDualDepth || b == TrainBranch::kDepthEnsemble;
-}
-bool UsesSparseDepth(TrainBranch b) { return b == TrainBranch::kDualDepth; }
+std::string TrainBranchName(TrainBranch branch) { return Traits(branch).name; }
+bool IsSmokeAware(TrainBranch b) { return Traits(b).smoke_aware; }
+bool UsesSpatialGrid(TrainBranch b) { return Traits(b).spatial_grid; }
+bool UsesDepthPrior(TrainBranch b) { return Traits(b).depth_prior; }
+bool UsesSparseDepth(TrainBranch b) { return Traits(b).sparse_depth; }
+bool UsesEnsemblePrior(TrainBranch b) { return Traits(b).ensemble_prior; }
 int DefaultIterations(TrainBranch b) { return IsSmokeAware(b) ? 1000 : 30000; }
-uint64_t DefaultSeed(TrainBranch b) { return b == TrainBranch::kDualDepth ? 1 : 0; }
+uint64_t DefaultSeed(TrainBranch b) { return Traits(b).default_seed; }
 
 void SmokeOptions::Check() const {
   if (!(init_beta >= 0)) throw Error("--Smoke.init_beta must be >= 0");

@@ -128,8 +128,9 @@ TEST_F(SfmCliTest, RegistersCleanFramesWithGoodPosesAndRerunsClean) {
   for (const auto& [id, im] : undistorted.images) EXPECT_TRUE(fs::exists(ws / "images" / im.name)) << im.name;
 
   // Back to PINHOLE, with the sequential matcher (frames are in capture order): the
-  // stale undistorted frames go.
-  ASSERT_EQ(test::RunCommand(Sfm(images, ws, "--SfM.matcher sequential --SfM.sequential_overlap 3"), &log), 0)
+  // stale undistorted frames go. An overlap of 5 of the 8 frames: with 3, COLMAP's
+  // multi-threaded mapper registered only 3 frames in 2 of 5 runs on a loaded machine.
+  ASSERT_EQ(test::RunCommand(Sfm(images, ws, "--SfM.matcher sequential --SfM.sequential_overlap 5"), &log), 0)
       << log;
   EXPECT_NE(log.find("sfm: sequential_matcher"), std::string::npos) << log;
   EXPECT_FALSE(fs::exists(ws / "images"));

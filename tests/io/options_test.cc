@@ -68,6 +68,14 @@ TEST(Options, HelpListsEveryOptionWithDefaultsBySection) {
   EXPECT_NE(help.find("--Dehaze.gamma <float> (default: 0.5)"), std::string::npos);
 }
 
+TEST(Options, MultiLineHelpIsIndentedUnderItsOption) {
+  Fixture f;
+  int k = 0;
+  f.options.AddDefault("Train.k", &k, "first line\nsecond line\nthird");
+  EXPECT_NE(f.options.Help().find("      first line\n      second line\n      third\n"), std::string::npos)
+      << f.options.Help();
+}
+
 TEST(Options, SplitList) {
   EXPECT_EQ(SplitList(" a.jpg, b.jpg,,c "), (std::vector<std::string>{"a.jpg", "b.jpg", "c"}));
   EXPECT_TRUE(SplitList("").empty());

@@ -4,6 +4,8 @@
 #include <cmath>
 #include <cstdio>
 #include <random>
+#include <set>
+#include <string>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -106,6 +108,28 @@ TEST(SmokeComposite, BranchNames) {
   EXPECT_THROW(ParseTrainBranch("vggt"), Error);
   EXPECT_EQ(DefaultIterations(TrainBranch::kEnsembleSpatial), 1000);
   EXPECT_NE(DefaultSeed(TrainBranch::kDualDepth), DefaultSeed(TrainBranch::kEnsembleSpatial));
+}
+
+TEST(SmokeComposite, OneBranchTableDrivesTheTraits) {
+  const std::vector<std::string> donors = DonorBranchNames();
+  EXPECT_EQ(donors, (std::vector<std::string>{"ensemble_spatial", "depth_prior", "dual_depth", "depth_ensemble"}));
+  std::set<std::string> names;
+  for (const TrainBranchTraits& t : TrainBranches()) {
+    EXPECT_TRUE(names.insert(t.name).second) << t.name;  // unique
+    EXPECT_EQ(IsSmokeAware(t.branch), t.smoke_aware);
+    EXPECT_EQ(UsesDepthPrior(t.branch), t.depth_prior);
+    EXPECT_EQ(UsesSparseDepth(t.branch), t.sparse_depth);
+    EXPECT_EQ(UsesEnsemblePrior(t.branch), t.ensemble_prior);
+    EXPECT_FALSE(std::string(t.summary).empty());
+    if (t.sparse_depth) EXPECT_TRUE(t.depth_prior) << t.name;  // dual_depth adds to the ray-cast prior
+  }
+  EXPECT_EQ(TrainBranches().front().branch, TrainBranch::kSource);
+  EXPECT_FALSE(IsSmokeAware(TrainBranch::kSource));
+  EXPECT_TRUE(UsesEnsemblePrior(TrainBranch::kDepthEnsemble));
+  // The error lists every branch of the table.
+  const std::string error = test::ErrorMessage([] { ParseTrainBranch("vggt"); });
+  for (const TrainBranchTraits& t : TrainBranches()) EXPECT_NE(error.find(t.name), std::string::npos) << error;
+  EXPECT_EQ(JoinNames({"a", "b"}, ","), "a,b");
 }
 
 // ---- a tiny scene behind known smoke ----

@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "smokegs/pipeline/stage.h"
+#include "smokegs/splat/train_smoke.h"
 
 namespace smokegs::pipeline {
 
@@ -27,7 +28,7 @@ struct PipelineOptions {
   std::string workspace_path;
   std::string poses = "given";  // given | sfm (COLMAP on the dehazed frames, Sim3 to the given cameras)
   std::string refine = "auto";  // auto (on with sfm poses), on, off
-  std::vector<std::string> donors = {"ensemble_spatial", "depth_prior", "dual_depth", "depth_ensemble"};
+  std::vector<std::string> donors = splat::DonorBranchNames();  // every donor of the branch table
   std::vector<std::string> baselines;  // vanilla (+ oracle when clean frames exist), oracle
   int iterations = 5000;        // source model and baselines (the method's 5,000)
   int donor_iterations = 1000;  // each donor (the authors' donor recipe)

@@ -15,6 +15,7 @@
 #include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"
 #include "smokegs/io/image.h"
+#include "smokegs/io/layout.h"
 #include "smokegs/io/options.h"
 #include "smokegs/priors/depth_inputs.h"
 #include "smokegs/priors/depth_prior.h"
@@ -66,7 +67,7 @@ int RunDepthPrior(int argc, char** argv) {
   }();
   const double build_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 
-  EnsureDirectory(out / "depth");
+  EnsureDirectory(out / layout::kDepth);
   EnsureDirectory(out / "mask");
   const bool sparse = write_sparse && cameras.sparse.has_value() && !cameras.sparse->points3D.empty();
   nlohmann::json views = nlohmann::json::array();
@@ -79,14 +80,14 @@ int RunDepthPrior(int argc, char** argv) {
     const FloatImage mask = priors::ValidityMask(depth);
     size_t hits = 0;
     for (float m : mask.data) hits += m > 0.f;
-    WriteFloatTiff(out / "depth" / (stem + ".tiff"), depth);
+    WriteFloatTiff(layout::DepthFile(out, stem), depth);
     WriteGreyPng(out / "mask" / (stem + ".png"), mask);
     nlohmann::json entry = {{"name", v.name}, {"coverage", double(hits) / double(mask.data.size())}};
     // Only views of the SfM model have tracks (a RealX3D test split has none).
     if (sparse && cameras.sparse->FindImageByName(v.name)) {
       const auto samples = priors::SparseSamplesForView(*cameras.sparse, v);
-      EnsureDirectory(out / "sparse_depth");
-      WriteFloatTiff(out / "sparse_depth" / (stem + ".tiff"),
+      EnsureDirectory(out / layout::kSparseDepth);
+      WriteFloatTiff(layout::SparseDepthFile(out, stem),
                      priors::SparseDepthMap(samples, v.camera.width, v.camera.height));
       entry["sparse_points"] = samples.size();
     }

@@ -21,11 +21,20 @@ std::string PassThroughHelp() {
   return sections;
 }
 
+// One line per donor branch of the trainer's table.
+std::string DonorHelp() {
+  std::string help;
+  for (const splat::TrainBranchTraits& t : splat::TrainBranches()) {
+    if (t.smoke_aware) help += std::string(help.empty() ? "" : "\n") + t.name + ": " + t.summary;
+  }
+  return help;
+}
+
 void LogLine(const std::string& line) { std::fprintf(stderr, "== %s\n", line.c_str()); }
 
 int RunPipelineCommand(int argc, char** argv) {
   pipeline::PipelineOptions o;
-  std::string donors = "ensemble_spatial,depth_prior,dual_depth,depth_ensemble", baselines;
+  std::string donors = splat::JoinNames(o.donors, ","), baselines;
   bool quiet = false;
   OptionManager options(
       "pipeline",
@@ -40,7 +49,7 @@ int RunPipelineCommand(int argc, char** argv) {
   options.AddRequired("workspace_path", &o.workspace_path, "workspace folder (created; resumable)");
   options.AddDefault("Pipeline.poses", &o.poses, "given, or sfm (COLMAP on the dehazed frames, Sim3 to the given cameras)");
   options.AddDefault("Pipeline.refine", &o.refine, "camera refinement: auto (with sfm poses), on, off");
-  options.AddDefault("Pipeline.donors", &donors, "donor branches, comma separated (empty: none)");
+  options.AddDefault("Pipeline.donors", &donors, "donor branches, comma separated (empty: none):\n" + DonorHelp());
   options.AddDefault("Pipeline.baselines", &baselines, "vanilla (plain 3DGS on the smoky frames, + the clean oracle when val/ exists), oracle");
   options.AddDefault("Pipeline.iterations", &o.iterations, "source model and baselines (--Train.iterations overrides)");
   options.AddDefault("Pipeline.donor_iterations", &o.donor_iterations, "each donor");

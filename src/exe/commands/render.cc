@@ -9,6 +9,7 @@
 #include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"
 #include "smokegs/io/image.h"
+#include "smokegs/io/layout.h"
 #include "smokegs/io/options.h"
 #include "smokegs/io/scene.h"
 #include "smokegs/splat/ply.h"
@@ -38,8 +39,8 @@ int RunRender(int argc, char** argv) {
   ParseColorOption("Render.background", background, ro.background);
   const std::vector<View> views =
       SelectViewsByName(LoadCameraSet(input_path, split), SplitList(images), "Render.images", input_path);
-  EnsureDirectory(out / "rgb");
-  EnsureDirectory(out / "depth");
+  EnsureDirectory(out / layout::kRgb);
+  EnsureDirectory(out / layout::kDepth);
   splat::RasterContext ctx;
   for (size_t k = 0; k < views.size(); ++k) {
     const View& v = views[k];
@@ -51,8 +52,8 @@ int RunRender(int argc, char** argv) {
     FloatImage depth(camera.width, camera.height);
     depth.data = ctx.depth;
     const std::string stem = std::filesystem::path(v.name).stem().string();
-    WritePng(out / "rgb" / (stem + ".png"), rgb);
-    WriteFloatTiff(out / "depth" / (stem + ".tiff"), depth);
+    WritePng(layout::RgbFile(out, stem), rgb);
+    WriteFloatTiff(layout::DepthFile(out, stem), depth);
     std::fprintf(stderr, "render [%zu/%zu] %s  %dx%d  %.2f s\n", k + 1, views.size(), v.name.c_str(),
                  camera.width, camera.height,
                  std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());

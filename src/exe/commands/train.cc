@@ -133,8 +133,8 @@ void AddTrainOptions(OptionManager& options, TrainArgs& a) {
   options.AddDefault("Train.stop_at", &a.run.stop_at,
                      "> 0: stop after this step, writing only the checkpoint (an interruption, for --resume tests)");
   options.AddDefault("Train.branch", &a.branch_name,
-                     "source (plain 3DGS) or a smoke-aware donor: ensemble_spatial, depth_prior, dual_depth, "
-                     "depth_ensemble (donors default to 1000 iterations; dual_depth to seed 1)");
+                     "source (plain 3DGS) or a smoke-aware donor: " + splat::JoinNames(splat::DonorBranchNames()) +
+                         " (donors default to 1000 iterations; dual_depth to seed 1)");
   options.AddDefault("Train.pseudo_clean_path", &a.pseudo_clean_path,
                      "donors: folder(s) of pseudo-clean frames (same file names), comma separated -> per-pixel geometric mean");
   options.AddDefault("Train.depth_prior_path", &a.run.depth_prior_path,
