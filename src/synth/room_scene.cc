@@ -7,6 +7,7 @@
 
 #include "smokegs/io/error.h"
 #include "smokegs/synth/procedural.h"
+#include "third_party_glue/embree/embree_scene.h"
 
 namespace smokegs::synth {
 namespace {
@@ -689,7 +690,12 @@ void CylinderMesh(const SceneObject& o, std::vector<Vector3f>* v, std::vector<Ei
 
 }  // namespace
 
-SceneTracer::SceneTracer(const RoomScene& scene) : scene_(scene) {
+SceneTracer::~SceneTracer() = default;
+SceneTracer::SceneTracer(SceneTracer&&) noexcept = default;
+SceneTracer& SceneTracer::operator=(SceneTracer&&) noexcept = default;
+
+SceneTracer::SceneTracer(const RoomScene& scene)
+    : scene_(scene), embree_(std::make_unique<embree::EmbreeScene>()) {
   std::vector<Vector3f> centres, scales;
   std::vector<Eigen::Quaternionf> rotations;
   for (size_t i = 0; i < scene_.objects.size(); ++i) {
@@ -715,17 +721,17 @@ SceneTracer::SceneTracer(const RoomScene& scene) : scene_(scene) {
         ellipsoid_to_object_.push_back(int(i));
         continue;
     }
-    const uint32_t id = embree_.AddTriangleMesh(v, t);
+    const uint32_t id = embree_->AddTriangleMesh(v, t);
     if (geom_to_object_.size() <= id) geom_to_object_.resize(id + 1, -1);
     geom_to_object_[id] = int(i);
   }
-  if (!centres.empty()) ellipsoid_geom_ = embree_.AddEllipsoids(centres, rotations, scales);
-  embree_.Commit();
+  if (!centres.empty()) ellipsoid_geom_ = embree_->AddEllipsoids(centres, rotations, scales);
+  embree_->Commit();
 }
 
 SurfaceHit SceneTracer::Trace(const Vector3f& origin, const Vector3f& direction) const {
   SurfaceHit out;
-  const embree::Hit hit = embree_.Intersect({origin, direction});
+  const embree::Hit hit = embree_->Intersect({origin, direction});
   if (!hit.valid()) return out;
   int object;
   if (hit.geom_id == ellipsoid_geom_) {
@@ -762,7 +768,7 @@ bool SceneTracer::Visible(const Vector3f& a, const Vector3f& b) const {
   const Vector3f d = b - a;
   const float len = d.norm();
   if (len <= 2e-3f) return true;
-  return !embree_.Occluded({a, d / len, 1e-3f, len - 1e-3f});
+  return !embree_->Occluded({a, d / len, 1e-3f, len - 1e-3f});
 }
 
 Vector3f SceneTracer::Albedo(const SurfaceHit& hit) const {
@@ -827,7 +833,7 @@ Vector3f SceneTracer::Shade(const SurfaceHit& hit, const Vector3f& eye) const {
     l /= d;
     const float cos_theta = n.dot(l);
     if (cos_theta <= 0.f) continue;
-    if (embree_.Occluded({origin, l, 0.f, d - 1e-3f})) continue;
+    if (embree_->Occluded({origin, l, 0.f, d - 1e-3f})) continue;
     diffuse += light.intensity * (cos_theta / d2);
     if (specular > 0.f) {
       const Vector3f h = (l + to_eye).normalized();

@@ -15,7 +15,9 @@
 #include <Eigen/Core>
 #include <nlohmann/json.hpp>
 
-#include "third_party_glue/embree/embree_scene.h"
+namespace smokegs::embree {
+class EmbreeScene;  // third_party_glue/embree/embree_scene.h: only room_scene.cc touches Embree
+}  // namespace smokegs::embree
 
 namespace smokegs::synth {
 
@@ -116,6 +118,9 @@ struct SurfaceHit {
 class SceneTracer {
  public:
   explicit SceneTracer(const RoomScene& scene);
+  ~SceneTracer();
+  SceneTracer(SceneTracer&&) noexcept;
+  SceneTracer& operator=(SceneTracer&&) noexcept;
 
   // `direction` must be unit length.
   SurfaceHit Trace(const Eigen::Vector3f& origin, const Eigen::Vector3f& direction) const;
@@ -127,13 +132,12 @@ class SceneTracer {
   Eigen::Vector3f Shade(const SurfaceHit& hit, const Eigen::Vector3f& eye) const;
 
   const RoomScene& scene() const { return scene_; }
-  const embree::EmbreeScene& embree() const { return embree_; }
 
  private:
   RoomScene scene_;
-  embree::EmbreeScene embree_;
+  std::unique_ptr<embree::EmbreeScene> embree_;
   std::vector<int> geom_to_object_;       // mesh geometries
-  uint32_t ellipsoid_geom_ = embree::kInvalidId;
+  uint32_t ellipsoid_geom_ = UINT32_MAX;  // embree::kInvalidId: no ellipsoids
   std::vector<int> ellipsoid_to_object_;  // prim id -> object
 };
 
