@@ -14,6 +14,8 @@
 
 #include "smokegs/io/error.h"
 
+namespace fs = std::filesystem;
+
 namespace smokegs {
 namespace {
 

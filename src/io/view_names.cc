@@ -6,6 +6,8 @@
 #include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"
 
+namespace fs = std::filesystem;
+
 namespace smokegs {
 
 std::string StripImageExtensions(std::string name) {

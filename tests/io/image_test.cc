@@ -11,6 +11,8 @@
 #include "smokegs/io/file_util.h"
 #include "test_util.h"
 
+namespace fs = std::filesystem;
+
 namespace smokegs {
 namespace {
 

@@ -11,6 +11,8 @@
 #include "smokegs/io/transforms.h"
 #include "test_util.h"
 
+namespace fs = std::filesystem;
+
 namespace smokegs {
 namespace {
 

@@ -14,6 +14,8 @@
 #include "smokegs/splat/ply.h"
 #include "test_util.h"
 
+namespace fs = std::filesystem;
+
 namespace smokegs::splat {
 namespace {
 

@@ -12,6 +12,8 @@
 #include "smokegs/splat/train_trainer.h"
 #include "test_util.h"
 
+namespace fs = std::filesystem;
+
 namespace smokegs::splat {
 namespace {
 
