@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <map>
 #include <set>
 
@@ -152,7 +153,23 @@ RgbImage HarmonizeView(const RgbImage& source, const std::vector<RgbImage>& dono
   if (renders.empty() && !donors.empty()) renders.push_back(&source);
   if (renders.empty()) throw Error("harmonize: no donors and --Harmonize.include_source 0: nothing to average");
   const RgbImage reference = GeometricMean(renders, static_cast<float>(options.epsilon));
-  const RgbImage transferred = ReinhardTransfer(source, reference, options.Reinhard());
+  const LabImage source_lab = RgbToLab(source);
+  ChannelStats reference_stats = ComputeChannelStats(RgbToLab(reference));
+  if (options.darkest_lightness) {
+    // Smoke and the pseudo-clean gamma only add light, so every render's error in L* is
+    // one-sided: take L*'s mean and std from the darkest of the averaged renders.
+    double darkest = std::numeric_limits<double>::infinity();
+    for (const RgbImage* r : renders) {
+      const ChannelStats s = ComputeChannelStats(RgbToLab(*r));
+      if (s.mean[0] < darkest) {
+        darkest = s.mean[0];
+        reference_stats.mean[0] = s.mean[0];
+        reference_stats.stddev[0] = s.stddev[0];
+      }
+    }
+  }
+  const RgbImage transferred =
+      LabToRgb(ReinhardTransferLab(source_lab, reference_stats, options.Reinhard()), /*clip=*/true);
   return GaussianBlur(transferred, options.blur_sigma, options.blur_truncate);
 }
 

@@ -375,6 +375,41 @@ TEST(VeilTest, OptionIsCheckedAndLeftOutDonorsAreNoted) {
 }
 
 // ---------------------------------------------------------------------------
+// Lightness from the darkest render (darkest_lightness)
+// ---------------------------------------------------------------------------
+
+TEST(DarkestLightness, TakesLFromTheDarkestRenderAndABFromTheReference) {
+  // Smoke-like renders: the source lifted by a veil, one donor darker (closer to clean).
+  const RgbImage source = CastImage(48, 36, 0.35f, 0.9f, 0.7f, 0.5f, 71);
+  const RgbImage dark_donor = CastImage(48, 36, 0.05f, 0.8f, 0.7f, 0.6f, 72);
+  const RgbImage bright_donor = CastImage(48, 36, 0.5f, 0.8f, 0.75f, 0.7f, 73);
+  HarmonizeOptions o;
+  o.blur_sigma = 0;
+  o.format = "png";
+  o.darkest_lightness = true;
+  const RgbImage got = HarmonizeView(source, {dark_donor, bright_donor}, o);
+  const ChannelStats out = ComputeChannelStats(RgbToLab(got));
+  const ChannelStats dark = ComputeChannelStats(RgbToLab(dark_donor));
+  const ChannelStats ref = ComputeChannelStats(RgbToLab(GeometricMean({&source, &dark_donor, &bright_donor})));
+  ASSERT_LT(dark.mean[0], ComputeChannelStats(RgbToLab(source)).mean[0]);
+  EXPECT_NEAR(out.mean[0], dark.mean[0], 0.3);      // L* from the darkest render
+  EXPECT_NEAR(out.stddev[0], dark.stddev[0], 0.3);
+  for (int c = 1; c < 3; ++c) {                      // a*, b* from the geometric mean
+    EXPECT_NEAR(out.mean[c], ref.mean[c], 0.3) << c;
+    EXPECT_NEAR(out.stddev[c], ref.stddev[c], 0.3) << c;
+  }
+  // Off (the paper's recipe), L* follows the geometric mean, which the veil lifts.
+  o.darkest_lightness = false;
+  const ChannelStats paper = ComputeChannelStats(RgbToLab(HarmonizeView(source, {dark_donor, bright_donor}, o)));
+  EXPECT_NEAR(paper.mean[0], ref.mean[0], 0.3);
+  EXPECT_GT(paper.mean[0], out.mean[0] + 3.0);
+  // A lone render is its own darkest: the identity transfer.
+  o.darkest_lightness = true;
+  const RgbImage alone = HarmonizeView(source, {}, o);
+  for (size_t i = 0; i < alone.data.size(); ++i) ASSERT_NEAR(alone.data[i], source.data[i], 1e-4) << i;
+}
+
+// ---------------------------------------------------------------------------
 // CLI
 // ---------------------------------------------------------------------------
 TEST(HarmonizeCli, RunsOnTinyFolders) {

@@ -65,6 +65,9 @@ struct HarmonizeOptions {
   // Leave a donor out of a view's reference when std(L*) of its render is below this
   // fraction of the source render's (0 = keep every donor, the paper's recipe).
   double min_donor_contrast = 0.0;
+  // L*'s mean and std from the darkest averaged render instead of the reference (a/b
+  // still from the reference); false = the paper's recipe.
+  bool darkest_lightness = false;
   double blur_sigma = 0.35;     // 0 = off
   double blur_truncate = 4.0;
   std::string format = "jpg";   // "jpg" or "png"
