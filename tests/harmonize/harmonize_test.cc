@@ -335,6 +335,7 @@ TEST(VeilTest, VeiledDonorsLeaveTheReference) {
   const RgbImage veiled_donor = Veiled(CastImage(48, 36, 0.f, 0.8f, 0.7f, 0.6f, 64), 0.5f, {0.9f, 0.8f, 0.7f});
   HarmonizeOptions paper;
   paper.blur_sigma = 0;
+  paper.darkest_lightness = false;  // the veil test on its own, over the paper's transfer
   HarmonizeOptions tested = paper;
   tested.min_donor_contrast = 0.8;
   std::vector<bool> kept;
@@ -403,6 +404,15 @@ TEST(DarkestLightness, TakesLFromTheDarkestRenderAndABFromTheReference) {
   const ChannelStats paper = ComputeChannelStats(RgbToLab(HarmonizeView(source, {dark_donor, bright_donor}, o)));
   EXPECT_NEAR(paper.mean[0], ref.mean[0], 0.3);
   EXPECT_GT(paper.mean[0], out.mean[0] + 3.0);
+  // The default; and the paper's recipe, still one option away, is the plain transfer to
+  // the geometric mean.
+  EXPECT_TRUE(HarmonizeOptions{}.darkest_lightness);
+  HarmonizeOptions paper_recipe;
+  paper_recipe.darkest_lightness = false;
+  paper_recipe.blur_sigma = 0;
+  const RgbImage by_recipe = HarmonizeView(source, {dark_donor, bright_donor}, paper_recipe);
+  const RgbImage by_hand = ReinhardTransfer(source, GeometricMean({&source, &dark_donor, &bright_donor}));
+  for (size_t i = 0; i < by_recipe.data.size(); ++i) ASSERT_FLOAT_EQ(by_recipe.data[i], by_hand.data[i]) << i;
   // A lone render is its own darkest: the identity transfer.
   o.darkest_lightness = true;
   const RgbImage alone = HarmonizeView(source, {}, o);

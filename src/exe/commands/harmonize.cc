@@ -33,7 +33,7 @@ int RunHarmonize(int argc, char** argv) {
                      "every donor, the paper's recipe)");
   options.AddDefault("Harmonize.darkest_lightness", &o.darkest_lightness,
                      "L* mean and std from the darkest of the averaged renders (smoke and gamma only add\n"
-                     "light), a*/b* from the geometric mean (0 = the paper's recipe)");
+                     "light), a*/b* from the geometric mean; 0 = the paper's recipe (all from the mean)");
   options.AddDefault("Harmonize.min_stddev", &o.min_stddev,
                      "source channels flatter than this are only shifted, not scaled");
   options.AddDefault("Harmonize.blur_sigma", &o.blur_sigma, "Gaussian blur sigma in pixels (0 = off)");
