@@ -224,6 +224,16 @@ double EvaluateViews(const Trainer& trainer, const std::vector<View>& views, flo
   return sum / views.size();
 }
 
+void FillReport(const StepStats& s, double mean_loss, double mean_psnr, double it_per_s, TrainStepReport& report) {
+  report.step = s.step;
+  report.loss = mean_loss;
+  report.psnr = mean_psnr;
+  report.num_gaussians = s.num_gaussians;
+  report.it_per_s = it_per_s;
+  report.eta_s = (report.iterations - s.step) / std::max(it_per_s, 1e-9);
+  report.last = s.step == report.iterations;
+}
+
 nlohmann::json LogLine(const StepStats& s, const TrainStepReport& report, double elapsed, const Trainer& trainer,
                        const TrainOptions& o) {
   nlohmann::json line = {{"step", s.step}, {"loss", report.loss},
@@ -240,6 +250,29 @@ nlohmann::json LogLine(const StepStats& s, const TrainStepReport& report, double
                      {"depth_prior_l1", s.depth_prior_l1}, {"sparse_depth_l1", s.sparse_depth_l1}};
   }
   if (report.evaluated && !std::isnan(report.test_psnr)) line["test_psnr"] = report.test_psnr;
+  return line;
+}
+
+// Every training view with its target and (donors) its priors.
+std::vector<TrainView> LoadTrainViews(const std::vector<View>& train, const TrainRunOptions& r) {
+  std::vector<TrainView> views;
+  for (const View& v : train) {
+    views.push_back(LoadTrainView(v));
+    if (IsSmokeAware(r.train.branch)) {
+      LoadDonorPriors(v, r.pseudo_clean_dirs, r.depth_prior_path, r.sparse_depth_path, r.train.branch, views.back());
+    }
+  }
+  return views;
+}
+
+std::string SettlingNote(const nlohmann::json& settling) {
+  char line[256];
+  std::snprintf(line, sizeof line,
+                "train: settling: mean loss %.5f over the last tenth of the steps vs %.5f the tenth before "
+                "(%+.1f %%); %lld Gaussians (were %lld)",
+                settling["loss_last_tenth"].get<double>(), settling["loss_previous_tenth"].get<double>(),
+                100 * settling["loss_change"].get<double>(), settling["gaussians_last_tenth"].get<long long>(),
+                settling["gaussians_previous_tenth"].get<long long>());
   return line;
 }
 
@@ -317,15 +350,9 @@ TrainRunResult RunTraining(const TrainRunOptions& r, const TrainProgress& progre
   const WorkspaceLock workspace_lock(out);
   CheckOutputNotInsideInputFolders(out, {r.scene_path, r.image_path, r.input_path});
 
-  std::vector<TrainView> views;
+  std::vector<TrainView> views = LoadTrainViews(split.train, r);
   std::vector<Camera> cameras;
-  for (const View& v : split.train) {
-    views.push_back(LoadTrainView(v));
-    if (IsSmokeAware(o.branch)) {
-      LoadDonorPriors(v, r.pseudo_clean_dirs, r.depth_prior_path, r.sparse_depth_path, o.branch, views.back());
-    }
-    cameras.push_back(views.back().camera);
-  }
+  for (const TrainView& v : views) cameras.push_back(v.camera);
   const float extent = SceneExtent(cameras);
   GaussianModel model = InitialModel(scene, split.train, extent, r, progress, split.test.size());
   if (progress.note) progress.note("train: schedule: " + DescribeSchedule(o));
@@ -378,13 +405,7 @@ TrainRunResult RunTraining(const TrainRunOptions& r, const TrainProgress& progre
     psnr_sum += s.psnr;
     ++count;
     const double elapsed = std::chrono::duration<double>(Clock::now() - start).count();
-    report.step = s.step;
-    report.loss = loss_sum / count;
-    report.psnr = psnr_sum / count;
-    report.num_gaussians = s.num_gaussians;
-    report.it_per_s = (s.step - start_step) / std::max(elapsed, 1e-9);
-    report.eta_s = (o.iterations - s.step) / std::max(report.it_per_s, 1e-9);
-    report.last = s.step == o.iterations;
+    FillReport(s, loss_sum / count, psnr_sum / count, (s.step - start_step) / std::max(elapsed, 1e-9), report);
     report.evaluated = report.last || (r.eval_every > 0 && s.step % r.eval_every == 0);
     if (report.evaluated) report.test_psnr = EvaluateViews(trainer, split.eval, o.target_gamma, eval_ctx);
     if (s.step % r.log_every == 0 || report.last || report.evaluated) {
@@ -418,14 +439,7 @@ TrainRunResult RunTraining(const TrainRunOptions& r, const TrainProgress& progre
   const nlohmann::json settling = SettlingSummary(log_path, o.iterations);
   if (!settling.is_null()) {
     summary["settling"] = settling;
-    char line[256];
-    std::snprintf(line, sizeof line,
-                  "train: settling: mean loss %.5f over the last tenth of the steps vs %.5f the tenth before "
-                  "(%+.1f %%); %lld Gaussians (were %lld)",
-                  settling["loss_last_tenth"].get<double>(), settling["loss_previous_tenth"].get<double>(),
-                  100 * settling["loss_change"].get<double>(), settling["gaussians_last_tenth"].get<long long>(),
-                  settling["gaussians_previous_tenth"].get<long long>());
-    if (progress.note) progress.note(line);
+    if (progress.note) progress.note(SettlingNote(settling));
   }
   WriteFileAtomic(out / "options.json", summary.dump(1));
   if (r.checkpoint_every > 0) trainer.SaveCheckpoint(checkpoint);
