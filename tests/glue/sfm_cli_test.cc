@@ -40,7 +40,11 @@ class SfmCliTest : public ::testing::Test {
     std::string log;
     const int rc = test::RunCommand(test::SmokegsBinary() + " synthesize_scene --preset tiny --seed 0 --output_path " +
                                         (dir_->path() / "scene").string() +
-                                        " --Synth.width 320 --Synth.height 240 --Synth.num_train 8 --Synth.arc_deg 60",
+                                        " --Synth.width 320 --Synth.height 240 --Synth.num_train 8 --Synth.arc_deg 60"
+                                        // The realistic look's warm, low-texture clean frames left COLMAP
+                                        // registering 3 of the 8 in ~1 of 4 runs (any thread count); the
+                                        // classic look's register all 8 (10 of 10 runs).
+                                        " --Synth.look classic",
                                     &log);
     ASSERT_EQ(rc, 0) << log;
     scene_ = dir_->path() / "scene" / "SmokeRoom";
@@ -128,8 +132,7 @@ TEST_F(SfmCliTest, RegistersCleanFramesWithGoodPosesAndRerunsClean) {
   for (const auto& [id, im] : undistorted.images) EXPECT_TRUE(fs::exists(ws / "images" / im.name)) << im.name;
 
   // Back to PINHOLE, with the sequential matcher (frames are in capture order): the
-  // stale undistorted frames go. An overlap of 5 of the 8 frames: with 3, COLMAP's
-  // multi-threaded mapper registered only 3 frames in 2 of 5 runs on a loaded machine.
+  // stale undistorted frames go.
   ASSERT_EQ(test::RunCommand(Sfm(images, ws, "--SfM.matcher sequential --SfM.sequential_overlap 5"), &log), 0)
       << log;
   EXPECT_NE(log.find("sfm: sequential_matcher"), std::string::npos) << log;
