@@ -1,8 +1,8 @@
 #include "smokegs/harmonize/harmonize.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
-#include <limits>
 #include <map>
 #include <set>
 
@@ -124,49 +124,59 @@ void CheckSameSize(const RgbImage& source, const RgbImage& donor) {
   }
 }
 
+double LightnessContrastRatio(const ChannelStats& source, const ChannelStats& donor) {
+  return source.stddev[0] > 0.0 ? donor.stddev[0] / source.stddev[0] : 1.0;
+}
+
 }  // namespace
 
 double DonorContrastRatio(const RgbImage& source, const RgbImage& donor) {
   CheckSameSize(source, donor);
-  const double source_l = ComputeChannelStats(RgbToLab(source)).stddev[0];
-  const double donor_l = ComputeChannelStats(RgbToLab(donor)).stddev[0];
-  return source_l > 0.0 ? donor_l / source_l : 1.0;
+  return LightnessContrastRatio(ComputeChannelStats(RgbToLab(source)), ComputeChannelStats(RgbToLab(donor)));
 }
 
 RgbImage HarmonizeView(const RgbImage& source, const std::vector<RgbImage>& donors,
                        const HarmonizeOptions& options, std::vector<bool>* kept) {
   options.Check();
+  const LabImage source_lab = RgbToLab(source);
+  const ChannelStats source_stats = ComputeChannelStats(source_lab);
+  // Each render's LAB statistics once: the veil test and the darkest lightness read them.
+  const bool need_stats = options.min_donor_contrast > 0.0 || options.darkest_lightness;
   std::vector<const RgbImage*> renders;
-  if (options.include_source) renders.push_back(&source);
+  std::vector<ChannelStats> render_stats;
+  if (options.include_source) {
+    renders.push_back(&source);
+    render_stats.push_back(source_stats);
+  }
   if (kept) kept->assign(donors.size(), true);
   for (size_t i = 0; i < donors.size(); ++i) {
     CheckSameSize(source, donors[i]);
+    const ChannelStats stats = need_stats ? ComputeChannelStats(RgbToLab(donors[i])) : ChannelStats{};
     if (options.min_donor_contrast > 0.0 &&
-        DonorContrastRatio(source, donors[i]) < options.min_donor_contrast) {
+        LightnessContrastRatio(source_stats, stats) < options.min_donor_contrast) {
       if (kept) (*kept)[i] = false;
       continue;
     }
     renders.push_back(&donors[i]);
+    render_stats.push_back(stats);
   }
   // Every donor veiled and the source not averaged in: fall back to the source alone
   // (an identity transfer) rather than to nothing.
-  if (renders.empty() && !donors.empty()) renders.push_back(&source);
+  if (renders.empty() && !donors.empty()) {
+    renders.push_back(&source);
+    render_stats.push_back(source_stats);
+  }
   if (renders.empty()) throw Error("harmonize: no donors and --Harmonize.include_source 0: nothing to average");
   const RgbImage reference = GeometricMean(renders, static_cast<float>(options.epsilon));
-  const LabImage source_lab = RgbToLab(source);
   ChannelStats reference_stats = ComputeChannelStats(RgbToLab(reference));
   if (options.darkest_lightness) {
     // Smoke and the pseudo-clean gamma only add light, so every render's error in L* is
     // one-sided: take L*'s mean and std from the darkest of the averaged renders.
-    double darkest = std::numeric_limits<double>::infinity();
-    for (const RgbImage* r : renders) {
-      const ChannelStats s = ComputeChannelStats(RgbToLab(*r));
-      if (s.mean[0] < darkest) {
-        darkest = s.mean[0];
-        reference_stats.mean[0] = s.mean[0];
-        reference_stats.stddev[0] = s.stddev[0];
-      }
-    }
+    const ChannelStats& darkest = *std::min_element(
+        render_stats.begin(), render_stats.end(),
+        [](const ChannelStats& a, const ChannelStats& b) { return a.mean[0] < b.mean[0]; });
+    reference_stats.mean[0] = darkest.mean[0];
+    reference_stats.stddev[0] = darkest.stddev[0];
   }
   const RgbImage transferred =
       LabToRgb(ReinhardTransferLab(source_lab, reference_stats, options.Reinhard()), /*clip=*/true);
