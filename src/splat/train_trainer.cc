@@ -493,6 +493,9 @@ namespace {
 // "SGSCKPT" + the format version. Version 1: the layout below (a donor branch appends
 // its smoke parameters).
 constexpr char kMagic[8] = {'S', 'G', 'S', 'C', 'K', 'P', 'T', '1'};
+// Far beyond any run, far below the counters' overflow: a resumed run (and its Adam and
+// densification counters) can step on without signed overflow.
+constexpr int64_t kMaxCheckpointStep = 1'000'000'000;
 
 template <typename T>
 void Put(std::string& out, const T& v) { out.append(reinterpret_cast<const char*>(&v), sizeof(T)); }
@@ -530,7 +533,8 @@ struct Reader {
     GetVec(s.v);
     s.step = Get<int64_t>();
     // Empty (not stepped yet) or one moment per parameter; AdamStep indexes both.
-    if (s.m.size() != s.v.size() || (!s.m.empty() && s.m.size() != params) || s.step < 0) {
+    if (s.m.size() != s.v.size() || (!s.m.empty() && s.m.size() != params) || s.step < 0 ||
+        s.step > kMaxCheckpointStep) {
       throw FileError(path, "checkpoint Adam state of " + what + " disagrees with the model size");
     }
     const bool finite = std::all_of(s.m.begin(), s.m.end(), [](float x) { return std::isfinite(x); }) &&
@@ -541,6 +545,54 @@ struct Reader {
 
 bool AllFinite(const std::vector<float>& v) {
   return std::all_of(v.begin(), v.end(), [](float x) { return std::isfinite(x); });
+}
+
+// A donor branch's per-view smoke parameters and their Adam states (after the model).
+struct SmokeCheckpoint {
+  std::vector<SmokeViewParams> params;
+  std::vector<AdamState> beta, offset, airlight, grid;
+};
+
+SmokeCheckpoint ParseSmokeCheckpoint(Reader& in, TrainBranch run_branch, size_t num_views) {
+  const std::filesystem::path& path = in.path;
+  if (in.pos == in.bytes.size()) {
+    throw FileError(path, "checkpoint has no smoke parameters (written by a source-branch run), "
+                          "this run is --Train.branch " + TrainBranchName(run_branch));
+  }
+  const auto branch = static_cast<TrainBranch>(in.Get<int32_t>());
+  if (branch != run_branch) {
+    throw FileError(path, "checkpoint was written by --Train.branch " + TrainBranchName(branch) +
+                              ", this run is " + TrainBranchName(run_branch));
+  }
+  if (in.Get<uint64_t>() != num_views) throw FileError(path, "checkpoint smoke parameters: wrong view count");
+  SmokeCheckpoint s;
+  s.params.resize(num_views);
+  s.beta.resize(num_views);
+  s.offset.resize(num_views);
+  s.airlight.resize(num_views);
+  s.grid.resize(num_views);
+  for (size_t v = 0; v < num_views; ++v) {
+    SmokeViewParams& p = s.params[v];
+    p.beta = in.Get<float>();
+    p.offset = in.Get<float>();
+    for (float& a : p.airlight) a = in.Get<float>();
+    p.grid_size = in.Get<int32_t>();
+    in.GetVec(p.grid);
+    const std::string view = "checkpoint smoke parameters of view " + std::to_string(v);
+    if (p.grid.size() != size_t(std::max(p.grid_size, 0)) * std::max(p.grid_size, 0) ||
+        (p.grid.empty() == UsesSpatialGrid(run_branch))) {
+      throw FileError(path, "checkpoint smoke grid of view " + std::to_string(v) + " is malformed");
+    }
+    if (!std::isfinite(p.beta) || !std::isfinite(p.offset) || !std::isfinite(p.airlight[0]) ||
+        !std::isfinite(p.airlight[1]) || !std::isfinite(p.airlight[2]) || !AllFinite(p.grid)) {
+      throw FileError(path, view + " are not finite");
+    }
+    in.GetAdam(s.beta[v], 1, "beta of view " + std::to_string(v));
+    in.GetAdam(s.offset[v], 1, "the depth offset of view " + std::to_string(v));
+    in.GetAdam(s.airlight[v], 3, "the airlight of view " + std::to_string(v));
+    in.GetAdam(s.grid[v], p.grid.size(), "the smoke grid of view " + std::to_string(v));
+  }
+  return s;
 }
 }  // namespace
 
@@ -610,7 +662,7 @@ void Trainer::ParseCheckpoint(std::string_view bytes, const std::filesystem::pat
   // Everything is parsed into locals and checked first: a bad file leaves the trainer as it was.
   Reader in{bytes, path, 8};
   const int step = in.Get<int32_t>();
-  if (step < 0 || step == std::numeric_limits<int32_t>::max()) {
+  if (step < 0 || step > kMaxCheckpointStep) {
     throw FileError(path, "checkpoint step " + std::to_string(step) + " is out of range");
   }
   const uint64_t num_views = in.Get<uint64_t>();
@@ -654,46 +706,15 @@ void Trainer::ParseCheckpoint(std::string_view bytes, const std::filesystem::pat
   if (grad_accum.size() != n || max_radii.size() != n || grad_count.size() != n) {
     throw FileError(path, "checkpoint densification statistics disagree with the model size");
   }
-  std::vector<SmokeViewParams> smoke;
-  std::vector<AdamState> ab, ao, aa, ag;
-  if (IsSmokeAware(options_.branch)) {
-    if (in.pos == bytes.size()) {
-      throw FileError(path, "checkpoint has no smoke parameters (written by a source-branch run), "
-                            "this run is --Train.branch " + TrainBranchName(options_.branch));
-    }
-    const auto branch = static_cast<TrainBranch>(in.Get<int32_t>());
-    if (branch != options_.branch) {
-      throw FileError(path, "checkpoint was written by --Train.branch " + TrainBranchName(branch) +
-                                ", this run is " + TrainBranchName(options_.branch));
-    }
-    if (in.Get<uint64_t>() != smoke_.size()) throw FileError(path, "checkpoint smoke parameters: wrong view count");
-    smoke.resize(smoke_.size());
-    ab.resize(smoke.size());
-    ao.resize(smoke.size());
-    aa.resize(smoke.size());
-    ag.resize(smoke.size());
-    for (size_t v = 0; v < smoke.size(); ++v) {
-      SmokeViewParams& p = smoke[v];
-      p.beta = in.Get<float>();
-      p.offset = in.Get<float>();
-      for (float& a : p.airlight) a = in.Get<float>();
-      p.grid_size = in.Get<int32_t>();
-      in.GetVec(p.grid);
-      const std::string view = "checkpoint smoke parameters of view " + std::to_string(v);
-      if (p.grid.size() != size_t(std::max(p.grid_size, 0)) * std::max(p.grid_size, 0) ||
-          (p.grid.empty() == UsesSpatialGrid(options_.branch))) {
-        throw FileError(path, "checkpoint smoke grid of view " + std::to_string(v) + " is malformed");
-      }
-      if (!std::isfinite(p.beta) || !std::isfinite(p.offset) || !std::isfinite(p.airlight[0]) ||
-          !std::isfinite(p.airlight[1]) || !std::isfinite(p.airlight[2]) || !AllFinite(p.grid)) {
-        throw FileError(path, view + " are not finite");
-      }
-      in.GetAdam(ab[v], 1, "beta of view " + std::to_string(v));
-      in.GetAdam(ao[v], 1, "the depth offset of view " + std::to_string(v));
-      in.GetAdam(aa[v], 3, "the airlight of view " + std::to_string(v));
-      in.GetAdam(ag[v], p.grid.size(), "the smoke grid of view " + std::to_string(v));
-    }
+  // A Gaussian is counted at most once per step since the last densification.
+  const auto finite_non_negative = [](float x) { return std::isfinite(x) && x >= 0; };
+  if (!std::all_of(grad_accum.begin(), grad_accum.end(), finite_non_negative) ||
+      !std::all_of(max_radii.begin(), max_radii.end(), finite_non_negative) ||
+      !std::all_of(grad_count.begin(), grad_count.end(), [&](int32_t c) { return c >= 0 && c <= step; })) {
+    throw FileError(path, "checkpoint densification statistics are out of range");
   }
+  SmokeCheckpoint smoke;
+  if (IsSmokeAware(options_.branch)) smoke = ParseSmokeCheckpoint(in, options_.branch, smoke_.size());
   if (in.pos != bytes.size()) {
     throw FileError(path, "checkpoint has trailing data (smoke parameters of a donor branch?); "
                           "this run is --Train.branch " + TrainBranchName(options_.branch));
@@ -711,11 +732,11 @@ void Trainer::ParseCheckpoint(std::string_view bytes, const std::filesystem::pat
   max_radii_ = std::move(max_radii);
   grad_count_ = std::move(grad_count);
   if (IsSmokeAware(options_.branch)) {
-    smoke_ = std::move(smoke);
-    adam_beta_ = std::move(ab);
-    adam_offset_ = std::move(ao);
-    adam_airlight_ = std::move(aa);
-    adam_grid_ = std::move(ag);
+    smoke_ = std::move(smoke.params);
+    adam_beta_ = std::move(smoke.beta);
+    adam_offset_ = std::move(smoke.offset);
+    adam_airlight_ = std::move(smoke.airlight);
+    adam_grid_ = std::move(smoke.grid);
   }
 }
 

@@ -154,6 +154,35 @@ TEST(CheckpointReader, ANonFiniteParameterIsRefused) {
             "c.bin: checkpoint Gaussian model: a parameter is not finite");
 }
 
+TEST(CheckpointReader, DensificationCountsBeyondTheStepAndStepsNearOverflowAreRefused) {
+  // The fuzzer's find: a count of INT32_MAX overflowed at the next visible step.
+  test::TempDir dir;
+  const std::string bytes = SourceCheckpoint(dir.path());
+  Trainer t = fuzz::CheckpointFuzzTrainer(TrainBranch::kSource);
+  t.ParseCheckpoint(bytes, "c.bin");
+  const size_t n = t.model().size();
+  ASSERT_GT(n, 0u);
+  const size_t counts = bytes.size() - 4 * n;  // the source layout ends with the counts
+  for (int32_t count : {9, -1, std::numeric_limits<int32_t>::max()}) {  // 8 steps were taken
+    std::string broken = bytes;
+    std::memcpy(broken.data() + counts, &count, 4);
+    EXPECT_EQ(test::ErrorMessage([&] { t.ParseCheckpoint(broken, "c.bin"); }),
+              "c.bin: checkpoint densification statistics are out of range") << count;
+  }
+  std::string broken = bytes;
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  std::memcpy(broken.data() + counts - 2 * (8 + 4 * n), &nan, 4);  // grad_accum[0]
+  EXPECT_EQ(test::ErrorMessage([&] { t.ParseCheckpoint(broken, "c.bin"); }),
+            "c.bin: checkpoint densification statistics are out of range");
+  broken = bytes;
+  const int32_t step = std::numeric_limits<int32_t>::max() - 1;
+  std::memcpy(broken.data() + 8, &step, 4);
+  EXPECT_EQ(test::ErrorMessage([&] { t.ParseCheckpoint(broken, "c.bin"); }),
+            "c.bin: checkpoint step 2147483646 is out of range");
+  t.ParseCheckpoint(bytes, "c.bin");  // the untouched bytes still restore
+  EXPECT_EQ(t.step(), 8);
+}
+
 TEST(CheckpointReader, AnotherShDegreeIsNamed) {
   test::TempDir dir;
   std::string bytes = SourceCheckpoint(dir.path());
