@@ -19,7 +19,9 @@ set(CMAKE_POSITION_INDEPENDENT_CODE ON)
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG")
 
-add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+# GCC 12 warns about every member a C++20 designated initializer leaves out (the point
+# of designated initializers: `Stage{.name = ..., .summary = ...}`); GCC 14 no longer does.
+add_compile_options(-Wall -Wextra -Wno-unused-parameter -Wno-missing-field-initializers)
 if(SMOKEGS_NATIVE)
   add_compile_options(-march=native)
 endif()

@@ -149,233 +149,302 @@ void PipelineOptions::Check() const {
   CheckOutputNotInsideInputFolders(ws, {scene_path, image_path, input_path});
 }
 
-std::vector<Stage> BuildPipelineStages(const PipelineOptions& o) {
-  const fs::path ws(o.workspace_path);
-  const fs::path scene(o.scene_path);
-  std::vector<Stage> stages;
-  auto path = [&](const std::string& rel) { return (ws / rel).string(); };
+namespace {
 
-  // Scene facts.
+// The scene's facts a pipeline needs, from a RealX3D scene or a COLMAP workspace.
+struct SceneFacts {
   std::vector<View> test_views;
   bool has_clean_train = false;
-  fs::path reference_dir;
+  fs::path reference_dir;  // clean test views (empty: nothing to evaluate against)
   fs::path train_images;
   fs::path cameras;  // the training cameras' model (or JSON), for refine and priors
   std::vector<fs::path> inputs, clean_inputs;  // hashed by content: the smoky frames + cameras; the clean frames
+  std::string test_cameras;                    // what render's --input_path reads
+};
+
+SceneFacts ReadSceneFacts(const PipelineOptions& o) {
+  SceneFacts f;
   if (o.HasScene()) {
+    const fs::path scene(o.scene_path);
     const Scene s = LoadRealX3DScene(scene);
-    test_views = s.test_views;
-    has_clean_train = s.HasCleanTrain();
-    if (s.HasTestImages()) reference_dir = scene / "test";
-    train_images = scene / "train";
-    cameras = fs::exists(scene / "sparse" / "0") ? scene / "sparse" / "0" : scene / "transforms_train.json";
-    inputs = {scene / "train", scene / "transforms_train.json", scene / "transforms_test.json", scene / "sparse"};
-    if (has_clean_train) clean_inputs = {scene / "val", scene / "transforms_val.json"};
+    f.test_views = s.test_views;
+    f.has_clean_train = s.HasCleanTrain();
+    if (s.HasTestImages()) f.reference_dir = scene / "test";
+    f.train_images = scene / "train";
+    f.cameras = fs::exists(scene / "sparse" / "0") ? scene / "sparse" / "0" : scene / "transforms_train.json";
+    f.inputs = {scene / "train", scene / "transforms_train.json", scene / "transforms_test.json", scene / "sparse"};
+    if (f.has_clean_train) f.clean_inputs = {scene / "val", scene / "transforms_val.json"};
+    f.test_cameras = scene.string();
   } else {
-    test_views = LoadCameraSet(o.input_path);
-    if (!o.reference_path.empty()) reference_dir = o.reference_path;
-    train_images = o.image_path;
-    cameras = o.input_path;
-    inputs = {o.image_path, o.input_path};
+    f.test_views = LoadCameraSet(o.input_path);
+    if (!o.reference_path.empty()) f.reference_dir = o.reference_path;
+    f.train_images = o.image_path;
+    f.cameras = o.input_path;
+    f.inputs = {o.image_path, o.input_path};
+    f.test_cameras = o.input_path;
   }
-  if (test_views.empty()) throw Error("the scene has no test cameras to restore");
-  const std::string test_cameras = o.HasScene() ? scene.string() : o.input_path;
-  const bool refine = o.refine == "on" || (o.refine == "auto" && o.poses == "sfm");
+  if (f.test_views.empty()) throw Error("the scene has no test cameras to restore");
+  return f;
+}
 
-  // 1. Pseudo-clean frames.
-  const std::string pseudo_clean = path("dehaze/frames");
-  stages.push_back({"dehaze", {Args{"dehaze", "--image_path", train_images.string(), "--output_path", pseudo_clean}},
-                    {}, {}, inputs, "dark channel prior on the smoky frames"});
-  Append(stages.back().commands[0], Section(o, "Dehaze"));
-  const bool ensemble = std::any_of(o.donors.begin(), o.donors.end(),
-                                    [](const std::string& d) { return DonorTraits(d).ensemble_prior; });
-  std::string ensemble_clean = pseudo_clean;
-  if (ensemble) {
-    Stage st{"dehaze_ensemble", {}, {}, {"dehaze"}, {}, "DCP variants (patch 7 and 31) for the depth_ensemble clean prior"};
-    for (int patch : {7, 31}) {
-      Args a{"dehaze", "--image_path", train_images.string(), "--output_path", path("dehaze_ensemble/p" + std::to_string(patch))};
-      Append(a, Section(o, "Dehaze", {"--Dehaze.patch_size"}));
-      Append(a, {"--Dehaze.patch_size", std::to_string(patch)});
-      st.commands.push_back(a);
-      ensemble_clean += "," + path("dehaze_ensemble/p" + std::to_string(patch));
-    }
-    stages.push_back(st);
+bool AnyDonor(const PipelineOptions& o, bool splat::TrainBranchTraits::*trait) {
+  return std::any_of(o.donors.begin(), o.donors.end(), [&](const std::string& d) { return DonorTraits(d).*trait; });
+}
+
+// Builds the stage list in pipeline order, one method per stage. Later stages read what
+// earlier ones decided (the cameras in use and the stage that produced them).
+class StagePlan {
+ public:
+  StagePlan(const PipelineOptions& o, SceneFacts facts)
+      : o_(o), ws_(o.workspace_path), scene_(o.scene_path), facts_(std::move(facts)), cameras_(facts_.cameras) {}
+
+  std::vector<Stage> Build() && {
+    AddDehaze();
+    if (AnyDonor(o_, &splat::TrainBranchTraits::ensemble_prior)) AddDehazeEnsemble();
+    if (o_.poses == "sfm") AddSfm();
+    AddTrainAndRender("source", SceneArgs(false), o_.iterations, {pose_stage_}, "clean-only 3DGS on the pseudo-clean frames");
+    if (o_.refine == "on" || (o_.refine == "auto" && o_.poses == "sfm")) AddRefine();
+    if (AnyDonor(o_, &splat::TrainBranchTraits::depth_prior)) AddPriors();
+    for (const std::string& branch : o_.donors) AddDonor(branch);
+    if (!donor_renders_.empty()) AddDonorPool();
+    AddFinal();
+    if (!facts_.reference_dir.empty()) AddColorOracle();
+    AddBaselines();
+    if (!facts_.reference_dir.empty()) AddEval();
+    AddReport();
+    return std::move(stages_);
   }
 
-  // 2. Poses: the given ones, or SfM on the pseudo-clean frames aligned to them.
-  Args smoky_scene_args, clean_scene_args;  // training-view sets of the trainers
-  std::string pose_stage = "dehaze";
-  if (o.poses == "sfm") {
-    Stage st{"sfm", {}, {}, {"dehaze"}, {}, "COLMAP SfM on the pseudo-clean frames, Sim3 to the given cameras"};
-    Args sfm{"sfm", "--image_path", pseudo_clean, "--workspace_path", path("sfm/colmap")};
-    Append(sfm, Section(o, "SfM"));
-    Args align{"model_aligner", "--input_path", path("sfm/colmap/sparse/0"), "--ref_path", cameras.string(),
-               "--output_path", path("sfm/aligned")};
-    Append(align, Section(o, "Align"));
-    st.commands = {sfm, align};
-    stages.push_back(st);
-    cameras = ws / "sfm" / "aligned";
-    pose_stage = "sfm";
+ private:
+  std::string Path(const std::string& rel) const { return (ws_ / rel).string(); }
+  fs::path SourceRenders() const { return layout::RenderRgbDir(ws_ / "source"); }
+  std::vector<std::string> StageNames() const {
+    std::vector<std::string> names;
+    for (const Stage& s : stages_) names.push_back(s.name);
+    return names;
   }
-  auto scene_args = [&](bool smoky) -> Args {
-    if (o.HasScene() && o.poses == "given" && cameras != ws / "refine" / "sparse") {
-      Args a{"--scene_path", scene.string()};
-      if (!smoky) Append(a, {"--Train.target_path", pseudo_clean});
+
+  // A trainer's training-view set: the scene itself while its own cameras are used,
+  // else the frames + the cameras in use (SfM-aligned or refined).
+  Args SceneArgs(bool smoky) const {
+    if (o_.HasScene() && o_.poses == "given" && cameras_ != ws_ / "refine" / "sparse") {
+      Args a{"--scene_path", scene_.string()};
+      if (!smoky) Append(a, {"--Train.target_path", pseudo_clean_});
       return a;
     }
-    return {"--image_path", smoky ? train_images.string() : pseudo_clean, "--input_path", cameras.string()};
-  };
-  clean_scene_args = scene_args(false);
+    return {"--image_path", smoky ? facts_.train_images.string() : pseudo_clean_, "--input_path", cameras_.string()};
+  }
 
-  auto train_and_render = [&](const std::string& name, Args train_args, int iterations, const std::vector<std::string>& deps,
-                              const std::string& summary, const std::set<std::string>& drop_train = {},
-                              const std::vector<fs::path>& stage_inputs = {}) {
-    Args train{"train", "--output_path", path(name + "/model"), "--resume", "1"};
+  // 1. Pseudo-clean frames.
+  void AddDehaze() {
+    Args a{"dehaze", "--image_path", facts_.train_images.string(), "--output_path", pseudo_clean_};
+    Append(a, Section(o_, "Dehaze"));
+    stages_.push_back({.name = "dehaze", .commands = {a}, .inputs = facts_.inputs,
+                       .summary = "dark channel prior on the smoky frames"});
+  }
+
+  void AddDehazeEnsemble() {
+    Stage st{.name = "dehaze_ensemble", .depends_on = {"dehaze"},
+             .summary = "DCP variants (patch 7 and 31) for the depth_ensemble clean prior"};
+    for (int patch : {7, 31}) {
+      const std::string out = Path("dehaze_ensemble/p" + std::to_string(patch));
+      Args a{"dehaze", "--image_path", facts_.train_images.string(), "--output_path", out};
+      Append(a, Section(o_, "Dehaze", {"--Dehaze.patch_size"}));
+      Append(a, {"--Dehaze.patch_size", std::to_string(patch)});
+      st.commands.push_back(a);
+      ensemble_clean_ += "," + out;
+    }
+    stages_.push_back(st);
+  }
+
+  // 2. Poses: SfM on the pseudo-clean frames, aligned to the given cameras.
+  void AddSfm() {
+    Args sfm{"sfm", "--image_path", pseudo_clean_, "--workspace_path", Path("sfm/colmap")};
+    Append(sfm, Section(o_, "SfM"));
+    Args align{"model_aligner", "--input_path", Path("sfm/colmap/sparse/0"), "--ref_path", cameras_.string(),
+               "--output_path", Path("sfm/aligned")};
+    Append(align, Section(o_, "Align"));
+    stages_.push_back({.name = "sfm", .commands = {sfm, align}, .depends_on = {"dehaze"},
+                       .summary = "COLMAP SfM on the pseudo-clean frames, Sim3 to the given cameras"});
+    cameras_ = ws_ / "sfm" / "aligned";
+    pose_stage_ = cameras_stage_ = "sfm";
+  }
+
+  // 3. (and the donors, baselines) A trainer run and its render of the test cameras.
+  void AddTrainAndRender(const std::string& name, const Args& train_args, int iterations, const std::vector<std::string>& deps,
+                         const std::string& summary, const std::set<std::string>& drop_train = {},
+                         const std::vector<fs::path>& stage_inputs = {}) {
+    Args train{"train", "--output_path", Path(name + "/model"), "--resume", "1"};
     Append(train, train_args);
-    Append(train, Section(o, "Train", drop_train));
-    if (!HasPassThrough(o, "--Train.iterations") || drop_train.count("--Train.iterations")) {
+    Append(train, Section(o_, "Train", drop_train));
+    if (!HasPassThrough(o_, "--Train.iterations") || drop_train.count("--Train.iterations")) {
       Append(train, {"--Train.iterations", std::to_string(iterations)});
     }
-    if (!HasPassThrough(o, "--Train.checkpoint_every")) Append(train, {"--Train.checkpoint_every", std::to_string(o.checkpoint_every)});
-    Args render{"render", "--model_path", path(name + "/model"), "--input_path", test_cameras, "--output_path", path(name + "/" + layout::kRender)};
-    Append(render, Section(o, "Render"));
-    stages.push_back({name, {train, render}, {}, deps, stage_inputs, summary});
-  };
-
-  // 3. The sharp source model on the pseudo-clean frames.
-  train_and_render("source", clean_scene_args, o.iterations, {pose_stage}, "clean-only 3DGS on the pseudo-clean frames");
+    if (!HasPassThrough(o_, "--Train.checkpoint_every")) {
+      Append(train, {"--Train.checkpoint_every", std::to_string(o_.checkpoint_every)});
+    }
+    Args render{"render", "--model_path", Path(name + "/model"), "--input_path", facts_.test_cameras,
+                "--output_path", Path(name + "/" + layout::kRender)};
+    Append(render, Section(o_, "Render"));
+    stages_.push_back({.name = name, .commands = {train, render}, .depends_on = deps, .inputs = stage_inputs,
+                       .summary = summary});
+  }
 
   // 4. Camera refinement against the source model (Ceres).
-  std::string cameras_stage = pose_stage;
-  if (refine) {
-    Args r{"refine", "--model_path", path("source/model"), "--image_path", pseudo_clean, "--input_path", cameras.string(),
-           "--output_path", path("refine"), "--Refine.jacobian", "analytic"};
-    Append(r, Section(o, "Refine", {"--Refine.jacobian"}));
-    stages.push_back({"refine", {r}, {}, {"source"}, {}, "photometric camera + exposure refinement (Ceres)"});
-    cameras = ws / "refine" / "sparse";
-    cameras_stage = "refine";
+  void AddRefine() {
+    Args r{"refine", "--model_path", Path("source/model"), "--image_path", pseudo_clean_, "--input_path", cameras_.string(),
+           "--output_path", Path("refine"), "--Refine.jacobian", "analytic"};
+    Append(r, Section(o_, "Refine", {"--Refine.jacobian"}));
+    stages_.push_back({.name = "refine", .commands = {r}, .depends_on = {"source"},
+                       .summary = "photometric camera + exposure refinement (Ceres)"});
+    cameras_ = ws_ / "refine" / "sparse";
+    cameras_stage_ = "refine";
   }
-  smoky_scene_args = scene_args(true);
 
   // 5. Depth priors: Embree ray casting of the source model, sparse COLMAP depth.
-  const bool any_depth = std::any_of(o.donors.begin(), o.donors.end(),
-                                     [](const std::string& d) { return DonorTraits(d).depth_prior; });
-  if (any_depth) {
-    Args d{"depth_prior", "--model_path", path("source/model"), "--input_path",
-           cameras == scene / "transforms_train.json" ? scene.string() : cameras.string(), "--output_path", path("priors")};
-    if (cameras == scene / "transforms_train.json") Append(d, {"--DepthPrior.split", "train"});
-    Append(d, Section(o, "DepthPrior"));
-    stages.push_back({"priors", {d}, {}, {"source", cameras_stage}, {}, "ray-cast depth of the source model + sparse depth"});
+  void AddPriors() {
+    const bool json_cameras = cameras_ == scene_ / "transforms_train.json";
+    Args d{"depth_prior", "--model_path", Path("source/model"), "--input_path",
+           json_cameras ? scene_.string() : cameras_.string(), "--output_path", Path("priors")};
+    if (json_cameras) Append(d, {"--DepthPrior.split", "train"});
+    Append(d, Section(o_, "DepthPrior"));
+    stages_.push_back({.name = "priors", .commands = {d}, .depends_on = {"source", cameras_stage_},
+                       .summary = "ray-cast depth of the source model + sparse depth"});
   }
 
-  // 6. Donors: smoke-aware branches on the raw smoky frames.
-  std::vector<fs::path> donor_renders;
-  for (const std::string& branch : o.donors) {
-    Args a = smoky_scene_args;
+  // 6. A donor: a smoke-aware branch on the raw smoky frames.
+  void AddDonor(const std::string& branch) {
     const splat::TrainBranchTraits& traits = DonorTraits(branch);
-    Append(a, {"--Train.branch", branch, "--Train.pseudo_clean_path", traits.ensemble_prior ? ensemble_clean : pseudo_clean});
-    std::vector<std::string> deps = {"source", cameras_stage};
+    Args a = SceneArgs(true);
+    Append(a, {"--Train.branch", branch, "--Train.pseudo_clean_path", traits.ensemble_prior ? ensemble_clean_ : pseudo_clean_});
+    std::vector<std::string> deps = {"source", cameras_stage_};
     if (traits.depth_prior) {
-      Append(a, {"--Train.depth_prior_path", path("priors")});
+      Append(a, {"--Train.depth_prior_path", Path("priors")});
       deps.push_back("priors");
     }
     if (traits.ensemble_prior) deps.push_back("dehaze_ensemble");
-    Args smoke = Section(o, "Smoke");
-    Append(a, smoke);
-    train_and_render("donors/" + branch, a, o.donor_iterations, deps, "donor " + branch + " (smoke-aware)",
-                     {"--Train.iterations", "--Train.seed", "--Train.branch"});
-    donor_renders.push_back(layout::RenderRgbDir(ws / "donors" / branch));
+    Append(a, Section(o_, "Smoke"));
+    AddTrainAndRender("donors/" + branch, a, o_.donor_iterations, deps, "donor " + branch + " (smoke-aware)",
+                      {"--Train.iterations", "--Train.seed", "--Train.branch"});
+    donor_renders_.push_back(layout::RenderRgbDir(ws_ / "donors" / branch));
+    donor_stages_.push_back("donors/" + branch);
   }
-  std::vector<std::string> donor_stages;
-  for (const std::string& b : o.donors) donor_stages.push_back("donors/" + b);
-  if (!donor_renders.empty()) {
-    stages.push_back({"donor_pool", {}, [donor_renders](const fs::path& dir) { WriteDonorPool(donor_renders, dir); },
-                      donor_stages, {}, "geometric mean of the donors' test renders"});
+
+  void AddDonorPool() {
+    stages_.push_back({.name = "donor_pool",
+                       .in_process = [renders = donor_renders_](const fs::path& dir) { WriteDonorPool(renders, dir); },
+                       .depends_on = donor_stages_, .summary = "geometric mean of the donors' test renders"});
   }
 
   // 7. Harmonization -> WS/final/ (names as the scene's test images).
-  {
+  void AddFinal() {
     std::string refs;
-    for (const fs::path& d : donor_renders) refs += (refs.empty() ? "" : ",") + d.string();
-    Args h{"harmonize", "--source_path", layout::RenderRgbDir(ws / "source").string(), "--reference_paths", refs, "--output_path", path("final")};
-    Append(h, Section(o, "Harmonize"));
-    std::vector<std::string> deps = donor_stages;
+    for (const fs::path& d : donor_renders_) refs += (refs.empty() ? "" : ",") + d.string();
+    Args h{"harmonize", "--source_path", SourceRenders().string(), "--reference_paths", refs, "--output_path", Path("final")};
+    Append(h, Section(o_, "Harmonize"));
+    std::vector<std::string> deps = donor_stages_;
     deps.push_back("source");
-    stages.push_back({"final", {h}, [test_views](const fs::path& dir) { RenameToTestNames(dir, test_views); }, deps, {},
-                      "LAB Reinhard harmonization against the donor ensemble"});
+    stages_.push_back({.name = "final", .commands = {h},
+                       .in_process = [views = facts_.test_views](const fs::path& dir) { RenameToTestNames(dir, views); },
+                       .depends_on = deps, .summary = "LAB Reinhard harmonization against the donor ensemble"});
   }
 
   // 7b. Diagnostic that READS THE REFERENCE (never a result): the source render
   // Reinhard-transferred to the clean test view's own LAB statistics, through the same
   // blur and JPEG as final. final vs color_oracle shows how much of the remaining error
   // is global colour, i.e. what a perfect clean-colour estimate would give.
-  if (!reference_dir.empty()) {
-    Args h{"harmonize", "--source_path", layout::RenderRgbDir(ws / "source").string(), "--reference_paths", reference_dir.string(),
-           "--output_path", path(kColorOracleStage)};
+  void AddColorOracle() {
+    Args h{"harmonize", "--source_path", SourceRenders().string(), "--reference_paths", facts_.reference_dir.string(),
+           "--output_path", Path(kColorOracleStage)};
     // The clean view is the only "donor" here: the veil test must not drop it.
-    Append(h, Section(o, "Harmonize", {"--Harmonize.include_source", "--Harmonize.min_donor_contrast"}));
+    Append(h, Section(o_, "Harmonize", {"--Harmonize.include_source", "--Harmonize.min_donor_contrast"}));
     Append(h, {"--Harmonize.include_source", "0"});
-    stages.push_back({kColorOracleStage, {h}, [test_views](const fs::path& dir) { RenameToTestNames(dir, test_views); },
-                      {"source"}, {reference_dir},
-                      "DIAGNOSTIC (reads the clean references): source render with the reference's LAB statistics"});
+    stages_.push_back({.name = kColorOracleStage, .commands = {h},
+                       .in_process = [views = facts_.test_views](const fs::path& dir) { RenameToTestNames(dir, views); },
+                       .depends_on = {"source"}, .inputs = {facts_.reference_dir},
+                       .summary = "DIAGNOSTIC (reads the clean references): source render with the reference's LAB statistics"});
   }
 
-  // 8. Baselines.
-  std::vector<std::pair<std::string, std::string>> evaluated = {{"final", path("final")}, {"source", layout::RenderRgbDir(ws / "source").string()}};
-  for (const std::string& b : o.donors) evaluated.push_back({"donor_" + b, layout::RenderRgbDir(ws / "donors" / b).string()});
-  if (!donor_renders.empty()) evaluated.push_back({"donor_pool", (ws / "donor_pool" / layout::kRgb).string()});
-  if (!reference_dir.empty()) evaluated.push_back({"color_oracle", path(kColorOracleStage)});
-  std::set<std::string> baselines(o.baselines.begin(), o.baselines.end());
-  if (baselines.count("vanilla") && has_clean_train) baselines.insert("oracle");
-  // "vanilla" adds the oracle only when clean frames exist; asking for it without them is an error.
-  if (baselines.count("oracle") && !has_clean_train) {
-    throw Error("--Pipeline.baselines oracle needs a RealX3D scene with clean val/ frames");
+  // 8. Baselines: plain 3DGS on the smoky frames, and on the clean ones (oracle).
+  void AddBaselines() {
+    std::set<std::string> baselines(o_.baselines.begin(), o_.baselines.end());
+    // "vanilla" adds the oracle only when clean frames exist; asking for it without them is an error.
+    if (baselines.count("vanilla") && facts_.has_clean_train) baselines.insert("oracle");
+    if (baselines.count("oracle") && !facts_.has_clean_train) {
+      throw Error("--Pipeline.baselines oracle needs a RealX3D scene with clean val/ frames");
+    }
+    std::vector<fs::path> oracle_inputs = facts_.inputs;
+    oracle_inputs.insert(oracle_inputs.end(), facts_.clean_inputs.begin(), facts_.clean_inputs.end());
+    for (const std::string& b : {std::string("vanilla"), std::string("oracle")}) {
+      if (!baselines.count(b)) continue;
+      Args a = o_.HasScene() ? Args{"--scene_path", scene_.string()}
+                             : Args{"--image_path", facts_.train_images.string(), "--input_path", cameras_.string()};
+      if (b == "oracle") Append(a, {"--Train.clean_targets", "1"});
+      // Baselines use the given cameras (or the SfM ones), not the pseudo-clean frames.
+      const std::vector<std::string> deps = o_.poses == "sfm" ? std::vector<std::string>{"sfm"} : std::vector<std::string>{};
+      AddTrainAndRender("baselines/" + b, a, o_.iterations, deps,
+                        b == "vanilla" ? "baseline: plain 3DGS on the smoky frames" : "oracle: 3DGS on the clean frames",
+                        {}, b == "oracle" ? oracle_inputs : facts_.inputs);
+      baselines_.push_back(b);
+    }
   }
-  std::vector<fs::path> oracle_inputs = inputs;
-  oracle_inputs.insert(oracle_inputs.end(), clean_inputs.begin(), clean_inputs.end());
-  for (const std::string& b : {std::string("vanilla"), std::string("oracle")}) {
-    if (!baselines.count(b)) continue;
-    Args a = o.HasScene() ? Args{"--scene_path", scene.string()} : Args{"--image_path", train_images.string(), "--input_path", cameras.string()};
-    if (b == "oracle") Append(a, {"--Train.clean_targets", "1"});
-    // Baselines use the given cameras (or the SfM ones), not the pseudo-clean frames.
-    const std::vector<std::string> deps = o.poses == "sfm" ? std::vector<std::string>{"sfm"} : std::vector<std::string>{};
-    train_and_render("baselines/" + b, a, o.iterations, deps,
-                     b == "vanilla" ? "baseline: plain 3DGS on the smoky frames" : "oracle: 3DGS on the clean frames",
-                     {}, b == "oracle" ? oracle_inputs : inputs);
-    evaluated.push_back({b, layout::RenderRgbDir(ws / "baselines" / b).string()});
+
+  // The rendered methods, in the order of the tables: name -> folder of its test views.
+  std::vector<std::pair<std::string, std::string>> Evaluated() const {
+    std::vector<std::pair<std::string, std::string>> out = {{"final", Path("final")}, {"source", SourceRenders().string()}};
+    for (const std::string& b : o_.donors) out.push_back({"donor_" + b, layout::RenderRgbDir(ws_ / "donors" / b).string()});
+    if (!donor_renders_.empty()) out.push_back({"donor_pool", (ws_ / "donor_pool" / layout::kRgb).string()});
+    if (!facts_.reference_dir.empty()) out.push_back({"color_oracle", Path(kColorOracleStage)});
+    for (const std::string& b : baselines_) out.push_back({b, layout::RenderRgbDir(ws_ / "baselines" / b).string()});
+    return out;
   }
 
   // 9. Evaluation against the clean references.
-  std::vector<std::string> all_before;
-  for (const Stage& s : stages) all_before.push_back(s.name);
-  if (!reference_dir.empty()) {
-    Stage st{"eval", {}, {}, all_before, {reference_dir}, "PSNR / SSIM / LPIPS against the clean test views"};
-    for (const auto& [name, pred] : evaluated) {
-      Args e{"evaluate", "--pred_path", pred, "--ref_path", reference_dir.string(), "--output_path", path("eval/" + name),
-             "--Eval.scene_name", name};
-      if (!o.lpips_model.empty()) Append(e, {"--Eval.lpips_model", o.lpips_model});
-      Append(e, Section(o, "Eval", {"--Eval.scene_name"}));
-      st.commands.push_back(e);
-    }
+  void AddEval() {
+    Stage st{.name = "eval", .depends_on = StageNames(), .inputs = {facts_.reference_dir},
+             .summary = "PSNR / SSIM / LPIPS against the clean test views"};
     std::vector<std::string> names;
-    for (const auto& p : evaluated) names.push_back(p.first);
-    st.in_process = [names, ws](const fs::path&) { WriteEvalSummary(ws, names); };
-    stages.push_back(st);
-    all_before.push_back("eval");
+    for (const auto& [name, pred] : Evaluated()) {
+      Args e{"evaluate", "--pred_path", pred, "--ref_path", facts_.reference_dir.string(), "--output_path", Path("eval/" + name),
+             "--Eval.scene_name", name};
+      if (!o_.lpips_model.empty()) Append(e, {"--Eval.lpips_model", o_.lpips_model});
+      Append(e, Section(o_, "Eval", {"--Eval.scene_name"}));
+      st.commands.push_back(e);
+      names.push_back(name);
+    }
+    st.in_process = [names, ws = ws_](const fs::path&) { WriteEvalSummary(ws, names); };
+    stages_.push_back(st);
   }
 
   // 10. Report.
-  {
-    const std::string scene_name = o.HasScene() ? scene.filename().string() : fs::path(o.image_path).parent_path().filename().string();
+  void AddReport() {
+    const std::string scene_name =
+        o_.HasScene() ? scene_.filename().string() : fs::path(o_.image_path).parent_path().filename().string();
     std::vector<std::pair<std::string, fs::path>> panels;
-    for (const auto& [name, pred] : evaluated) panels.push_back({name, pred});
-    stages.push_back({"report", {}, [ws, scene_name, panels, reference_dir](const fs::path& dir) {
-                        WriteSceneReport(ws, scene_name, panels, reference_dir, dir / "report.html");
-                      },
-                      all_before, {}, "self-contained HTML report"});
+    for (const auto& [name, pred] : Evaluated()) panels.push_back({name, pred});
+    stages_.push_back({.name = "report",
+                       .in_process = [ws = ws_, scene_name, panels, refs = facts_.reference_dir](const fs::path& dir) {
+                         WriteSceneReport(ws, scene_name, panels, refs, dir / "report.html");
+                       },
+                       .depends_on = StageNames(), .summary = "self-contained HTML report"});
   }
-  return stages;
-}
+
+  const PipelineOptions& o_;
+  const fs::path ws_, scene_;
+  const SceneFacts facts_;
+  const std::string pseudo_clean_ = Path("dehaze/frames");
+  std::string ensemble_clean_ = pseudo_clean_;  // the clean prior of the depth_ensemble donor
+  fs::path cameras_;                            // the cameras in use (given, SfM-aligned, refined)
+  std::string pose_stage_ = "dehaze";           // the stage that produced the poses
+  std::string cameras_stage_ = "dehaze";        // ... and the cameras in use
+  std::vector<fs::path> donor_renders_;
+  std::vector<std::string> donor_stages_, baselines_;
+  std::vector<Stage> stages_;
+};
+
+}  // namespace
+
+std::vector<Stage> BuildPipelineStages(const PipelineOptions& o) { return StagePlan(o, ReadSceneFacts(o)).Build(); }
 
 PipelineResult RunPipeline(const PipelineOptions& options, const fs::path& smokegs,
                            const std::function<void(const std::string&)>& log,
