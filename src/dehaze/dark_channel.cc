@@ -40,6 +40,16 @@ void CheckSameSize(const RgbImage& image, const FloatImage& map, const char* wha
 
 }  // namespace
 
+const EnumTable<AirlightMethod>& AirlightMethods() {
+  static const EnumTable<AirlightMethod> table = {{AirlightMethod::kBrightest, "brightest"}, {AirlightMethod::kMean, "mean"}};
+  return table;
+}
+
+const EnumTable<AirlightScope>& AirlightScopes() {
+  static const EnumTable<AirlightScope> table = {{AirlightScope::kFrame, "frame"}, {AirlightScope::kScene, "scene"}};
+  return table;
+}
+
 void DehazeOptions::Check() const {
   auto fail = [](const std::string& name, const std::string& what) {
     throw Error("Dehaze." + name + " " + what);
@@ -53,12 +63,6 @@ void DehazeOptions::Check() const {
   }
   if (!(airlight_clip > 0.0 && airlight_clip <= 1.0)) {
     fail("airlight_clip", "must be in (0, 1] (1 = keep every pixel), got " + Text(airlight_clip));
-  }
-  if (airlight_scope != "frame" && airlight_scope != "scene") {
-    fail("airlight_scope", "must be 'frame' or 'scene', got '" + airlight_scope + "'");
-  }
-  if (airlight_method != "brightest" && airlight_method != "mean") {
-    fail("airlight_method", "must be 'brightest' or 'mean', got '" + airlight_method + "'");
   }
   if (guided_radius < 0 || guided_radius > 4000) {
     fail("guided_radius", "must be in [0, 4000], got " + Text(guided_radius));
@@ -203,7 +207,7 @@ Airlight EstimateAirlight(const RgbImage& image, const FloatImage& dark,
 
   Airlight airlight{};
   const float* px = image.data.data();
-  if (options.airlight_method == "mean") {
+  if (options.airlight_method == AirlightMethod::kMean) {
     double sum[3] = {0, 0, 0};
     for (uint32_t i : candidates) {
       for (int c = 0; c < 3; ++c) sum[c] += px[3 * size_t(i) + c];

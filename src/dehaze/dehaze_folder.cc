@@ -66,9 +66,9 @@ nlohmann::json OptionsJson(const DehazeOptions& o) {
   return nlohmann::json{{"Dehaze.patch_size", o.patch_size},
                         {"Dehaze.omega", o.omega},
                         {"Dehaze.airlight_fraction", o.airlight_fraction},
-                        {"Dehaze.airlight_method", o.airlight_method},
+                        {"Dehaze.airlight_method", EnumName(AirlightMethods(), o.airlight_method)},
                         {"Dehaze.airlight_clip", o.airlight_clip},
-                        {"Dehaze.airlight_scope", o.airlight_scope},
+                        {"Dehaze.airlight_scope", EnumName(AirlightScopes(), o.airlight_scope)},
                         {"Dehaze.guided_radius", o.guided_radius},
                         {"Dehaze.guided_window", o.guided_window},
                         {"Dehaze.guided_eps", o.guided_eps},
@@ -131,7 +131,7 @@ DehazeFolderSummary DehazeFolder(const DehazeFolderOptions& folder_options,
   // "scene" scope: every frame's own estimate first, then one A (their median) for all.
   std::optional<Airlight> scene_airlight;
   std::vector<Airlight> frame_airlight;
-  if (options.airlight_scope == "scene") {
+  if (options.airlight_scope == AirlightScope::kScene) {
     frame_airlight.resize(files.size());
     for_each_file([&](size_t i) {
       try {

@@ -19,6 +19,7 @@ std::string TypeName(const OptionManager::Target& target) {
         if constexpr (std::is_same_v<T, int>) return "int";
         if constexpr (std::is_same_v<T, double> || std::is_same_v<T, float>) return "float";
         if constexpr (std::is_same_v<T, bool>) return "bool";
+        if constexpr (std::is_same_v<T, OptionManager::Choice>) return p->names;
         return "text";
       },
       target);
@@ -40,6 +41,7 @@ std::string OptionValueText(const OptionManager::Target& target) {
         if constexpr (std::is_same_v<T, int>) return std::to_string(*p);
         if constexpr (std::is_same_v<T, bool>) return *p ? "1" : "0";
         if constexpr (std::is_same_v<T, std::string>) return *p;
+        if constexpr (std::is_same_v<T, OptionManager::Choice>) return p->get();
         if constexpr (std::is_same_v<T, double> || std::is_same_v<T, float>) {
           char buf[40];
           std::snprintf(buf, sizeof buf, "%.*g", std::is_same_v<T, float> ? 9 : 17,
@@ -114,6 +116,8 @@ void OptionManager::Assign(Option& option, const std::string& value) {
         using T = std::remove_pointer_t<decltype(p)>;
         if constexpr (std::is_same_v<T, std::string>) {
           *p = value;
+        } else if constexpr (std::is_same_v<T, OptionManager::Choice>) {
+          p->set(value);
         } else if constexpr (std::is_same_v<T, bool>) {
           const std::string v = ToLowerAscii(value);
           if (v == "1" || v == "true" || v == "yes" || v == "on") *p = true;

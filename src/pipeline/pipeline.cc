@@ -119,6 +119,16 @@ std::vector<std::string> ExtractPassThrough(const std::vector<std::string>& args
   return rest;
 }
 
+const EnumTable<PoseSource>& PoseSources() {
+  static const EnumTable<PoseSource> table = {{PoseSource::kGiven, "given"}, {PoseSource::kSfm, "sfm"}};
+  return table;
+}
+
+const EnumTable<RefineMode>& RefineModes() {
+  static const EnumTable<RefineMode> table = {{RefineMode::kAuto, "auto"}, {RefineMode::kOn, "on"}, {RefineMode::kOff, "off"}};
+  return table;
+}
+
 void PipelineOptions::Check() const {
   if (workspace_path.empty()) throw Error("--workspace_path is required");
   if (HasScene() == (!image_path.empty() || !input_path.empty())) {
@@ -129,10 +139,6 @@ void PipelineOptions::Check() const {
   }
   if (HasScene() && !IsRealX3DScene(scene_path)) {
     throw FileError(scene_path, "not a RealX3D-layout scene (needs train/ and transforms_*.json or sparse/0)");
-  }
-  if (poses != "given" && poses != "sfm") throw Error("--Pipeline.poses must be given or sfm, not '" + poses + "'");
-  if (refine != "auto" && refine != "on" && refine != "off") {
-    throw Error("--Pipeline.refine must be auto, on or off, not '" + refine + "'");
   }
   const std::vector<std::string> known = splat::DonorBranchNames();
   for (const std::string& d : donors) {
@@ -201,9 +207,9 @@ class StagePlan {
   std::vector<Stage> Build() && {
     AddDehaze();
     if (AnyDonor(o_, &splat::TrainBranchTraits::ensemble_prior)) AddDehazeEnsemble();
-    if (o_.poses == "sfm") AddSfm();
+    if (o_.poses == PoseSource::kSfm) AddSfm();
     AddTrainAndRender("source", SceneArgs(false), o_.iterations, {pose_stage_}, "clean-only 3DGS on the pseudo-clean frames");
-    if (o_.refine == "on" || (o_.refine == "auto" && o_.poses == "sfm")) AddRefine();
+    if (o_.refine == RefineMode::kOn || (o_.refine == RefineMode::kAuto && o_.poses == PoseSource::kSfm)) AddRefine();
     if (AnyDonor(o_, &splat::TrainBranchTraits::depth_prior)) AddPriors();
     for (const std::string& branch : o_.donors) AddDonor(branch);
     if (!donor_renders_.empty()) AddDonorPool();
@@ -227,7 +233,7 @@ class StagePlan {
   // A trainer's training-view set: the scene itself while its own cameras are used,
   // else the frames + the cameras in use (SfM-aligned or refined).
   Args SceneArgs(bool smoky) const {
-    if (o_.HasScene() && o_.poses == "given" && cameras_ != ws_ / "refine" / "sparse") {
+    if (o_.HasScene() && o_.poses == PoseSource::kGiven && cameras_ != ws_ / "refine" / "sparse") {
       Args a{"--scene_path", scene_.string()};
       if (!smoky) Append(a, {"--Train.target_path", pseudo_clean_});
       return a;
@@ -381,7 +387,7 @@ class StagePlan {
                              : Args{"--image_path", facts_.train_images.string(), "--input_path", cameras_.string()};
       if (b == "oracle") Append(a, {"--Train.clean_targets", "1"});
       // Baselines use the given cameras (or the SfM ones), not the pseudo-clean frames.
-      const std::vector<std::string> deps = o_.poses == "sfm" ? std::vector<std::string>{"sfm"} : std::vector<std::string>{};
+      const std::vector<std::string> deps = o_.poses == PoseSource::kSfm ? std::vector<std::string>{"sfm"} : std::vector<std::string>{};
       AddTrainAndRender("baselines/" + b, a, o_.iterations, deps,
                         b == "vanilla" ? "baseline: plain 3DGS on the smoky frames" : "oracle: 3DGS on the clean frames",
                         {}, b == "oracle" ? oracle_inputs : facts_.inputs);

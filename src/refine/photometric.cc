@@ -287,11 +287,13 @@ Eigen::Matrix3d LeftJacobianSO3(const Eigen::Vector3d& w) {
          (theta - std::sin(theta)) / (t2 * theta) * W * W;
 }
 
+const EnumTable<RefineJacobian>& RefineJacobians() {
+  static const EnumTable<RefineJacobian> table = {{RefineJacobian::kNumeric, "numeric"}, {RefineJacobian::kAnalytic, "analytic"}};
+  return table;
+}
+
 void PhotometricRefineOptions::Check() const {
   glue::ParseRobustLoss(loss);
-  if (jacobian != "numeric" && jacobian != "analytic") {
-    throw Error("Refine.jacobian must be numeric or analytic, got '" + jacobian + "'");
-  }
   if (num_levels < 1) throw Error("Refine.num_levels must be >= 1");
   if (min_level_size < 1) throw Error("Refine.min_level_size must be >= 1");
   if (max_iterations < 1) throw Error("Refine.max_iterations must be >= 1");
@@ -376,7 +378,7 @@ ViewRefinement RefineViewPhotometric(const splat::GaussianParams& gaussians, con
     settings.function_tolerance = 1e-9;
     settings.parameter_tolerance = 1e-9;
     glue::SolverReport report;
-    if (options.jacobian == "numeric") {
+    if (options.jacobian == RefineJacobian::kNumeric) {
       glue::DenseResidualProblem lsq;
       lsq.parameter_block_sizes = {6, 3, 3};
       lsq.parameter_blocks = {xi, gain, bias};

@@ -44,14 +44,16 @@ std::string JoinNames(const std::vector<std::string>& names, const std::string& 
   return out;
 }
 
-TrainBranch ParseTrainBranch(const std::string& name) {
-  std::vector<std::string> all;
-  for (const TrainBranchTraits& t : TrainBranches()) {
-    if (name == t.name) return t.branch;
-    all.push_back(t.name);
-  }
-  throw Error("--Train.branch must be one of " + JoinNames(all) + ", got '" + name + "'");
+const EnumTable<TrainBranch>& TrainBranchTable() {
+  static const EnumTable<TrainBranch> table = [] {
+    EnumTable<TrainBranch> t;
+    for (const TrainBranchTraits& b : TrainBranches()) t.push_back({b.branch, b.name});
+    return t;
+  }();
+  return table;
 }
+
+TrainBranch ParseTrainBranch(const std::string& name) { return ParseEnum(TrainBranchTable(), name, "--Train.branch"); }
 
 std::string TrainBranchName(TrainBranch branch) { return Traits(branch).name; }
 bool IsSmokeAware(TrainBranch b) { return Traits(b).smoke_aware; }

@@ -203,7 +203,7 @@ TEST(DehazeFolderLibrary, SceneScopeUsesOneAirlightForEveryFrame) {
   f.progress = false;
   DehazeOptions o;
   const auto per_frame = DehazeFolder(f, o);
-  o.airlight_scope = "scene";
+  o.airlight_scope = AirlightScope::kScene;
   f.output_path = tmp / "scene";
   const auto scene = DehazeFolder(f, o);
   std::vector<Airlight> estimates;

@@ -53,7 +53,6 @@ TEST(DehazeOptions, CheckNamesTheBadOption) {
   EXPECT_NE(message([](DehazeOptions& o) { o.patch_size = 0; }).find("Dehaze.patch_size"), std::string::npos);
   EXPECT_NE(message([](DehazeOptions& o) { o.omega = 1.5; }).find("Dehaze.omega"), std::string::npos);
   EXPECT_NE(message([](DehazeOptions& o) { o.airlight_fraction = 0; }).find("Dehaze.airlight_fraction"), std::string::npos);
-  EXPECT_NE(message([](DehazeOptions& o) { o.airlight_method = "max"; }).find("Dehaze.airlight_method"), std::string::npos);
   EXPECT_NE(message([](DehazeOptions& o) { o.guided_radius = -1; }).find("Dehaze.guided_radius"), std::string::npos);
   EXPECT_NE(message([](DehazeOptions& o) { o.guided_window = -2; }).find("Dehaze.guided_window"), std::string::npos);
   EXPECT_NE(message([](DehazeOptions& o) { o.guided_eps = 0; }).find("Dehaze.guided_eps"), std::string::npos);
@@ -76,7 +75,7 @@ TEST(Airlight, BrightestAndMeanPickTheHaziestRegion) {
   const auto s = MakeSyntheticHaze(240, 180, A);
   for (const char* method : {"brightest", "mean"}) {
     DehazeOptions o;
-    o.airlight_method = method;
+    o.airlight_method = ParseEnum(AirlightMethods(), method, "method");
     const Airlight est = EstimateAirlight(s.hazy, DarkChannel(s.hazy, o.patch_size), o);
     std::printf("airlight %-9s est (%.4f %.4f %.4f) true (%.4f %.4f %.4f)\n", method, est[0],
                 est[1], est[2], A[0], A[1], A[2]);
@@ -109,8 +108,8 @@ TEST(Airlight, ClippedEmittersAreNotTakenForTheAirlight) {
   o.airlight_clip = 0;
   EXPECT_THROW(o.Check(), Error);
   o.airlight_clip = 1;
-  o.airlight_scope = "room";
-  EXPECT_THROW(o.Check(), Error);
+  EXPECT_EQ(test::ErrorMessage([] { ParseEnum(AirlightScopes(), "room", "--Dehaze.airlight_scope"); }),
+            "--Dehaze.airlight_scope must be frame or scene, not 'room'");
 }
 
 TEST(Airlight, MedianOfFramesAndGivenAirlight) {
@@ -156,7 +155,7 @@ TEST(Airlight, BrightestTakesTheBrightestCandidateAndMeanAveragesThem) {
   EXPECT_FLOAT_EQ(brightest[0], 0.65f);
   EXPECT_FLOAT_EQ(brightest[1], 0.9f);
   EXPECT_FLOAT_EQ(brightest[2], 0.95f);
-  o.airlight_method = "mean";
+  o.airlight_method = AirlightMethod::kMean;
   const Airlight mean = EstimateAirlight(image, dark, o);
   EXPECT_GE(mean[1], 0.7f);
   EXPECT_LT(mean[1], 0.9f);

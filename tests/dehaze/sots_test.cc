@@ -56,7 +56,7 @@ TEST(Sots, AgreesWithTheHeZhangReferenceAtItsParameters) {
   const nlohmann::json airlight =
       nlohmann::json::parse(ReadFileToString(SotsDir() / "reference_he_zhang/airlight.json"));
   DehazeOptions o;
-  o.airlight_method = "mean";
+  o.airlight_method = AirlightMethod::kMean;
   o.guided_window = 60;
   o.guided_eps = 1e-4;
   o.gamma = 1.0;

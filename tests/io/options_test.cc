@@ -76,6 +76,29 @@ TEST(Options, MultiLineHelpIsIndentedUnderItsOption) {
       << f.options.Help();
 }
 
+enum class Look { kClassic, kRealistic, kFoggy };
+const EnumTable<Look>& Looks() {
+  static const EnumTable<Look> table = {{Look::kClassic, "classic"}, {Look::kRealistic, "realistic"}, {Look::kFoggy, "foggy"}};
+  return table;
+}
+
+TEST(Options, EnumOptionsParseShowAndRefuseByTheirNames) {
+  Fixture f;
+  Look look = Look::kRealistic;
+  f.options.AddDefault("Synth.look", &look, Looks(), "scene look");
+  EXPECT_NE(f.options.Help().find("--Synth.look <classic|realistic|foggy> (default: realistic)"), std::string::npos)
+      << f.options.Help();
+  ASSERT_TRUE(f.options.Parse({"--input_path", "a", "--Synth.look", "foggy"}));
+  EXPECT_EQ(look, Look::kFoggy);
+  EXPECT_EQ(f.options.Values().at("Synth.look"), "foggy");
+  EXPECT_EQ(test::ErrorMessage([&] { f.options.Parse({"--input_path", "a", "--Synth.look", "Classic"}); }),
+            "--Synth.look must be classic, realistic or foggy, not 'Classic'");
+  EXPECT_EQ(look, Look::kFoggy);  // a refused value leaves the option as it was
+  EXPECT_EQ(EnumName(Looks(), Look::kClassic), "classic");
+  EXPECT_EQ(EnumChoices(EnumTable<Look>{{Look::kClassic, "a"}}), "a");
+  EXPECT_EQ(EnumChoices(EnumTable<Look>{{Look::kClassic, "a"}, {Look::kFoggy, "b"}}), "a or b");
+}
+
 TEST(Options, SplitList) {
   EXPECT_EQ(SplitList(" a.jpg, b.jpg,,c "), (std::vector<std::string>{"a.jpg", "b.jpg", "c"}));
   EXPECT_TRUE(SplitList("").empty());

@@ -103,7 +103,7 @@ void RunRecovery(const std::string& jacobian, uint64_t seed) {
   const View truth = MakeView(96, 72);
   const Exposure exposure{{0.85, 1.1, 1.2}, {0.04, -0.03, -0.05}};
   PhotometricRefineOptions options;
-  options.jacobian = jacobian;
+  options.jacobian = ParseEnum(RefineJacobians(), jacobian, "jacobian");
   const RgbImage target = RenderTarget(scene, truth, exposure, options.render);
   const View start = Perturb(truth, 1.0, 0.02 * scene.extent, seed + 10);
   ASSERT_NEAR(AngleDeg(start.R, truth.R), 1.0, 1e-9);
@@ -188,8 +188,8 @@ TEST(Photometric, BadInputIsAnError) {
   View away = view;
   away.R = ExpSO3(Eigen::Vector3d(0, M_PI, 0));
   EXPECT_THROW(RefineViewPhotometric(scene.model.Params(), away, RgbImage(48, 36, 0.5f), options), Error);
-  options.jacobian = "symbolic";
-  EXPECT_THROW(options.Check(), Error);
+  EXPECT_EQ(test::ErrorMessage([] { ParseEnum(RefineJacobians(), "symbolic", "--Refine.jacobian"); }),
+            "--Refine.jacobian must be numeric or analytic, not 'symbolic'");
 }
 
 }  // namespace

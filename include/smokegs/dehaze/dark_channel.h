@@ -60,15 +60,21 @@
 #include <vector>
 
 #include "smokegs/dehaze/filters.h"
+#include "smokegs/io/enum_table.h"
 #include "smokegs/io/image.h"
 
 namespace smokegs {
+
+enum class AirlightMethod { kBrightest, kMean };  // He et al.'s brightest candidate | He-Zhang's mean
+enum class AirlightScope { kFrame, kScene };       // an A per image | one A for a folder
+const EnumTable<AirlightMethod>& AirlightMethods();  // "brightest", "mean"
+const EnumTable<AirlightScope>& AirlightScopes();    // "frame", "scene"
 
 struct DehazeOptions {
   int patch_size = 15;               // dark-channel patch (pixels, square)
   double omega = 0.95;               // fraction of haze removed, (0, 1]
   double airlight_fraction = 0.001;  // top fraction of dark-channel pixels (0.1 %)
-  std::string airlight_method = "brightest";  // "brightest" (He et al.) or "mean" (He-Zhang)
+  AirlightMethod airlight_method = AirlightMethod::kBrightest;  // He et al. (or He-Zhang's mean)
   // Pixels whose dark channel or own darkest channel is at or above this are not airlight
   // candidates: clipped windows and lamps (near white in every channel) are brighter than
   // any smoke. 1 = keep every pixel (the method). When every pixel is excluded, all are
@@ -76,7 +82,7 @@ struct DehazeOptions {
   double airlight_clip = 1.0;
   // "frame": A per image (the method). "scene": one smoke, one A for a folder: the per-channel
   // median of the frames' own estimates (DehazeFolder; a single image is its own scene).
-  std::string airlight_scope = "frame";
+  AirlightScope airlight_scope = AirlightScope::kFrame;
   int guided_radius = 61;            // guided-filter radius r: window 2r+1
   int guided_window = 0;             // > 0: explicit OpenCV-anchored box width (reference: 60)
   double guided_eps = 1e-3;          // guided-filter regulariser (guide in [0,1])

@@ -9,21 +9,40 @@
 
 #include <functional>
 #include <map>
+#include <memory>
 #include <string>
 #include <variant>
 #include <vector>
+
+#include "smokegs/io/enum_table.h"
 
 namespace smokegs {
 
 class OptionManager {
  public:
-  using Target = std::variant<int*, double*, float*, bool*, std::string*>;
+  // An enum option: set from and shown as one of its table's names.
+  struct Choice {
+    std::function<void(const std::string&)> set;  // throws Error naming the choices
+    std::function<std::string()> get;
+    std::string names;  // "a|b|c", for the help
+  };
+  using Target = std::variant<int*, double*, float*, bool*, std::string*, Choice*>;
 
   OptionManager(std::string command, std::string description);
 
   // `name` without the leading dashes. The current value of *target is the default.
   void AddDefault(const std::string& name, Target target, const std::string& help = "");
   void AddRequired(const std::string& name, Target target, const std::string& help = "");
+  // An enum-valued option; `table` gives its names (enum_table.h).
+  template <typename E>
+  void AddDefault(const std::string& name, E* target, const EnumTable<E>& table, const std::string& help = "") {
+    std::string names;
+    for (const auto& entry : table) names += (names.empty() ? "" : "|") + entry.second;
+    choices_.push_back(std::make_unique<Choice>(
+        Choice{[=, &table](const std::string& text) { *target = ParseEnum(table, text, "--" + name); },
+               [target, &table] { return EnumName(table, *target); }, names}));
+    Add(name, choices_.back().get(), help, false);
+  }
 
   // Parses argv (argv[0] is the command name and skipped). Returns false when help was
   // requested. Throws Error on unknown options, missing values, missing required
@@ -57,6 +76,7 @@ class OptionManager {
   std::string command_;
   std::string description_;
   std::vector<Option> options_;
+  std::vector<std::unique_ptr<Choice>> choices_;  // the targets of the enum options
 };
 
 // Text form of a target's current value ("1"/"0" for bools, %.17g for doubles).

@@ -15,10 +15,16 @@
 #include <string>
 #include <vector>
 
+#include "smokegs/io/enum_table.h"
 #include "smokegs/pipeline/stage.h"
 #include "smokegs/splat/train_smoke.h"
 
 namespace smokegs::pipeline {
+
+enum class PoseSource { kGiven, kSfm };  // the given cameras | COLMAP SfM on the dehazed frames, Sim3 to them
+enum class RefineMode { kAuto, kOn, kOff };  // auto: on with SfM poses
+const EnumTable<PoseSource>& PoseSources();  // "given", "sfm"
+const EnumTable<RefineMode>& RefineModes();  // "auto", "on", "off"
 
 struct PipelineOptions {
   std::string scene_path;       // RealX3D scene, or:
@@ -26,8 +32,8 @@ struct PipelineOptions {
   std::string input_path;       //   + model (folder) of those images
   std::string reference_path;   // COLMAP workspace: optional clean references (file names as the images)
   std::string workspace_path;
-  std::string poses = "given";  // given | sfm (COLMAP on the dehazed frames, Sim3 to the given cameras)
-  std::string refine = "auto";  // auto (on with sfm poses), on, off
+  PoseSource poses = PoseSource::kGiven;
+  RefineMode refine = RefineMode::kAuto;
   std::vector<std::string> donors = splat::DonorBranchNames();  // every donor of the branch table
   std::vector<std::string> baselines;  // vanilla (+ oracle when clean frames exist), oracle
   int iterations = 5000;        // source model and baselines (the method's 5,000)

@@ -18,12 +18,17 @@
 
 #include <Eigen/Core>
 
+#include "smokegs/io/enum_table.h"
 #include "smokegs/io/image.h"
 #include "smokegs/io/view.h"
 #include "smokegs/refine/exposure.h"
 #include "smokegs/splat/rasterizer.h"
 
 namespace smokegs::refine {
+
+// numeric: central differences, Levenberg-Marquardt; analytic: the rasterizer's gradient, L-BFGS.
+enum class RefineJacobian { kNumeric, kAnalytic };
+const EnumTable<RefineJacobian>& RefineJacobians();  // "numeric", "analytic"
 
 struct PhotometricRefineOptions {
   bool refine_pose = true;
@@ -33,7 +38,7 @@ struct PhotometricRefineOptions {
   int max_iterations = 30;     // per level
   std::string loss = "huber";  // huber, cauchy or none, per pixel on the RGB residual norm
   double loss_scale = 0.05;    // intensity units
-  std::string jacobian = "numeric";  // numeric (LM) or analytic (rasterizer gradient, L-BFGS)
+  RefineJacobian jacobian = RefineJacobian::kNumeric;
   double rotation_step = 1e-3;       // numeric: central-difference step (rad) at full resolution
   double translation_step = 1e-3;    // numeric: step as a fraction of the mean view depth
   // Target pixels within clip_margin of 0 or 1 in any channel are left out (clipped).

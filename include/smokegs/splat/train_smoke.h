@@ -17,6 +17,7 @@
 #include <string>
 #include <vector>
 
+#include "smokegs/io/enum_table.h"
 #include "smokegs/io/image.h"
 
 namespace smokegs::splat {
@@ -47,6 +48,7 @@ const TrainBranchTraits& Traits(TrainBranch branch);
 std::vector<std::string> DonorBranchNames();             // every smoke-aware branch, in table order
 std::string JoinNames(const std::vector<std::string>& names, const std::string& separator = ", ");
 
+const EnumTable<TrainBranch>& TrainBranchTable();      // the branches' names, from the table above
 TrainBranch ParseTrainBranch(const std::string& name);  // throws smokegs::Error
 std::string TrainBranchName(TrainBranch branch);
 bool IsSmokeAware(TrainBranch branch);       // every branch but source

@@ -27,13 +27,13 @@ int RunDehaze(int argc, char** argv) {
   options.AddDefault("Dehaze.omega", &dehaze.omega, "fraction of haze removed, (0, 1]");
   options.AddDefault("Dehaze.airlight_fraction", &dehaze.airlight_fraction,
                      "top fraction of dark-channel pixels considered for the airlight");
-  options.AddDefault("Dehaze.airlight_method", &dehaze.airlight_method,
+  options.AddDefault("Dehaze.airlight_method", &dehaze.airlight_method, AirlightMethods(),
                      "brightest (He et al.: the brightest candidate) or mean (He-Zhang "
                      "dehaze.py: mean of the candidates)");
   options.AddDefault("Dehaze.airlight_clip", &dehaze.airlight_clip,
                      "pixels whose dark channel or own darkest channel is >= this (clipped windows, lamps) are "
                      "not airlight candidates; 1 = keep all");
-  options.AddDefault("Dehaze.airlight_scope", &dehaze.airlight_scope,
+  options.AddDefault("Dehaze.airlight_scope", &dehaze.airlight_scope, AirlightScopes(),
                      "frame (A per image, the method) or scene (one A: the median of the frames' estimates)");
   options.AddDefault("Dehaze.guided_radius", &dehaze.guided_radius,
                      "guided-filter radius r (window 2r+1)");

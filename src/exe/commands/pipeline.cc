@@ -47,8 +47,8 @@ int RunPipelineCommand(int argc, char** argv) {
   options.AddDefault("input_path", &o.input_path, "... and its model folder (its views are restored)");
   options.AddDefault("reference_path", &o.reference_path, "COLMAP workspace: clean references to evaluate against");
   options.AddRequired("workspace_path", &o.workspace_path, "workspace folder (created; resumable)");
-  options.AddDefault("Pipeline.poses", &o.poses, "given, or sfm (COLMAP on the dehazed frames, Sim3 to the given cameras)");
-  options.AddDefault("Pipeline.refine", &o.refine, "camera refinement: auto (with sfm poses), on, off");
+  options.AddDefault("Pipeline.poses", &o.poses, pipeline::PoseSources(), "given, or sfm (COLMAP on the dehazed frames, Sim3 to the given cameras)");
+  options.AddDefault("Pipeline.refine", &o.refine, pipeline::RefineModes(), "camera refinement: auto (with sfm poses), on, off");
   options.AddDefault("Pipeline.donors", &donors, "donor branches, comma separated (empty: none):\n" + DonorHelp());
   options.AddDefault("Pipeline.baselines", &baselines, "vanilla (plain 3DGS on the smoky frames, + the clean oracle when val/ exists), oracle");
   options.AddDefault("Pipeline.iterations", &o.iterations, "source model and baselines (--Train.iterations overrides)");

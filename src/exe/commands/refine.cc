@@ -36,7 +36,7 @@ int RunRefine(int argc, char** argv) {
   options.AddDefault("input_path", &input_path, "COLMAP model or transforms .json of the frames");
   options.AddRequired("output_path", &output_path, "output folder");
   options.AddDefault("Refine.images", &images, "a.jpg,b.jpg: only these views");
-  options.AddDefault("Refine.jacobian", &ro.jacobian, "numeric (LM, per-pixel central differences) or analytic (rasterizer gradient, L-BFGS)");
+  options.AddDefault("Refine.jacobian", &ro.jacobian, refine::RefineJacobians(), "numeric (LM, per-pixel central differences) or analytic (rasterizer gradient, L-BFGS)");
   options.AddDefault("Refine.num_levels", &ro.num_levels, "pyramid levels");
   options.AddDefault("Refine.max_iterations", &ro.max_iterations, "solver iterations per level");
   options.AddDefault("Refine.loss", &ro.loss, "huber, cauchy or none");
