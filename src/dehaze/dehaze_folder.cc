@@ -78,6 +78,90 @@ nlohmann::json OptionsJson(const DehazeOptions& o) {
 
 }  // namespace
 
+namespace {
+
+void CheckTransmissionStemsUnique(const std::vector<fs::path>& files) {
+  std::set<std::string> stems;
+  for (const fs::path& f : files) {
+    if (!stems.insert(f.stem().string()).second) {
+      throw FileError(f, "another input has the same stem; transmission maps (<stem>.tiff) would collide");
+    }
+  }
+}
+
+// Runs body(i) for every file index in the arena's threads.
+template <typename Body>
+void ForEachFile(tbb::task_arena& arena, size_t count, const Body& body) {
+  arena.execute([&] {
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, count, 1), [&](const tbb::blocked_range<size_t>& range) {
+      for (size_t i = range.begin(); i != range.end(); ++i) body(i);
+    });
+  });
+}
+
+// "scene" scope: every frame's own estimate (into frame_airlight; failures into errors),
+// then one A for all, their median. Empty when every frame failed.
+std::optional<Airlight> EstimateSceneAirlight(const std::vector<fs::path>& files, const DehazeOptions& options,
+                                              tbb::task_arena& arena, bool progress,
+                                              std::vector<Airlight>& frame_airlight, std::vector<std::string>& errors) {
+  frame_airlight.resize(files.size());
+  ForEachFile(arena, files.size(), [&](size_t i) {
+    try {
+      const RgbImage image = ReadImage(files[i]);
+      frame_airlight[i] = EstimateAirlight(image, DarkChannel(image, options.patch_size), options);
+    } catch (const std::exception& e) {
+      errors[i] = e.what();
+    }
+  });
+  std::vector<Airlight> estimated;
+  for (size_t i = 0; i < files.size(); ++i) {
+    if (errors[i].empty()) estimated.push_back(frame_airlight[i]);
+  }
+  if (estimated.empty()) return std::nullopt;
+  const Airlight scene = MedianAirlight(estimated);
+  if (progress) {
+    std::fprintf(stderr, "dehaze: scene airlight A = (%.3f, %.3f, %.3f), median over %zu frames\n", scene[0], scene[1],
+                 scene[2], estimated.size());
+  }
+  return scene;
+}
+
+void ThrowIfAnyFailed(const std::vector<std::string>& errors) {
+  size_t failed = 0;
+  std::string first_error;
+  for (const std::string& e : errors) {
+    if (e.empty()) continue;
+    if (failed++ == 0) first_error = e;
+  }
+  if (failed > 0) {
+    throw Error(std::to_string(failed) + " of " + std::to_string(errors.size()) + " images failed; first: " + first_error);
+  }
+}
+
+nlohmann::json AirlightTriple(const Airlight& a) { return {a[0], a[1], a[2]}; }
+
+// OUT/airlight.json: the A used per image (and, in "scene" scope, the frames' own estimates).
+void WriteAirlightJson(const fs::path& out_dir, const DehazeFolderSummary& summary, const DehazeOptions& options,
+                       const std::optional<Airlight>& scene_airlight, const std::vector<fs::path>& files,
+                       const std::vector<Airlight>& frame_airlight) {
+  nlohmann::json images = nlohmann::json::object();
+  for (const auto& [name, a] : summary.airlight) images[name] = AirlightTriple(a);
+  nlohmann::json doc = {{"airlight_order", "RGB"},
+                        {"input_path", summary.input_dir.string()},
+                        {"options", OptionsJson(options)},
+                        {"images", images}};
+  if (scene_airlight) {
+    // "images" holds the A used (the scene's); the frames' own estimates beside it.
+    doc["scene_airlight"] = AirlightTriple(*scene_airlight);
+    nlohmann::json frames = nlohmann::json::object();
+    for (size_t i = 0; i < files.size(); ++i) frames[files[i].filename().string()] = AirlightTriple(frame_airlight[i]);
+    doc["frame_airlight"] = frames;
+  }
+  WriteFileAtomic(out_dir / "airlight.json", doc.dump(1) + "\n");
+}
+
+}  // namespace
+
 DehazeFolderSummary DehazeFolder(const DehazeFolderOptions& folder_options,
                                  const DehazeOptions& options) {
   options.Check();
@@ -92,15 +176,7 @@ DehazeFolderSummary DehazeFolder(const DehazeFolderOptions& folder_options,
 
   const fs::path out_dir = folder_options.output_path;
   const fs::path t_dir = out_dir / "transmission";
-  if (folder_options.write_transmission) {
-    std::set<std::string> stems;
-    for (const fs::path& f : files) {
-      if (!stems.insert(f.stem().string()).second) {
-        throw FileError(f, "another input has the same stem; transmission maps (<stem>.tiff) "
-                           "would collide");
-      }
-    }
-  }
+  if (folder_options.write_transmission) CheckTransmissionStemsUnique(files);
   EnsureDirectory(out_dir);
   if (folder_options.write_transmission) EnsureDirectory(t_dir);
 
@@ -116,40 +192,12 @@ DehazeFolderSummary DehazeFolder(const DehazeFolderOptions& folder_options,
     DehazeWorkspace workspace;
   };
   tbb::enumerable_thread_specific<Buffers> buffers;
+  tbb::task_arena arena(folder_options.num_threads > 0 ? folder_options.num_threads : tbb::task_arena::automatic);
 
-  tbb::task_arena arena(folder_options.num_threads > 0 ? folder_options.num_threads
-                                                       : tbb::task_arena::automatic);
-  auto for_each_file = [&](const auto& body) {
-    arena.execute([&] {
-      tbb::parallel_for(tbb::blocked_range<size_t>(0, files.size(), 1),
-                        [&](const tbb::blocked_range<size_t>& range) {
-                          for (size_t i = range.begin(); i != range.end(); ++i) body(i);
-                        });
-    });
-  };
-
-  // "scene" scope: every frame's own estimate first, then one A (their median) for all.
   std::optional<Airlight> scene_airlight;
   std::vector<Airlight> frame_airlight;
   if (options.airlight_scope == AirlightScope::kScene) {
-    frame_airlight.resize(files.size());
-    for_each_file([&](size_t i) {
-      try {
-        const RgbImage image = ReadImage(files[i]);
-        frame_airlight[i] = EstimateAirlight(image, DarkChannel(image, options.patch_size), options);
-      } catch (const std::exception& e) {
-        errors[i] = e.what();
-      }
-    });
-    std::vector<Airlight> estimated;
-    for (size_t i = 0; i < files.size(); ++i) {
-      if (errors[i].empty()) estimated.push_back(frame_airlight[i]);
-    }
-    if (!estimated.empty()) scene_airlight = MedianAirlight(estimated);
-    if (scene_airlight && folder_options.progress) {
-      std::fprintf(stderr, "dehaze: scene airlight A = (%.3f, %.3f, %.3f), median over %zu frames\n",
-                   (*scene_airlight)[0], (*scene_airlight)[1], (*scene_airlight)[2], estimated.size());
-    }
+    scene_airlight = EstimateSceneAirlight(files, options, arena, folder_options.progress, frame_airlight, errors);
   }
 
   auto process = [&](size_t i) {
@@ -184,40 +232,11 @@ DehazeFolderSummary DehazeFolder(const DehazeFolderOptions& folder_options,
       }
     }
   };
+  ForEachFile(arena, files.size(), process);
+  ThrowIfAnyFailed(errors);
 
-  for_each_file(process);
-
-  size_t failed = 0;
-  std::string first_error;
-  for (size_t i = 0; i < files.size(); ++i) {
-    if (errors[i].empty()) continue;
-    if (failed++ == 0) first_error = errors[i];
-  }
-  if (failed > 0) {
-    throw Error(std::to_string(failed) + " of " + std::to_string(files.size()) +
-                " images failed; first: " + first_error);
-  }
-
-  nlohmann::json images = nlohmann::json::object();
-  for (size_t i = 0; i < files.size(); ++i) {
-    const std::string name = files[i].filename().string();
-    images[name] = {airlight[i][0], airlight[i][1], airlight[i][2]};
-    summary.airlight[name] = airlight[i];
-  }
-  nlohmann::json doc = {{"airlight_order", "RGB"},
-                        {"input_path", summary.input_dir.string()},
-                        {"options", OptionsJson(options)},
-                        {"images", images}};
-  if (scene_airlight) {
-    // "images" holds the A used (the scene's); the frames' own estimates beside it.
-    doc["scene_airlight"] = {(*scene_airlight)[0], (*scene_airlight)[1], (*scene_airlight)[2]};
-    nlohmann::json frames = nlohmann::json::object();
-    for (size_t i = 0; i < files.size(); ++i) {
-      frames[files[i].filename().string()] = {frame_airlight[i][0], frame_airlight[i][1], frame_airlight[i][2]};
-    }
-    doc["frame_airlight"] = frames;
-  }
-  WriteFileAtomic(out_dir / "airlight.json", doc.dump(1) + "\n");
+  for (size_t i = 0; i < files.size(); ++i) summary.airlight[files[i].filename().string()] = airlight[i];
+  WriteAirlightJson(out_dir, summary, options, scene_airlight, files, frame_airlight);
   return summary;
 }
 

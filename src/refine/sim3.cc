@@ -113,6 +113,115 @@ void Sim3AlignmentOptions::Check() const {
   glue::ParseRobustLoss(loss);
 }
 
+namespace {
+
+using Points = std::vector<Eigen::Vector3d>;
+
+// Indices i with |s * src_i - dst_i| <= max_error.
+std::vector<size_t> InliersOf(const Sim3& s, const Points& src, const Points& dst, double max_error) {
+  std::vector<size_t> inliers;
+  for (size_t i = 0; i < src.size(); ++i) {
+    if ((s * src[i] - dst[i]).norm() <= max_error) inliers.push_back(i);
+  }
+  return inliers;
+}
+
+void Select(const std::vector<size_t>& indices, const Points& src, const Points& dst, Points* sel_src, Points* sel_dst) {
+  sel_src->clear();
+  sel_dst->clear();
+  for (size_t i : indices) {
+    sel_src->push_back(src[i]);
+    sel_dst->push_back(dst[i]);
+  }
+}
+
+// RANSAC over minimal samples (the closed form on all matches is pulled by outliers): the
+// inliers of the best sample (most inliers, then least summed error); empty if none has 3.
+std::vector<size_t> RansacInliers(const Points& src, const Points& dst, double max_error,
+                                  const Sim3AlignmentOptions& options) {
+  const size_t n = src.size();
+  if (options.ransac_iterations <= 0 || n <= 3) return {};
+  std::mt19937_64 rng(options.seed);
+  std::uniform_int_distribution<size_t> pick(0, n - 1);
+  size_t best = 0;
+  double best_err = 0;
+  Sim3 best_sim3;
+  for (int it = 0; it < options.ransac_iterations; ++it) {
+    size_t i0 = pick(rng), i1 = pick(rng), i2 = pick(rng);
+    if (i0 == i1 || i0 == i2 || i1 == i2) continue;
+    const Points s = {src[i0], src[i1], src[i2]};
+    const Points d = {dst[i0], dst[i1], dst[i2]};
+    if (IsCollinear(s, 0.05) || IsCollinear(d, 0.05)) continue;
+    const Sim3 candidate = Umeyama(s, d);
+    size_t count = 0;
+    double err = 0;
+    for (size_t i = 0; i < n; ++i) {
+      const double e = (candidate * src[i] - dst[i]).norm();
+      if (e <= max_error) {
+        ++count;
+        err += e;
+      }
+    }
+    if (count > best || (count == best && err < best_err)) {
+      best = count;
+      best_err = err;
+      best_sim3 = candidate;
+    }
+  }
+  return best >= 3 ? InliersOf(best_sim3, src, dst, max_error) : std::vector<size_t>{};
+}
+
+// One Ceres fit of result->sim3 to the matches `inliers`, with a Cauchy-type loss scaled
+// to their noise (1.5 x median error).
+void FitSim3(const Points& src, const Points& dst, const std::vector<size_t>& inliers, const Sim3AlignmentOptions& options,
+             bool first_round, Sim3AlignmentResult* result) {
+  Points fit_src, fit_dst;
+  Select(inliers, src, dst, &fit_src, &fit_dst);
+  std::vector<double> errs;
+  for (size_t i : inliers) errs.push_back((result->sim3 * src[i] - dst[i]).norm());
+  std::nth_element(errs.begin(), errs.begin() + errs.size() / 2, errs.end());
+  const double loss_scale = std::max(1.5 * errs[errs.size() / 2], 1e-9 * result->max_error);
+  double log_scale = std::log(result->sim3.scale);
+  const Eigen::Quaterniond q0(result->sim3.rotation);
+  double q[4] = {q0.w(), q0.x(), q0.y(), q0.z()};
+  double t[3] = {result->sim3.translation.x(), result->sim3.translation.y(), result->sim3.translation.z()};
+  glue::SolverSettings settings;
+  settings.max_iterations = options.max_iterations;
+  settings.function_tolerance = 1e-15;
+  settings.parameter_tolerance = 1e-15;
+  const glue::SolverReport report =
+      glue::SolveSim3(fit_src, fit_dst, glue::ParseRobustLoss(options.loss), loss_scale, &log_scale, q, t, settings);
+  if (!report.usable) throw Error("Sim3 alignment: Ceres failed: " + report.message);
+  result->sim3.scale = std::exp(log_scale);
+  result->sim3.rotation = Eigen::Quaterniond(q[0], q[1], q[2], q[3]).normalized().toRotationMatrix();
+  result->sim3.translation = Eigen::Vector3d(t[0], t[1], t[2]);
+  if (first_round) result->initial_cost = report.initial_cost;
+  result->final_cost = report.final_cost;
+  result->iterations += report.iterations;
+}
+
+// Per-match errors, inlier flags and RMS of the final transform.
+void ScoreAlignment(const Points& src, const Points& dst, Sim3AlignmentResult* result) {
+  const size_t n = src.size();
+  double sum_in = 0, sum_all = 0;
+  result->errors.resize(n);
+  result->inlier.resize(n);
+  for (size_t i = 0; i < n; ++i) {
+    const double e = (result->sim3 * src[i] - dst[i]).norm();
+    result->errors[i] = e;
+    result->inlier[i] = e <= result->max_error;
+    sum_all += e * e;
+    if (result->inlier[i]) {
+      ++result->num_inliers;
+      sum_in += e * e;
+    }
+  }
+  result->rms_all = std::sqrt(sum_all / double(n));
+  result->rms_inliers = result->num_inliers ? std::sqrt(sum_in / double(result->num_inliers)) : 0;
+}
+
+}  // namespace
+
 Sim3AlignmentResult AlignPointSets(const std::vector<Eigen::Vector3d>& src,
                                    const std::vector<Eigen::Vector3d>& dst,
                                    const Sim3AlignmentOptions& options) {
@@ -124,51 +233,9 @@ Sim3AlignmentResult AlignPointSets(const std::vector<Eigen::Vector3d>& src,
                                            : options.max_error_fraction * RmsSpread(dst);
   if (!(result.max_error > 0)) throw Error("Sim3 alignment: reference cameras have no spread");
 
-  auto count_inliers = [&](const Sim3& s, double* sum_err) {
-    size_t count = 0;
-    *sum_err = 0;
-    for (size_t i = 0; i < n; ++i) {
-      const double e = (s * src[i] - dst[i]).norm();
-      if (e <= result.max_error) {
-        ++count;
-        *sum_err += e;
-      }
-    }
-    return count;
-  };
-
-  // RANSAC over minimal samples: the closed form on all matches is pulled by outliers.
-  std::vector<size_t> inliers;
-  if (options.ransac_iterations > 0 && n > 3) {
-    std::mt19937_64 rng(options.seed);
-    std::uniform_int_distribution<size_t> pick(0, n - 1);
-    size_t best = 0;
-    double best_err = 0;
-    Sim3 best_sim3;
-    for (int it = 0; it < options.ransac_iterations; ++it) {
-      size_t i0 = pick(rng), i1 = pick(rng), i2 = pick(rng);
-      if (i0 == i1 || i0 == i2 || i1 == i2) continue;
-      const std::vector<Eigen::Vector3d> s = {src[i0], src[i1], src[i2]};
-      const std::vector<Eigen::Vector3d> d = {dst[i0], dst[i1], dst[i2]};
-      if (IsCollinear(s, 0.05) || IsCollinear(d, 0.05)) continue;
-      const Sim3 candidate = Umeyama(s, d);
-      double err = 0;
-      const size_t count = count_inliers(candidate, &err);
-      if (count > best || (count == best && err < best_err)) {
-        best = count;
-        best_err = err;
-        best_sim3 = candidate;
-      }
-    }
-    for (size_t i = 0; i < n && best >= 3; ++i) {
-      if ((best_sim3 * src[i] - dst[i]).norm() <= result.max_error) inliers.push_back(i);
-    }
-  }
-  std::vector<Eigen::Vector3d> in_src, in_dst;
-  for (size_t i : inliers) {
-    in_src.push_back(src[i]);
-    in_dst.push_back(dst[i]);
-  }
+  std::vector<size_t> inliers = RansacInliers(src, dst, result.max_error, options);
+  Points in_src, in_dst;
+  Select(inliers, src, dst, &in_src, &in_dst);
   if (in_src.size() >= 3 && !IsCollinear(in_src, options.collinear_ratio) &&
       !IsCollinear(in_dst, options.collinear_ratio)) {
     result.initial = Umeyama(in_src, in_dst);
@@ -176,77 +243,27 @@ Sim3AlignmentResult AlignPointSets(const std::vector<Eigen::Vector3d>& src,
     result.initial = Umeyama(src, dst);
   }
 
-  // Ceres on the inliers with a Cauchy loss scaled to their noise (1.5 x median error):
-  // near least squares for the inliers, bounded influence for mislabelled ones. Matches
-  // are then relabelled against max_error over all of them and the refinement repeated
-  // until the inlier set is stable (at most 4 rounds).
+  // Ceres on the inliers: near least squares for them, bounded influence for mislabelled
+  // ones. Matches are then relabelled against max_error over all of them and the
+  // refinement repeated until the inlier set is stable (at most 4 rounds).
   if (inliers.size() < 3) {
     inliers.clear();
     for (size_t i = 0; i < n; ++i) inliers.push_back(i);
   }
   result.sim3 = result.initial;
   for (int round = 0; round < 4; ++round) {
-    std::vector<Eigen::Vector3d> fit_src, fit_dst;
-    std::vector<double> errs;
-    for (size_t i : inliers) {
-      fit_src.push_back(src[i]);
-      fit_dst.push_back(dst[i]);
-      errs.push_back((result.sim3 * src[i] - dst[i]).norm());
-    }
-    std::nth_element(errs.begin(), errs.begin() + errs.size() / 2, errs.end());
-    const double loss_scale = std::max(1.5 * errs[errs.size() / 2], 1e-9 * result.max_error);
-    double log_scale = std::log(result.sim3.scale);
-    const Eigen::Quaterniond q0(result.sim3.rotation);
-    double q[4] = {q0.w(), q0.x(), q0.y(), q0.z()};
-    double t[3] = {result.sim3.translation.x(), result.sim3.translation.y(),
-                   result.sim3.translation.z()};
-    glue::SolverSettings settings;
-    settings.max_iterations = options.max_iterations;
-    settings.function_tolerance = 1e-15;
-    settings.parameter_tolerance = 1e-15;
-    const glue::SolverReport report =
-        glue::SolveSim3(fit_src, fit_dst, glue::ParseRobustLoss(options.loss), loss_scale,
-                        &log_scale, q, t, settings);
-    if (!report.usable) throw Error("Sim3 alignment: Ceres failed: " + report.message);
-    result.sim3.scale = std::exp(log_scale);
-    result.sim3.rotation =
-        Eigen::Quaterniond(q[0], q[1], q[2], q[3]).normalized().toRotationMatrix();
-    result.sim3.translation = Eigen::Vector3d(t[0], t[1], t[2]);
-    if (round == 0) result.initial_cost = report.initial_cost;
-    result.final_cost = report.final_cost;
-    result.iterations += report.iterations;
-    std::vector<size_t> relabelled;
-    std::vector<Eigen::Vector3d> rs, rd;
-    for (size_t i = 0; i < n; ++i) {
-      if ((result.sim3 * src[i] - dst[i]).norm() <= result.max_error) {
-        relabelled.push_back(i);
-        rs.push_back(src[i]);
-        rd.push_back(dst[i]);
-      }
-    }
+    FitSim3(src, dst, inliers, options, round == 0, &result);
+    std::vector<size_t> relabelled = InliersOf(result.sim3, src, dst, result.max_error);
     if (relabelled == inliers) break;
+    Points rs, rd;
+    Select(relabelled, src, dst, &rs, &rd);
     if (relabelled.size() < 3 || IsCollinear(rs, options.collinear_ratio) ||
         IsCollinear(rd, options.collinear_ratio)) {
       break;  // keep the last well-posed fit; the result reports the inlier count
     }
     inliers = std::move(relabelled);
   }
-
-  double sum_in = 0, sum_all = 0;
-  result.errors.resize(n);
-  result.inlier.resize(n);
-  for (size_t i = 0; i < n; ++i) {
-    const double e = (result.sim3 * src[i] - dst[i]).norm();
-    result.errors[i] = e;
-    result.inlier[i] = e <= result.max_error;
-    sum_all += e * e;
-    if (result.inlier[i]) {
-      ++result.num_inliers;
-      sum_in += e * e;
-    }
-  }
-  result.rms_all = std::sqrt(sum_all / double(n));
-  result.rms_inliers = result.num_inliers ? std::sqrt(sum_in / double(result.num_inliers)) : 0;
+  ScoreAlignment(src, dst, &result);
   return result;
 }
 

@@ -310,18 +310,17 @@ void AddTeddy(RoomScene* scene, RandomStream& rng, const Vector3f& base, float h
   }
 }
 
-}  // namespace
+const Pattern kBoxPatterns[] = {Pattern::kPrint, Pattern::kChecker, Pattern::kSpeckle, Pattern::kStripes};
 
-RoomScene BuildRoomScene(uint64_t seed) {
-  RoomScene scene;
-  scene.seed = seed;
-  RandomStream rng(seed, 1);
-  const float half_x = float(rng.Uniform(3.6, 4.4)), half_y = float(rng.Uniform(3.6, 4.4));
-  const float height = float(rng.Uniform(2.8, 3.2));
-  scene.room_min = {-half_x, -half_y, 0.f};
-  scene.room_max = {half_x, half_y, height};
+struct TablePlacement {
+  float yaw = 0;
+  Vector3f centre = Vector3f::Zero();
+  float top_hx = 0, top_hy = 0, top_z = 0;  // top half-extents and height
+  Matrix3f R = Matrix3f::Identity();
+};
 
-  // Room faces (normals point inwards).
+// Room faces (normals point inwards).
+void AddRoomFaces(RoomScene* scene, RandomStream& rng, float half_x, float half_y, float height) {
   struct Face {
     const char* name;
     Vector3f centre, normal;
@@ -351,15 +350,23 @@ RoomScene BuildRoomScene(uint64_t seed) {
     }
     if (f.pattern == Pattern::kPosterWall) o.material.colour_a = HashColour(o.material.seed, 0.05f, 0.3f, 0.6f, 0.85f);
     o.material.specular = 0.f;
-    scene.objects.push_back(o);
+    scene->objects.push_back(o);
   }
 
-  // Table.
-  const float table_yaw = float(rng.Uniform(-0.3, 0.3));
-  const Vector3f table_centre(float(rng.Uniform(-0.2, 0.2)), float(rng.Uniform(-0.1, 0.3)), 0.f);
-  const float top_hx = float(rng.Uniform(0.65, 0.9)), top_hy = float(rng.Uniform(0.4, 0.55));
-  const float top_z = float(rng.Uniform(0.7, 0.78));
-  const Matrix3f table_R = Yaw(table_yaw);
+}
+
+// The table's top and legs; its placement is what the objects on and around it need.
+TablePlacement AddTable(RoomScene* scene, RandomStream& rng) {
+  TablePlacement t;
+  t.yaw = float(rng.Uniform(-0.3, 0.3));
+  t.centre = Vector3f(float(rng.Uniform(-0.2, 0.2)), float(rng.Uniform(-0.1, 0.3)), 0.f);
+  t.top_hx = float(rng.Uniform(0.65, 0.9));
+  t.top_hy = float(rng.Uniform(0.4, 0.55));
+  t.top_z = float(rng.Uniform(0.7, 0.78));
+  t.R = Yaw(t.yaw);
+  const Vector3f& table_centre = t.centre;
+  const Matrix3f& table_R = t.R;
+  const float top_hx = t.top_hx, top_hy = t.top_hy, top_z = t.top_z;
   Material table_wood = MakeMaterial(rng, Pattern::kWood, 0.11f);
   table_wood.colour_a = HashColour(table_wood.seed, 0.3f, 0.6f, 0.45f, 0.7f);
   {
@@ -370,7 +377,7 @@ RoomScene BuildRoomScene(uint64_t seed) {
     top.rotation = table_R;
     top.half_size = {top_hx, top_hy, 0.025f};
     top.material = table_wood;
-    scene.objects.push_back(top);
+    scene->objects.push_back(top);
     for (int k = 0; k < 4; ++k) {
       SceneObject leg;
       leg.name = "table_leg_" + std::to_string(k);
@@ -382,12 +389,18 @@ RoomScene BuildRoomScene(uint64_t seed) {
       leg.half_size = {0.03f, 0.03f, (top_z - 0.05f) / 2};
       leg.material = table_wood;
       leg.material.seed = Mix64(table_wood.seed + uint64_t(k) + 1);
-      scene.objects.push_back(leg);
+      scene->objects.push_back(leg);
     }
   }
-  scene.look_at = table_centre + Vector3f(0, 0, top_z + 0.1f);
+  return t;
+}
 
-  // Objects on the table (footprints in the table's frame).
+// Objects on the table (footprints in the table's frame); returns whether the teddy is one.
+bool AddTableObjects(RoomScene* scene, RandomStream& rng, const TablePlacement& t) {
+  const float table_yaw = t.yaw;
+  const Vector3f& table_centre = t.centre;
+  const Matrix3f& table_R = t.R;
+  const float top_hx = t.top_hx, top_hy = t.top_hy, top_z = t.top_z;
   std::vector<Footprint> on_table;
   auto table_point = [&](float x, float y, float z) {
     return Vector3f(table_centre + table_R * Vector3f(x, y, 0) + Vector3f(0, 0, z));
@@ -397,11 +410,10 @@ RoomScene BuildRoomScene(uint64_t seed) {
     float x, y;
     const float h = float(rng.Uniform(0.32, 0.42));
     if (PlaceOnRect(rng, -top_hx, top_hx, -top_hy, top_hy, 0.26f * h + 0.02f, &on_table, &x, &y)) {
-      AddTeddy(&scene, rng, table_point(x, y, top_z), h, table_yaw + float(rng.Uniform(-0.5, 0.5)) + kPi);
+      AddTeddy(scene, rng, table_point(x, y, top_z), h, table_yaw + float(rng.Uniform(-0.5, 0.5)) + kPi);
     }
   }
   const int table_boxes = rng.UniformInt(2, 3);
-  const Pattern box_patterns[] = {Pattern::kPrint, Pattern::kChecker, Pattern::kSpeckle, Pattern::kStripes};
   for (int k = 0; k < table_boxes; ++k) {
     SceneObject box;
     box.name = "table_box_" + std::to_string(k);
@@ -411,8 +423,8 @@ RoomScene BuildRoomScene(uint64_t seed) {
     if (!PlaceOnRect(rng, -top_hx, top_hx, -top_hy, top_hy, box.half_size.head<2>().norm(), &on_table, &x, &y)) continue;
     box.centre = table_point(x, y, top_z + box.half_size.z());
     box.rotation = Yaw(table_yaw + float(rng.Uniform(-kPi, kPi)));
-    box.material = MakeMaterial(rng, box_patterns[rng.UniformInt(0, 3)], float(rng.Uniform(0.018, 0.035)));
-    scene.objects.push_back(box);
+    box.material = MakeMaterial(rng, kBoxPatterns[rng.UniformInt(0, 3)], float(rng.Uniform(0.018, 0.035)));
+    scene->objects.push_back(box);
   }
   {
     SceneObject cyl;
@@ -425,7 +437,7 @@ RoomScene BuildRoomScene(uint64_t seed) {
       cyl.centre = table_point(x, y, top_z + hh);
       cyl.rotation = Yaw(float(rng.Uniform(-kPi, kPi)));
       cyl.material = MakeMaterial(rng, Pattern::kStripes, float(rng.Uniform(0.02, 0.04)));
-      scene.objects.push_back(cyl);
+      scene->objects.push_back(cyl);
     }
   }
   {
@@ -439,11 +451,19 @@ RoomScene BuildRoomScene(uint64_t seed) {
       ball.centre = table_point(x, y, top_z + r);
       ball.rotation = Eigen::AngleAxisf(float(rng.Uniform(-kPi, kPi)), Vector3f(0.3f, 0.5f, 0.8f).normalized()).toRotationMatrix();
       ball.material = MakeMaterial(rng, Pattern::kSpeckle, float(rng.Uniform(0.02, 0.035)));
-      scene.objects.push_back(ball);
+      scene->objects.push_back(ball);
     }
   }
 
-  // Floor objects: sides and back (cameras stand in front, at y < 0, ~2.8 m out).
+  return teddy_on_table;
+}
+
+// Floor objects: sides and back (cameras stand in front, at y < 0, ~2.8 m out); the teddy
+// too when it is not on the table.
+void AddFloorObjects(RoomScene* scene, RandomStream& rng, const TablePlacement& t, float half_x, float half_y,
+                     bool teddy_on_table) {
+  const Vector3f& table_centre = t.centre;
+  const float top_hx = t.top_hx, top_hy = t.top_hy;
   std::vector<Footprint> on_floor;
   on_floor.push_back({table_centre.x(), table_centre.y(), std::hypot(top_hx, top_hy)});
   auto floor_spot = [&](float r, float* x, float* y) {
@@ -474,8 +494,8 @@ RoomScene BuildRoomScene(uint64_t seed) {
     if (!floor_spot(box.half_size.head<2>().norm(), &x, &y)) continue;
     box.centre = {x, y, box.half_size.z()};
     box.rotation = Yaw(float(rng.Uniform(-kPi, kPi)));
-    box.material = MakeMaterial(rng, box_patterns[rng.UniformInt(0, 3)], float(rng.Uniform(0.03, 0.06)));
-    scene.objects.push_back(box);
+    box.material = MakeMaterial(rng, kBoxPatterns[rng.UniformInt(0, 3)], float(rng.Uniform(0.03, 0.06)));
+    scene->objects.push_back(box);
   }
   {
     SceneObject cyl;
@@ -488,7 +508,7 @@ RoomScene BuildRoomScene(uint64_t seed) {
       cyl.centre = {x, y, hh};
       cyl.rotation = Yaw(float(rng.Uniform(-kPi, kPi)));
       cyl.material = MakeMaterial(rng, rng.Uniform() < 0.5 ? Pattern::kStripes : Pattern::kPrint, float(rng.Uniform(0.03, 0.05)));
-      scene.objects.push_back(cyl);
+      scene->objects.push_back(cyl);
     }
   }
   {
@@ -502,7 +522,7 @@ RoomScene BuildRoomScene(uint64_t seed) {
       ball.centre = {x, y, r};
       ball.rotation = Eigen::AngleAxisf(float(rng.Uniform(-kPi, kPi)), Vector3f(0.6f, -0.2f, 0.7f).normalized()).toRotationMatrix();
       ball.material = MakeMaterial(rng, rng.Uniform() < 0.5 ? Pattern::kChecker : Pattern::kSpeckle, float(rng.Uniform(0.03, 0.05)));
-      scene.objects.push_back(ball);
+      scene->objects.push_back(ball);
     }
   }
   if (!teddy_on_table) {
@@ -510,11 +530,14 @@ RoomScene BuildRoomScene(uint64_t seed) {
     const float h = float(rng.Uniform(0.5, 0.7));
     if (floor_spot(0.26f * h + 0.02f, &x, &y)) {
       // Faces the scene centre's front (towards -y, where the cameras are).
-      AddTeddy(&scene, rng, {x, y, 0.f}, h, kPi + float(rng.Uniform(-0.6, 0.6)));
+      AddTeddy(scene, rng, {x, y, 0.f}, h, kPi + float(rng.Uniform(-0.6, 0.6)));
     }
   }
 
-  // Lights near the ceiling, warm and cool.
+}
+
+// Lights near the ceiling, warm and cool.
+void AddLights(RoomScene* scene, RandomStream& rng, float half_x, float half_y, float height) {
   const int num_lights = 3;
   for (int k = 0; k < num_lights; ++k) {
     Light light;
@@ -523,8 +546,26 @@ RoomScene BuildRoomScene(uint64_t seed) {
     const float warmth = float(rng.Uniform(-1, 1));
     const float power = float(rng.Uniform(2.2, 3.2));
     light.intensity = power * Vector3f(1.f + 0.12f * warmth, 1.f, 1.f - 0.12f * warmth);
-    scene.lights.push_back(light);
+    scene->lights.push_back(light);
   }
+}
+
+}  // namespace
+
+RoomScene BuildRoomScene(uint64_t seed) {
+  RoomScene scene;
+  scene.seed = seed;
+  RandomStream rng(seed, 1);
+  const float half_x = float(rng.Uniform(3.6, 4.4)), half_y = float(rng.Uniform(3.6, 4.4));
+  const float height = float(rng.Uniform(2.8, 3.2));
+  scene.room_min = {-half_x, -half_y, 0.f};
+  scene.room_max = {half_x, half_y, height};
+  AddRoomFaces(&scene, rng, half_x, half_y, height);
+  const TablePlacement table = AddTable(&scene, rng);
+  scene.look_at = table.centre + Vector3f(0, 0, table.top_z + 0.1f);
+  const bool teddy_on_table = AddTableObjects(&scene, rng, table);
+  AddFloorObjects(&scene, rng, table, half_x, half_y, teddy_on_table);
+  AddLights(&scene, rng, half_x, half_y, height);
   scene.ambient = 0.22f;
   return scene;
 }

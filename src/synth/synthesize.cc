@@ -337,6 +337,75 @@ RoomScene MakeRoom(const SynthOptions& o) {
   return scene;
 }
 
+// Pixels where a 2D feature would not be reliable (1): silhouettes, creases (part
+// changes), depth jumps and steep depth slopes in the 3x3 neighbourhood. `parts` holds
+// each pixel's surface part (0xFFFFFFFF: none).
+std::vector<uint8_t> UnreliablePixels(const std::vector<uint32_t>& parts, const FloatImage& depth) {
+  const int W = depth.width, H = depth.height;
+  std::vector<uint8_t> unreliable(size_t(W) * H, 1);
+  tbb::parallel_for(tbb::blocked_range<int>(1, std::max(1, H - 1)), [&](const tbb::blocked_range<int>& rows) {
+    for (int y = rows.begin(); y != rows.end(); ++y) {
+      for (int x = 1; x < W - 1; ++x) {
+        const size_t pixel = size_t(y) * W + x;
+        const uint32_t part = parts[pixel];
+        const float z = depth.at(x, y);
+        if (part == 0xFFFFFFFFu || z <= 0.f) continue;
+        bool ok = true;
+        for (int dy = -1; dy <= 1 && ok; ++dy) {
+          for (int dx = -1; dx <= 1 && ok; ++dx) {
+            const size_t q = size_t(y + dy) * W + (x + dx);
+            if (parts[q] != part || std::abs(depth.at(x + dx, y + dy) - z) > 0.015f * z) ok = false;
+          }
+        }
+        if (ok) unreliable[pixel] = 0;
+      }
+    }
+  });
+  return unreliable;
+}
+
+nlohmann::ordered_json LayoutJson() {
+  return {
+      {"train", "train/<name>: smoky frames (JPEG), sensor noise included"},
+      {"val", "val/<name>: clean frames at the train poses, same names as train/"},
+      {"test", "test/<name>: clean frames at the held-out test poses"},
+      {"depth", "depth/{train,test}/<stem>.tiff: float32 camera-space z (metres) of the pixel-centre ray; 0 = no surface; val/ shares depth/train/"},
+      {"transmission", "transmission/train/<stem>.tiff: float32 mean transmittance of the smoky pixel"},
+      {"sparse", "sparse/0: COLMAP model of the train poses, both .bin and .txt (identical content)"},
+      {"image_encoding", "sRGB-like gamma 2.2 of linear radiance; smoke is composited in linear space"}};
+}
+
+// Moves the finished scene `stage` to final_dir, an existing scene aside to `old` first
+// (removed once the new one is in place).
+void SwapIntoPlace(const fs::path& stage, const fs::path& final_dir, const fs::path& old) {
+  std::error_code ec;
+  if (fs::exists(final_dir, ec)) {
+    fs::remove_all(old, ec);
+    fs::rename(final_dir, old, ec);
+    if (ec) throw FileError(final_dir, "cannot move the existing scene aside: " + ec.message());
+    fs::rename(stage, final_dir, ec);
+    if (ec) throw FileError(final_dir, "cannot move the new scene into place: " + ec.message());
+    fs::remove_all(old, ec);
+  } else {
+    fs::rename(stage, final_dir, ec);
+    if (ec) throw FileError(final_dir, "cannot move the new scene into place: " + ec.message());
+  }
+}
+
+std::string SummaryLines(const SynthesisResult& result, double seconds) {
+  char line[400];
+  const ImageStatistics& st = result.statistics;
+  std::snprintf(line, sizeof(line),
+                "  wrote %s: %zu points3D, %zu observations, mean transmission %.3f, %.1f s\n"
+                "  smoky vs clean %.2f dB; mean RGB smoky %.2f %.2f %.2f, clean %.2f %.2f %.2f; "
+                "std smoky %.3f, clean %.3f; clipped smoky %.3f, clean %.3f\n",
+                result.scene_dir.string().c_str(), result.num_points3D, result.num_observations,
+                result.mean_transmission, seconds, st.smoky_vs_clean_psnr, st.smoky_mean.x(), st.smoky_mean.y(),
+                st.smoky_mean.z(), st.clean_mean.x(), st.clean_mean.y(), st.clean_mean.z(), st.smoky_std,
+                st.clean_std, st.smoky_clipped, st.clean_clipped);
+  return line;
+}
+
 }  // namespace
 
 SceneSynthesizer::SceneSynthesizer(const SynthOptions& options)
@@ -455,27 +524,7 @@ RenderedView SceneSynthesizer::Render(size_t index, bool with_smoke) const {
     }
   });
 
-  // Pixels where a 2D feature would not be reliable: silhouettes, creases (part
-  // changes), depth jumps and steep depth slopes in the 3x3 neighbourhood.
-  out.unreliable.assign(size_t(W) * H, 1);
-  tbb::parallel_for(tbb::blocked_range<int>(1, std::max(1, H - 1)), [&](const tbb::blocked_range<int>& rows) {
-    for (int y = rows.begin(); y != rows.end(); ++y) {
-      for (int x = 1; x < W - 1; ++x) {
-        const size_t pixel = size_t(y) * W + x;
-        const uint32_t part = parts[pixel];
-        const float z = out.depth.at(x, y);
-        if (part == 0xFFFFFFFFu || z <= 0.f) continue;
-        bool ok = true;
-        for (int dy = -1; dy <= 1 && ok; ++dy) {
-          for (int dx = -1; dx <= 1 && ok; ++dx) {
-            const size_t q = size_t(y + dy) * W + (x + dx);
-            if (parts[q] != part || std::abs(out.depth.at(x + dx, y + dy) - z) > 0.015f * z) ok = false;
-          }
-        }
-        if (ok) out.unreliable[pixel] = 0;
-      }
-    }
-  });
+  out.unreliable = UnreliablePixels(parts, out.depth);
   return out;
 }
 
@@ -647,14 +696,7 @@ SynthesisResult SceneSynthesizer::Write(const fs::path& output_path, std::ostrea
   j["format_version"] = 1;
   j["seed"] = options_.seed;
   j["options"] = options_.ToJson();
-  j["layout"] = {
-      {"train", "train/<name>: smoky frames (JPEG), sensor noise included"},
-      {"val", "val/<name>: clean frames at the train poses, same names as train/"},
-      {"test", "test/<name>: clean frames at the held-out test poses"},
-      {"depth", "depth/{train,test}/<stem>.tiff: float32 camera-space z (metres) of the pixel-centre ray; 0 = no surface; val/ shares depth/train/"},
-      {"transmission", "transmission/train/<stem>.tiff: float32 mean transmittance of the smoky pixel"},
-      {"sparse", "sparse/0: COLMAP model of the train poses, both .bin and .txt (identical content)"},
-      {"image_encoding", "sRGB-like gamma 2.2 of linear radiance; smoke is composited in linear space"}};
+  j["layout"] = LayoutJson();
   j["camera"] = {{"model", "PINHOLE"},
                  {"width", options_.width},
                  {"height", options_.height},
@@ -682,38 +724,14 @@ SynthesisResult SceneSynthesizer::Write(const fs::path& output_path, std::ostrea
   j["image_statistics"] = image_statistics.ToJson();
   WriteFileAtomic(stage / "scene.json", j.dump(2) + "\n");
 
-  // Swap the finished scene into place.
-  if (fs::exists(final_dir, ec)) {
-    const fs::path old = output_path / (options_.scene_name + ".old");
-    fs::remove_all(old, ec);
-    fs::rename(final_dir, old, ec);
-    if (ec) throw FileError(final_dir, "cannot move the existing scene aside: " + ec.message());
-    fs::rename(stage, final_dir, ec);
-    if (ec) throw FileError(final_dir, "cannot move the new scene into place: " + ec.message());
-    fs::remove_all(old, ec);
-  } else {
-    fs::rename(stage, final_dir, ec);
-    if (ec) throw FileError(final_dir, "cannot move the new scene into place: " + ec.message());
-  }
+  SwapIntoPlace(stage, final_dir, output_path / (options_.scene_name + ".old"));
   SynthesisResult result;
   result.scene_dir = final_dir;
   result.num_points3D = stats.num_points3D;
   result.num_observations = stats.num_observations;
   result.mean_transmission = num_T ? sum_T / double(num_T) : 1.0;
   result.statistics = image_statistics;
-  if (log) {
-    char line[400];
-    const ImageStatistics& st = image_statistics;
-    std::snprintf(line, sizeof(line),
-                  "  wrote %s: %zu points3D, %zu observations, mean transmission %.3f, %.1f s\n"
-                  "  smoky vs clean %.2f dB; mean RGB smoky %.2f %.2f %.2f, clean %.2f %.2f %.2f; "
-                  "std smoky %.3f, clean %.3f; clipped smoky %.3f, clean %.3f\n",
-                  final_dir.string().c_str(), result.num_points3D, result.num_observations,
-                  result.mean_transmission, seconds(), st.smoky_vs_clean_psnr, st.smoky_mean.x(), st.smoky_mean.y(),
-                  st.smoky_mean.z(), st.clean_mean.x(), st.clean_mean.y(), st.clean_mean.z(), st.smoky_std,
-                  st.clean_std, st.smoky_clipped, st.clean_clipped);
-    *log << line << std::flush;
-  }
+  if (log) *log << SummaryLines(result, seconds()) << std::flush;
   return result;
 }
 

@@ -419,6 +419,109 @@ std::string FormatNumber(double v) {
   return buf;
 }
 
+// Refuses a workspace whose products smokegs sfm would replace when they are not its
+// own (a user's model or database is refused, not deleted), and an image folder inside them.
+void CheckWorkspaceMayBeReplaced(const fs::path& image_path_in, const fs::path& image_path, const fs::path& workspace) {
+  CheckOutputNotInsideInput(workspace, image_path);
+  for (const char* product : {"images", "sparse", "sparse_all", ".sfm_work"}) {
+    if (IsSameOrInside(image_path, workspace / product)) {
+      throw FileError(image_path_in, std::string("lies in the workspace's '") + product +
+                                         "' folder, which smokegs sfm replaces; use another --workspace_path");
+    }
+  }
+  const bool earlier_products_are_ours =
+      fs::exists(workspace / ".smokegs_sfm_products") || fs::exists(workspace / "sfm_summary.json");
+  for (const char* product : {"sparse", "sparse_all", "database.db"}) {
+    if (!earlier_products_are_ours && fs::exists(workspace / product)) {
+      throw FileError(workspace / product, "exists and was not written by smokegs sfm, which replaces it: "
+                                           "move it away or use another --workspace_path");
+    }
+  }
+}
+
+void CheckRegisteredEnough(size_t registered, size_t total, const fs::path& image_path, const SfmOptions& options,
+                           const fs::path& log_path) {
+  const size_t need = std::max<size_t>(
+      static_cast<size_t>(options.min_registered),
+      static_cast<size_t>(std::ceil(options.min_registered_fraction * double(total) - 1e-9)));
+  if (registered < need) {
+    throw Error("COLMAP registered only " + std::to_string(registered) + " of " + std::to_string(total) +
+                " images of " + image_path.string() + " in its largest model (need " + std::to_string(need) +
+                ": --SfM.min_registered " + std::to_string(options.min_registered) +
+                ", --SfM.min_registered_fraction " + FormatNumber(options.min_registered_fraction) +
+                "); full log: " + log_path.string());
+  }
+}
+
+// Moves the run's products from the work folder into the workspace, replacing the
+// previous run's; undistorted_images empty: the frames were not undistorted.
+void PublishProducts(const fs::path& workspace, const fs::path& database, const fs::path& sparse_all,
+                     const fs::path& final_model, const fs::path& undistorted_images) {
+  const fs::path images_marker = workspace / ".smokegs_sfm_images";
+  WriteFileAtomic(workspace / ".smokegs_sfm_products", "sparse/, sparse_all/ and database.db were written by smokegs sfm\n");
+  RemoveIfExists(workspace / "sfm_summary.json");
+  RemoveIfExists(workspace / "database.db");
+  Rename(database, workspace / "database.db");
+  RemoveIfExists(workspace / "sparse_all");
+  Rename(sparse_all, workspace / "sparse_all");
+  RemoveIfExists(workspace / "sparse");
+  EnsureDirectory(workspace / "sparse");
+  Rename(final_model, workspace / "sparse" / "0");
+  if (fs::exists(images_marker)) {
+    RemoveIfExists(workspace / "images");
+    RemoveIfExists(images_marker);
+  }
+  if (!undistorted_images.empty()) {
+    if (fs::exists(workspace / "images")) {
+      throw FileError(workspace / "images", "exists and was not written by smokegs sfm; the undistorted frames "
+                                            "are in " + undistorted_images.string());
+    }
+    WriteFileAtomic(images_marker, "WS/images holds frames undistorted by smokegs sfm\n");
+    Rename(undistorted_images, workspace / "images");
+  }
+}
+
+// COLMAP's feature_extractor on the listed images; refuses a run where none was readable.
+void ExtractFeatures(const SfmOptions& options, const ColmapOptionNames& names, const fs::path& image_path_in,
+                     const fs::path& image_path, size_t num_images, const fs::path& work, const fs::path& database,
+                     ColmapLog& log, const std::function<void(const std::string&)>& report, SfmSummary& summary) {
+  const StepResult extract = RunStep(
+      options.colmap_path, FeatureExtractorArgs(names, options, database, image_path, work / "image_list.txt"), log);
+  summary.step_seconds.emplace_back("feature_extractor", extract.seconds);
+  const ExtractionLog extraction = ParseFeatureExtractionLog(extract.output);
+  if (extraction.num_processed > 0 && extraction.num_failed >= extraction.num_processed) {
+    throw FileError(image_path_in, "COLMAP could not read any of the " + std::to_string(num_images) + " images (" +
+                                       extraction.first_failure + "); full log: " + log.path().string());
+  }
+  report("sfm: feature_extractor " + std::to_string(num_images - extraction.num_failed) + " images, " +
+         FormatSeconds(extract.seconds) +
+         (extraction.num_failed ? " (" + std::to_string(extraction.num_failed) + " unreadable, first " +
+                                      extraction.first_failure + ")"
+                                : std::string()));
+}
+
+// The chosen model as binary in final_model, undistorted to PINHOLE (with its frames, whose
+// folder is returned) when its cameras have distortion; empty: no undistortion was needed.
+fs::path WritePinholeModel(const SfmOptions& options, const ColmapOptionNames& names, const fs::path& image_path,
+                           const fs::path& chosen_dir, const fs::path& work, const fs::path& final_model,
+                           ColmapLog& log, const std::function<void(const std::string&)>& report, SfmSummary& summary) {
+  const Reconstruction chosen_model = ReadReconstruction(chosen_dir);
+  summary.camera_model = chosen_model.cameras.empty() ? options.camera_model
+                                                      : chosen_model.cameras.begin()->second.ModelName();
+  bool needs_undistortion = false;
+  for (const auto& [id, cam] : chosen_model.cameras) needs_undistortion |= !IsPinholeModel(cam.model_id);
+  if (!needs_undistortion) {
+    CopyModelAsBinary(chosen_dir, final_model);
+    return {};
+  }
+  const fs::path out = work / "undistorted";
+  const StepResult undistort = RunStep(options.colmap_path, UndistorterArgs(names, image_path, chosen_dir, out), log);
+  summary.step_seconds.emplace_back("image_undistorter", undistort.seconds);
+  report("sfm: image_undistorter " + summary.camera_model + " -> PINHOLE, " + FormatSeconds(undistort.seconds));
+  CopyModelAsBinary(out / "sparse", final_model);
+  return out / "images";
+}
+
 }  // namespace
 
 SfmSummary RunSfm(const fs::path& image_path_in, const fs::path& workspace, const SfmOptions& options,
@@ -435,25 +538,9 @@ SfmSummary RunSfm(const fs::path& image_path_in, const fs::path& workspace, cons
   const std::vector<fs::path> images = ListImageFiles(image_path);
   if (images.empty()) throw FileError(image_path_in, "no image files (jpg, jpeg, png, tif, tiff, bmp) in the folder");
 
-  CheckOutputNotInsideInput(workspace, image_path);
+  CheckWorkspaceMayBeReplaced(image_path_in, image_path, workspace);
   const fs::path work = workspace / ".sfm_work";
   const fs::path images_marker = workspace / ".smokegs_sfm_images";
-  for (const char* product : {"images", "sparse", "sparse_all", ".sfm_work"}) {
-    if (IsSameOrInside(image_path, workspace / product)) {
-      throw FileError(image_path_in, std::string("lies in the workspace's '") + product +
-                                         "' folder, which smokegs sfm replaces; use another --workspace_path");
-    }
-  }
-  // Earlier products are replaced only when an earlier smokegs sfm wrote them: a user's
-  // own model or database in the workspace is refused, not deleted.
-  const fs::path products_marker = workspace / ".smokegs_sfm_products";
-  const bool earlier_products_are_ours = fs::exists(products_marker) || fs::exists(workspace / "sfm_summary.json");
-  for (const char* product : {"sparse", "sparse_all", "database.db"}) {
-    if (!earlier_products_are_ours && fs::exists(workspace / product)) {
-      throw FileError(workspace / product, "exists and was not written by smokegs sfm, which replaces it: "
-                                           "move it away or use another --workspace_path");
-    }
-  }
   EnsureDirectory(workspace);
   WorkspaceLock lock(workspace);
   const bool will_undistort = !IsPinholeModel(options.camera_model);
@@ -489,20 +576,7 @@ SfmSummary RunSfm(const fs::path& image_path_in, const fs::path& workspace, cons
   const fs::path database = work / "database.db";
 
   // 1. Features.
-  const StepResult extract = RunStep(
-      options.colmap_path, FeatureExtractorArgs(names, options, database, image_path, work / "image_list.txt"), log);
-  summary.step_seconds.emplace_back("feature_extractor", extract.seconds);
-  const ExtractionLog extraction = ParseFeatureExtractionLog(extract.output);
-  if (extraction.num_processed > 0 && extraction.num_failed >= extraction.num_processed) {
-    throw FileError(image_path_in, "COLMAP could not read any of the " + std::to_string(images.size()) +
-                                       " images (" + extraction.first_failure + "); full log: " +
-                                       log.path().string());
-  }
-  report("sfm: feature_extractor " + std::to_string(images.size() - extraction.num_failed) + " images, " +
-         FormatSeconds(extract.seconds) +
-         (extraction.num_failed ? " (" + std::to_string(extraction.num_failed) +
-                                      " unreadable, first " + extraction.first_failure + ")"
-                                : std::string()));
+  ExtractFeatures(options, names, image_path_in, image_path, images.size(), work, database, log, report, summary);
 
   // 2. Matches.
   summary.matcher = ChooseMatcher(options.matcher, images.size(), options.sequential_threshold);
@@ -534,38 +608,13 @@ SfmSummary RunSfm(const fs::path& image_path_in, const fs::path& workspace, cons
   report("sfm: mapper " + std::to_string(sizes.size()) + " model(s), largest sparse_all/" +
          std::to_string(chosen.index) + " with " + std::to_string(chosen.num_images) + " of " +
          std::to_string(images.size()) + " images, " + FormatSeconds(map.seconds));
-
-  const size_t need = std::max<size_t>(static_cast<size_t>(options.min_registered),
-                                       static_cast<size_t>(std::ceil(options.min_registered_fraction *
-                                                                     double(images.size()) - 1e-9)));
-  if (chosen.num_images < need) {
-    throw Error("COLMAP registered only " + std::to_string(chosen.num_images) + " of " +
-                std::to_string(images.size()) + " images of " + image_path.string() +
-                " in its largest model (need " + std::to_string(need) +
-                ": --SfM.min_registered " + std::to_string(options.min_registered) +
-                ", --SfM.min_registered_fraction " + FormatNumber(options.min_registered_fraction) +
-                "); full log: " + log.path().string());
-  }
+  CheckRegisteredEnough(chosen.num_images, images.size(), image_path, options, log.path());
 
   // 4. Undistortion to a pinhole model when the estimated cameras have distortion.
-  const Reconstruction chosen_model = ReadReconstruction(chosen_dir);
-  summary.camera_model = chosen_model.cameras.empty() ? options.camera_model
-                                                      : chosen_model.cameras.begin()->second.ModelName();
-  bool needs_undistortion = false;
-  for (const auto& [id, cam] : chosen_model.cameras) needs_undistortion |= !IsPinholeModel(cam.model_id);
-  fs::path final_model = work / "sparse0";
-  fs::path undistorted_images;
-  if (needs_undistortion) {
-    const fs::path out = work / "undistorted";
-    const StepResult undistort =
-        RunStep(options.colmap_path, UndistorterArgs(names, image_path, chosen_dir, out), log);
-    summary.step_seconds.emplace_back("image_undistorter", undistort.seconds);
-    report("sfm: image_undistorter " + summary.camera_model + " -> PINHOLE, " + FormatSeconds(undistort.seconds));
-    CopyModelAsBinary(out / "sparse", final_model);
-    undistorted_images = out / "images";
-  } else {
-    CopyModelAsBinary(chosen_dir, final_model);
-  }
+  const fs::path final_model = work / "sparse0";
+  const fs::path undistorted_images =
+      WritePinholeModel(options, names, image_path, chosen_dir, work, final_model, log, report, summary);
+  const bool needs_undistortion = !undistorted_images.empty();
   const Reconstruction final_reconstruction = ReadReconstruction(final_model);
   final_reconstruction.Validate(final_model.string());
   const ModelStatistics stats = ComputeModelStatistics(final_reconstruction);
@@ -576,27 +625,7 @@ SfmSummary RunSfm(const fs::path& image_path_in, const fs::path& workspace, cons
   summary.image_path = needs_undistortion ? fs::absolute(workspace / "images") : image_path;
 
   // 5. Publish: replace the previous run's products, the summary last.
-  WriteFileAtomic(products_marker, "sparse/, sparse_all/ and database.db were written by smokegs sfm\n");
-  RemoveIfExists(workspace / "sfm_summary.json");
-  RemoveIfExists(workspace / "database.db");
-  Rename(database, workspace / "database.db");
-  RemoveIfExists(workspace / "sparse_all");
-  Rename(sparse_all, workspace / "sparse_all");
-  RemoveIfExists(workspace / "sparse");
-  EnsureDirectory(workspace / "sparse");
-  Rename(final_model, workspace / "sparse" / "0");
-  if (fs::exists(images_marker)) {
-    RemoveIfExists(workspace / "images");
-    RemoveIfExists(images_marker);
-  }
-  if (needs_undistortion) {
-    if (fs::exists(workspace / "images")) {
-      throw FileError(workspace / "images", "exists and was not written by smokegs sfm; the undistorted frames "
-                                            "are in " + undistorted_images.string());
-    }
-    WriteFileAtomic(images_marker, "WS/images holds frames undistorted by smokegs sfm\n");
-    Rename(undistorted_images, workspace / "images");
-  }
+  PublishProducts(workspace, database, sparse_all, final_model, undistorted_images);
   summary.total_seconds = SecondsSince(start);
   WriteFileAtomic(workspace / "sfm_summary.json", SummaryJson(summary));
   char line[256];
