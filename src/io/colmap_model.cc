@@ -9,6 +9,7 @@
 
 #include <Eigen/Geometry>
 
+#include "smokegs/io/binary_io.h"
 #include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"
 
@@ -228,77 +229,6 @@ const Image* Reconstruction::FindImageByName(const std::string& name) const {
 // ---------------------------------------------------------------------------
 namespace {
 
-// Bounds-checked little-endian reader over a whole file in memory.
-class BinaryReader {
- public:
-  BinaryReader(std::string_view bytes, fs::path path) : path_(std::move(path)), data_(bytes) {}
-
-  template <typename T>
-  T Read(const char* what) {
-    if (remaining() < sizeof(T)) {
-      throw FileError(path_, std::string("truncated: file ends at byte ") + std::to_string(data_.size()) +
-                                 " while reading " + what);
-    }
-    T v;
-    std::memcpy(&v, data_.data() + pos_, sizeof(T));
-    pos_ += sizeof(T);
-    return v;
-  }
-
-  std::string ReadCString(const char* what) {
-    const size_t end = data_.find('\0', pos_);
-    if (end == std::string_view::npos) {
-      throw FileError(path_, std::string("truncated: no terminating zero while reading ") + what);
-    }
-    std::string s(data_.substr(pos_, end - pos_));
-    pos_ = end + 1;
-    return s;
-  }
-
-  // A count of records each at least `min_record_bytes` long must fit in the rest of the
-  // file; this bounds allocations by the file size.
-  uint64_t ReadCount(size_t min_record_bytes, const char* what) {
-    const uint64_t n = Read<uint64_t>(what);
-    if (min_record_bytes > 0 && n > remaining() / min_record_bytes) {
-      throw FileError(path_, std::string("corrupt: ") + what + " is " + std::to_string(n) +
-                                 " but only " + std::to_string(remaining()) + " bytes remain");
-    }
-    return n;
-  }
-
-  size_t remaining() const { return data_.size() - pos_; }
-  size_t position() const { return pos_; }
-  const fs::path& path() const { return path_; }
-
-  void ExpectEnd() const {
-    if (remaining() != 0) {
-      throw FileError(path_, "corrupt: " + std::to_string(remaining()) +
-                                 " unexpected trailing bytes after the last record");
-    }
-  }
-
- private:
-  fs::path path_;
-  std::string_view data_;
-  size_t pos_ = 0;
-};
-
-class BinaryWriter {
- public:
-  template <typename T>
-  void Write(T v) {
-    const char* p = reinterpret_cast<const char*>(&v);
-    out_.append(p, sizeof(T));
-  }
-  void WriteCString(const std::string& s) {
-    out_.append(s);
-    out_.push_back('\0');
-  }
-  const std::string& bytes() const { return out_; }
-
- private:
-  std::string out_;
-};
 
 }  // namespace
 

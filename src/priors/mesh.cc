@@ -6,66 +6,26 @@
 #include <sstream>
 #include <string>
 
+#include "smokegs/io/binary_io.h"
 #include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"
+#include "smokegs/io/ply_header.h"
 
 namespace smokegs::priors {
 namespace {
 
-enum class PlyType { kInt8, kUint8, kInt16, kUint16, kInt32, kUint32, kFloat32, kFloat64 };
-
-bool ParsePlyType(const std::string& name, PlyType* type) {
-  static const std::pair<const char*, PlyType> kTypes[] = {
-      {"char", PlyType::kInt8},     {"int8", PlyType::kInt8},     {"uchar", PlyType::kUint8},
-      {"uint8", PlyType::kUint8},   {"short", PlyType::kInt16},   {"int16", PlyType::kInt16},
-      {"ushort", PlyType::kUint16}, {"uint16", PlyType::kUint16}, {"int", PlyType::kInt32},
-      {"int32", PlyType::kInt32},   {"uint", PlyType::kUint32},   {"uint32", PlyType::kUint32},
-      {"float", PlyType::kFloat32}, {"float32", PlyType::kFloat32}, {"double", PlyType::kFloat64},
-      {"float64", PlyType::kFloat64}};
-  for (const auto& [n, t] : kTypes) {
-    if (name == n) {
-      *type = t;
-      return true;
-    }
-  }
-  return false;
-}
-
-size_t PlyTypeSize(PlyType t) {
-  switch (t) {
-    case PlyType::kInt8: case PlyType::kUint8: return 1;
-    case PlyType::kInt16: case PlyType::kUint16: return 2;
-    case PlyType::kInt32: case PlyType::kUint32: case PlyType::kFloat32: return 4;
-    case PlyType::kFloat64: return 8;
-  }
-  return 0;
-}
-
-struct PlyProperty {
-  std::string name;
-  PlyType type = PlyType::kFloat32;
-  bool is_list = false;
-  PlyType count_type = PlyType::kUint8;
-};
-
-struct PlyElement {
-  std::string name;
-  size_t count = 0;
-  std::vector<PlyProperty> properties;
-};
-
 // Reads one binary value, byte-swapping when the file's endianness differs from ours.
-class BinaryCursor {
+class PlyValueReader {
  public:
-  BinaryCursor(const std::string& bytes, size_t pos, bool big_endian, const std::filesystem::path& path)
-      : bytes_(bytes), pos_(pos), swap_(big_endian != (std::endian::native == std::endian::big)), path_(path) {}
+  PlyValueReader(std::string_view bytes, size_t pos, bool big_endian, const std::filesystem::path& path)
+      : in_(bytes, path), swap_(big_endian != (std::endian::native == std::endian::big)) {
+    in_.ReadBytes(pos, "the PLY header");
+  }
 
   double Read(PlyType t) {
     const size_t n = PlyTypeSize(t);
-    if (pos_ + n > bytes_.size()) throw FileError(path_, "truncated binary PLY data");
     unsigned char b[8];
-    std::memcpy(b, bytes_.data() + pos_, n);
-    pos_ += n;
+    std::memcpy(b, in_.ReadBytes(n, "binary PLY data").data(), n);
     if (swap_) {
       for (size_t i = 0; i < n / 2; ++i) std::swap(b[i], b[n - 1 - i]);
     }
@@ -83,10 +43,8 @@ class BinaryCursor {
   }
 
  private:
-  const std::string& bytes_;
-  size_t pos_;
+  BinaryReader in_;
   bool swap_;
-  const std::filesystem::path& path_;
 };
 
 // Fan triangulation of one polygon, checking indices against the vertex count.
@@ -115,67 +73,15 @@ void CheckMesh(const TriangleMesh& mesh, const std::filesystem::path& path) {
 
 TriangleMesh ReadPlyMesh(const std::filesystem::path& path) {
   const std::string bytes = ReadFileToString(path);
-  // Header: lines up to "end_header".
-  size_t pos = 0;
-  auto next_line = [&](std::string* line) {
-    if (pos >= bytes.size()) return false;
-    size_t end = bytes.find('\n', pos);
-    if (end == std::string::npos) end = bytes.size();
-    *line = bytes.substr(pos, end - pos);
-    if (!line->empty() && line->back() == '\r') line->pop_back();
-    pos = end + 1;
-    return true;
-  };
-  std::string line;
-  if (!next_line(&line) || line != "ply") throw FileError(path, "not a PLY file (no 'ply' magic)");
-  std::string format;
-  std::vector<PlyElement> elements;
-  bool ended = false;
-  while (next_line(&line)) {
-    std::istringstream in(line);
-    std::string key;
-    in >> key;
-    if (key == "format") {
-      in >> format;
-    } else if (key == "element") {
-      PlyElement e;
-      long long count = -1;
-      in >> e.name >> count;
-      if (!in || count < 0) throw FileError(path, "bad PLY element line '" + line + "'");
-      e.count = static_cast<size_t>(count);
-      elements.push_back(e);
-    } else if (key == "property") {
-      if (elements.empty()) throw FileError(path, "PLY property before any element");
-      PlyProperty p;
-      std::string type;
-      in >> type;
-      if (type == "list") {
-        std::string count_type, item_type;
-        in >> count_type >> item_type >> p.name;
-        p.is_list = true;
-        if (!ParsePlyType(count_type, &p.count_type) || !ParsePlyType(item_type, &p.type)) {
-          throw FileError(path, "bad PLY list property '" + line + "'");
-        }
-      } else {
-        in >> p.name;
-        if (!ParsePlyType(type, &p.type)) throw FileError(path, "unknown PLY type in '" + line + "'");
-      }
-      elements.back().properties.push_back(p);
-    } else if (key == "end_header") {
-      ended = true;
-      break;
-    }  // comment / obj_info: ignored
-  }
-  if (!ended) throw FileError(path, "PLY header has no end_header");
-  const bool ascii = format == "ascii";
-  if (!ascii && format != "binary_little_endian" && format != "binary_big_endian") {
-    throw FileError(path, "unsupported PLY format '" + format + "'");
-  }
+  const PlyHeader header = ParsePlyHeader(bytes, path);
+  const std::vector<PlyElement>& elements = header.elements;
+  const size_t pos = header.data_begin;
+  const bool ascii = header.format == "ascii";
 
   TriangleMesh mesh;
   bool have_vertices = false;
   std::istringstream text(ascii ? bytes.substr(pos) : std::string());
-  BinaryCursor cursor(bytes, pos, format == "binary_big_endian", path);
+  PlyValueReader cursor(bytes, pos, header.format == "binary_big_endian", path);
   auto read_value = [&](PlyType t) -> double {
     if (!ascii) return cursor.Read(t);
     double v;

@@ -9,6 +9,7 @@
 
 #include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"
+#include "smokegs/io/ply_header.h"
 
 namespace smokegs::splat {
 
@@ -64,46 +65,24 @@ void WritePly(const std::filesystem::path& path, const GaussianModel& model) {
 
 GaussianModel ReadPly(const std::filesystem::path& path) {
   const std::string bytes = ReadFileToString(path);
-  const size_t end = bytes.find("end_header\n");
-  if (bytes.rfind("ply\n", 0) != 0 || end == std::string::npos) {
-    throw FileError(path, "not a PLY file (missing 'ply' magic or 'end_header')");
+  const PlyHeader header = ParsePlyHeader(bytes, path);
+  if (header.format != "binary_little_endian") {
+    throw FileError(path, "unsupported PLY format '" + header.format + "' (need binary_little_endian)");
   }
-  std::istringstream header(bytes.substr(0, end));
-  std::string line;
-  size_t count = 0;
-  bool have_vertex = false, in_vertex = false, format_ok = false;
+  if (header.elements.size() != 1 || header.elements[0].name != "vertex") {
+    throw FileError(path, "expected one 'element vertex <count>' (a Gaussian splat PLY), got " +
+                              std::to_string(header.elements.size()) + " element(s)" +
+                              (header.elements.empty() ? std::string() : ", the first '" + header.elements[0].name + "'"));
+  }
+  const size_t count = header.elements[0].count;
   std::vector<std::string> props;
-  while (std::getline(header, line)) {
-    if (!line.empty() && line.back() == '\r') line.pop_back();
-    std::istringstream ls(line);
-    std::string word;
-    ls >> word;
-    if (word == "format") {
-      std::string fmt;
-      ls >> fmt;
-      if (fmt != "binary_little_endian") {
-        throw FileError(path, "unsupported PLY format '" + fmt + "' (need binary_little_endian)");
-      }
-      format_ok = true;
-    } else if (word == "element") {
-      std::string name;
-      long long c = -1;
-      ls >> name >> c;
-      if (have_vertex) throw FileError(path, "unexpected PLY element '" + name + "' after vertex");
-      if (name != "vertex" || c < 0) throw FileError(path, "expected 'element vertex <count>', got '" + line + "'");
-      count = size_t(c);
-      have_vertex = in_vertex = true;
-    } else if (word == "property") {
-      std::string type, name;
-      ls >> type >> name;
-      if (!in_vertex) throw FileError(path, "PLY property before 'element vertex'");
-      if (type != "float" && type != "float32") {
-        throw FileError(path, "PLY property '" + name + "' has type '" + type + "' (need float)");
-      }
-      props.push_back(name);
+  for (const PlyProperty& p : header.elements[0].properties) {
+    if (p.is_list || p.type != PlyType::kFloat32) {
+      throw FileError(path, "PLY property '" + p.name + "' has type '" + (p.is_list ? "list" : PlyTypeName(p.type)) +
+                                "' (need float)");
     }
+    props.push_back(p.name);
   }
-  if (!format_ok || !have_vertex) throw FileError(path, "PLY header lacks a format or a vertex element");
   std::map<std::string, size_t> index;
   for (size_t i = 0; i < props.size(); ++i) index[props[i]] = i;
   auto find = [&](const std::string& name) {
@@ -120,7 +99,7 @@ GaussianModel ReadPly(const std::filesystem::path& path) {
   if (degree < 0) throw FileError(path, "PLY has " + std::to_string(rest) + " f_rest properties (need 0, 9, 24 or 45)");
   const size_t row = props.size();
   if (row == 0) throw FileError(path, "PLY vertex element has no properties");
-  const size_t data_begin = end + std::strlen("end_header\n");
+  const size_t data_begin = header.data_begin;
   // Bounded by the bytes there before allocating (count * row would wrap for a huge count).
   if (count > (bytes.size() - data_begin) / (row * sizeof(float))) {
     throw FileError(path, "PLY data truncated: header says " + std::to_string(count) + " vertices of " +

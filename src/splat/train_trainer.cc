@@ -1,6 +1,7 @@
 #include "smokegs/splat/train_trainer.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cctype>
 #include <cstdio>
@@ -9,6 +10,7 @@
 #include <numeric>
 #include <sstream>
 
+#include "smokegs/io/binary_io.h"
 #include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"
 #include "smokegs/io/view.h"
@@ -497,51 +499,33 @@ constexpr char kMagic[8] = {'S', 'G', 'S', 'C', 'K', 'P', 'T', '1'};
 // densification counters) can step on without signed overflow.
 constexpr int64_t kMaxCheckpointStep = 1'000'000'000;
 
-template <typename T>
-void Put(std::string& out, const T& v) { out.append(reinterpret_cast<const char*>(&v), sizeof(T)); }
-template <typename T>
-void PutVec(std::string& out, const std::vector<T>& v) {
-  Put<uint64_t>(out, v.size());
-  out.append(reinterpret_cast<const char*>(v.data()), v.size() * sizeof(T));
+// The Gaussian arrays in checkpoint order (save and parse share it).
+template <typename Model>
+auto ModelArrays(Model& m) {
+  return std::array{&m.means, &m.log_scales, &m.quats, &m.opacity_logits, &m.sh};
 }
-struct Reader {
-  std::string_view bytes;
-  const std::filesystem::path& path;
-  size_t pos = 0;
-  void Need(size_t k) {
-    if (bytes.size() - pos < k) throw FileError(path, "checkpoint truncated");
+
+void PutAdam(BinaryWriter& out, const AdamState& s) {
+  out.WriteVector(s.m);
+  out.WriteVector(s.v);
+  out.Write<int64_t>(s.step);
+}
+
+// Empty (not stepped yet) or one moment per parameter (AdamStep indexes both), finite,
+// and a step count that cannot overflow.
+void GetAdam(BinaryReader& in, AdamState& s, size_t params, const std::string& what) {
+  s.m = in.ReadVector<float>("an Adam first moment");
+  s.v = in.ReadVector<float>("an Adam second moment");
+  s.step = in.Read<int64_t>("an Adam step");
+  const std::filesystem::path& path = in.path();
+  if (s.m.size() != s.v.size() || (!s.m.empty() && s.m.size() != params) || s.step < 0 ||
+      s.step > kMaxCheckpointStep) {
+    throw FileError(path, "checkpoint Adam state of " + what + " disagrees with the model size");
   }
-  template <typename T>
-  T Get() {
-    Need(sizeof(T));
-    T v;
-    std::memcpy(&v, bytes.data() + pos, sizeof(T));
-    pos += sizeof(T);
-    return v;
-  }
-  template <typename T>
-  void GetVec(std::vector<T>& v) {
-    const uint64_t k = Get<uint64_t>();
-    // Bounded by the bytes left before allocating.
-    if (k > (bytes.size() - pos) / sizeof(T)) throw FileError(path, "checkpoint truncated");
-    v.resize(k);
-    if (k) std::memcpy(v.data(), bytes.data() + pos, k * sizeof(T));
-    pos += k * sizeof(T);
-  }
-  void GetAdam(AdamState& s, size_t params, const std::string& what) {
-    GetVec(s.m);
-    GetVec(s.v);
-    s.step = Get<int64_t>();
-    // Empty (not stepped yet) or one moment per parameter; AdamStep indexes both.
-    if (s.m.size() != s.v.size() || (!s.m.empty() && s.m.size() != params) || s.step < 0 ||
-        s.step > kMaxCheckpointStep) {
-      throw FileError(path, "checkpoint Adam state of " + what + " disagrees with the model size");
-    }
-    const bool finite = std::all_of(s.m.begin(), s.m.end(), [](float x) { return std::isfinite(x); }) &&
-                        std::all_of(s.v.begin(), s.v.end(), [](float x) { return std::isfinite(x) && x >= 0; });
-    if (!finite) throw FileError(path, "checkpoint Adam state of " + what + " is not finite");
-  }
-};
+  const bool finite = std::all_of(s.m.begin(), s.m.end(), [](float x) { return std::isfinite(x); }) &&
+                      std::all_of(s.v.begin(), s.v.end(), [](float x) { return std::isfinite(x) && x >= 0; });
+  if (!finite) throw FileError(path, "checkpoint Adam state of " + what + " is not finite");
+}
 
 bool AllFinite(const std::vector<float>& v) {
   return std::all_of(v.begin(), v.end(), [](float x) { return std::isfinite(x); });
@@ -553,18 +537,18 @@ struct SmokeCheckpoint {
   std::vector<AdamState> beta, offset, airlight, grid;
 };
 
-SmokeCheckpoint ParseSmokeCheckpoint(Reader& in, TrainBranch run_branch, size_t num_views) {
-  const std::filesystem::path& path = in.path;
-  if (in.pos == in.bytes.size()) {
+SmokeCheckpoint ParseSmokeCheckpoint(BinaryReader& in, TrainBranch run_branch, size_t num_views) {
+  const std::filesystem::path& path = in.path();
+  if (in.remaining() == 0) {
     throw FileError(path, "checkpoint has no smoke parameters (written by a source-branch run), "
                           "this run is --Train.branch " + TrainBranchName(run_branch));
   }
-  const auto branch = static_cast<TrainBranch>(in.Get<int32_t>());
+  const auto branch = static_cast<TrainBranch>(in.Read<int32_t>("the branch"));
   if (branch != run_branch) {
     throw FileError(path, "checkpoint was written by --Train.branch " + TrainBranchName(branch) +
                               ", this run is " + TrainBranchName(run_branch));
   }
-  if (in.Get<uint64_t>() != num_views) throw FileError(path, "checkpoint smoke parameters: wrong view count");
+  if (in.Read<uint64_t>("the smoke view count") != num_views) throw FileError(path, "checkpoint smoke parameters: wrong view count");
   SmokeCheckpoint s;
   s.params.resize(num_views);
   s.beta.resize(num_views);
@@ -573,11 +557,11 @@ SmokeCheckpoint ParseSmokeCheckpoint(Reader& in, TrainBranch run_branch, size_t 
   s.grid.resize(num_views);
   for (size_t v = 0; v < num_views; ++v) {
     SmokeViewParams& p = s.params[v];
-    p.beta = in.Get<float>();
-    p.offset = in.Get<float>();
-    for (float& a : p.airlight) a = in.Get<float>();
-    p.grid_size = in.Get<int32_t>();
-    in.GetVec(p.grid);
+    p.beta = in.Read<float>("a smoke beta");
+    p.offset = in.Read<float>("a smoke depth offset");
+    for (float& a : p.airlight) a = in.Read<float>("a smoke airlight");
+    p.grid_size = in.Read<int32_t>("a smoke grid size");
+    p.grid = in.ReadVector<float>("a smoke grid");
     const std::string view = "checkpoint smoke parameters of view " + std::to_string(v);
     if (p.grid.size() != size_t(std::max(p.grid_size, 0)) * std::max(p.grid_size, 0) ||
         (p.grid.empty() == UsesSpatialGrid(run_branch))) {
@@ -587,10 +571,10 @@ SmokeCheckpoint ParseSmokeCheckpoint(Reader& in, TrainBranch run_branch, size_t 
         !std::isfinite(p.airlight[1]) || !std::isfinite(p.airlight[2]) || !AllFinite(p.grid)) {
       throw FileError(path, view + " are not finite");
     }
-    in.GetAdam(s.beta[v], 1, "beta of view " + std::to_string(v));
-    in.GetAdam(s.offset[v], 1, "the depth offset of view " + std::to_string(v));
-    in.GetAdam(s.airlight[v], 3, "the airlight of view " + std::to_string(v));
-    in.GetAdam(s.grid[v], p.grid.size(), "the smoke grid of view " + std::to_string(v));
+    GetAdam(in, s.beta[v], 1, "beta of view " + std::to_string(v));
+    GetAdam(in, s.offset[v], 1, "the depth offset of view " + std::to_string(v));
+    GetAdam(in, s.airlight[v], 3, "the airlight of view " + std::to_string(v));
+    GetAdam(in, s.grid[v], p.grid.size(), "the smoke grid of view " + std::to_string(v));
   }
   return s;
 }
@@ -603,43 +587,36 @@ void Trainer::SaveCheckpoint(const std::filesystem::path& path) const {
     throw Error("training diverged by step " + std::to_string(step_) + " (" + e.what() +
                 "); not writing " + path.string() + " over the last good checkpoint");
   }
-  std::string out(kMagic, 8);
-  Put<int32_t>(out, step_);
-  Put<uint64_t>(out, views_.size());
-  Put<float>(out, extent_);
-  Put<int32_t>(out, model_.max_sh_degree);
-  Put<int32_t>(out, model_.active_sh_degree);
+  BinaryWriter out;
+  for (char c : kMagic) out.Write<char>(c);
+  out.Write<int32_t>(step_);
+  out.Write<uint64_t>(views_.size());
+  out.Write<float>(extent_);
+  out.Write<int32_t>(model_.max_sh_degree);
+  out.Write<int32_t>(model_.active_sh_degree);
   std::ostringstream rng;
   rng << rng_;
   const std::string r = rng.str();
-  PutVec(out, std::vector<char>(r.begin(), r.end()));
-  for (const auto* v : {&model_.means, &model_.log_scales, &model_.quats, &model_.opacity_logits, &model_.sh}) PutVec(out, *v);
-  for (const AdamState* s : {&adam_means_, &adam_scales_, &adam_quats_, &adam_opacity_, &adam_sh_}) {
-    PutVec(out, s->m);
-    PutVec(out, s->v);
-    Put<int64_t>(out, s->step);
-  }
-  PutVec(out, grad_accum_);
-  PutVec(out, max_radii_);
-  PutVec(out, grad_count_);
+  out.WriteVector(std::vector<char>(r.begin(), r.end()));
+  for (const auto* v : ModelArrays(model_)) out.WriteVector(*v);
+  for (const AdamState* s : {&adam_means_, &adam_scales_, &adam_quats_, &adam_opacity_, &adam_sh_}) PutAdam(out, *s);
+  out.WriteVector(grad_accum_);
+  out.WriteVector(max_radii_);
+  out.WriteVector(grad_count_);
   if (IsSmokeAware(options_.branch)) {  // source checkpoints keep their old layout
-    Put<int32_t>(out, static_cast<int32_t>(options_.branch));
-    Put<uint64_t>(out, smoke_.size());
+    out.Write<int32_t>(static_cast<int32_t>(options_.branch));
+    out.Write<uint64_t>(smoke_.size());
     for (size_t v = 0; v < smoke_.size(); ++v) {
       const SmokeViewParams& p = smoke_[v];
-      Put<float>(out, p.beta);
-      Put<float>(out, p.offset);
-      for (float a : p.airlight) Put<float>(out, a);
-      Put<int32_t>(out, p.grid_size);
-      PutVec(out, p.grid);
-      for (const AdamState* s : {&adam_beta_[v], &adam_offset_[v], &adam_airlight_[v], &adam_grid_[v]}) {
-        PutVec(out, s->m);
-        PutVec(out, s->v);
-        Put<int64_t>(out, s->step);
-      }
+      out.Write<float>(p.beta);
+      out.Write<float>(p.offset);
+      for (float a : p.airlight) out.Write<float>(a);
+      out.Write<int32_t>(p.grid_size);
+      out.WriteVector(p.grid);
+      for (const AdamState* s : {&adam_beta_[v], &adam_offset_[v], &adam_airlight_[v], &adam_grid_[v]}) PutAdam(out, *s);
     }
   }
-  WriteFileAtomic(path, out);
+  WriteFileAtomic(path, out.bytes());
 }
 
 void Trainer::LoadCheckpoint(const std::filesystem::path& path) {
@@ -660,32 +637,32 @@ void Trainer::ParseCheckpoint(std::string_view bytes, const std::filesystem::pat
     throw FileError(path, "not a SmokeGS training checkpoint");
   }
   // Everything is parsed into locals and checked first: a bad file leaves the trainer as it was.
-  Reader in{bytes, path, 8};
-  const int step = in.Get<int32_t>();
+  BinaryReader in(bytes, path);
+  in.ReadBytes(8, "the magic");
+  const int step = in.Read<int32_t>("the step");
   if (step < 0 || step > kMaxCheckpointStep) {
     throw FileError(path, "checkpoint step " + std::to_string(step) + " is out of range");
   }
-  const uint64_t num_views = in.Get<uint64_t>();
+  const uint64_t num_views = in.Read<uint64_t>("the view count");
   if (num_views != views_.size()) {
     throw FileError(path, "checkpoint was written for " + std::to_string(num_views) +
                               " training views, this run has " + std::to_string(views_.size()));
   }
-  const float extent = in.Get<float>();
+  const float extent = in.Read<float>("the scene extent");
   if (!(std::isfinite(extent) && extent > 0)) throw FileError(path, "checkpoint scene extent is not a positive number");
   GaussianModel m;
-  m.max_sh_degree = in.Get<int32_t>();
-  m.active_sh_degree = in.Get<int32_t>();
+  m.max_sh_degree = in.Read<int32_t>("the SH degree");
+  m.active_sh_degree = in.Read<int32_t>("the active SH degree");
   if (m.max_sh_degree != model_.max_sh_degree) {
     throw FileError(path, "checkpoint has SH degree " + std::to_string(m.max_sh_degree) +
                               ", this run --Train.sh_degree " + std::to_string(model_.max_sh_degree));
   }
-  std::vector<char> r;
-  in.GetVec(r);
+  const std::vector<char> r = in.ReadVector<char>("the RNG state");
   std::mt19937_64 engine;
   std::istringstream rng(std::string(r.begin(), r.end()));
   rng >> engine;
   if (!rng) throw FileError(path, "checkpoint RNG state is corrupt");
-  for (auto* v : {&m.means, &m.log_scales, &m.quats, &m.opacity_logits, &m.sh}) in.GetVec(*v);
+  for (auto* v : ModelArrays(m)) *v = in.ReadVector<float>("a Gaussian parameter array");
   try {
     m.Check();
   } catch (const Error& e) {
@@ -693,16 +670,14 @@ void Trainer::ParseCheckpoint(std::string_view bytes, const std::filesystem::pat
   }
   const size_t n = m.size();
   AdamState adam_means, adam_scales, adam_quats, adam_opacity, adam_sh;
-  in.GetAdam(adam_means, 3 * n, "the means");
-  in.GetAdam(adam_scales, 3 * n, "the scales");
-  in.GetAdam(adam_quats, 4 * n, "the rotations");
-  in.GetAdam(adam_opacity, n, "the opacities");
-  in.GetAdam(adam_sh, m.sh.size(), "the SH coefficients");
-  std::vector<float> grad_accum, max_radii;
-  std::vector<int32_t> grad_count;
-  in.GetVec(grad_accum);
-  in.GetVec(max_radii);
-  in.GetVec(grad_count);
+  GetAdam(in, adam_means, 3 * n, "the means");
+  GetAdam(in, adam_scales, 3 * n, "the scales");
+  GetAdam(in, adam_quats, 4 * n, "the rotations");
+  GetAdam(in, adam_opacity, n, "the opacities");
+  GetAdam(in, adam_sh, m.sh.size(), "the SH coefficients");
+  std::vector<float> grad_accum = in.ReadVector<float>("the densification gradients");
+  std::vector<float> max_radii = in.ReadVector<float>("the densification radii");
+  std::vector<int32_t> grad_count = in.ReadVector<int32_t>("the densification counts");
   if (grad_accum.size() != n || max_radii.size() != n || grad_count.size() != n) {
     throw FileError(path, "checkpoint densification statistics disagree with the model size");
   }
@@ -715,7 +690,7 @@ void Trainer::ParseCheckpoint(std::string_view bytes, const std::filesystem::pat
   }
   SmokeCheckpoint smoke;
   if (IsSmokeAware(options_.branch)) smoke = ParseSmokeCheckpoint(in, options_.branch, smoke_.size());
-  if (in.pos != bytes.size()) {
+  if (in.remaining() != 0) {
     throw FileError(path, "checkpoint has trailing data (smoke parameters of a donor branch?); "
                           "this run is --Train.branch " + TrainBranchName(options_.branch));
   }

@@ -118,7 +118,9 @@ TEST(CheckpointReader, CountsAreBoundedByTheBytesLeft) {
   const uint64_t huge = uint64_t(1) << 61;  // floats: 8 EiB from a 7 KB file
   std::memcpy(bytes.data() + MeansOffset(bytes), &huge, 8);
   Trainer t = fuzz::CheckpointFuzzTrainer(TrainBranch::kSource);
-  EXPECT_EQ(test::ErrorMessage([&] { t.ParseCheckpoint(bytes, "c.bin"); }), "c.bin: checkpoint truncated");
+  EXPECT_EQ(test::ErrorMessage([&] { t.ParseCheckpoint(bytes, "c.bin"); }),
+            "c.bin: corrupt: a Gaussian parameter array is 2305843009213693952 but only " +
+                std::to_string(bytes.size() - MeansOffset(bytes) - 8) + " bytes remain");
 }
 
 TEST(CheckpointReader, AdamMomentsOfTheWrongLengthAreRefused) {
