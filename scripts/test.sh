@@ -4,6 +4,7 @@
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 "$ROOT/scripts/install_deps.sh"
+"$ROOT/scripts/format.sh" --check  # .clang-format; fast, so first
 "$ROOT/scripts/build.sh"
 cd "${BUILD_DIR:-$ROOT/build}"
 ctest --output-on-failure -j "${JOBS:-$(nproc)}" "$@"

@@ -19,17 +19,15 @@ namespace smokegs::test {
 TempDir::TempDir(const std::string& tag) {
   static std::atomic<int> counter{0};
   std::random_device rd;
-  path_ = std::filesystem::temp_directory_path() /
-          (tag + "_" + std::to_string(::getpid()) + "_" + std::to_string(counter++) + "_" +
-           std::to_string(rd() % 1000000));
+  path_ = std::filesystem::temp_directory_path() / (tag + "_" + std::to_string(::getpid()) + "_" +
+                                                    std::to_string(counter++) + "_" + std::to_string(rd() % 1000000));
   std::filesystem::remove_all(path_);
   std::filesystem::create_directories(path_);
 }
 
 TempDir::~TempDir() {
   std::error_code ec;
-  std::filesystem::permissions(path_, std::filesystem::perms::owner_all,
-                               std::filesystem::perm_options::add, ec);
+  std::filesystem::permissions(path_, std::filesystem::perms::owner_all, std::filesystem::perm_options::add, ec);
   std::filesystem::remove_all(path_, ec);
 }
 
@@ -62,9 +60,7 @@ int RunCommand(const std::string& command, std::string* output) {
   return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
 }
 
-bool HaveProgram(const std::string& program) {
-  return RunCommand("command -v " + program + " >/dev/null") == 0;
-}
+bool HaveProgram(const std::string& program) { return RunCommand("command -v " + program + " >/dev/null") == 0; }
 
 void WriteTinyTransformsScene(const std::filesystem::path& dir) {
   std::vector<View> views;

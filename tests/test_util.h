@@ -57,10 +57,9 @@ std::string ErrorMessage(const std::function<void()>& f);
 #define EXPECT_ERROR_CONTAINS(statement, ...) \
   EXPECT_TRUE(::smokegs::test::ThrowsErrorContaining([&] { statement; }, {__VA_ARGS__}))
 
-#define SMOKEGS_REQUIRE_SHARED(sub)                                                  \
-  do {                                                                               \
-    if (::smokegs::test::SharedDir().empty() ||                                      \
-        !std::filesystem::exists(::smokegs::test::SharedDir() / (sub))) {            \
-      GTEST_SKIP() << "../shared/" << (sub) << " is absent (a user's clone has none)"; \
-    }                                                                                \
+#define SMOKEGS_REQUIRE_SHARED(sub)                                                                               \
+  do {                                                                                                            \
+    if (::smokegs::test::SharedDir().empty() || !std::filesystem::exists(::smokegs::test::SharedDir() / (sub))) { \
+      GTEST_SKIP() << "../shared/" << (sub) << " is absent (a user's clone has none)";                            \
+    }                                                                                                             \
   } while (0)

@@ -25,23 +25,23 @@ std::string Text(T value) {
 
 void CheckRgb(const RgbImage& image, const char* what) {
   if (image.width <= 0 || image.height <= 0 || image.data.size() != image.num_pixels() * 3) {
-    throw Error(std::string(what) + ": empty or malformed image (" + Text(image.width) + "x" +
-                Text(image.height) + ")");
+    throw Error(std::string(what) + ": empty or malformed image (" + Text(image.width) + "x" + Text(image.height) +
+                ")");
   }
 }
 
 void CheckSameSize(const RgbImage& image, const FloatImage& map, const char* what) {
-  if (map.width != image.width || map.height != image.height ||
-      map.data.size() != image.num_pixels()) {
-    throw Error(std::string(what) + ": map is " + Text(map.width) + "x" + Text(map.height) +
-                " but the image is " + Text(image.width) + "x" + Text(image.height));
+  if (map.width != image.width || map.height != image.height || map.data.size() != image.num_pixels()) {
+    throw Error(std::string(what) + ": map is " + Text(map.width) + "x" + Text(map.height) + " but the image is " +
+                Text(image.width) + "x" + Text(image.height));
   }
 }
 
 }  // namespace
 
 const EnumTable<AirlightMethod>& AirlightMethods() {
-  static const EnumTable<AirlightMethod> table = {{AirlightMethod::kBrightest, "brightest"}, {AirlightMethod::kMean, "mean"}};
+  static const EnumTable<AirlightMethod> table = {{AirlightMethod::kBrightest, "brightest"},
+                                                  {AirlightMethod::kMean, "mean"}};
   return table;
 }
 
@@ -51,9 +51,7 @@ const EnumTable<AirlightScope>& AirlightScopes() {
 }
 
 void DehazeOptions::Check() const {
-  auto fail = [](const std::string& name, const std::string& what) {
-    throw Error("Dehaze." + name + " " + what);
-  };
+  auto fail = [](const std::string& name, const std::string& what) { throw Error("Dehaze." + name + " " + what); };
   if (patch_size < 1 || patch_size > 4001) {
     fail("patch_size", "must be in [1, 4001], got " + Text(patch_size));
   }
@@ -68,8 +66,7 @@ void DehazeOptions::Check() const {
     fail("guided_radius", "must be in [0, 4000], got " + Text(guided_radius));
   }
   if (guided_window < 0 || guided_window > 8001) {
-    fail("guided_window", "must be 0 (use guided_radius) or in [1, 8001], got " +
-                              Text(guided_window));
+    fail("guided_window", "must be 0 (use guided_radius) or in [1, 8001], got " + Text(guided_window));
   }
   if (!(guided_eps > 0.0) || !std::isfinite(guided_eps)) {
     fail("guided_eps", "must be > 0, got " + Text(guided_eps));
@@ -104,8 +101,8 @@ void DarkChannelInto(const RgbImage& image, int patch_size, FloatImage* dark) {
   MinFilterInPlace(dark, AnchoredWindow(patch_size));
 }
 
-void EstimateTransmissionInto(const RgbImage& image, const Airlight& airlight,
-                              const DehazeOptions& options, FloatImage* t) {
+void EstimateTransmissionInto(const RgbImage& image, const Airlight& airlight, const DehazeOptions& options,
+                              FloatImage* t) {
   Airlight scale = airlight;
   for (float& a : scale) {
     if (!std::isfinite(a)) throw Error("EstimateTransmission: airlight is not finite");
@@ -142,8 +139,7 @@ FloatImage DarkChannel(const RgbImage& image, int patch_size) {
   return dark;
 }
 
-Airlight EstimateAirlight(const RgbImage& image, const FloatImage& dark,
-                          const DehazeOptions& options) {
+Airlight EstimateAirlight(const RgbImage& image, const FloatImage& dark, const DehazeOptions& options) {
   CheckRgb(image, "EstimateAirlight");
   CheckSameSize(image, dark, "EstimateAirlight");
   options.Check();
@@ -165,8 +161,10 @@ Airlight EstimateAirlight(const RgbImage& image, const FloatImage& dark,
     size_t kept = 0;
     for (size_t i = 0; i < total; ++i) {
       const float own = std::min({px[3 * i], px[3 * i + 1], px[3 * i + 2]});
-      if (unclipped[i] >= clip || own >= clip) unclipped[i] = -1.f;  // below every real value
-      else ++kept;
+      if (unclipped[i] >= clip || own >= clip)
+        unclipped[i] = -1.f;  // below every real value
+      else
+        ++kept;
     }
     if (kept > 0) {
       count = std::min(count, kept);
@@ -182,9 +180,7 @@ Airlight EstimateAirlight(const RgbImage& image, const FloatImage& dark,
   if (hi > lo) {
     constexpr int kBins = 4096;
     const double scale = kBins / (double(hi) - double(lo));
-    auto bin_of = [&](float v) {
-      return std::min(kBins - 1, int((double(v) - lo) * scale));
-    };
+    auto bin_of = [&](float v) { return std::min(kBins - 1, int((double(v) - lo) * scale)); };
     std::vector<size_t> histogram(kBins, 0);
     for (size_t i = 0; i < total; ++i) ++histogram[bin_of(d[i])];
     int threshold_bin = kBins - 1;
@@ -200,8 +196,7 @@ Airlight EstimateAirlight(const RgbImage& image, const FloatImage& dark,
   }
   auto higher = [&](uint32_t a, uint32_t b) { return d[a] > d[b] || (d[a] == d[b] && a < b); };
   if (candidates.size() > count) {
-    std::nth_element(candidates.begin(), candidates.begin() + (count - 1), candidates.end(),
-                     higher);
+    std::nth_element(candidates.begin(), candidates.begin() + (count - 1), candidates.end(), higher);
     candidates.resize(count);
   }
 
@@ -217,8 +212,7 @@ Airlight EstimateAirlight(const RgbImage& image, const FloatImage& dark,
     uint32_t best = candidates[0];
     double best_intensity = -1.0;
     for (uint32_t i : candidates) {
-      const double intensity =
-          double(px[3 * size_t(i)]) + px[3 * size_t(i) + 1] + px[3 * size_t(i) + 2];
+      const double intensity = double(px[3 * size_t(i)]) + px[3 * size_t(i) + 1] + px[3 * size_t(i) + 2];
       if (intensity > best_intensity || (intensity == best_intensity && i < best)) {
         best_intensity = intensity;
         best = i;
@@ -230,8 +224,7 @@ Airlight EstimateAirlight(const RgbImage& image, const FloatImage& dark,
   return airlight;
 }
 
-FloatImage EstimateTransmission(const RgbImage& image, const Airlight& airlight,
-                                const DehazeOptions& options) {
+FloatImage EstimateTransmission(const RgbImage& image, const Airlight& airlight, const DehazeOptions& options) {
   CheckRgb(image, "EstimateTransmission");
   options.Check();
   FloatImage t;
@@ -245,13 +238,11 @@ FloatImage GreyFromRgb(const RgbImage& image) {
   return grey;
 }
 
-FloatImage RefineTransmission(const RgbImage& image, const FloatImage& raw_transmission,
-                              const DehazeOptions& options) {
+FloatImage RefineTransmission(const RgbImage& image, const FloatImage& raw_transmission, const DehazeOptions& options) {
   CheckRgb(image, "RefineTransmission");
   CheckSameSize(image, raw_transmission, "RefineTransmission");
   options.Check();
-  return GuidedFilter(GreyFromRgb(image), raw_transmission, options.GuidedWindow(),
-                      options.guided_eps);
+  return GuidedFilter(GreyFromRgb(image), raw_transmission, options.GuidedWindow(), options.guided_eps);
 }
 
 namespace {
@@ -259,8 +250,7 @@ namespace {
 // The recovery loop with the gamma curve as a compile-time choice, so the common cases
 // (off, sqrt) vectorise.
 template <typename Curve>
-void RecoverLoop(const float* in, float* out, float* t, size_t n, const Airlight& A, float tm,
-                 Curve curve) {
+void RecoverLoop(const float* in, float* out, float* t, size_t n, const Airlight& A, float tm, Curve curve) {
   const float a0 = A[0], a1 = A[1], a2 = A[2];
   for (size_t i = 0; i < n; ++i) {
     const float ti = std::max(t[i], tm);
@@ -276,8 +266,8 @@ void RecoverLoop(const float* in, float* out, float* t, size_t n, const Airlight
 
 namespace {
 
-void RecoverRadianceInto(const RgbImage& image, FloatImage* t, const Airlight& airlight,
-                         double t_min, double gamma, RgbImage* J_out) {
+void RecoverRadianceInto(const RgbImage& image, FloatImage* t, const Airlight& airlight, double t_min, double gamma,
+                         RgbImage* J_out) {
   CheckRgb(image, "RecoverRadiance");
   if (!t) throw Error("RecoverRadiance: no transmission map");
   CheckSameSize(image, *t, "RecoverRadiance");
@@ -297,15 +287,13 @@ void RecoverRadianceInto(const RgbImage& image, FloatImage* t, const Airlight& a
     RecoverLoop(in, out, t->data.data(), n, airlight, tm, [](float v) { return std::sqrt(v); });
   } else {
     const float g = float(gamma);
-    RecoverLoop(in, out, t->data.data(), n, airlight, tm,
-                [g](float v) { return std::pow(v, g); });
+    RecoverLoop(in, out, t->data.data(), n, airlight, tm, [g](float v) { return std::pow(v, g); });
   }
 }
 
 }  // namespace
 
-RgbImage RecoverRadiance(const RgbImage& image, FloatImage* t, const Airlight& airlight,
-                         double t_min, double gamma) {
+RgbImage RecoverRadiance(const RgbImage& image, FloatImage* t, const Airlight& airlight, double t_min, double gamma) {
   RgbImage J;
   RecoverRadianceInto(image, t, airlight, t_min, gamma, &J);
   return J;
@@ -343,8 +331,8 @@ Airlight MedianAirlight(const std::vector<Airlight>& frames) {
   return median;
 }
 
-void DehazeInto(const RgbImage& image, const DehazeOptions& options, DehazeResult* result,
-                DehazeWorkspace* ws, const Airlight* given_airlight) {
+void DehazeInto(const RgbImage& image, const DehazeOptions& options, DehazeResult* result, DehazeWorkspace* ws,
+                const Airlight* given_airlight) {
   if (!result || !ws) throw Error("DehazeInto: missing result or workspace");
   CheckRgb(image, "Dehaze");
   options.Check();
@@ -359,8 +347,8 @@ void DehazeInto(const RgbImage& image, const DehazeOptions& options, DehazeResul
   }
   EstimateTransmissionInto(image, result->A, options, &ws->raw_transmission);
   GreyInto(image, &ws->grey);
-  GuidedFilterInto(ws->grey, ws->raw_transmission, options.GuidedWindow(), options.guided_eps,
-                   &result->t, &ws->a, &ws->b);
+  GuidedFilterInto(ws->grey, ws->raw_transmission, options.GuidedWindow(), options.guided_eps, &result->t, &ws->a,
+                   &ws->b);
   RecoverRadianceInto(image, &result->t, result->A, options.t_min, options.gamma, &result->J);
 }
 

@@ -8,13 +8,13 @@
 #include <set>
 #include <vector>
 
-#include <nlohmann/json.hpp>
-#include <opencv2/imgcodecs.hpp>
-#include <opencv2/imgproc.hpp>
 #include <tbb/blocked_range.h>
 #include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"
@@ -134,7 +134,8 @@ void ThrowIfAnyFailed(const std::vector<std::string>& errors) {
     if (failed++ == 0) first_error = e;
   }
   if (failed > 0) {
-    throw Error(std::to_string(failed) + " of " + std::to_string(errors.size()) + " images failed; first: " + first_error);
+    throw Error(std::to_string(failed) + " of " + std::to_string(errors.size()) +
+                " images failed; first: " + first_error);
   }
 }
 
@@ -162,8 +163,7 @@ void WriteAirlightJson(const fs::path& out_dir, const DehazeFolderSummary& summa
 
 }  // namespace
 
-DehazeFolderSummary DehazeFolder(const DehazeFolderOptions& folder_options,
-                                 const DehazeOptions& options) {
+DehazeFolderSummary DehazeFolder(const DehazeFolderOptions& folder_options, const DehazeOptions& options) {
   options.Check();
   if (folder_options.output_path.empty()) throw Error("dehaze: no output path given");
   DehazeFolderSummary summary;
@@ -219,16 +219,14 @@ DehazeFolderSummary DehazeFolder(const DehazeFolderOptions& folder_options,
     }
     const size_t n = ++done;
     if (folder_options.progress) {
-      const double seconds =
-          std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+      const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
       std::lock_guard<std::mutex> lock(print_mutex);
       if (errors[i].empty()) {
-        std::fprintf(stderr, "dehaze [%zu/%zu] %s  A = (%.3f, %.3f, %.3f)  %.1f s\n", n,
-                     files.size(), in.filename().string().c_str(), airlight[i][0],
-                     airlight[i][1], airlight[i][2], seconds);
+        std::fprintf(stderr, "dehaze [%zu/%zu] %s  A = (%.3f, %.3f, %.3f)  %.1f s\n", n, files.size(),
+                     in.filename().string().c_str(), airlight[i][0], airlight[i][1], airlight[i][2], seconds);
       } else {
-        std::fprintf(stderr, "dehaze [%zu/%zu] %s  FAILED: %s\n", n, files.size(),
-                     in.filename().string().c_str(), errors[i].c_str());
+        std::fprintf(stderr, "dehaze [%zu/%zu] %s  FAILED: %s\n", n, files.size(), in.filename().string().c_str(),
+                     errors[i].c_str());
       }
     }
   };

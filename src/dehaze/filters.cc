@@ -27,24 +27,22 @@ namespace {
 
 void CheckWindow(const FilterWindow& window) {
   if (window.before < 0 || window.after < 0) {
-    throw Error("filter window extents must be >= 0 (before " + std::to_string(window.before) +
-                ", after " + std::to_string(window.after) + ")");
+    throw Error("filter window extents must be >= 0 (before " + std::to_string(window.before) + ", after " +
+                std::to_string(window.after) + ")");
   }
 }
 
 void CheckImage(const FloatImage& image, const char* what) {
-  if (image.width <= 0 || image.height <= 0 ||
-      image.data.size() != size_t(image.width) * image.height) {
-    throw Error(std::string(what) + ": empty or malformed image (" + std::to_string(image.width) +
-                "x" + std::to_string(image.height) + ")");
+  if (image.width <= 0 || image.height <= 0 || image.data.size() != size_t(image.width) * image.height) {
+    throw Error(std::string(what) + ": empty or malformed image (" + std::to_string(image.width) + "x" +
+                std::to_string(image.height) + ")");
   }
 }
 
 // van Herk / Gil-Werman along one line of `n` values with stride 1. `g` and `h` are scratch
 // of at least n + k - 1 values. The line is padded with +inf (pixels outside the image do
 // not take part in the minimum).
-void MinFilterLine(const float* in, float* out, int n, const FilterWindow& w, float* g,
-                   float* h) {
+void MinFilterLine(const float* in, float* out, int n, const FilterWindow& w, float* g, float* h) {
   const int k = w.size();
   const int padded = n + k - 1;
   constexpr float kInf = std::numeric_limits<float>::infinity();
@@ -104,8 +102,10 @@ void MinFilterInPlace(FloatImage* image_ptr, const FilterWindow& window) {
       float* gi = g.data() + size_t(i) * kStrip;
       const float* in = row_in(i);
       if (i % k == 0) {
-        if (in) std::copy(in, in + sw, gi);
-        else std::fill(gi, gi + sw, kInf);
+        if (in)
+          std::copy(in, in + sw, gi);
+        else
+          std::fill(gi, gi + sw, kInf);
       } else {
         const float* prev = gi - kStrip;
         if (in) {
@@ -119,8 +119,10 @@ void MinFilterInPlace(FloatImage* image_ptr, const FilterWindow& window) {
       float* hi = h.data() + size_t(i) * kStrip;
       const float* in = row_in(i);
       if (i % k == k - 1 || i == padded - 1) {
-        if (in) std::copy(in, in + sw, hi);
-        else std::fill(hi, hi + sw, kInf);
+        if (in)
+          std::copy(in, in + sw, hi);
+        else
+          std::fill(hi, hi + sw, kInf);
       } else {
         const float* next = hi + kStrip;
         if (in) {
@@ -142,8 +144,10 @@ void MinFilterInPlace(FloatImage* image_ptr, const FilterWindow& window) {
 int Reflect101(int p, int len) {
   if (len == 1) return 0;
   while (p < 0 || p >= len) {
-    if (p < 0) p = -p;
-    else p = 2 * (len - 1) - p;
+    if (p < 0)
+      p = -p;
+    else
+      p = 2 * (len - 1) - p;
   }
   return p;
 }
@@ -157,8 +161,7 @@ namespace {
 // gets means[c][x], in double. Vertical sums are updated by one row in, one row out per
 // step; the horizontal pass slides along the row. Both in double, so no drift.
 template <int N, typename AddRows, typename RowDone>
-void BoxMeans(int width, int height, const FilterWindow& w, AddRows&& add_rows,
-              RowDone&& row_done) {
+void BoxMeans(int width, int height, const FilterWindow& w, AddRows&& add_rows, RowDone&& row_done) {
   const int k = w.size();
   const double inv_area = 1.0 / (double(k) * k);
   std::array<std::vector<double>, N> column_sums;
@@ -175,7 +178,7 @@ void BoxMeans(int width, int height, const FilterWindow& w, AddRows&& add_rows,
   for (int j = 0; j < int(xmap.size()); ++j) xmap[j] = Reflect101(j - w.before - 1, width);
   for (int r = -w.before; r <= w.after; ++r) add_rows(sum_ptrs, Reflect101(r, height), -1);
   const int interior_begin = std::max(1, w.before + 1);  // x-1-before >= 0
-  const int interior_end = width - w.after;               // x+after < width
+  const int interior_end = width - w.after;              // x+after < width
   for (int y = 0; y < height; ++y) {
     if (y > 0) {
       add_rows(sum_ptrs, Reflect101(y + w.after, height), Reflect101(y - 1 - w.before, height));
@@ -227,9 +230,9 @@ FloatImage BoxMean(const FloatImage& image, const FilterWindow& window) {
   FloatImage out(image.width, image.height);
   BoxMeans<1>(image.width, image.height, window, PlaneRows<1>({image.data.data()}, image.width),
               [&](int y, const std::array<double*, 1>& means) {
-                     float* o = out.data.data() + size_t(y) * image.width;
-                     for (int x = 0; x < image.width; ++x) o[x] = float(means[0][x]);
-                   });
+                float* o = out.data.data() + size_t(y) * image.width;
+                for (int x = 0; x < image.width; ++x) o[x] = float(means[0][x]);
+              });
   return out;
 }
 
@@ -239,26 +242,23 @@ void Reshape(FloatImage* image, int width, int height) {
   image->data.resize(size_t(width) * height);
 }
 
-FloatImage GuidedFilter(const FloatImage& guide, const FloatImage& input,
-                        const FilterWindow& window, double eps) {
+FloatImage GuidedFilter(const FloatImage& guide, const FloatImage& input, const FilterWindow& window, double eps) {
   FloatImage q;
   std::vector<float> a, b;
   GuidedFilterInto(guide, input, window, eps, &q, &a, &b);
   return q;
 }
 
-void GuidedFilterInto(const FloatImage& guide, const FloatImage& input,
-                      const FilterWindow& window, double eps, FloatImage* output,
-                      std::vector<float>* scratch_a, std::vector<float>* scratch_b) {
+void GuidedFilterInto(const FloatImage& guide, const FloatImage& input, const FilterWindow& window, double eps,
+                      FloatImage* output, std::vector<float>* scratch_a, std::vector<float>* scratch_b) {
   if (!output || !scratch_a || !scratch_b) throw Error("GuidedFilterInto: missing buffer");
   if (output == &guide || output == &input) throw Error("GuidedFilterInto: output aliases an input");
   CheckImage(guide, "GuidedFilter guide");
   CheckImage(input, "GuidedFilter input");
   CheckWindow(window);
   if (guide.width != input.width || guide.height != input.height) {
-    throw Error("GuidedFilter: guide is " + std::to_string(guide.width) + "x" +
-                std::to_string(guide.height) + " but input is " + std::to_string(input.width) +
-                "x" + std::to_string(input.height));
+    throw Error("GuidedFilter: guide is " + std::to_string(guide.width) + "x" + std::to_string(guide.height) +
+                " but input is " + std::to_string(input.width) + "x" + std::to_string(input.height));
   }
   if (!(eps > 0.0)) throw Error("GuidedFilter: eps must be > 0, got " + std::to_string(eps));
   const int width = guide.width, height = guide.height;
@@ -313,14 +313,13 @@ void GuidedFilterInto(const FloatImage& guide, const FloatImage& input,
   Reshape(&q, width, height);
   BoxMeans<2>(width, height, window, PlaneRows<2>({a.data(), b.data()}, width),
               [&](int y, const std::array<double*, 2>& m) {
-                     const float* Iy = I + size_t(y) * width;
-                     float* qy = q.data.data() + size_t(y) * width;
-                     for (int x = 0; x < width; ++x) qy[x] = float(m[0][x] * Iy[x] + m[1][x]);
-                   });
+                const float* Iy = I + size_t(y) * width;
+                float* qy = q.data.data() + size_t(y) * width;
+                for (int x = 0; x < width; ++x) qy[x] = float(m[0][x] * Iy[x] + m[1][x]);
+              });
 }
 
-FloatImage GuidedFilterOpenCv(const FloatImage& guide, const FloatImage& input, int radius,
-                              double eps) {
+FloatImage GuidedFilterOpenCv(const FloatImage& guide, const FloatImage& input, int radius, double eps) {
   CheckImage(guide, "GuidedFilterOpenCv guide");
   CheckImage(input, "GuidedFilterOpenCv input");
   cv::Mat dst;

@@ -48,9 +48,12 @@ bool FindMetrics(const nlohmann::json& j, EvalSummary* s, int depth) {
     s->psnr = psnr;
     for (auto it = j.begin(); it != j.end(); ++it) {
       const std::string k = Lower(it.key());
-      if (k == "ssim") s->ssim = MetricValue(it.value());
-      else if (k == "lpips") s->lpips = MetricValue(it.value());
-      else if ((k == "num_views" || k == "num_images") && it.value().is_number_integer()) s->num_views = it.value().get<size_t>();
+      if (k == "ssim")
+        s->ssim = MetricValue(it.value());
+      else if (k == "lpips")
+        s->lpips = MetricValue(it.value());
+      else if ((k == "num_views" || k == "num_images") && it.value().is_number_integer())
+        s->num_views = it.value().get<size_t>();
     }
     return true;
   }
@@ -130,9 +133,9 @@ std::map<std::string, EvalSummary> ReadOurResults(const std::filesystem::path& p
 }
 
 std::map<std::string, std::map<std::string, EvalSummary>> ReadBaselineTree(const std::filesystem::path& root,
-                                                                          const std::vector<std::string>& scenes,
-                                                                          const std::string& file_name,
-                                                                          std::vector<std::string>* notes) {
+                                                                           const std::vector<std::string>& scenes,
+                                                                           const std::string& file_name,
+                                                                           std::vector<std::string>* notes) {
   std::error_code ec;
   if (!std::filesystem::is_directory(root, ec)) throw FileError(root, "baseline results folder does not exist");
   std::map<std::string, std::string> scene_by_lower;
@@ -140,7 +143,8 @@ std::map<std::string, std::map<std::string, EvalSummary>> ReadBaselineTree(const
   std::map<std::string, std::map<std::string, EvalSummary>> out;
   size_t unmatched = 0;
   std::vector<std::filesystem::path> files;
-  for (auto it = std::filesystem::recursive_directory_iterator(root); it != std::filesystem::recursive_directory_iterator(); ++it) {
+  for (auto it = std::filesystem::recursive_directory_iterator(root);
+       it != std::filesystem::recursive_directory_iterator(); ++it) {
     if (it->is_regular_file() && it->path().filename() == file_name) files.push_back(it->path());
   }
   std::sort(files.begin(), files.end());
@@ -214,7 +218,8 @@ std::string ComparisonMarkdown(const Comparison& c, Metric m) {
   }
   const double om = ours_n ? ours_total / ours_n : kNaN;
   const double bm = best_n ? best_total / best_n : kNaN;
-  s << " | " << Fmt(bm, m) << " (scene-wise)" << " | " << Fmt(om - bm, m) << " |\n";
+  s << " | " << Fmt(bm, m) << " (scene-wise)"
+    << " | " << Fmt(om - bm, m) << " |\n";
   return s.str();
 }
 

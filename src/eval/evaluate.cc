@@ -5,9 +5,9 @@
 #include <sstream>
 
 #include "smokegs/eval/lpips.h"
-#include "smokegs/io/view_names.h"
 #include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"
+#include "smokegs/io/view_names.h"
 
 namespace smokegs {
 
@@ -37,7 +37,8 @@ std::vector<ViewPair> MatchViews(const std::filesystem::path& prediction_dir,
       for (size_t i = 0; i < ref_files.size(); ++i) {
         pairs.push_back({ref_files[i].filename().string(), pred_files[i], ref_files[i]});
       }
-      if (notes) notes->push_back("no view names matched; paired " + std::to_string(pairs.size()) + " files by sorted order");
+      if (notes)
+        notes->push_back("no view names matched; paired " + std::to_string(pairs.size()) + " files by sorted order");
       return pairs;
     }
     throw FileError(prediction_dir, "no image matches a reference in " + reference_dir.string() + " by name (e.g. " +
@@ -47,13 +48,17 @@ std::vector<ViewPair> MatchViews(const std::filesystem::path& prediction_dir,
   }
   if (!missing.empty()) {
     if (!options.allow_missing) {
-      throw FileError(prediction_dir, "has no prediction for " + std::to_string(missing.size()) + " reference view(s), e.g. " +
-                                          missing.front() + " (--Eval.allow_missing 1 evaluates the rest)");
+      throw FileError(prediction_dir, "has no prediction for " + std::to_string(missing.size()) +
+                                          " reference view(s), e.g. " + missing.front() +
+                                          " (--Eval.allow_missing 1 evaluates the rest)");
     }
-    if (notes) notes->push_back(std::to_string(missing.size()) + " reference view(s) without a prediction skipped, e.g. " + missing.front());
+    if (notes)
+      notes->push_back(std::to_string(missing.size()) + " reference view(s) without a prediction skipped, e.g. " +
+                       missing.front());
   }
   const size_t unused = preds.size() - pairs.size();
-  if (unused > 0 && notes) notes->push_back(std::to_string(unused) + " predicted image(s) match no reference and were ignored");
+  if (unused > 0 && notes)
+    notes->push_back(std::to_string(unused) + " predicted image(s) match no reference and were ignored");
   return pairs;
 }
 
@@ -78,8 +83,10 @@ void FinalizeMeans(EvalResult* r) {
     r->psnr += v.psnr / n;
     r->psnr_8bit += v.psnr_8bit / n;
     r->ssim += v.ssim / n;
-    if (v.lpips) lp += *v.lpips / n;
-    else have_lpips = false;
+    if (v.lpips)
+      lp += *v.lpips / n;
+    else
+      have_lpips = false;
   }
   r->lpips = have_lpips ? std::optional<double>(lp) : std::nullopt;
 }
@@ -162,7 +169,8 @@ nlohmann::json RealX3DEvalJson(const EvalResult& r, const std::string& split) {
   j["SSIM"] = Num(r.ssim);
   j["LPIPS"] = Num(r.lpips);
   nlohmann::json per = nlohmann::json::object();
-  for (const ViewMetrics& v : r.views) per[v.name] = {{"PSNR", Num(v.psnr)}, {"SSIM", Num(v.ssim)}, {"LPIPS", Num(v.lpips)}};
+  for (const ViewMetrics& v : r.views)
+    per[v.name] = {{"PSNR", Num(v.psnr)}, {"SSIM", Num(v.ssim)}, {"LPIPS", Num(v.lpips)}};
   j["per_view"] = per;
   return j;
 }

@@ -72,16 +72,22 @@ SsimOptions SsimOptions::FromName(const std::string& name) {
   if (canonical == "torchmetrics") return Torchmetrics();
   if (canonical == "inria") return Inria();
   if (canonical == "skimage") return Skimage();
-  throw Error("--Eval.ssim_window must be torchmetrics (11x11 Gaussian, border cropped: the RealX3D / NTIRE scorer), "
-              "inria (11x11 Gaussian, zero padding, whole map: 3DGS papers) or skimage (7x7 uniform), got '" +
-              name + "'");
+  throw Error(
+      "--Eval.ssim_window must be torchmetrics (11x11 Gaussian, border cropped: the RealX3D / NTIRE scorer), "
+      "inria (11x11 Gaussian, zero padding, whole map: 3DGS papers) or skimage (7x7 uniform), got '" +
+      name + "'");
 }
 
 std::string SsimOptions::Describe() const {
   std::ostringstream s;
-  if (window == Window::kGaussian) s << "gaussian " << window_size << "x" << window_size << " sigma " << gaussian_sigma;
-  else s << "uniform " << window_size << "x" << window_size;
-  s << ", " << (border == Border::kZero ? "zero" : border == Border::kReflect ? "reflect" : "reflect101")
+  if (window == Window::kGaussian)
+    s << "gaussian " << window_size << "x" << window_size << " sigma " << gaussian_sigma;
+  else
+    s << "uniform " << window_size << "x" << window_size;
+  s << ", "
+    << (border == Border::kZero      ? "zero"
+        : border == Border::kReflect ? "reflect"
+                                     : "reflect101")
     << " border" << (crop_border ? ", cropped" : "") << (sample_covariance ? ", sample covariance" : "");
   return s.str();
 }

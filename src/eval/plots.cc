@@ -26,7 +26,6 @@ cv::Scalar HexToBgr(const char* hex) {
   return cv::Scalar(b, g, r);
 }
 
-
 double NiceStep(double raw) {
   const double p = std::pow(10.0, std::floor(std::log10(raw)));
   const double f = raw / p;
@@ -47,7 +46,8 @@ struct LegendLayout {
   std::vector<double> x;
   std::vector<int> row;
   int rows = 0;
-  LegendLayout(const BarChart& c, double left, double right_edge, const std::function<double(const std::string&)>& text_width) {
+  LegendLayout(const BarChart& c, double left, double right_edge,
+               const std::function<double(const std::string&)>& text_width) {
     double lx = left;
     int r = 0;
     for (const std::string& name : c.series) {
@@ -105,11 +105,13 @@ std::string XmlEscape(const std::string& s) {
 }
 
 void BarChart::Check() const {
-  if (values.size() != series.size()) throw Error("bar chart: " + std::to_string(series.size()) + " series but " +
-                                                  std::to_string(values.size()) + " value rows");
+  if (values.size() != series.size())
+    throw Error("bar chart: " + std::to_string(series.size()) + " series but " + std::to_string(values.size()) +
+                " value rows");
   for (const auto& row : values) {
-    if (row.size() != groups.size()) throw Error("bar chart: a series has " + std::to_string(row.size()) +
-                                                 " values for " + std::to_string(groups.size()) + " groups");
+    if (row.size() != groups.size())
+      throw Error("bar chart: a series has " + std::to_string(row.size()) + " values for " +
+                  std::to_string(groups.size()) + " groups");
   }
 }
 
@@ -128,8 +130,8 @@ std::string BarChartSvg(const BarChart& c, int width, int height) {
   // 12-px sans-serif: about 7 px per character (a conservative average).
   const Layout L(c, width, height, [](const std::string& t) { return 7.0 * double(t.size()); });
   std::ostringstream s;
-  s << "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"" << width << "\" height=\"" << height
-    << "\" viewBox=\"0 0 " << width << " " << height << "\" font-family=\"sans-serif\">\n";
+  s << "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"" << width << "\" height=\"" << height << "\" viewBox=\"0 0 "
+    << width << " " << height << "\" font-family=\"sans-serif\">\n";
   s << "<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n";
   s << "<text x=\"" << width / 2 << "\" y=\"24\" text-anchor=\"middle\" font-size=\"16\">" << XmlEscape(c.title)
     << "</text>\n";
@@ -141,8 +143,9 @@ std::string BarChartSvg(const BarChart& c, int width, int height) {
     s << "<text x=\"" << L.left - 6 << "\" y=\"" << y + 4 << "\" text-anchor=\"end\" font-size=\"11\">"
       << Fmt(t, L.step < 1 ? 2 : 0) << "</text>\n";
   }
-  s << "<text x=\"16\" y=\"" << L.top + L.plot_h / 2 << "\" font-size=\"12\" text-anchor=\"middle\" transform=\"rotate(-90 16 "
-    << L.top + L.plot_h / 2 << ")\">" << XmlEscape(c.y_label) << "</text>\n";
+  s << "<text x=\"16\" y=\"" << L.top + L.plot_h / 2
+    << "\" font-size=\"12\" text-anchor=\"middle\" transform=\"rotate(-90 16 " << L.top + L.plot_h / 2 << ")\">"
+    << XmlEscape(c.y_label) << "</text>\n";
   // Bars.
   for (size_t sidx = 0; sidx < c.series.size(); ++sidx) {
     const char* colour = kPalette[sidx % kPaletteSize];
@@ -169,9 +172,9 @@ std::string BarChartSvg(const BarChart& c, int width, int height) {
   // Legend.
   for (size_t sidx = 0; sidx < c.series.size(); ++sidx) {
     const double lx = L.legend.x[sidx], ly = L.LegendY(sidx);
-    s << "<rect x=\"" << lx << "\" y=\"" << ly << "\" width=\"12\" height=\"12\" fill=\"" << kPalette[sidx % kPaletteSize]
-      << "\"/>\n<text x=\"" << lx + 16 << "\" y=\"" << ly + 11 << "\" font-size=\"12\">" << XmlEscape(c.series[sidx])
-      << "</text>\n";
+    s << "<rect x=\"" << lx << "\" y=\"" << ly << "\" width=\"12\" height=\"12\" fill=\""
+      << kPalette[sidx % kPaletteSize] << "\"/>\n<text x=\"" << lx + 16 << "\" y=\"" << ly + 11
+      << "\" font-size=\"12\">" << XmlEscape(c.series[sidx]) << "</text>\n";
   }
   s << "</svg>\n";
   return s.str();
@@ -209,9 +212,11 @@ RgbImage RenderBarChart(const BarChart& c, int width, int height) {
       text(Fmt(v, L.label_prec), x + L.bar_w * 0.46, y - 3, 0.3, true);
     }
   }
-  cv::line(img, {int(L.left), int(L.top + L.plot_h)}, {int(L.left + L.plot_w), int(L.top + L.plot_h)}, cv::Scalar(0, 0, 0));
+  cv::line(img, {int(L.left), int(L.top + L.plot_h)}, {int(L.left + L.plot_w), int(L.top + L.plot_h)},
+           cv::Scalar(0, 0, 0));
   cv::line(img, {int(L.left), int(L.top)}, {int(L.left), int(L.top + L.plot_h)}, cv::Scalar(0, 0, 0));
-  for (size_t g = 0; g < c.groups.size(); ++g) text(c.groups[g], L.left + (g + 0.5) * L.group_w, L.top + L.plot_h + 20, 0.45, true);
+  for (size_t g = 0; g < c.groups.size(); ++g)
+    text(c.groups[g], L.left + (g + 0.5) * L.group_w, L.top + L.plot_h + 20, 0.45, true);
   text(c.y_label, 4, L.top - 10, 0.4, false);
   for (size_t sidx = 0; sidx < c.series.size(); ++sidx) {
     const double lx = L.legend.x[sidx], ly = L.LegendY(sidx);

@@ -19,8 +19,7 @@ struct Command {
 std::map<std::string, Command>& CommandRegistry();
 
 struct CommandRegistrar {
-  CommandRegistrar(const std::string& name, const std::string& summary,
-                   std::function<int(int, char**)> run) {
+  CommandRegistrar(const std::string& name, const std::string& summary, std::function<int(int, char**)> run) {
     CommandRegistry()[name] = Command{name, summary, std::move(run)};
   }
 };

@@ -26,7 +26,9 @@ bool HandleHelp(OptionManager& options, int argc, char** argv) {
 namespace {
 
 void PrintUsage() {
-  std::cout << "SmokeGS " << "0.1.0" << " -- smoke-free novel views from smoky multi-view captures\n\n"
+  std::cout << "SmokeGS "
+            << "0.1.0"
+            << " -- smoke-free novel views from smoky multi-view captures\n\n"
             << "Usage:\n  smokegs <command> [--option value ...]\n"
             << "  smokegs <command> -h     options of one command, with defaults\n\n"
             << "Commands:\n";
@@ -40,8 +42,7 @@ void PrintUsage() {
 
 int main(int argc, char** argv) {
   using namespace smokegs;
-  if (argc < 2 || std::string(argv[1]) == "help" || std::string(argv[1]) == "-h" ||
-      std::string(argv[1]) == "--help") {
+  if (argc < 2 || std::string(argv[1]) == "help" || std::string(argv[1]) == "-h" || std::string(argv[1]) == "--help") {
     PrintUsage();
     return argc < 2 ? 1 : 0;
   }

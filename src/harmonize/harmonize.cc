@@ -8,9 +8,9 @@
 
 #include <opencv2/imgproc.hpp>
 
-#include "smokegs/io/view_names.h"
 #include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"
+#include "smokegs/io/view_names.h"
 
 namespace smokegs {
 
@@ -78,8 +78,7 @@ RgbImage GaussianBlur(const RgbImage& image, double sigma, double truncate) {
   const int radius = std::max(1, static_cast<int>(std::ceil(truncate * sigma)));
   const cv::Mat kernel = cv::getGaussianKernel(2 * radius + 1, sigma, CV_32F);
   cv::Mat out;
-  cv::sepFilter2D(ToMat(image), out, CV_32F, kernel, kernel, cv::Point(-1, -1), 0.0,
-                  cv::BORDER_REPLICATE);
+  cv::sepFilter2D(ToMat(image), out, CV_32F, kernel, kernel, cv::Point(-1, -1), 0.0, cv::BORDER_REPLICATE);
   return RgbFromMat(out);
 }
 
@@ -135,8 +134,8 @@ double DonorContrastRatio(const RgbImage& source, const RgbImage& donor) {
   return LightnessContrastRatio(ComputeChannelStats(RgbToLab(source)), ComputeChannelStats(RgbToLab(donor)));
 }
 
-RgbImage HarmonizeView(const RgbImage& source, const std::vector<RgbImage>& donors,
-                       const HarmonizeOptions& options, std::vector<bool>* kept) {
+RgbImage HarmonizeView(const RgbImage& source, const std::vector<RgbImage>& donors, const HarmonizeOptions& options,
+                       std::vector<bool>* kept) {
   options.Check();
   const LabImage source_lab = RgbToLab(source);
   const ChannelStats source_stats = ComputeChannelStats(source_lab);
@@ -152,8 +151,7 @@ RgbImage HarmonizeView(const RgbImage& source, const std::vector<RgbImage>& dono
   for (size_t i = 0; i < donors.size(); ++i) {
     CheckSameSize(source, donors[i]);
     const ChannelStats stats = need_stats ? ComputeChannelStats(RgbToLab(donors[i])) : ChannelStats{};
-    if (options.min_donor_contrast > 0.0 &&
-        LightnessContrastRatio(source_stats, stats) < options.min_donor_contrast) {
+    if (options.min_donor_contrast > 0.0 && LightnessContrastRatio(source_stats, stats) < options.min_donor_contrast) {
       if (kept) (*kept)[i] = false;
       continue;
     }
@@ -172,9 +170,9 @@ RgbImage HarmonizeView(const RgbImage& source, const std::vector<RgbImage>& dono
   if (options.darkest_lightness) {
     // Smoke and the pseudo-clean gamma only add light, so every render's error in L* is
     // one-sided: take L*'s mean and std from the darkest of the averaged renders.
-    const ChannelStats& darkest = *std::min_element(
-        render_stats.begin(), render_stats.end(),
-        [](const ChannelStats& a, const ChannelStats& b) { return a.mean[0] < b.mean[0]; });
+    const ChannelStats& darkest =
+        *std::min_element(render_stats.begin(), render_stats.end(),
+                          [](const ChannelStats& a, const ChannelStats& b) { return a.mean[0] < b.mean[0]; });
     reference_stats.mean[0] = darkest.mean[0];
     reference_stats.stddev[0] = darkest.stddev[0];
   }
@@ -190,8 +188,8 @@ std::string HarmonizedFileName(const std::string& source_name, const std::string
 
 HarmonizeSummary HarmonizeFolders(const std::filesystem::path& source_dir,
                                   const std::vector<std::filesystem::path>& donor_dirs,
-                                  const std::filesystem::path& output_dir,
-                                  const HarmonizeOptions& options, bool allow_missing) {
+                                  const std::filesystem::path& output_dir, const HarmonizeOptions& options,
+                                  bool allow_missing) {
   options.Check();
   CheckOutputNotInsideInput(output_dir, source_dir);
   for (const auto& d : donor_dirs) CheckOutputNotInsideInput(output_dir, d);
@@ -234,8 +232,8 @@ HarmonizeSummary HarmonizeFolders(const std::filesystem::path& source_dir,
       if (donor_images.back().width != source.width || donor_images.back().height != source.height) {
         throw FileError(p, "is " + std::to_string(donor_images.back().width) + "x" +
                                std::to_string(donor_images.back().height) + " but the source render " +
-                               view.source_path.filename().string() + " is " +
-                               std::to_string(source.width) + "x" + std::to_string(source.height));
+                               view.source_path.filename().string() + " is " + std::to_string(source.width) + "x" +
+                               std::to_string(source.height));
       }
     }
     std::vector<bool> kept;
@@ -250,8 +248,10 @@ HarmonizeSummary HarmonizeFolders(const std::filesystem::path& source_dir,
       }
     }
     const auto out_path = output_dir / view.name;
-    if (options.format == "png") WritePng(out_path, result, options.png_bit_depth);
-    else WriteJpeg(out_path, result, options.Jpeg());
+    if (options.format == "png")
+      WritePng(out_path, result, options.png_bit_depth);
+    else
+      WriteJpeg(out_path, result, options.Jpeg());
   }
   return summary;
 }

@@ -11,9 +11,8 @@ namespace {
 
 using Mat3 = std::array<std::array<double, 3>, 3>;
 
-constexpr Mat3 kXyzFromRgb = {{{0.412453, 0.357580, 0.180423},
-                               {0.212671, 0.715160, 0.072169},
-                               {0.019334, 0.119193, 0.950227}}};
+constexpr Mat3 kXyzFromRgb = {
+    {{0.412453, 0.357580, 0.180423}, {0.212671, 0.715160, 0.072169}, {0.019334, 0.119193, 0.950227}}};
 constexpr double kWhite[3] = {0.95047, 1.0, 1.08883};
 
 // skimage computes rgb_from_xyz = linalg.inv(xyz_from_rgb) in double; so do we.
@@ -53,13 +52,9 @@ const Constants& K() {
   return constants;
 }
 
-inline float SrgbToLinear(float c) {
-  return c > 0.04045f ? std::pow((c + 0.055f) / 1.055f, 2.4f) : c / 12.92f;
-}
+inline float SrgbToLinear(float c) { return c > 0.04045f ? std::pow((c + 0.055f) / 1.055f, 2.4f) : c / 12.92f; }
 
-inline float LinearToSrgb(float c) {
-  return c > 0.0031308f ? 1.055f * std::pow(c, 1.f / 2.4f) - 0.055f : c * 12.92f;
-}
+inline float LinearToSrgb(float c) { return c > 0.0031308f ? 1.055f * std::pow(c, 1.f / 2.4f) - 0.055f : c * 12.92f; }
 
 inline float LabF(float t) { return t > 0.008856f ? std::cbrt(t) : 7.787f * t + 16.f / 116.f; }
 
@@ -75,8 +70,7 @@ void SrgbToLab(const float rgb[3], float lab[3]) {
   const float lin[3] = {SrgbToLinear(rgb[0]), SrgbToLinear(rgb[1]), SrgbToLinear(rgb[2])};
   float f[3];
   for (int r = 0; r < 3; ++r) {
-    const float t = k.xyz_from_rgb[r][0] * lin[0] + k.xyz_from_rgb[r][1] * lin[1] +
-                    k.xyz_from_rgb[r][2] * lin[2];
+    const float t = k.xyz_from_rgb[r][0] * lin[0] + k.xyz_from_rgb[r][1] * lin[1] + k.xyz_from_rgb[r][2] * lin[2];
     f[r] = LabF(t);
   }
   lab[0] = 116.f * f[1] - 16.f;
@@ -92,8 +86,7 @@ void LabToSrgb(const float lab[3], float rgb[3]) {
   if (fz < 0.f) fz = 0.f;  // skimage clamps negative z (with a warning)
   const float t[3] = {LabFInverse(fx), LabFInverse(fy), LabFInverse(fz)};
   for (int r = 0; r < 3; ++r) {
-    const float lin = k.rgb_from_xyz[r][0] * t[0] + k.rgb_from_xyz[r][1] * t[1] +
-                      k.rgb_from_xyz[r][2] * t[2];
+    const float lin = k.rgb_from_xyz[r][0] * t[0] + k.rgb_from_xyz[r][1] * t[1] + k.rgb_from_xyz[r][2] * t[2];
     rgb[r] = LinearToSrgb(lin);
   }
 }

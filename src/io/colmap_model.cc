@@ -155,13 +155,12 @@ void Reconstruction::Validate(const std::string& source) const {
     const CameraModelInfo* m = FindCameraModel(cam.model_id);
     if (!m) fail("camera " + std::to_string(id) + " has unknown model id " + std::to_string(cam.model_id));
     if (int(cam.params.size()) != m->num_params) {
-      fail("camera " + std::to_string(id) + " (" + m->name + ") has " +
-           std::to_string(cam.params.size()) + " parameters, the model needs " +
-           std::to_string(m->num_params) + " (" + m->params_info + ")");
+      fail("camera " + std::to_string(id) + " (" + m->name + ") has " + std::to_string(cam.params.size()) +
+           " parameters, the model needs " + std::to_string(m->num_params) + " (" + m->params_info + ")");
     }
     if (cam.width == 0 || cam.height == 0 || cam.width > (1u << 20) || cam.height > (1u << 20)) {
-      fail("camera " + std::to_string(id) + " has an invalid size " + std::to_string(cam.width) +
-           "x" + std::to_string(cam.height));
+      fail("camera " + std::to_string(id) + " has an invalid size " + std::to_string(cam.width) + "x" +
+           std::to_string(cam.height));
     }
     for (double p : cam.params) {
       if (!std::isfinite(p)) fail("camera " + std::to_string(id) + " has a non-finite parameter");
@@ -199,9 +198,8 @@ void Reconstruction::Validate(const std::string& source) const {
         fail("point3D " + std::to_string(id) + " track names missing image " + std::to_string(t.image_id));
       }
       if (t.point2D_idx >= it->second.points2D.size()) {
-        fail("point3D " + std::to_string(id) + " track names point2D " + std::to_string(t.point2D_idx) +
-             " of image " + std::to_string(t.image_id) + ", which has only " +
-             std::to_string(it->second.points2D.size()));
+        fail("point3D " + std::to_string(id) + " track names point2D " + std::to_string(t.point2D_idx) + " of image " +
+             std::to_string(t.image_id) + ", which has only " + std::to_string(it->second.points2D.size()));
       }
     }
   }
@@ -227,10 +225,7 @@ const Image* Reconstruction::FindImageByName(const std::string& name) const {
 // ---------------------------------------------------------------------------
 // Binary format
 // ---------------------------------------------------------------------------
-namespace {
-
-
-}  // namespace
+namespace {}  // namespace
 
 void ParseCamerasBinary(std::string_view bytes, const fs::path& path, Reconstruction* model) {
   BinaryReader in(bytes, path);
@@ -254,7 +249,6 @@ void ParseCamerasBinary(std::string_view bytes, const fs::path& path, Reconstruc
   }
   in.ExpectEnd();
 }
-
 
 void ParseImagesBinary(std::string_view bytes, const fs::path& path, Reconstruction* model) {
   BinaryReader in(bytes, path);
@@ -280,7 +274,6 @@ void ParseImagesBinary(std::string_view bytes, const fs::path& path, Reconstruct
   }
   in.ExpectEnd();
 }
-
 
 void ParsePoints3DBinary(std::string_view bytes, const fs::path& path, Reconstruction* model) {
   BinaryReader in(bytes, path);
@@ -411,7 +404,6 @@ void ParseCamerasText(std::string_view bytes, const fs::path& path, Reconstructi
   }
 }
 
-
 void ParseImagesText(std::string_view bytes, const fs::path& path, Reconstruction* model) {
   TextReader in(bytes, path);
   std::string line;
@@ -456,7 +448,6 @@ void ParseImagesText(std::string_view bytes, const fs::path& path, Reconstructio
   }
 }
 
-
 void ParsePoints3DText(std::string_view bytes, const fs::path& path, Reconstruction* model) {
   TextReader in(bytes, path);
   std::string line;
@@ -479,7 +470,6 @@ void ParsePoints3DText(std::string_view bytes, const fs::path& path, Reconstruct
   }
 }
 
-
 // ---------------------------------------------------------------------------
 // Public readers / writers
 // ---------------------------------------------------------------------------
@@ -495,8 +485,7 @@ ModelFormat DetectModelFormat(const fs::path& dir) {
   if (has_all(".bin")) return ModelFormat::kBinary;
   if (has_all(".txt")) return ModelFormat::kText;
   std::string found;
-  for (const char* f : {"cameras.bin", "images.bin", "points3D.bin", "cameras.txt", "images.txt",
-                        "points3D.txt"}) {
+  for (const char* f : {"cameras.bin", "images.bin", "points3D.bin", "cameras.txt", "images.txt", "points3D.txt"}) {
     if (fs::exists(dir / f, ec)) found += std::string(found.empty() ? "" : ", ") + f;
   }
   throw FileError(dir, "not a COLMAP model: needs cameras, images and points3D as .bin or .txt" +
@@ -522,8 +511,7 @@ Reconstruction ReadReconstructionText(const fs::path& dir) {
 }
 
 Reconstruction ReadReconstruction(const fs::path& dir) {
-  return DetectModelFormat(dir) == ModelFormat::kBinary ? ReadReconstructionBinary(dir)
-                                                         : ReadReconstructionText(dir);
+  return DetectModelFormat(dir) == ModelFormat::kBinary ? ReadReconstructionBinary(dir) : ReadReconstructionText(dir);
 }
 
 ModelStatistics ComputeModelStatistics(const Reconstruction& model) {
@@ -532,8 +520,7 @@ ModelStatistics ComputeModelStatistics(const Reconstruction& model) {
   s.num_images = model.images.size();
   s.num_points3D = model.points3D.size();
   for (const auto& [id, img] : model.images) s.num_observations += img.NumPoints3D();
-  s.mean_observations_per_image =
-      s.num_images ? double(s.num_observations) / double(s.num_images) : 0.0;
+  s.mean_observations_per_image = s.num_images ? double(s.num_observations) / double(s.num_images) : 0.0;
   s.mean_track_length = s.num_points3D ? double(s.num_observations) / double(s.num_points3D) : 0.0;
   double err = 0;
   size_t n = 0;
@@ -657,8 +644,10 @@ void WriteReconstructionText(const Reconstruction& model, const fs::path& dir) {
 }
 
 void WriteReconstruction(const Reconstruction& model, const fs::path& dir, ModelFormat format) {
-  if (format == ModelFormat::kBinary) WriteReconstructionBinary(model, dir);
-  else WriteReconstructionText(model, dir);
+  if (format == ModelFormat::kBinary)
+    WriteReconstructionBinary(model, dir);
+  else
+    WriteReconstructionText(model, dir);
 }
 
 fs::path ResolveModelPath(const fs::path& path, std::string* note) {
@@ -680,8 +669,9 @@ fs::path ResolveModelPath(const fs::path& path, std::string* note) {
     }
   }
   if (candidates.empty()) {
-    throw FileError(path, "no COLMAP model here: expected cameras/images/points3D (.bin or .txt) "
-                          "in this folder or in a subfolder such as 0/");
+    throw FileError(path,
+                    "no COLMAP model here: expected cameras/images/points3D (.bin or .txt) "
+                    "in this folder or in a subfolder such as 0/");
   }
   std::sort(candidates.begin(), candidates.end());
   fs::path best;
@@ -696,8 +686,8 @@ fs::path ResolveModelPath(const fs::path& path, std::string* note) {
     }
   }
   if (note && candidates.size() > 1) {
-    *note = "found " + std::to_string(candidates.size()) + " models in " + path.string() + " (" +
-            summary + " registered images); using " + best.string();
+    *note = "found " + std::to_string(candidates.size()) + " models in " + path.string() + " (" + summary +
+            " registered images); using " + best.string();
   }
   return best;
 }

@@ -22,8 +22,7 @@ namespace {
 fs::path TempPathFor(const fs::path& path) {
   static std::atomic<uint64_t> counter{0};
   const std::string stem = path.stem().string();
-  const std::string unique = ".tmp-" + std::to_string(::getpid()) + "-" +
-                             std::to_string(counter.fetch_add(1));
+  const std::string unique = ".tmp-" + std::to_string(::getpid()) + "-" + std::to_string(counter.fetch_add(1));
   return path.parent_path() / ("." + stem + unique + path.extension().string());
 }
 
@@ -72,8 +71,7 @@ void WriteFileAtomic(const fs::path& path, std::string_view bytes) {
   });
 }
 
-void WriteFileAtomicVia(const fs::path& path,
-                        const std::function<void(const fs::path& temp_path)>& write) {
+void WriteFileAtomicVia(const fs::path& path, const std::function<void(const fs::path& temp_path)>& write) {
   const fs::path parent = path.parent_path().empty() ? fs::path(".") : path.parent_path();
   std::error_code ec;
   if (!fs::is_directory(parent, ec)) {
@@ -139,8 +137,8 @@ std::string ToLowerAscii(std::string text) {
 std::string LowerExtension(const fs::path& path) { return ToLowerAscii(path.extension().string()); }
 
 bool IsImageExtension(const std::string& lower_ext) {
-  return lower_ext == ".jpg" || lower_ext == ".jpeg" || lower_ext == ".png" ||
-         lower_ext == ".tif" || lower_ext == ".tiff" || lower_ext == ".bmp";
+  return lower_ext == ".jpg" || lower_ext == ".jpeg" || lower_ext == ".png" || lower_ext == ".tif" ||
+         lower_ext == ".tiff" || lower_ext == ".bmp";
 }
 
 std::vector<fs::path> ListImageFiles(const fs::path& dir) {

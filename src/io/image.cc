@@ -29,8 +29,8 @@ void JpegErrorExit(j_common_ptr cinfo) {
 
 // Encodes interleaved 8-bit RGB into JPEG bytes. Kept free of C++ objects with
 // destructors between setjmp and longjmp.
-bool EncodeJpeg(const uint8_t* rgb, int width, int height, const JpegOptions& options,
-                unsigned char** out, unsigned long* out_size, char* message) {
+bool EncodeJpeg(const uint8_t* rgb, int width, int height, const JpegOptions& options, unsigned char** out,
+                unsigned long* out_size, char* message) {
   jpeg_compress_struct cinfo;
   JpegErrorManager err;
   cinfo.err = jpeg_std_error(&err.base);
@@ -89,8 +89,7 @@ void WriteEncoded(const std::filesystem::path& path, const std::string& ext, con
     throw FileError(path, std::string("encoding failed: ") + e.what());
   }
   if (!ok) throw FileError(path, "encoding failed");
-  WriteFileAtomic(path, std::string_view(reinterpret_cast<const char*>(buffer.data()),
-                                         buffer.size()));
+  WriteFileAtomic(path, std::string_view(reinterpret_cast<const char*>(buffer.data()), buffer.size()));
 }
 
 }  // namespace
@@ -108,10 +107,16 @@ RgbImage ReadImage(const std::filesystem::path& path, ImageFileInfo* info) {
   const int depth = raw.depth();
   double scale = 1.0;
   int bits = 8;
-  if (depth == CV_8U) scale = 1.0 / 255.0;
-  else if (depth == CV_16U) { scale = 1.0 / 65535.0; bits = 16; }
-  else if (depth == CV_32F) { scale = 1.0; bits = 32; }
-  else throw FileError(path, "unsupported pixel depth (expected 8-bit, 16-bit or float)");
+  if (depth == CV_8U)
+    scale = 1.0 / 255.0;
+  else if (depth == CV_16U) {
+    scale = 1.0 / 65535.0;
+    bits = 16;
+  } else if (depth == CV_32F) {
+    scale = 1.0;
+    bits = 32;
+  } else
+    throw FileError(path, "unsupported pixel depth (expected 8-bit, 16-bit or float)");
   cv::Mat rgb;
   switch (raw.channels()) {
     case 1: cv::cvtColor(raw, rgb, cv::COLOR_GRAY2RGB); break;
@@ -143,8 +148,7 @@ void ReadImageSize(const std::filesystem::path& path, int* width, int* height) {
 void WriteJpeg(const std::filesystem::path& path, const RgbImage& image, const JpegOptions& options) {
   CheckWritable(path, image.width, image.height);
   if (options.quality < 1 || options.quality > 100) throw FileError(path, "JPEG quality must be 1..100");
-  if (options.chroma_subsampling != 444 && options.chroma_subsampling != 422 &&
-      options.chroma_subsampling != 420) {
+  if (options.chroma_subsampling != 444 && options.chroma_subsampling != 422 && options.chroma_subsampling != 420) {
     throw FileError(path, "JPEG chroma subsampling must be 444, 422 or 420");
   }
   const std::vector<uint8_t> rgb = To8BitRgb(image);
@@ -185,9 +189,12 @@ void WritePng(const std::filesystem::path& path, const RgbImage& image, int bit_
 
 void WriteImage(const std::filesystem::path& path, const RgbImage& image) {
   const std::string ext = LowerExtension(path);
-  if (ext == ".jpg" || ext == ".jpeg") WriteJpeg(path, image);
-  else if (ext == ".png") WritePng(path, image);
-  else throw FileError(path, "unsupported output image extension '" + ext + "' (use .png or .jpg)");
+  if (ext == ".jpg" || ext == ".jpeg")
+    WriteJpeg(path, image);
+  else if (ext == ".png")
+    WritePng(path, image);
+  else
+    throw FileError(path, "unsupported output image extension '" + ext + "' (use .png or .jpg)");
 }
 
 void WriteFloatTiff(const std::filesystem::path& path, const FloatImage& image) {

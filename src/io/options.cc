@@ -44,8 +44,7 @@ std::string OptionValueText(const OptionManager::Target& target) {
         if constexpr (std::is_same_v<T, OptionManager::Choice>) return p->get();
         if constexpr (std::is_same_v<T, double> || std::is_same_v<T, float>) {
           char buf[40];
-          std::snprintf(buf, sizeof buf, "%.*g", std::is_same_v<T, float> ? 9 : 17,
-                        static_cast<double>(*p));
+          std::snprintf(buf, sizeof buf, "%.*g", std::is_same_v<T, float> ? 9 : 17, static_cast<double>(*p));
           // Prefer the short form when it reads back to the same value.
           char shorter[40];
           std::snprintf(shorter, sizeof shorter, "%g", static_cast<double>(*p));
@@ -57,8 +56,14 @@ std::string OptionValueText(const OptionManager::Target& target) {
 }
 
 void ParseColorOption(const std::string& option, const std::string& text, float out[3]) {
-  if (text == "white") { out[0] = out[1] = out[2] = 1.f; return; }
-  if (text == "black") { out[0] = out[1] = out[2] = 0.f; return; }
+  if (text == "white") {
+    out[0] = out[1] = out[2] = 1.f;
+    return;
+  }
+  if (text == "black") {
+    out[0] = out[1] = out[2] = 0.f;
+    return;
+  }
   const auto parts = SplitList(text);
   if (parts.size() != 3) {
     throw Error("--" + option + " must be white, black or r,g,b in [0,1], got '" + text + "'");
@@ -95,8 +100,7 @@ void OptionManager::AddRequired(const std::string& name, Target target, const st
   Add(name, target, help, true);
 }
 
-void OptionManager::Add(const std::string& name, Target target, const std::string& help,
-                        bool required) {
+void OptionManager::Add(const std::string& name, Target target, const std::string& help, bool required) {
   for (const Option& o : options_) {
     if (o.name == name) throw Error("option --" + name + " registered twice");
   }
@@ -120,9 +124,12 @@ void OptionManager::Assign(Option& option, const std::string& value) {
           p->set(value);
         } else if constexpr (std::is_same_v<T, bool>) {
           const std::string v = ToLowerAscii(value);
-          if (v == "1" || v == "true" || v == "yes" || v == "on") *p = true;
-          else if (v == "0" || v == "false" || v == "no" || v == "off") *p = false;
-          else throw Error(where + "expected 0/1 or true/false, got '" + value + "'");
+          if (v == "1" || v == "true" || v == "yes" || v == "on")
+            *p = true;
+          else if (v == "0" || v == "false" || v == "no" || v == "off")
+            *p = false;
+          else
+            throw Error(where + "expected 0/1 or true/false, got '" + value + "'");
         } else if constexpr (std::is_same_v<T, int>) {
           int parsed = 0;
           const auto [end, ec] = std::from_chars(value.data(), value.data() + value.size(), parsed);
@@ -154,8 +161,7 @@ bool OptionManager::Parse(const std::vector<std::string>& args) {
     const std::string& arg = args[i];
     if (arg == "-h" || arg == "--help") return false;
     if (arg.rfind("--", 0) != 0 || arg.size() == 2) {
-      throw Error("unexpected argument '" + arg + "' (options are --name value; see smokegs " +
-                  command_ + " -h)");
+      throw Error("unexpected argument '" + arg + "' (options are --name value; see smokegs " + command_ + " -h)");
     }
     std::string name = arg.substr(2);
     std::string value;
@@ -165,11 +171,9 @@ bool OptionManager::Parse(const std::vector<std::string>& args) {
       name = name.substr(0, eq);
       has_value = true;
     }
-    auto it = std::find_if(options_.begin(), options_.end(),
-                           [&](const Option& o) { return o.name == name; });
+    auto it = std::find_if(options_.begin(), options_.end(), [&](const Option& o) { return o.name == name; });
     if (it == options_.end()) {
-      throw Error("unknown option --" + name + " for smokegs " + command_ + " (see smokegs " +
-                  command_ + " -h)");
+      throw Error("unknown option --" + name + " for smokegs " + command_ + " (see smokegs " + command_ + " -h)");
     }
     if (!has_value) {
       if (i + 1 >= args.size()) throw Error("option --" + name + " needs a value");
@@ -182,8 +186,8 @@ bool OptionManager::Parse(const std::vector<std::string>& args) {
     if (o.required && !o.set) missing += (missing.empty() ? "--" : ", --") + o.name;
   }
   if (!missing.empty()) {
-    throw Error("smokegs " + command_ + ": missing required option(s) " + missing +
-                " (see smokegs " + command_ + " -h)");
+    throw Error("smokegs " + command_ + ": missing required option(s) " + missing + " (see smokegs " + command_ +
+                " -h)");
   }
   return true;
 }
@@ -208,13 +212,16 @@ std::string OptionManager::Help() const {
       if (!sec.empty()) out << "\n  [" << sec << "]\n";
     }
     out << "  --" << o.name << " <" << TypeName(o.target) << ">";
-    if (o.required) out << " (required)";
-    else out << " (default: " << (o.default_text.empty() ? "\"\"" : o.default_text) << ")";
+    if (o.required)
+      out << " (required)";
+    else
+      out << " (default: " << (o.default_text.empty() ? "\"\"" : o.default_text) << ")";
     out << "\n";
     if (!o.help.empty()) {
       // Multi-line help: every line indented under its option.
       std::string help = o.help;
-      for (size_t at = help.find('\n'); at != std::string::npos; at = help.find('\n', at + 7)) help.replace(at, 1, "\n      ");
+      for (size_t at = help.find('\n'); at != std::string::npos; at = help.find('\n', at + 7))
+        help.replace(at, 1, "\n      ");
       out << "      " << help << "\n";
     }
   }

@@ -28,7 +28,9 @@ void CheckPinhole(const Reconstruction& model, const fs::path& source) {
       throw FileError(source, "camera " + std::to_string(id) + " uses the " + cam.ModelName() +
                                   " model with non-zero distortion; SmokeGS needs pinhole images. "
                                   "Undistort first: `colmap image_undistorter --image_path IMAGES "
-                                  "--input_path " + source.string() + " --output_path DENSE` (or "
+                                  "--input_path " +
+                                  source.string() +
+                                  " --output_path DENSE` (or "
                                   "`smokegs undistort` for OpenCV-type models) and use DENSE/images "
                                   "with DENSE/sparse");
     }
@@ -57,11 +59,17 @@ std::vector<View> TransformsPoses(const fs::path& json, const fs::path& image_di
     const std::string& file_path = transforms.frames[i].file_path;
     fs::path resolved;
     for (const fs::path& base : {json.parent_path() / file_path, image_dir / fs::path(file_path).filename()}) {
-      if (IsFile(base)) { resolved = base; break; }
+      if (IsFile(base)) {
+        resolved = base;
+        break;
+      }
       for (const char* ext : {".JPG", ".jpg", ".png", ".PNG", ".jpeg"}) {
         fs::path c = base;
         c += ext;
-        if (IsFile(c)) { resolved = c; break; }
+        if (IsFile(c)) {
+          resolved = c;
+          break;
+        }
       }
       if (!resolved.empty()) break;
     }
@@ -74,8 +82,7 @@ std::vector<View> TransformsPoses(const fs::path& json, const fs::path& image_di
 }
 
 void SortByName(std::vector<View>* views) {
-  std::stable_sort(views->begin(), views->end(),
-                   [](const View& a, const View& b) { return a.name < b.name; });
+  std::stable_sort(views->begin(), views->end(), [](const View& a, const View& b) { return a.name < b.name; });
 }
 
 }  // namespace
@@ -104,15 +111,14 @@ std::vector<SfmPoint> PointsOf(const Reconstruction& model) {
   std::vector<SfmPoint> points;
   points.reserve(model.points3D.size());
   for (const auto& [id, p] : model.points3D) {
-    points.push_back({Eigen::Vector3d(p.xyz[0], p.xyz[1], p.xyz[2]),
-                      Eigen::Vector3f(p.rgb[0], p.rgb[1], p.rgb[2]) / 255.f});
+    points.push_back(
+        {Eigen::Vector3d(p.xyz[0], p.xyz[1], p.xyz[2]), Eigen::Vector3f(p.rgb[0], p.rgb[1], p.rgb[2]) / 255.f});
   }
   return points;
 }
 
 bool IsRealX3DScene(const fs::path& dir) {
-  return IsDir(dir / "train") &&
-         (IsFile(dir / "transforms_train.json") || IsDir(dir / "sparse"));
+  return IsDir(dir / "train") && (IsFile(dir / "transforms_train.json") || IsDir(dir / "sparse"));
 }
 
 Scene LoadRealX3DScene(const fs::path& dir) {
@@ -145,7 +151,10 @@ Scene LoadRealX3DScene(const fs::path& dir) {
     std::vector<fs::path> clean;
     for (const View& v : scene.train_views) {
       const fs::path p = dir / "val" / v.name;
-      if (!IsFile(p)) { clean.clear(); break; }
+      if (!IsFile(p)) {
+        clean.clear();
+        break;
+      }
       clean.push_back(p);
     }
     if (clean.empty()) scene.notes.push_back("val/ does not hold every train image; no clean train references");

@@ -22,8 +22,7 @@ struct IntrinsicFields {
   std::optional<double> k1, k2, k3, k4, p1, p2;
 };
 
-std::optional<double> GetNumber(const json& j, const char* key, const fs::path& path,
-                                const std::string& where) {
+std::optional<double> GetNumber(const json& j, const char* key, const fs::path& path, const std::string& where) {
   if (!j.contains(key)) return std::nullopt;
   const json& v = j.at(key);
   if (!v.is_number()) throw FileError(path, where + "'" + key + "' must be a number");
@@ -103,7 +102,8 @@ Transforms ParseTransforms(std::string_view text, const fs::path& path) {
     const json& m = frame["transform_matrix"];
     if (m.size() != 4 && m.size() != 3) throw FileError(path, where + "transform_matrix must be 4x4 or 3x4");
     for (size_t r = 0; r < m.size(); ++r) {
-      if (!m[r].is_array() || m[r].size() != 4) throw FileError(path, where + "transform_matrix rows must have 4 numbers");
+      if (!m[r].is_array() || m[r].size() != 4)
+        throw FileError(path, where + "transform_matrix rows must have 4 numbers");
       for (int c = 0; c < 4; ++c) {
         if (!m[r][c].is_number()) throw FileError(path, where + "transform_matrix has a non-number");
         const double v = m[r][c].get<double>();
@@ -114,8 +114,9 @@ Transforms ParseTransforms(std::string_view text, const fs::path& path) {
     const IntrinsicFields in = ReadIntrinsics(frame, path, where, shared);
     for (const auto& k : {in.k1, in.k2, in.k3, in.k4, in.p1, in.p2}) {
       if (k && *k != 0.0) {
-        throw FileError(path, where + "has lens distortion (k1/k2/k3/k4/p1/p2); undistort the images "
-                                      "first (e.g. colmap image_undistorter) and use a pinhole model");
+        throw FileError(path, where +
+                                  "has lens distortion (k1/k2/k3/k4/p1/p2); undistort the images "
+                                  "first (e.g. colmap image_undistorter) and use a pinhole model");
       }
     }
     if (!in.w || !in.h) {
@@ -139,12 +140,18 @@ Transforms ParseTransforms(std::string_view text, const fs::path& path) {
     }
     if (f.camera.width <= 0 || f.camera.height <= 0) throw FileError(path, where + "image size must be positive");
     const double W = f.camera.width, H = f.camera.height;
-    if (in.fl_x) f.camera.fx = *in.fl_x;
-    else if (in.angle_x) f.camera.fx = 0.5 * W / std::tan(0.5 * *in.angle_x);
-    else throw FileError(path, where + "needs 'fl_x' or 'camera_angle_x'");
-    if (in.fl_y) f.camera.fy = *in.fl_y;
-    else if (in.angle_y) f.camera.fy = 0.5 * H / std::tan(0.5 * *in.angle_y);
-    else f.camera.fy = f.camera.fx;
+    if (in.fl_x)
+      f.camera.fx = *in.fl_x;
+    else if (in.angle_x)
+      f.camera.fx = 0.5 * W / std::tan(0.5 * *in.angle_x);
+    else
+      throw FileError(path, where + "needs 'fl_x' or 'camera_angle_x'");
+    if (in.fl_y)
+      f.camera.fy = *in.fl_y;
+    else if (in.angle_y)
+      f.camera.fy = 0.5 * H / std::tan(0.5 * *in.angle_y);
+    else
+      f.camera.fy = f.camera.fx;
     f.camera.cx = in.cx.value_or(0.5 * W);
     f.camera.cy = in.cy.value_or(0.5 * H);
     if (!(f.camera.fx > 0) || !(f.camera.fy > 0) || !std::isfinite(f.camera.fx) || !std::isfinite(f.camera.fy)) {
@@ -162,8 +169,7 @@ void WriteTransforms(const Transforms& transforms, const fs::path& path) {
   for (const auto& f : transforms.frames) {
     const auto& a = f.camera;
     const auto& b = transforms.frames.front().camera;
-    if (a.width != b.width || a.height != b.height || a.fx != b.fx || a.fy != b.fy || a.cx != b.cx ||
-        a.cy != b.cy) {
+    if (a.width != b.width || a.height != b.height || a.fx != b.fx || a.fy != b.fy || a.cx != b.cx || a.cy != b.cy) {
       shared = false;
     }
   }
@@ -217,8 +223,7 @@ void OpenGlC2WToOpenCvPose(const Eigen::Matrix4d& c2w_gl, Eigen::Matrix3d* R, Ei
 }
 
 std::vector<View> ViewsFromTransforms(const Transforms& transforms, const fs::path& json_path,
-                                      const TransformsReadOptions& options,
-                                      std::vector<std::string>* warnings) {
+                                      const TransformsReadOptions& options, std::vector<std::string>* warnings) {
   std::vector<View> views;
   for (const TransformsFrame& f : transforms.frames) {
     View v;
@@ -256,8 +261,8 @@ Reconstruction ReconstructionFromViews(const std::vector<View>& views) {
   std::map<std::tuple<int, int, double, double, double, double>, uint32_t> camera_ids;
   uint32_t next_image = 1;
   for (const View& v : views) {
-    const auto key = std::make_tuple(v.camera.width, v.camera.height, v.camera.fx, v.camera.fy,
-                                     v.camera.cx, v.camera.cy);
+    const auto key =
+        std::make_tuple(v.camera.width, v.camera.height, v.camera.fx, v.camera.fy, v.camera.cx, v.camera.cy);
     auto it = camera_ids.find(key);
     if (it == camera_ids.end()) {
       Camera cam;

@@ -43,8 +43,8 @@ std::map<std::string, std::filesystem::path> IndexImagesByViewKey(const std::fil
     const std::string key = ViewKey(file.filename().string());
     auto [it, inserted] = index.emplace(key, file);
     if (!inserted) {
-      throw FileError(dir, "two images name the same view '" + key + "': " +
-                               it->second.filename().string() + " and " + file.filename().string());
+      throw FileError(dir, "two images name the same view '" + key + "': " + it->second.filename().string() + " and " +
+                               file.filename().string());
     }
   }
   return index;

@@ -11,8 +11,8 @@
 #include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"
 #include "smokegs/io/scene.h"
-#include "smokegs/pipeline/stage.h"
 #include "smokegs/pipeline/report.h"
+#include "smokegs/pipeline/stage.h"
 
 namespace smokegs::pipeline {
 namespace fs = std::filesystem;
@@ -28,7 +28,8 @@ std::string ShellQuote(const std::string& s) {
 std::vector<std::pair<std::string, fs::path>> SceneWorkspaces(const BatchOptions& o) {
   std::vector<std::pair<std::string, fs::path>> out;
   for (const fs::path& scene : FindScenes(o.scenes_root)) {
-    out.push_back({fs::relative(scene, o.scenes_root).string(), SceneWorkspace(o.scenes_root, o.workspace_root, scene)});
+    out.push_back(
+        {fs::relative(scene, o.scenes_root).string(), SceneWorkspace(o.scenes_root, o.workspace_root, scene)});
   }
   return out;
 }
@@ -50,7 +51,8 @@ std::vector<fs::path> FindScenes(const fs::path& root) {
     }
   }
   std::sort(scenes.begin(), scenes.end());
-  if (scenes.empty()) throw FileError(root, "no RealX3D scenes (train/ + transforms_*.json or sparse/0) found here or one level down");
+  if (scenes.empty())
+    throw FileError(root, "no RealX3D scenes (train/ + transforms_*.json or sparse/0) found here or one level down");
   return scenes;
 }
 
@@ -80,13 +82,14 @@ std::vector<BatchSceneResult> RunBatch(const BatchOptions& o, const fs::path& sm
         std::lock_guard<std::mutex> guard(mutex);
         if (next >= scenes.size()) return;
         i = next++;
-        if (log) log("batch: scene " + std::to_string(i + 1) + "/" + std::to_string(scenes.size()) + " " + scenes[i].string());
+        if (log)
+          log("batch: scene " + std::to_string(i + 1) + "/" + std::to_string(scenes.size()) + " " + scenes[i].string());
       }
       BatchSceneResult& r = results[i];
       r.scene = scenes[i];
       r.workspace = SceneWorkspace(o.scenes_root, o.workspace_root, scenes[i]);
-      std::vector<std::string> argv = {smokegs.string(), "pipeline", "--scene_path", scenes[i].string(),
-                                       "--workspace_path", r.workspace.string()};
+      std::vector<std::string> argv = {smokegs.string(),   "pipeline",         "--scene_path",
+                                       scenes[i].string(), "--workspace_path", r.workspace.string()};
       argv.insert(argv.end(), o.pipeline_args.begin(), o.pipeline_args.end());
       const fs::path log_path = r.workspace / "pipeline.log";
       try {
@@ -101,7 +104,8 @@ std::vector<BatchSceneResult> RunBatch(const BatchOptions& o, const fs::path& sm
       if (log) {
         char buf[64];
         std::snprintf(buf, sizeof(buf), " (%.0f s)", r.seconds);
-        log("batch: " + fs::relative(scenes[i], o.scenes_root).string() + (r.ok ? ": done" + std::string(buf) : ": FAILED: " + r.error));
+        log("batch: " + fs::relative(scenes[i], o.scenes_root).string() +
+            (r.ok ? ": done" + std::string(buf) : ": FAILED: " + r.error));
       }
     }
   };
@@ -126,9 +130,15 @@ std::string SlurmScript(const BatchOptions& o, const fs::path& smokegs, const st
        "# Each task runs `smokegs pipeline` in its own workspace; re-submitting resumes\n"
        "# finished and interrupted scenes (stage manifests).\n"
        "set -euo pipefail\n"
-       "SMOKEGS=" << ShellQuote(fs::absolute(smokegs).string()) << "\n"
-       "SCENES_ROOT=" << ShellQuote(fs::absolute(o.scenes_root).string()) << "\n"
-       "WORKSPACE_ROOT=" << ShellQuote(fs::absolute(o.workspace_root).string()) << "\n"
+       "SMOKEGS="
+    << ShellQuote(fs::absolute(smokegs).string())
+    << "\n"
+       "SCENES_ROOT="
+    << ShellQuote(fs::absolute(o.scenes_root).string())
+    << "\n"
+       "WORKSPACE_ROOT="
+    << ShellQuote(fs::absolute(o.workspace_root).string())
+    << "\n"
        "SCENES=(\n";
   for (const fs::path& scene : scenes) s << "  " << ShellQuote(fs::relative(scene, o.scenes_root).string()) << "\n";
   s << ")\n"
@@ -142,7 +152,8 @@ std::string SlurmScript(const BatchOptions& o, const fs::path& smokegs, const st
        "  exit 0\n"
        "fi\n"
        "if [ \"${1:-}\" = summarize ]; then\n"
-       "  exec \"$SMOKEGS\" batch --scenes_root \"$SCENES_ROOT\" --workspace_root \"$WORKSPACE_ROOT\" --summarize_only 1\n"
+       "  exec \"$SMOKEGS\" batch --scenes_root \"$SCENES_ROOT\" --workspace_root \"$WORKSPACE_ROOT\" --summarize_only "
+       "1\n"
        "fi\n"
        "SCENE=\"${SCENES[$SLURM_ARRAY_TASK_ID]}\"\n"
        "exec \"$SMOKEGS\" pipeline --scene_path \"$SCENES_ROOT/$SCENE\" --workspace_path \"$WORKSPACE_ROOT/$SCENE\""

@@ -125,7 +125,8 @@ const EnumTable<PoseSource>& PoseSources() {
 }
 
 const EnumTable<RefineMode>& RefineModes() {
-  static const EnumTable<RefineMode> table = {{RefineMode::kAuto, "auto"}, {RefineMode::kOn, "on"}, {RefineMode::kOff, "off"}};
+  static const EnumTable<RefineMode> table = {
+      {RefineMode::kAuto, "auto"}, {RefineMode::kOn, "on"}, {RefineMode::kOff, "off"}};
   return table;
 }
 
@@ -147,7 +148,8 @@ void PipelineOptions::Check() const {
     }
   }
   for (const std::string& b : baselines) {
-    if (b != "vanilla" && b != "oracle") throw Error("--Pipeline.baselines: unknown baseline '" + b + "' (vanilla, oracle)");
+    if (b != "vanilla" && b != "oracle")
+      throw Error("--Pipeline.baselines: unknown baseline '" + b + "' (vanilla, oracle)");
   }
   if (iterations <= 0 || donor_iterations <= 0) throw Error("--Pipeline iteration counts must be > 0");
   if (checkpoint_every <= 0) throw Error("--Pipeline.checkpoint_every must be > 0");
@@ -163,7 +165,7 @@ struct SceneFacts {
   bool has_clean_train = false;
   fs::path reference_dir;  // clean test views (empty: nothing to evaluate against)
   fs::path train_images;
-  fs::path cameras;  // the training cameras' model (or JSON), for refine and priors
+  fs::path cameras;                            // the training cameras' model (or JSON), for refine and priors
   std::vector<fs::path> inputs, clean_inputs;  // hashed by content: the smoky frames + cameras; the clean frames
   std::string test_cameras;                    // what render's --input_path reads
 };
@@ -208,7 +210,8 @@ class StagePlan {
     AddDehaze();
     if (AnyDonor(o_, &splat::TrainBranchTraits::ensemble_prior)) AddDehazeEnsemble();
     if (o_.poses == PoseSource::kSfm) AddSfm();
-    AddTrainAndRender("source", SceneArgs(false), o_.iterations, {pose_stage_}, "clean-only 3DGS on the pseudo-clean frames");
+    AddTrainAndRender("source", SceneArgs(false), o_.iterations, {pose_stage_},
+                      "clean-only 3DGS on the pseudo-clean frames");
     if (o_.refine == RefineMode::kOn || (o_.refine == RefineMode::kAuto && o_.poses == PoseSource::kSfm)) AddRefine();
     if (AnyDonor(o_, &splat::TrainBranchTraits::depth_prior)) AddPriors();
     for (const std::string& branch : o_.donors) AddDonor(branch);
@@ -245,12 +248,15 @@ class StagePlan {
   void AddDehaze() {
     Args a{"dehaze", "--image_path", facts_.train_images.string(), "--output_path", pseudo_clean_};
     Append(a, Section(o_, "Dehaze"));
-    stages_.push_back({.name = "dehaze", .commands = {a}, .inputs = facts_.inputs,
+    stages_.push_back({.name = "dehaze",
+                       .commands = {a},
+                       .inputs = facts_.inputs,
                        .summary = "dark channel prior on the smoky frames"});
   }
 
   void AddDehazeEnsemble() {
-    Stage st{.name = "dehaze_ensemble", .depends_on = {"dehaze"},
+    Stage st{.name = "dehaze_ensemble",
+             .depends_on = {"dehaze"},
              .summary = "DCP variants (patch 7 and 31) for the depth_ensemble clean prior"};
     for (int patch : {7, 31}) {
       const std::string out = Path("dehaze_ensemble/p" + std::to_string(patch));
@@ -267,19 +273,21 @@ class StagePlan {
   void AddSfm() {
     Args sfm{"sfm", "--image_path", pseudo_clean_, "--workspace_path", Path("sfm/colmap")};
     Append(sfm, Section(o_, "SfM"));
-    Args align{"model_aligner", "--input_path", Path("sfm/colmap/sparse/0"), "--ref_path", cameras_.string(),
-               "--output_path", Path("sfm/aligned")};
+    Args align{"model_aligner",   "--input_path",  Path("sfm/colmap/sparse/0"), "--ref_path",
+               cameras_.string(), "--output_path", Path("sfm/aligned")};
     Append(align, Section(o_, "Align"));
-    stages_.push_back({.name = "sfm", .commands = {sfm, align}, .depends_on = {"dehaze"},
+    stages_.push_back({.name = "sfm",
+                       .commands = {sfm, align},
+                       .depends_on = {"dehaze"},
                        .summary = "COLMAP SfM on the pseudo-clean frames, Sim3 to the given cameras"});
     cameras_ = ws_ / "sfm" / "aligned";
     pose_stage_ = cameras_stage_ = "sfm";
   }
 
   // 3. (and the donors, baselines) A trainer run and its render of the test cameras.
-  void AddTrainAndRender(const std::string& name, const Args& train_args, int iterations, const std::vector<std::string>& deps,
-                         const std::string& summary, const std::set<std::string>& drop_train = {},
-                         const std::vector<fs::path>& stage_inputs = {}) {
+  void AddTrainAndRender(const std::string& name, const Args& train_args, int iterations,
+                         const std::vector<std::string>& deps, const std::string& summary,
+                         const std::set<std::string>& drop_train = {}, const std::vector<fs::path>& stage_inputs = {}) {
     Args train{"train", "--output_path", Path(name + "/model"), "--resume", "1"};
     Append(train, train_args);
     Append(train, Section(o_, "Train", drop_train));
@@ -289,19 +297,26 @@ class StagePlan {
     if (!HasPassThrough(o_, "--Train.checkpoint_every")) {
       Append(train, {"--Train.checkpoint_every", std::to_string(o_.checkpoint_every)});
     }
-    Args render{"render", "--model_path", Path(name + "/model"), "--input_path", facts_.test_cameras,
-                "--output_path", Path(name + "/" + layout::kRender)};
+    Args render{"render",
+                "--model_path",
+                Path(name + "/model"),
+                "--input_path",
+                facts_.test_cameras,
+                "--output_path",
+                Path(name + "/" + layout::kRender)};
     Append(render, Section(o_, "Render"));
-    stages_.push_back({.name = name, .commands = {train, render}, .depends_on = deps, .inputs = stage_inputs,
-                       .summary = summary});
+    stages_.push_back(
+        {.name = name, .commands = {train, render}, .depends_on = deps, .inputs = stage_inputs, .summary = summary});
   }
 
   // 4. Camera refinement against the source model (Ceres).
   void AddRefine() {
-    Args r{"refine", "--model_path", Path("source/model"), "--image_path", pseudo_clean_, "--input_path", cameras_.string(),
-           "--output_path", Path("refine"), "--Refine.jacobian", "analytic"};
+    Args r{"refine",          "--model_path",  Path("source/model"), "--image_path",      pseudo_clean_, "--input_path",
+           cameras_.string(), "--output_path", Path("refine"),       "--Refine.jacobian", "analytic"};
     Append(r, Section(o_, "Refine", {"--Refine.jacobian"}));
-    stages_.push_back({.name = "refine", .commands = {r}, .depends_on = {"source"},
+    stages_.push_back({.name = "refine",
+                       .commands = {r},
+                       .depends_on = {"source"},
                        .summary = "photometric camera + exposure refinement (Ceres)"});
     cameras_ = ws_ / "refine" / "sparse";
     cameras_stage_ = "refine";
@@ -310,11 +325,18 @@ class StagePlan {
   // 5. Depth priors: Embree ray casting of the source model, sparse COLMAP depth.
   void AddPriors() {
     const bool json_cameras = cameras_ == scene_ / "transforms_train.json";
-    Args d{"depth_prior", "--model_path", Path("source/model"), "--input_path",
-           json_cameras ? scene_.string() : cameras_.string(), "--output_path", Path("priors")};
+    Args d{"depth_prior",
+           "--model_path",
+           Path("source/model"),
+           "--input_path",
+           json_cameras ? scene_.string() : cameras_.string(),
+           "--output_path",
+           Path("priors")};
     if (json_cameras) Append(d, {"--DepthPrior.split", "train"});
     Append(d, Section(o_, "DepthPrior"));
-    stages_.push_back({.name = "priors", .commands = {d}, .depends_on = {"source", cameras_stage_},
+    stages_.push_back({.name = "priors",
+                       .commands = {d},
+                       .depends_on = {"source", cameras_stage_},
                        .summary = "ray-cast depth of the source model + sparse depth"});
   }
 
@@ -322,7 +344,8 @@ class StagePlan {
   void AddDonor(const std::string& branch) {
     const splat::TrainBranchTraits& traits = DonorTraits(branch);
     Args a = SceneArgs(true);
-    Append(a, {"--Train.branch", branch, "--Train.pseudo_clean_path", traits.ensemble_prior ? ensemble_clean_ : pseudo_clean_});
+    Append(a, {"--Train.branch", branch, "--Train.pseudo_clean_path",
+               traits.ensemble_prior ? ensemble_clean_ : pseudo_clean_});
     std::vector<std::string> deps = {"source", cameras_stage_};
     if (traits.depth_prior) {
       Append(a, {"--Train.depth_prior_path", Path("priors")});
@@ -339,20 +362,25 @@ class StagePlan {
   void AddDonorPool() {
     stages_.push_back({.name = "donor_pool",
                        .in_process = [renders = donor_renders_](const fs::path& dir) { WriteDonorPool(renders, dir); },
-                       .depends_on = donor_stages_, .summary = "geometric mean of the donors' test renders"});
+                       .depends_on = donor_stages_,
+                       .summary = "geometric mean of the donors' test renders"});
   }
 
   // 7. Harmonization -> WS/final/ (names as the scene's test images).
   void AddFinal() {
     std::string refs;
     for (const fs::path& d : donor_renders_) refs += (refs.empty() ? "" : ",") + d.string();
-    Args h{"harmonize", "--source_path", SourceRenders().string(), "--reference_paths", refs, "--output_path", Path("final")};
+    Args h{"harmonize",     "--source_path", SourceRenders().string(), "--reference_paths", refs,
+           "--output_path", Path("final")};
     Append(h, Section(o_, "Harmonize"));
     std::vector<std::string> deps = donor_stages_;
     deps.push_back("source");
-    stages_.push_back({.name = "final", .commands = {h},
-                       .in_process = [views = facts_.test_views](const fs::path& dir) { RenameToTestNames(dir, views); },
-                       .depends_on = deps, .summary = "LAB Reinhard harmonization against the donor ensemble"});
+    stages_.push_back(
+        {.name = "final",
+         .commands = {h},
+         .in_process = [views = facts_.test_views](const fs::path& dir) { RenameToTestNames(dir, views); },
+         .depends_on = deps,
+         .summary = "LAB Reinhard harmonization against the donor ensemble"});
   }
 
   // 7b. Diagnostic that READS THE REFERENCE (never a result): the source render
@@ -360,15 +388,23 @@ class StagePlan {
   // blur and JPEG as final. final vs color_oracle shows how much of the remaining error
   // is global colour, i.e. what a perfect clean-colour estimate would give.
   void AddColorOracle() {
-    Args h{"harmonize", "--source_path", SourceRenders().string(), "--reference_paths", facts_.reference_dir.string(),
-           "--output_path", Path(kColorOracleStage)};
+    Args h{"harmonize",
+           "--source_path",
+           SourceRenders().string(),
+           "--reference_paths",
+           facts_.reference_dir.string(),
+           "--output_path",
+           Path(kColorOracleStage)};
     // The clean view is the only "donor" here: the veil test must not drop it.
     Append(h, Section(o_, "Harmonize", {"--Harmonize.include_source", "--Harmonize.min_donor_contrast"}));
     Append(h, {"--Harmonize.include_source", "0"});
-    stages_.push_back({.name = kColorOracleStage, .commands = {h},
-                       .in_process = [views = facts_.test_views](const fs::path& dir) { RenameToTestNames(dir, views); },
-                       .depends_on = {"source"}, .inputs = {facts_.reference_dir},
-                       .summary = "DIAGNOSTIC (reads the clean references): source render with the reference's LAB statistics"});
+    stages_.push_back(
+        {.name = kColorOracleStage,
+         .commands = {h},
+         .in_process = [views = facts_.test_views](const fs::path& dir) { RenameToTestNames(dir, views); },
+         .depends_on = {"source"},
+         .inputs = {facts_.reference_dir},
+         .summary = "DIAGNOSTIC (reads the clean references): source render with the reference's LAB statistics"});
   }
 
   // 8. Baselines: plain 3DGS on the smoky frames, and on the clean ones (oracle).
@@ -387,18 +423,22 @@ class StagePlan {
                              : Args{"--image_path", facts_.train_images.string(), "--input_path", cameras_.string()};
       if (b == "oracle") Append(a, {"--Train.clean_targets", "1"});
       // Baselines use the given cameras (or the SfM ones), not the pseudo-clean frames.
-      const std::vector<std::string> deps = o_.poses == PoseSource::kSfm ? std::vector<std::string>{"sfm"} : std::vector<std::string>{};
-      AddTrainAndRender("baselines/" + b, a, o_.iterations, deps,
-                        b == "vanilla" ? "baseline: plain 3DGS on the smoky frames" : "oracle: 3DGS on the clean frames",
-                        {}, b == "oracle" ? oracle_inputs : facts_.inputs);
+      const std::vector<std::string> deps =
+          o_.poses == PoseSource::kSfm ? std::vector<std::string>{"sfm"} : std::vector<std::string>{};
+      AddTrainAndRender(
+          "baselines/" + b, a, o_.iterations, deps,
+          b == "vanilla" ? "baseline: plain 3DGS on the smoky frames" : "oracle: 3DGS on the clean frames", {},
+          b == "oracle" ? oracle_inputs : facts_.inputs);
       baselines_.push_back(b);
     }
   }
 
   // The rendered methods, in the order of the tables: name -> folder of its test views.
   std::vector<std::pair<std::string, std::string>> Evaluated() const {
-    std::vector<std::pair<std::string, std::string>> out = {{"final", Path("final")}, {"source", SourceRenders().string()}};
-    for (const std::string& b : o_.donors) out.push_back({"donor_" + b, layout::RenderRgbDir(ws_ / "donors" / b).string()});
+    std::vector<std::pair<std::string, std::string>> out = {{"final", Path("final")},
+                                                            {"source", SourceRenders().string()}};
+    for (const std::string& b : o_.donors)
+      out.push_back({"donor_" + b, layout::RenderRgbDir(ws_ / "donors" / b).string()});
     if (!donor_renders_.empty()) out.push_back({"donor_pool", (ws_ / "donor_pool" / layout::kRgb).string()});
     if (!facts_.reference_dir.empty()) out.push_back({"color_oracle", Path(kColorOracleStage)});
     for (const std::string& b : baselines_) out.push_back({b, layout::RenderRgbDir(ws_ / "baselines" / b).string()});
@@ -407,12 +447,15 @@ class StagePlan {
 
   // 9. Evaluation against the clean references.
   void AddEval() {
-    Stage st{.name = "eval", .depends_on = StageNames(), .inputs = {facts_.reference_dir},
+    Stage st{.name = "eval",
+             .depends_on = StageNames(),
+             .inputs = {facts_.reference_dir},
              .summary = "PSNR / SSIM / LPIPS against the clean test views"};
     std::vector<std::string> names;
     for (const auto& [name, pred] : Evaluated()) {
-      Args e{"evaluate", "--pred_path", pred, "--ref_path", facts_.reference_dir.string(), "--output_path", Path("eval/" + name),
-             "--Eval.scene_name", name};
+      Args e{
+          "evaluate",           "--pred_path",       pred, "--ref_path", facts_.reference_dir.string(), "--output_path",
+          Path("eval/" + name), "--Eval.scene_name", name};
       if (!o_.lpips_model.empty()) Append(e, {"--Eval.lpips_model", o_.lpips_model});
       Append(e, Section(o_, "Eval", {"--Eval.scene_name"}));
       st.commands.push_back(e);
@@ -429,10 +472,12 @@ class StagePlan {
     std::vector<std::pair<std::string, fs::path>> panels;
     for (const auto& [name, pred] : Evaluated()) panels.push_back({name, pred});
     stages_.push_back({.name = "report",
-                       .in_process = [ws = ws_, scene_name, panels, refs = facts_.reference_dir](const fs::path& dir) {
-                         WriteSceneReport(ws, scene_name, panels, refs, dir / "report.html");
-                       },
-                       .depends_on = StageNames(), .summary = "self-contained HTML report"});
+                       .in_process =
+                           [ws = ws_, scene_name, panels, refs = facts_.reference_dir](const fs::path& dir) {
+                             WriteSceneReport(ws, scene_name, panels, refs, dir / "report.html");
+                           },
+                       .depends_on = StageNames(),
+                       .summary = "self-contained HTML report"});
   }
 
   const PipelineOptions& o_;

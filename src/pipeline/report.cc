@@ -9,10 +9,10 @@
 #include <sstream>
 
 #include "smokegs/eval/plots.h"
-#include "smokegs/io/view_names.h"
 #include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"
 #include "smokegs/io/image.h"
+#include "smokegs/io/view_names.h"
 
 namespace smokegs::pipeline {
 namespace fs = std::filesystem;
@@ -51,10 +51,10 @@ std::string StageTableHtml(const json& stages) {
   double total = 0;
   for (const json& s : stages) {
     total += NumberOr(s.value("seconds", json()), 0);
-    h << "<tr><td>" << XmlEscape(s.value("stage", "")) << "</td><td>" << XmlEscape(s.value("status", ""))
-      << "</td><td>" << Number(s.value("seconds", json()), 1) << "</td><td>"
-      << (s.contains("peak_rss_bytes") ? Number(json(s["peak_rss_bytes"].get<double>() / 1e6), 0) : "–")
-      << "</td><td>" << XmlEscape(s.value("summary", "")) << "</td></tr>";
+    h << "<tr><td>" << XmlEscape(s.value("stage", "")) << "</td><td>" << XmlEscape(s.value("status", "")) << "</td><td>"
+      << Number(s.value("seconds", json()), 1) << "</td><td>"
+      << (s.contains("peak_rss_bytes") ? Number(json(s["peak_rss_bytes"].get<double>() / 1e6), 0) : "–") << "</td><td>"
+      << XmlEscape(s.value("summary", "")) << "</td></tr>";
   }
   h << "<tr><td>total</td><td></td><td>" << Number(json(total), 1) << "</td><td></td><td></td></tr></table>";
   return h.str();
@@ -107,8 +107,11 @@ json WriteEvalSummary(const fs::path& workspace, const std::vector<std::string>&
     const fs::path file = workspace / "eval" / m / "results.json";
     if (!fs::exists(file)) continue;
     const json r = json::parse(ReadFileToString(file));
-    json row = {{"name", m}, {"PSNR", r.value("PSNR", json())}, {"SSIM", r.value("SSIM", json())},
-                {"LPIPS", r.value("LPIPS", json())}, {"num_views", r.value("num_views", 0)}};
+    json row = {{"name", m},
+                {"PSNR", r.value("PSNR", json())},
+                {"SSIM", r.value("SSIM", json())},
+                {"LPIPS", r.value("LPIPS", json())},
+                {"num_views", r.value("num_views", 0)}};
     if (IsReferenceDiagnostic(m)) row["diagnostic"] = kReferenceDiagnosticNote;
     summary["methods"].push_back(row);
     if (r.contains("ssim_window") && !summary.contains("ssim_window")) {
@@ -159,9 +162,8 @@ json CollectStageManifests(const fs::path& workspace) {
     }
     if (it.depth() >= 2) it.disable_recursion_pending();
   }
-  std::sort(stages.begin(), stages.end(), [](const json& a, const json& b) {
-    return a.value("started", "") < b.value("started", "");
-  });
+  std::sort(stages.begin(), stages.end(),
+            [](const json& a, const json& b) { return a.value("started", "") < b.value("started", ""); });
   return json(stages);
 }
 
@@ -181,14 +183,16 @@ void WriteSceneReport(const fs::path& workspace, const std::string& scene_name,
     chart.y_label = "PSNR (dB)";
     chart.groups = {scene_name};
     for (const json& m : summary["methods"]) {
-      h << "<tr" << (m["name"] == "final" ? " class=\"best\"" : "") << "><td>" << XmlEscape(MethodLabel(m.value("name", "")))
-        << "</td><td>" << Number(m["PSNR"], 2) << "</td><td>" << Number(m["SSIM"], 4) << "</td><td>"
-        << Number(m["LPIPS"], 4) << "</td><td>" << m.value("num_views", 0) << "</td></tr>";
+      h << "<tr" << (m["name"] == "final" ? " class=\"best\"" : "") << "><td>"
+        << XmlEscape(MethodLabel(m.value("name", ""))) << "</td><td>" << Number(m["PSNR"], 2) << "</td><td>"
+        << Number(m["SSIM"], 4) << "</td><td>" << Number(m["LPIPS"], 4) << "</td><td>" << m.value("num_views", 0)
+        << "</td></tr>";
       chart.series.push_back(MethodLabel(m.value("name", "")));
       chart.values.push_back({NumberOr(m["PSNR"], NAN)});
     }
     h << "</table>";
-    if (HasReferenceDiagnostic(summary["methods"])) h << "<p class=\"note\">" << XmlEscape(kReferenceDiagnosticNote) << "</p>";
+    if (HasReferenceDiagnostic(summary["methods"]))
+      h << "<p class=\"note\">" << XmlEscape(kReferenceDiagnosticNote) << "</p>";
     if (summary.contains("psnr_gain_over_vanilla")) {
       h << "<p>final − vanilla 3DGS: <b>" << Number(summary["psnr_gain_over_vanilla"], 2) << " dB</b></p>";
     }
@@ -200,10 +204,11 @@ void WriteSceneReport(const fs::path& workspace, const std::string& scene_name,
   std::vector<std::pair<std::string, std::map<std::string, fs::path>>> indexed;
   for (const auto& [name, dir] : panels) {
     if (name.rfind("donor_", 0) == 0 && name != "donor_pool") continue;  // donors individually: table only
-    if (IsReferenceDiagnostic(name)) continue;  // diagnostics: table only
+    if (IsReferenceDiagnostic(name)) continue;                           // diagnostics: table only
     if (fs::exists(dir)) indexed.push_back({name, IndexImagesByViewKey(dir)});
   }
-  if (!reference_dir.empty() && fs::exists(reference_dir)) indexed.push_back({"reference", IndexImagesByViewKey(reference_dir)});
+  if (!reference_dir.empty() && fs::exists(reference_dir))
+    indexed.push_back({"reference", IndexImagesByViewKey(reference_dir)});
   if (!indexed.empty()) {
     h << "<h2>Comparison strips</h2>";
     int shown = 0;
@@ -224,7 +229,8 @@ void WriteSceneReport(const fs::path& workspace, const std::string& scene_name,
   WriteFileAtomic(html_path, h.str());
 }
 
-json WriteBatchSummary(const std::vector<std::pair<std::string, fs::path>>& scene_workspaces, const fs::path& output_dir) {
+json WriteBatchSummary(const std::vector<std::pair<std::string, fs::path>>& scene_workspaces,
+                       const fs::path& output_dir) {
   EnsureDirectory(output_dir);
   std::vector<std::string> methods;
   std::map<std::string, std::map<std::string, json>> rows;  // scene -> method -> entry
@@ -311,11 +317,13 @@ json WriteBatchSummary(const std::vector<std::pair<std::string, fs::path>>& scen
   for (const json& e : table["scenes"]) {
     const std::string scene = e["scene"];
     h << "<tr><td>" << XmlEscape(scene) << "</td>";
-    for (const std::string& m : methods) h << "<td>" << Number(e[m]["PSNR"], 2) << "</td><td>" << Number(e[m]["SSIM"], 4) << "</td>";
+    for (const std::string& m : methods)
+      h << "<td>" << Number(e[m]["PSNR"], 2) << "</td><td>" << Number(e[m]["SSIM"], 4) << "</td>";
     h << "</tr>";
   }
   h << "<tr class=\"best\"><td>mean</td>";
-  for (const std::string& m : methods) h << "<td>" << Number(mean[m]["PSNR"], 2) << "</td><td>" << Number(mean[m]["SSIM"], 4) << "</td>";
+  for (const std::string& m : methods)
+    h << "<td>" << Number(mean[m]["PSNR"], 2) << "</td><td>" << Number(mean[m]["SSIM"], 4) << "</td>";
   h << "</tr></table>";
   if (HasReferenceDiagnostic(json(methods))) h << "<p class=\"note\">" << XmlEscape(kReferenceDiagnosticNote) << "</p>";
   if (!chart.groups.empty() && !methods.empty()) h << BarChartSvg(chart, 960, 400);

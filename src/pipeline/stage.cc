@@ -55,8 +55,9 @@ void CheckStageFolderIsOurs(const fs::path& dir) {
     throw FileError(dir, "is in the way of a pipeline stage folder; move it or choose another --workspace_path");
   }
   if (!fs::exists(dir / "manifest.json", ec) && !fs::is_empty(dir, ec)) {
-    throw FileError(dir, "exists but is not a SmokeGS stage folder (no manifest.json), so the pipeline will "
-                         "not clear it; move it or choose another --workspace_path");
+    throw FileError(dir,
+                    "exists but is not a SmokeGS stage folder (no manifest.json), so the pipeline will "
+                    "not clear it; move it or choose another --workspace_path");
   }
 }
 
@@ -167,8 +168,9 @@ std::vector<StageRecord> StageRunner::Run(const std::vector<Stage>& stages, cons
       log_(counter + stage.name + (action == StageAction::kResume ? ": resuming" : ": running") +
            (stage.summary.empty() ? "" : " -- " + stage.summary));
     }
-    nlohmann::json manifest = {{"stage", stage.name}, {"key", key}, {"status", "running"},
-                               {"summary", stage.summary}, {"commands", stage.commands}, {"depends_on", stage.depends_on},
+    nlohmann::json manifest = {{"stage", stage.name},        {"key", key},
+                               {"status", "running"},        {"summary", stage.summary},
+                               {"commands", stage.commands}, {"depends_on", stage.depends_on},
                                {"started", NowIso()}};
     WriteFileAtomic(dir / "manifest.json", manifest.dump(2) + "\n");
     const fs::path log_path = dir / "log.txt";

@@ -36,16 +36,15 @@ DepthErrorStats DepthErrorAccumulator::Stats() const {
 DepthErrorAccumulator CompareDepthMaps(const FloatImage& predicted, const FloatImage& reference) {
   if (predicted.width != reference.width || predicted.height != reference.height) {
     throw Error("depth comparison: predicted " + std::to_string(predicted.width) + "x" +
-                std::to_string(predicted.height) + " vs reference " + std::to_string(reference.width) +
-                "x" + std::to_string(reference.height));
+                std::to_string(predicted.height) + " vs reference " + std::to_string(reference.width) + "x" +
+                std::to_string(reference.height));
   }
   DepthErrorAccumulator acc;
   for (size_t i = 0; i < predicted.data.size(); ++i) acc.Add(predicted.data[i], reference.data[i]);
   return acc;
 }
 
-DepthErrorAccumulator CompareDepthAtSamples(const FloatImage& predicted,
-                                            const std::vector<DepthSample>& samples) {
+DepthErrorAccumulator CompareDepthAtSamples(const FloatImage& predicted, const std::vector<DepthSample>& samples) {
   DepthErrorAccumulator acc;
   for (const DepthSample& s : samples) {
     const int x = static_cast<int>(std::floor(s.u));

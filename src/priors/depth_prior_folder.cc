@@ -30,8 +30,11 @@ DepthCaster MakeCaster(const DepthPriorFolderOptions& o, nlohmann::json& manifes
   }
   const splat::GaussianModel model = splat::ReadModel(o.model_path);
   const Ellipsoids e = GaussiansToEllipsoids(model, o.ellipsoid);
-  manifest["source"] = {{"model", o.model_path}, {"gaussians", model.size()}, {"ellipsoids", e.size()},
-                        {"min_opacity", o.ellipsoid.min_opacity}, {"sigma_scale", o.ellipsoid.sigma_scale}};
+  manifest["source"] = {{"model", o.model_path},
+                        {"gaussians", model.size()},
+                        {"ellipsoids", e.size()},
+                        {"min_opacity", o.ellipsoid.min_opacity},
+                        {"sigma_scale", o.ellipsoid.sigma_scale}};
   summary.num_gaussians = model.size();
   summary.num_ellipsoids = e.size();
   return DepthCaster::FromEllipsoids(e);

@@ -30,14 +30,46 @@ class PlyValueReader {
       for (size_t i = 0; i < n / 2; ++i) std::swap(b[i], b[n - 1 - i]);
     }
     switch (t) {
-      case PlyType::kInt8: { int8_t v; std::memcpy(&v, b, 1); return v; }
-      case PlyType::kUint8: { uint8_t v; std::memcpy(&v, b, 1); return v; }
-      case PlyType::kInt16: { int16_t v; std::memcpy(&v, b, 2); return v; }
-      case PlyType::kUint16: { uint16_t v; std::memcpy(&v, b, 2); return v; }
-      case PlyType::kInt32: { int32_t v; std::memcpy(&v, b, 4); return v; }
-      case PlyType::kUint32: { uint32_t v; std::memcpy(&v, b, 4); return v; }
-      case PlyType::kFloat32: { float v; std::memcpy(&v, b, 4); return v; }
-      case PlyType::kFloat64: { double v; std::memcpy(&v, b, 8); return v; }
+      case PlyType::kInt8: {
+        int8_t v;
+        std::memcpy(&v, b, 1);
+        return v;
+      }
+      case PlyType::kUint8: {
+        uint8_t v;
+        std::memcpy(&v, b, 1);
+        return v;
+      }
+      case PlyType::kInt16: {
+        int16_t v;
+        std::memcpy(&v, b, 2);
+        return v;
+      }
+      case PlyType::kUint16: {
+        uint16_t v;
+        std::memcpy(&v, b, 2);
+        return v;
+      }
+      case PlyType::kInt32: {
+        int32_t v;
+        std::memcpy(&v, b, 4);
+        return v;
+      }
+      case PlyType::kUint32: {
+        uint32_t v;
+        std::memcpy(&v, b, 4);
+        return v;
+      }
+      case PlyType::kFloat32: {
+        float v;
+        std::memcpy(&v, b, 4);
+        return v;
+      }
+      case PlyType::kFloat64: {
+        double v;
+        std::memcpy(&v, b, 8);
+        return v;
+      }
     }
     return 0;
   }
@@ -52,13 +84,12 @@ void AddPolygon(const std::vector<int64_t>& poly, size_t num_vertices, const std
                 std::vector<Eigen::Vector3i>* triangles) {
   for (int64_t i : poly) {
     if (i < 0 || static_cast<size_t>(i) >= num_vertices) {
-      throw FileError(path, "face index " + std::to_string(i) + " out of range (" +
-                                std::to_string(num_vertices) + " vertices)");
+      throw FileError(
+          path, "face index " + std::to_string(i) + " out of range (" + std::to_string(num_vertices) + " vertices)");
     }
   }
   for (size_t k = 2; k < poly.size(); ++k) {
-    triangles->emplace_back(static_cast<int>(poly[0]), static_cast<int>(poly[k - 1]),
-                            static_cast<int>(poly[k]));
+    triangles->emplace_back(static_cast<int>(poly[0]), static_cast<int>(poly[k - 1]), static_cast<int>(poly[k]));
   }
 }
 

@@ -7,8 +7,8 @@
 
 namespace smokegs::priors {
 
-std::vector<DepthSample> ProjectTrackPoints(const Reconstruction& model, uint32_t image_id,
-                                            const View& view, float min_depth) {
+std::vector<DepthSample> ProjectTrackPoints(const Reconstruction& model, uint32_t image_id, const View& view,
+                                            float min_depth) {
   const auto it = model.images.find(image_id);
   if (it == model.images.end()) throw Error("sparse depth: no image with id " + std::to_string(image_id));
   const PinholeCamera& cam = view.camera;

@@ -34,15 +34,13 @@ void ExposureFitOptions::Check() const {
   if (min_samples < 2) throw Error("exposure min_samples must be >= 2");
 }
 
-ExposureFit FitAffineExposure(const RgbImage& source, const RgbImage& target,
-                              const ExposureFitOptions& options, const FloatImage* mask,
-                              const std::string& what) {
+ExposureFit FitAffineExposure(const RgbImage& source, const RgbImage& target, const ExposureFitOptions& options,
+                              const FloatImage* mask, const std::string& what) {
   options.Check();
   if (source.empty() || target.empty()) throw Error(what + ": empty image");
   if (source.width != target.width || source.height != target.height) {
-    throw Error(what + ": image sizes differ (" + std::to_string(source.width) + "x" +
-                std::to_string(source.height) + " vs " + std::to_string(target.width) + "x" +
-                std::to_string(target.height) + ")");
+    throw Error(what + ": image sizes differ (" + std::to_string(source.width) + "x" + std::to_string(source.height) +
+                " vs " + std::to_string(target.width) + "x" + std::to_string(target.height) + ")");
   }
   if (mask && (mask->width != source.width || mask->height != source.height)) {
     throw Error(what + ": mask size differs from the images");
@@ -64,8 +62,8 @@ ExposureFit FitAffineExposure(const RgbImage& source, const RgbImage& target,
   for (int c = 0; c < 3; ++c) {
     fit.num_samples[c] = xs[c].size();
     if (xs[c].size() < options.min_samples) {
-      throw Error(what + ": only " + std::to_string(xs[c].size()) + " unclipped " + kChannel[c] +
-                  " samples (need " + std::to_string(options.min_samples) + ")");
+      throw Error(what + ": only " + std::to_string(xs[c].size()) + " unclipped " + kChannel[c] + " samples (need " +
+                  std::to_string(options.min_samples) + ")");
     }
     double mean = 0, var = 0;
     for (float x : xs[c]) mean += x;
@@ -142,8 +140,8 @@ ExposureFit FitAffineExposure(const RgbImage& source, const RgbImage& target,
   return fit;
 }
 
-DonorAlignment AlignDonorExposure(const RgbImage& donor, const RgbImage& source,
-                                  const ExposureFitOptions& options, const std::string& what) {
+DonorAlignment AlignDonorExposure(const RgbImage& donor, const RgbImage& source, const ExposureFitOptions& options,
+                                  const std::string& what) {
   DonorAlignment a;
   a.fit = FitAffineExposure(donor, source, options, nullptr, what);
   a.aligned = a.fit.exposure.Applied(donor);

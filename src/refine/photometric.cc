@@ -86,10 +86,15 @@ Level Downsample(const Level& in) {
 // The problem at one pyramid level around the start pose (R0, t0).
 class LevelProblem {
  public:
-  LevelProblem(const splat::GaussianParams& gaussians, const PhotometricRefineOptions& options,
-               const Level& level, const Eigen::Matrix3d& R0, const Eigen::Vector3d& t0)
-      : gaussians_(gaussians), options_(options), level_(level), R0_(R0), t0_(t0),
-        robust_{glue::ParseRobustLoss(options.loss), options.loss_scale}, render_(options.render) {
+  LevelProblem(const splat::GaussianParams& gaussians, const PhotometricRefineOptions& options, const Level& level,
+               const Eigen::Matrix3d& R0, const Eigen::Vector3d& t0)
+      : gaussians_(gaussians),
+        options_(options),
+        level_(level),
+        R0_(R0),
+        t0_(t0),
+        robust_{glue::ParseRobustLoss(options.loss), options.loss_scale},
+        render_(options.render) {
     // Render with what the model stores (a degree-0 model with the default degree 3).
     const int stored = int(std::lround(std::sqrt(double(std::max(gaussians.sh_stride, 1))))) - 1;
     render_.sh_degree = std::min(render_.sh_degree, stored);
@@ -288,7 +293,8 @@ Eigen::Matrix3d LeftJacobianSO3(const Eigen::Vector3d& w) {
 }
 
 const EnumTable<RefineJacobian>& RefineJacobians() {
-  static const EnumTable<RefineJacobian> table = {{RefineJacobian::kNumeric, "numeric"}, {RefineJacobian::kAnalytic, "analytic"}};
+  static const EnumTable<RefineJacobian> table = {{RefineJacobian::kNumeric, "numeric"},
+                                                  {RefineJacobian::kAnalytic, "analytic"}};
   return table;
 }
 
@@ -304,9 +310,8 @@ void PhotometricRefineOptions::Check() const {
   render.Check();
 }
 
-double PhotometricCost(const splat::GaussianParams& gaussians, const View& view,
-                       const RgbImage& target, const PhotometricRefineOptions& options,
-                       const double x[12], double gradient[12]) {
+double PhotometricCost(const splat::GaussianParams& gaussians, const View& view, const RgbImage& target,
+                       const PhotometricRefineOptions& options, const double x[12], double gradient[12]) {
   options.Check();
   CheckInputs(gaussians, view, target);
   const Level level = FullLevel(view, target, options.clip_margin);
@@ -314,10 +319,8 @@ double PhotometricCost(const splat::GaussianParams& gaussians, const View& view,
   return problem.CostAndGradient(x, gradient);
 }
 
-ViewRefinement RefineViewPhotometric(const splat::GaussianParams& gaussians, const View& view,
-                                     const RgbImage& target,
-                                     const PhotometricRefineOptions& options,
-                                     const Exposure& initial_exposure) {
+ViewRefinement RefineViewPhotometric(const splat::GaussianParams& gaussians, const View& view, const RgbImage& target,
+                                     const PhotometricRefineOptions& options, const Exposure& initial_exposure) {
   options.Check();
   CheckInputs(gaussians, view, target);
   std::vector<Level> levels = {FullLevel(view, target, options.clip_margin)};
@@ -366,8 +369,8 @@ ViewRefinement RefineViewPhotometric(const splat::GaussianParams& gaussians, con
     if (depth == 0) {
       depth = problem.MeanDepth();
       if (problem.covered() < 0.1) {
-        throw Error(view.name + ": the model covers only " +
-                    std::to_string(int(100 * problem.covered())) + "% of the view");
+        throw Error(view.name + ": the model covers only " + std::to_string(int(100 * problem.covered())) +
+                    "% of the view");
       }
     }
     const double scale = double(1 << l);
@@ -409,7 +412,8 @@ ViewRefinement RefineViewPhotometric(const splat::GaussianParams& gaussians, con
       std::copy_n(x + 6, 3, gain);
       std::copy_n(x + 9, 3, bias);
     }
-    if (!report.usable) throw Error(view.name + ": Ceres failed at pyramid level " + std::to_string(l) + ": " + report.message);
+    if (!report.usable)
+      throw Error(view.name + ": Ceres failed at pyramid level " + std::to_string(l) + ": " + report.message);
     result.iterations += report.iterations;
     result.renders += problem.renders();
     const Eigen::Matrix3d E = ExpSO3(Eigen::Vector3d(xi[0], xi[1], xi[2]));

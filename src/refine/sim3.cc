@@ -72,16 +72,14 @@ Eigen::Matrix4d Sim3::Matrix() const {
   return m;
 }
 
-void CheckSim3Observable(const std::vector<Eigen::Vector3d>& src,
-                         const std::vector<Eigen::Vector3d>& dst, double collinear_ratio,
-                         const std::string& what) {
+void CheckSim3Observable(const std::vector<Eigen::Vector3d>& src, const std::vector<Eigen::Vector3d>& dst,
+                         double collinear_ratio, const std::string& what) {
   if (src.size() != dst.size()) {
-    throw Error(what + ": " + std::to_string(src.size()) + " source but " +
-                std::to_string(dst.size()) + " target points");
+    throw Error(what + ": " + std::to_string(src.size()) + " source but " + std::to_string(dst.size()) +
+                " target points");
   }
   if (src.size() < 3) {
-    throw Error(what + ": a similarity transform needs at least 3 matched cameras, got " +
-                std::to_string(src.size()));
+    throw Error(what + ": a similarity transform needs at least 3 matched cameras, got " + std::to_string(src.size()));
   }
   for (size_t i = 0; i < src.size(); ++i) {
     if (!src[i].allFinite() || !dst[i].allFinite()) {
@@ -89,17 +87,18 @@ void CheckSim3Observable(const std::vector<Eigen::Vector3d>& src,
     }
   }
   if (IsCollinear(src, collinear_ratio)) {
-    throw Error(what + ": the source camera centres are collinear (or coincident); the "
+    throw Error(what +
+                ": the source camera centres are collinear (or coincident); the "
                 "rotation about their line is unobservable");
   }
   if (IsCollinear(dst, collinear_ratio)) {
-    throw Error(what + ": the reference camera centres are collinear (or coincident); the "
+    throw Error(what +
+                ": the reference camera centres are collinear (or coincident); the "
                 "rotation about their line is unobservable");
   }
 }
 
-Sim3 EstimateSim3Umeyama(const std::vector<Eigen::Vector3d>& src,
-                         const std::vector<Eigen::Vector3d>& dst) {
+Sim3 EstimateSim3Umeyama(const std::vector<Eigen::Vector3d>& src, const std::vector<Eigen::Vector3d>& dst) {
   CheckSim3Observable(src, dst, 1e-3, "Umeyama");
   return Umeyama(src, dst);
 }
@@ -126,7 +125,8 @@ std::vector<size_t> InliersOf(const Sim3& s, const Points& src, const Points& ds
   return inliers;
 }
 
-void Select(const std::vector<size_t>& indices, const Points& src, const Points& dst, Points* sel_src, Points* sel_dst) {
+void Select(const std::vector<size_t>& indices, const Points& src, const Points& dst, Points* sel_src,
+            Points* sel_dst) {
   sel_src->clear();
   sel_dst->clear();
   for (size_t i : indices) {
@@ -173,8 +173,8 @@ std::vector<size_t> RansacInliers(const Points& src, const Points& dst, double m
 
 // One Ceres fit of result->sim3 to the matches `inliers`, with a Cauchy-type loss scaled
 // to their noise (1.5 x median error).
-void FitSim3(const Points& src, const Points& dst, const std::vector<size_t>& inliers, const Sim3AlignmentOptions& options,
-             bool first_round, Sim3AlignmentResult* result) {
+void FitSim3(const Points& src, const Points& dst, const std::vector<size_t>& inliers,
+             const Sim3AlignmentOptions& options, bool first_round, Sim3AlignmentResult* result) {
   Points fit_src, fit_dst;
   Select(inliers, src, dst, &fit_src, &fit_dst);
   std::vector<double> errs;
@@ -222,15 +222,13 @@ void ScoreAlignment(const Points& src, const Points& dst, Sim3AlignmentResult* r
 
 }  // namespace
 
-Sim3AlignmentResult AlignPointSets(const std::vector<Eigen::Vector3d>& src,
-                                   const std::vector<Eigen::Vector3d>& dst,
+Sim3AlignmentResult AlignPointSets(const std::vector<Eigen::Vector3d>& src, const std::vector<Eigen::Vector3d>& dst,
                                    const Sim3AlignmentOptions& options) {
   options.Check();
   CheckSim3Observable(src, dst, options.collinear_ratio, "Sim3 alignment");
   const size_t n = src.size();
   Sim3AlignmentResult result;
-  result.max_error = options.max_error > 0 ? options.max_error
-                                           : options.max_error_fraction * RmsSpread(dst);
+  result.max_error = options.max_error > 0 ? options.max_error : options.max_error_fraction * RmsSpread(dst);
   if (!(result.max_error > 0)) throw Error("Sim3 alignment: reference cameras have no spread");
 
   std::vector<size_t> inliers = RansacInliers(src, dst, result.max_error, options);
@@ -257,8 +255,7 @@ Sim3AlignmentResult AlignPointSets(const std::vector<Eigen::Vector3d>& src,
     if (relabelled == inliers) break;
     Points rs, rd;
     Select(relabelled, src, dst, &rs, &rd);
-    if (relabelled.size() < 3 || IsCollinear(rs, options.collinear_ratio) ||
-        IsCollinear(rd, options.collinear_ratio)) {
+    if (relabelled.size() < 3 || IsCollinear(rs, options.collinear_ratio) || IsCollinear(rd, options.collinear_ratio)) {
       break;  // keep the last well-posed fit; the result reports the inlier count
     }
     inliers = std::move(relabelled);
@@ -267,8 +264,7 @@ Sim3AlignmentResult AlignPointSets(const std::vector<Eigen::Vector3d>& src,
   return result;
 }
 
-std::vector<CameraCorrespondence> MatchCamerasByName(const Reconstruction& model,
-                                                     const std::vector<View>& reference) {
+std::vector<CameraCorrespondence> MatchCamerasByName(const Reconstruction& model, const std::vector<View>& reference) {
   auto collect = [&](auto key_of) {
     std::map<std::string, const View*> by_key;
     std::map<std::string, int> counts;
@@ -307,8 +303,7 @@ Reconstruction TransformReconstruction(const Reconstruction& model, const Sim3& 
 }
 
 ModelAlignment AlignModelToCameras(const Reconstruction& model, const std::vector<View>& reference,
-                                   const Sim3AlignmentOptions& options,
-                                   const std::string& model_name) {
+                                   const Sim3AlignmentOptions& options, const std::string& model_name) {
   ModelAlignment alignment;
   alignment.matches = MatchCamerasByName(model, reference);
   if (model.images.empty()) throw Error(model_name + ": the model has no images");

@@ -4,14 +4,12 @@
 
 namespace smokegs::splat {
 
-void AdamStep(float* params, const float* grads, size_t n, float lr, AdamState& state,
-              const AdamConfig& config) {
+void AdamStep(float* params, const float* grads, size_t n, float lr, AdamState& state, const AdamConfig& config) {
   AdamStepTwoRates(params, grads, 1, n, n, lr, lr, state, config);
 }
 
-void AdamStepTwoRates(float* params, const float* grads, size_t rows, size_t row_width,
-                      size_t head, float lr_head, float lr_tail, AdamState& state,
-                      const AdamConfig& config) {
+void AdamStepTwoRates(float* params, const float* grads, size_t rows, size_t row_width, size_t head, float lr_head,
+                      float lr_tail, AdamState& state, const AdamConfig& config) {
   const size_t n = rows * row_width;
   if (state.m.size() != n) state.Resize(n);
   ++state.step;

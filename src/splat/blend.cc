@@ -26,7 +26,7 @@ namespace {
 constexpr int kT = kTileSize;
 
 struct BlendConsts {
-  float pmin;         // -0.5 * sigma_cutoff^2
+  float pmin;  // -0.5 * sigma_cutoff^2
   float min_alpha, max_alpha, min_T;
 };
 
@@ -39,13 +39,10 @@ inline void RowRange(const Splat& s, int y0, int ny, int& r0, int& r1) {
 }
 
 // One Gaussian over one 16-pixel tile row (no early-out inside: selects only).
-__attribute__((always_inline)) inline void BlendRow(const Splat& s, float pyc,
-                                                    const float* __restrict xc,
-                                                    float* __restrict T, float* __restrict Cr,
-                                                    float* __restrict Cg, float* __restrict Cb,
-                                                    float* __restrict Dz, float* __restrict Wsum,
-                                                    float* __restrict act,
-                                                    int32_t* __restrict last, int32_t jj,
+__attribute__((always_inline)) inline void BlendRow(const Splat& s, float pyc, const float* __restrict xc,
+                                                    float* __restrict T, float* __restrict Cr, float* __restrict Cg,
+                                                    float* __restrict Cb, float* __restrict Dz, float* __restrict Wsum,
+                                                    float* __restrict act, int32_t* __restrict last, int32_t jj,
                                                     const BlendConsts& k) {
   const float dy = s.my - pyc;
   const float a = s.ca, bdy = s.cb * dy, cdy = -0.5f * s.cc * dy * dy;
@@ -56,8 +53,7 @@ __attribute__((always_inline)) inline void BlendRow(const Splat& s, float pyc,
     const float e = ExpPoly(power);
     float alpha = op * e;
     alpha = alpha < k.max_alpha ? alpha : k.max_alpha;
-    const bool ok = (act[x] != 0.0f) & (power <= 0.0f) & (power >= k.pmin) &
-                    (alpha >= k.min_alpha);
+    const bool ok = (act[x] != 0.0f) & (power <= 0.0f) & (power >= k.pmin) & (alpha >= k.min_alpha);
     const float Tx = T[x];
     const float Tn = Tx * (1.0f - alpha);
     const bool stop = ok & (Tn < k.min_T);
@@ -95,8 +91,7 @@ void BlendTile(RasterContext& ctx, int tile, const BlendConsts& k) {
   const int tx = tile % ctx.tiles_x, ty = tile / ctx.tiles_x;
   const int x0 = tx * kT, y0 = ty * kT;
   const int nx = std::min(kT, cam.width - x0), ny = std::min(kT, cam.height - y0);
-  alignas(64) float T[kT * kT], Cr[kT * kT], Cg[kT * kT], Cb[kT * kT], Dz[kT * kT],
-      Ws[kT * kT], act[kT * kT];
+  alignas(64) float T[kT * kT], Cr[kT * kT], Cg[kT * kT], Cb[kT * kT], Dz[kT * kT], Ws[kT * kT], act[kT * kT];
   alignas(64) int32_t last[kT * kT];
   alignas(64) float xc[kT];
   bool row_active[kT];
@@ -125,8 +120,8 @@ void BlendTile(RasterContext& ctx, int tile, const BlendConsts& k) {
     for (int r = r0; r <= r1; ++r) {
       if (!row_active[r]) continue;
       const int o = r * kT;
-      BlendRow(s, y0 + r + 0.5f, xc, T + o, Cr + o, Cg + o, Cb + o, Dz + o, Ws + o, act + o,
-               last + o, static_cast<int32_t>(j + 1), k);
+      BlendRow(s, y0 + r + 0.5f, xc, T + o, Cr + o, Cg + o, Cb + o, Dz + o, Ws + o, act + o, last + o,
+               static_cast<int32_t>(j + 1), k);
       ++rows;
     }
     if ((j + 1) % kCheckEvery == 0 && !UpdateActiveRows(act, row_active)) {
@@ -169,9 +164,8 @@ struct alignas(64) LaneGrads {
   float v[kPairGrads][kT];
 };
 
-__attribute__((always_inline)) inline void BackRow(const Splat& s, float pyc,
-                                                   const float* __restrict xc, BackPixels& px,
-                                                   int o, int32_t j, const BlendConsts& k,
+__attribute__((always_inline)) inline void BackRow(const Splat& s, float pyc, const float* __restrict xc,
+                                                   BackPixels& px, int o, int32_t j, const BlendConsts& k,
                                                    LaneGrads& __restrict G) {
   const float dy = s.my - pyc;
   const float a = s.ca, b = s.cb, c = s.cc;
@@ -194,14 +188,12 @@ __attribute__((always_inline)) inline void BackRow(const Splat& s, float pyc,
     const float e = ExpPoly(power);
     const float raw = op * e;
     const float alpha = raw < k.max_alpha ? raw : k.max_alpha;
-    const bool ok = (j < last[x]) & (power <= 0.0f) & (power >= k.pmin) &
-                    (alpha >= k.min_alpha);
+    const bool ok = (j < last[x]) & (power <= 0.0f) & (power >= k.pmin) & (alpha >= k.min_alpha);
     const float oma = 1.0f - alpha;
     const float roma = 1.0f / oma;
     const float Ti = T[x] * roma;
     const float w = alpha * Ti;
-    const float dLda = Ti * ((cr - ar[x]) * gr[x] + (cg - ag[x]) * gg[x] +
-                             (cb - ab[x]) * gb[x] + (z - ad[x]) * gd[x]) +
+    const float dLda = Ti * ((cr - ar[x]) * gr[x] + (cg - ag[x]) * gg[x] + (cb - ab[x]) * gb[x] + (z - ad[x]) * gd[x]) +
                        gfin[x] * roma;
     const bool unclamped = ok & (raw < k.max_alpha);
     const float gpow = unclamped ? dLda * alpha : 0.0f;
@@ -276,8 +268,7 @@ void BackwardTile(RasterContext& ctx, int tile, const BlendConsts& k, const Outp
     max_last = std::max(max_last, row_last[y]);
   }
   // Entries behind every pixel's last contributor get no gradient.
-  std::memset(pair_grads + size_t(max_last) * kPairGrads, 0,
-              sizeof(float) * kPairGrads * (count - max_last));
+  std::memset(pair_grads + size_t(max_last) * kPairGrads, 0, sizeof(float) * kPairGrads * (count - max_last));
   const uint32_t* list = ctx.tile_list.data() + begin;
   const Splat* splats = ctx.splats.data();
   LaneGrads G;
@@ -303,8 +294,7 @@ void BackwardTile(RasterContext& ctx, int tile, const BlendConsts& k, const Outp
 }
 
 BlendConsts MakeConsts(const RenderOptions& o) {
-  return {-0.5f * o.sigma_cutoff * o.sigma_cutoff, o.min_alpha, o.max_alpha,
-          o.min_transmittance};
+  return {-0.5f * o.sigma_cutoff * o.sigma_cutoff, o.min_alpha, o.max_alpha, o.min_transmittance};
 }
 
 }  // namespace

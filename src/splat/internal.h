@@ -34,8 +34,7 @@ inline float ExpPoly(float x) {
   p = p * r + 1.6666665459e-1f;
   p = p * r + 5.0000001201e-1f;
   p = p * (r * r) + r + 1.0f;
-  return std::bit_cast<float>(std::bit_cast<int32_t>(p) + static_cast<int32_t>(
-                                  static_cast<uint32_t>(ki) << 23));
+  return std::bit_cast<float>(std::bit_cast<int32_t>(p) + static_cast<int32_t>(static_cast<uint32_t>(ki) << 23));
 }
 
 // Blend kernels (blend.cc).

@@ -57,8 +57,7 @@ void WritePly(const std::filesystem::path& path, const GaussianModel& model) {
     values[k++] = model.opacity_logits[i];
     for (int c = 0; c < 3; ++c) values[k++] = model.log_scales[i * 3 + c];
     for (int c = 0; c < 4; ++c) values[k++] = model.quats[i * 4 + c];
-    std::memcpy(bytes.data() + header_size + i * row * sizeof(float), values.data(),
-                row * sizeof(float));
+    std::memcpy(bytes.data() + header_size + i * row * sizeof(float), values.data(), row * sizeof(float));
   }
   WriteFileAtomic(path, bytes);
 }
@@ -70,9 +69,10 @@ GaussianModel ReadPly(const std::filesystem::path& path) {
     throw FileError(path, "unsupported PLY format '" + header.format + "' (need binary_little_endian)");
   }
   if (header.elements.size() != 1 || header.elements[0].name != "vertex") {
-    throw FileError(path, "expected one 'element vertex <count>' (a Gaussian splat PLY), got " +
-                              std::to_string(header.elements.size()) + " element(s)" +
-                              (header.elements.empty() ? std::string() : ", the first '" + header.elements[0].name + "'"));
+    throw FileError(path,
+                    "expected one 'element vertex <count>' (a Gaussian splat PLY), got " +
+                        std::to_string(header.elements.size()) + " element(s)" +
+                        (header.elements.empty() ? std::string() : ", the first '" + header.elements[0].name + "'"));
   }
   const size_t count = header.elements[0].count;
   std::vector<std::string> props;

@@ -8,9 +8,9 @@
 #include <numeric>
 #include <string>
 
+#include <tbb/parallel_for.h>
 #include <Eigen/Core>
 #include <Eigen/LU>
-#include <tbb/parallel_for.h>
 
 #include "smokegs/io/error.h"
 #include "src/splat/internal.h"
@@ -39,11 +39,10 @@ Camera Camera::FromView(const View& view) {
 
 void Camera::Check() const {
   if (width <= 0 || height <= 0 || width > 65536 || height > 65536) {
-    throw Error("splat::Camera: image size " + std::to_string(width) + "x" +
-                std::to_string(height) + " is not in [1, 65536]");
+    throw Error("splat::Camera: image size " + std::to_string(width) + "x" + std::to_string(height) +
+                " is not in [1, 65536]");
   }
-  bool finite = std::isfinite(fx) && std::isfinite(fy) && std::isfinite(cx) &&
-                std::isfinite(cy);
+  bool finite = std::isfinite(fx) && std::isfinite(fy) && std::isfinite(cx) && std::isfinite(cy);
   for (float v : R) finite = finite && std::isfinite(v);
   for (float v : t) finite = finite && std::isfinite(v);
   if (!finite) throw Error("splat::Camera: non-finite intrinsics or pose");
@@ -52,8 +51,7 @@ void Camera::Check() const {
 
 void RenderOptions::Check() const {
   if (sh_degree < 0 || sh_degree > 3) {
-    throw Error("splat::RenderOptions: sh_degree " + std::to_string(sh_degree) +
-                " is not in [0, 3]");
+    throw Error("splat::RenderOptions: sh_degree " + std::to_string(sh_degree) + " is not in [0, 3]");
   }
   if (!(near_plane > 0)) throw Error("splat::RenderOptions: near_plane must be > 0");
   if (!(low_pass >= 0)) throw Error("splat::RenderOptions: low_pass must be >= 0");
@@ -69,9 +67,7 @@ void RenderOptions::Check() const {
   }
 }
 
-float GaussianGrads::Mean2dGradNorm(size_t i) const {
-  return std::hypot(means2d[2 * i], means2d[2 * i + 1]);
-}
+float GaussianGrads::Mean2dGradNorm(size_t i) const { return std::hypot(means2d[2 * i], means2d[2 * i + 1]); }
 float GaussianGrads::Mean2dAbsGradNorm(size_t i) const {
   return std::hypot(means2d_abs[2 * i], means2d_abs[2 * i + 1]);
 }
@@ -82,11 +78,10 @@ namespace {
 
 constexpr float kC0 = 0.28209479177387814f;
 constexpr float kC1 = 0.4886025119029199f;
-constexpr float kC2[5] = {1.0925484305920792f, -1.0925484305920792f, 0.31539156525252005f,
-                          -1.0925484305920792f, 0.5462742152960396f};
-constexpr float kC3[7] = {-0.5900435899266435f, 2.890611442640554f, -0.4570457994644658f,
-                          0.3731763325901154f,  -0.4570457994644658f, 1.445305721320277f,
-                          -0.5900435899266435f};
+constexpr float kC2[5] = {1.0925484305920792f, -1.0925484305920792f, 0.31539156525252005f, -1.0925484305920792f,
+                          0.5462742152960396f};
+constexpr float kC3[7] = {-0.5900435899266435f, 2.890611442640554f, -0.4570457994644658f, 0.3731763325901154f,
+                          -0.4570457994644658f, 1.445305721320277f, -0.5900435899266435f};
 
 // Real SH basis (3DGS sign convention) at unit direction (x, y, z); optionally the
 // partial derivatives w.r.t. x, y, z treated as independent.
@@ -127,14 +122,10 @@ void ShBasis(int degree, float x, float y, float z, float* Y, float (*dY)[3]) {
   if (dY) {
     dY[9][0] = 6 * kC3[0] * x * y, dY[9][1] = kC3[0] * (3 * xx - 3 * yy), dY[9][2] = 0;
     dY[10][0] = kC3[1] * y * z, dY[10][1] = kC3[1] * x * z, dY[10][2] = kC3[1] * x * y;
-    dY[11][0] = -2 * kC3[2] * x * y, dY[11][1] = kC3[2] * (4 * zz - xx - 3 * yy),
-    dY[11][2] = 8 * kC3[2] * y * z;
-    dY[12][0] = -6 * kC3[3] * x * z, dY[12][1] = -6 * kC3[3] * y * z,
-    dY[12][2] = kC3[3] * (6 * zz - 3 * xx - 3 * yy);
-    dY[13][0] = kC3[4] * (4 * zz - 3 * xx - yy), dY[13][1] = -2 * kC3[4] * x * y,
-    dY[13][2] = 8 * kC3[4] * x * z;
-    dY[14][0] = 2 * kC3[5] * x * z, dY[14][1] = -2 * kC3[5] * y * z,
-    dY[14][2] = kC3[5] * (xx - yy);
+    dY[11][0] = -2 * kC3[2] * x * y, dY[11][1] = kC3[2] * (4 * zz - xx - 3 * yy), dY[11][2] = 8 * kC3[2] * y * z;
+    dY[12][0] = -6 * kC3[3] * x * z, dY[12][1] = -6 * kC3[3] * y * z, dY[12][2] = kC3[3] * (6 * zz - 3 * xx - 3 * yy);
+    dY[13][0] = kC3[4] * (4 * zz - 3 * xx - yy), dY[13][1] = -2 * kC3[4] * x * y, dY[13][2] = 8 * kC3[4] * x * z;
+    dY[14][0] = 2 * kC3[5] * x * z, dY[14][1] = -2 * kC3[5] * y * z, dY[14][2] = kC3[5] * (xx - yy);
     dY[15][0] = kC3[6] * (3 * xx - 3 * yy), dY[15][1] = -6 * kC3[6] * x * y, dY[15][2] = 0;
   }
 }
@@ -186,8 +177,8 @@ CamData MakeCamData(const Camera& cam) {
 }
 
 // Returns false when the Gaussian is culled (behind the near plane, degenerate, non-finite).
-bool ProjectOne(const GaussianParams& gp, size_t i, const Camera& cam, const CamData& cd,
-                const RenderOptions& opt, Proj& P) {
+bool ProjectOne(const GaussianParams& gp, size_t i, const Camera& cam, const CamData& cd, const RenderOptions& opt,
+                Proj& P) {
   P.p = Vector3f(gp.means[3 * i], gp.means[3 * i + 1], gp.means[3 * i + 2]);
   P.pc = cd.W * P.p + cd.t;
   const float x = P.pc.x(), y = P.pc.y(), z = P.pc.z();
@@ -199,9 +190,9 @@ bool ProjectOne(const GaussianParams& gp, size_t i, const Camera& cam, const Cam
   P.qnorm = std::sqrt(qn2);
   for (int k = 0; k < 4; ++k) P.qn[k] = q[k] / P.qnorm;
   const float w = P.qn[0], qx = P.qn[1], qy = P.qn[2], qz = P.qn[3];
-  P.Rq << 1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - w * qz), 2 * (qx * qz + w * qy),
-      2 * (qx * qy + w * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - w * qx),
-      2 * (qx * qz - w * qy), 2 * (qy * qz + w * qx), 1 - 2 * (qx * qx + qy * qy);
+  P.Rq << 1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - w * qz), 2 * (qx * qz + w * qy), 2 * (qx * qy + w * qz),
+      1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - w * qx), 2 * (qx * qz - w * qy), 2 * (qy * qz + w * qx),
+      1 - 2 * (qx * qx + qy * qy);
   for (int k = 0; k < 3; ++k) P.s(k) = std::exp(gp.log_scales[3 * i + k]);
   P.M = P.Rq * P.s.asDiagonal();
   P.Sigma = P.M * P.M.transpose();
@@ -248,9 +239,8 @@ bool ProjectOne(const GaussianParams& gp, size_t i, const Camera& cam, const Cam
     P.color_raw[c] = acc;
     P.color[c] = acc > 0 ? acc : 0.0f;
   }
-  bool finite = Finite(P.mx) && Finite(P.my) && Finite(P.opacity) &&
-                Finite(P.conic(0, 0)) && Finite(P.conic(0, 1)) && Finite(P.conic(1, 1)) &&
-                Finite(P.color[0]) && Finite(P.color[1]) && Finite(P.color[2]) &&
+  bool finite = Finite(P.mx) && Finite(P.my) && Finite(P.opacity) && Finite(P.conic(0, 0)) && Finite(P.conic(0, 1)) &&
+                Finite(P.conic(1, 1)) && Finite(P.color[0]) && Finite(P.color[1]) && Finite(P.color[2]) &&
                 Finite(P.S2d(0, 0)) && Finite(P.S2d(1, 1));
   return finite;
 }
@@ -266,9 +256,9 @@ void ForEachTile(const Splat& s, int width, int height, F&& f) {
   const int py1 = static_cast<int>(std::floor(std::clamp(s.my + ey - 0.5f, -1.0f, height - 1.0f)));
   if (py0 > py1) return;
   const float sqx = std::sqrt(s.sxx);
-  const float slope = s.sxy / s.syy;                         // centre x per unit dy
-  const float hw2 = std::max(s.sxx - s.sxy * slope, 0.0f);   // = det / syy = 1 / conic_a
-  const float dy_l = -k * s.sxy / sqx, dy_r = -dy_l;         // y of left/right extremes
+  const float slope = s.sxy / s.syy;                        // centre x per unit dy
+  const float hw2 = std::max(s.sxx - s.sxy * slope, 0.0f);  // = det / syy = 1 / conic_a
+  const float dy_l = -k * s.sxy / sqx, dy_r = -dy_l;        // y of left/right extremes
   const float margin = 0.01f + 1e-3f * k * sqx;
   for (int ty = py0 / kTileSize; ty <= py1 / kTileSize; ++ty) {
     const int ya = std::max(ty * kTileSize, py0), yb = std::min(ty * kTileSize + kTileSize - 1, py1);
@@ -298,8 +288,7 @@ void ResizeNoShrink(std::vector<uint32_t>& v, size_t n) {
 
 }  // namespace
 
-void Project(const GaussianParams& gp, const Camera& cam, const RenderOptions& opt,
-             RasterContext& ctx) {
+void Project(const GaussianParams& gp, const Camera& cam, const RenderOptions& opt, RasterContext& ctx) {
   cam.Check();
   opt.Check();
   const size_t n = gp.count;
@@ -307,8 +296,8 @@ void Project(const GaussianParams& gp, const Camera& cam, const RenderOptions& o
     throw Error("splat::Project: a parameter array is null");
   }
   if (n > 0 && gp.sh_stride < (opt.sh_degree + 1) * (opt.sh_degree + 1)) {
-    throw Error("splat::Project: sh_stride " + std::to_string(gp.sh_stride) +
-                " is too small for SH degree " + std::to_string(opt.sh_degree));
+    throw Error("splat::Project: sh_stride " + std::to_string(gp.sh_stride) + " is too small for SH degree " +
+                std::to_string(opt.sh_degree));
   }
   if (n >= (size_t(1) << 31)) throw Error("splat::Project: too many Gaussians");
   ctx.camera = cam;
@@ -467,8 +456,8 @@ void Bin(RasterContext& ctx) {
     uint32_t* next = ctx.chunk_counts.data() + c * num_tiles;
     const size_t e1 = std::min(total, (c + 1) * chunk);
     // Pairs of chunk c belong to ranks r with pair_offset[r] in the chunk.
-    size_t r = std::upper_bound(ctx.pair_offset.begin(), ctx.pair_offset.begin() + m,
-                                c * chunk) - ctx.pair_offset.begin();
+    size_t r =
+        std::upper_bound(ctx.pair_offset.begin(), ctx.pair_offset.begin() + m, c * chunk) - ctx.pair_offset.begin();
     r = r > 0 ? r - 1 : 0;
     for (size_t e = c * chunk; e < e1; ++e) {
       while (ctx.pair_offset[r + 1] <= e) ++r;
@@ -481,8 +470,7 @@ void Bin(RasterContext& ctx) {
 
 void Blend(RasterContext& ctx) { internal::BlendTiles(ctx); }
 
-void Render(const GaussianParams& params, const Camera& camera, const RenderOptions& options,
-            RasterContext& ctx) {
+void Render(const GaussianParams& params, const Camera& camera, const RenderOptions& options, RasterContext& ctx) {
   Project(params, camera, options, ctx);
   Bin(ctx);
   Blend(ctx);
@@ -496,9 +484,8 @@ struct PoseAcc {
   double gt[3] = {0};
 };
 
-void ProjectBackwardOne(const GaussianParams& gp, size_t i, const Camera& cam,
-                        const CamData& cd, const RenderOptions& opt, const Proj& P,
-                        const float* g, GaussianGrads& out, PoseAcc* pose) {
+void ProjectBackwardOne(const GaussianParams& gp, size_t i, const Camera& cam, const CamData& cd,
+                        const RenderOptions& opt, const Proj& P, const float* g, GaussianGrads& out, PoseAcc* pose) {
   // g: mx, my, conic a, b (scalar off-diagonal used once), c, opacity, r, g, b, z.
   const float x = P.pc.x(), y = P.pc.y(), z = P.pc.z();
   const float rz = 1.0f / z, rz2 = rz * rz;
@@ -536,14 +523,13 @@ void ProjectBackwardOne(const GaussianParams& gp, size_t i, const Camera& cam,
     const float w = P.qn[0], qx = P.qn[1], qy = P.qn[2], qz = P.qn[3];
     const Matrix3f& G = G_R;
     float gq[4];
-    gq[0] = 2 * (-qz * G(0, 1) + qy * G(0, 2) + qz * G(1, 0) - qx * G(1, 2) - qy * G(2, 0) +
-                 qx * G(2, 1));
-    gq[1] = 2 * (qy * G(0, 1) + qz * G(0, 2) + qy * G(1, 0) - 2 * qx * G(1, 1) - w * G(1, 2) +
-                 qz * G(2, 0) + w * G(2, 1) - 2 * qx * G(2, 2));
-    gq[2] = 2 * (-2 * qy * G(0, 0) + qx * G(0, 1) + w * G(0, 2) + qx * G(1, 0) + qz * G(1, 2) -
-                 w * G(2, 0) + qz * G(2, 1) - 2 * qy * G(2, 2));
-    gq[3] = 2 * (-2 * qz * G(0, 0) - w * G(0, 1) + qx * G(0, 2) + w * G(1, 0) -
-                 2 * qz * G(1, 1) + qy * G(1, 2) + qx * G(2, 0) + qy * G(2, 1));
+    gq[0] = 2 * (-qz * G(0, 1) + qy * G(0, 2) + qz * G(1, 0) - qx * G(1, 2) - qy * G(2, 0) + qx * G(2, 1));
+    gq[1] = 2 * (qy * G(0, 1) + qz * G(0, 2) + qy * G(1, 0) - 2 * qx * G(1, 1) - w * G(1, 2) + qz * G(2, 0) +
+                 w * G(2, 1) - 2 * qx * G(2, 2));
+    gq[2] = 2 * (-2 * qy * G(0, 0) + qx * G(0, 1) + w * G(0, 2) + qx * G(1, 0) + qz * G(1, 2) - w * G(2, 0) +
+                 qz * G(2, 1) - 2 * qy * G(2, 2));
+    gq[3] = 2 * (-2 * qz * G(0, 0) - w * G(0, 1) + qx * G(0, 2) + w * G(1, 0) - 2 * qz * G(1, 1) + qy * G(1, 2) +
+                 qx * G(2, 0) + qy * G(2, 1));
     const float dot = gq[0] * P.qn[0] + gq[1] * P.qn[1] + gq[2] * P.qn[2] + gq[3] * P.qn[3];
     for (int k = 0; k < 4; ++k) out.quats[4 * i + k] = (gq[k] - P.qn[k] * dot) / P.qnorm;
   }
@@ -605,9 +591,8 @@ void ProjectBackwardOne(const GaussianParams& gp, size_t i, const Camera& cam,
 
 }  // namespace
 
-void Backward(const GaussianParams& gp, const Camera& cam, const RenderOptions& opt,
-              RasterContext& ctx, const OutputGrads& og, GaussianGrads& grads,
-              const BackwardOptions& bopt) {
+void Backward(const GaussianParams& gp, const Camera& cam, const RenderOptions& opt, RasterContext& ctx,
+              const OutputGrads& og, GaussianGrads& grads, const BackwardOptions& bopt) {
   const size_t n = gp.count;
   if (n != ctx.count) throw Error("splat::Backward: Gaussian count differs from the forward");
   grads.means.assign(3 * n, 0);

@@ -64,8 +64,7 @@ void Blur(const float* src, float* dst, float* tmp, int count, int width, int he
 
 }  // namespace
 
-double Ssim(const float* x, const float* y, int width, int height, SsimWorkspace& ws, float* d_x,
-            float grad_scale) {
+double Ssim(const float* x, const float* y, int width, int height, SsimWorkspace& ws, float* d_x, float grad_scale) {
   const size_t plane = size_t(width) * height;
   const size_t n = plane * 3;  // values per image
   // Layout: in[5][3 planes] = x, y, xx, yy, xy; out[5]; tmp[5]; (backward reuses in/out)
@@ -74,17 +73,17 @@ double Ssim(const float* x, const float* y, int width, int height, SsimWorkspace
   float* out = in + 5 * n;
   float* tmp = out + 5 * n;
   tbb::parallel_for(tbb::blocked_range<size_t>(0, plane, 4096), [&](const tbb::blocked_range<size_t>& range) {
-   for (size_t p = range.begin(); p != range.end(); ++p) {
-    for (int c = 0; c < 3; ++c) {
-      const float a = x[p * 3 + c], b = y[p * 3 + c];
-      const size_t q = c * plane + p;
-      in[q] = a;
-      in[n + q] = b;
-      in[2 * n + q] = a * a;
-      in[3 * n + q] = b * b;
-      in[4 * n + q] = a * b;
+    for (size_t p = range.begin(); p != range.end(); ++p) {
+      for (int c = 0; c < 3; ++c) {
+        const float a = x[p * 3 + c], b = y[p * 3 + c];
+        const size_t q = c * plane + p;
+        in[q] = a;
+        in[n + q] = b;
+        in[2 * n + q] = a * a;
+        in[3 * n + q] = b * b;
+        in[4 * n + q] = a * b;
+      }
     }
-   }
   });
   Blur(in, out, tmp, 15, width, height);
   const float* mx = out;
@@ -99,25 +98,25 @@ double Ssim(const float* x, const float* y, int width, int height, SsimWorkspace
   const size_t rows = size_t(3) * height;
   row_sums.assign(rows, 0.0);
   tbb::parallel_for(size_t(0), rows, [&](size_t row) {
-   double row_total = 0;
-   for (size_t q = row * width; q < (row + 1) * width; ++q) {
-    const float ux = mx[q], uy = my[q];
-    const float sx = exx[q] - ux * ux, sy = eyy[q] - uy * uy, sxy = exy[q] - ux * uy;
-    const float A = 2.f * ux * uy + kC1, B = 2.f * sxy + kC2;
-    const float C = ux * ux + uy * uy + kC1, D = sx + sy + kC2;
-    const float CD = C * D;
-    const float s = (A * B) / CD;
-    row_total += s;
-    if (backward) {
-      const float ds_dux = (2.f * uy * B) / CD - s * 2.f * ux / C;
-      const float ds_dsx = -s / D;
-      const float ds_dsxy = 2.f * A / CD;
-      in[q] = ds_dux - 2.f * ux * ds_dsx - uy * ds_dsxy;  // d/d mu_x (total)
-      in[n + q] = ds_dsx;                                 // d/d E[x^2]
-      in[2 * n + q] = ds_dsxy;                            // d/d E[xy]
+    double row_total = 0;
+    for (size_t q = row * width; q < (row + 1) * width; ++q) {
+      const float ux = mx[q], uy = my[q];
+      const float sx = exx[q] - ux * ux, sy = eyy[q] - uy * uy, sxy = exy[q] - ux * uy;
+      const float A = 2.f * ux * uy + kC1, B = 2.f * sxy + kC2;
+      const float C = ux * ux + uy * uy + kC1, D = sx + sy + kC2;
+      const float CD = C * D;
+      const float s = (A * B) / CD;
+      row_total += s;
+      if (backward) {
+        const float ds_dux = (2.f * uy * B) / CD - s * 2.f * ux / C;
+        const float ds_dsx = -s / D;
+        const float ds_dsxy = 2.f * A / CD;
+        in[q] = ds_dux - 2.f * ux * ds_dsx - uy * ds_dsxy;  // d/d mu_x (total)
+        in[n + q] = ds_dsx;                                 // d/d E[x^2]
+        in[2 * n + q] = ds_dsxy;                            // d/d E[xy]
+      }
     }
-   }
-   row_sums[row] = row_total;
+    row_sums[row] = row_total;
   });
   double total = 0;
   for (double r : row_sums) total += r;

@@ -38,8 +38,8 @@ void GaussianModel::Check() const {
   const size_t n = size();
   if (max_sh_degree < 0 || max_sh_degree > 3) throw Error("Gaussian model: SH degree must be 0..3");
   if (active_sh_degree < 0 || active_sh_degree > max_sh_degree) {
-    throw Error("Gaussian model: active SH degree " + std::to_string(active_sh_degree) +
-                " exceeds the stored degree " + std::to_string(max_sh_degree));
+    throw Error("Gaussian model: active SH degree " + std::to_string(active_sh_degree) + " exceeds the stored degree " +
+                std::to_string(max_sh_degree));
   }
   if (means.size() != n * 3 || log_scales.size() != n * 3 || quats.size() != n * 4 ||
       sh.size() != n * sh_stride() * 3) {
@@ -153,8 +153,7 @@ std::vector<float> MeanNeighbourDistanceBruteForce(const std::vector<float>& xyz
   return out;
 }
 
-GaussianModel RandomModel(size_t count, const float lo[3], const float hi[3], int max_sh_degree,
-                          uint64_t seed) {
+GaussianModel RandomModel(size_t count, const float lo[3], const float hi[3], int max_sh_degree, uint64_t seed) {
   std::mt19937_64 rng(seed);
   auto uniform = [&rng]() { return float((rng() >> 11) * (1.0 / 9007199254740992.0)); };
   std::vector<float> xyz(count * 3), rgb(count * 3);

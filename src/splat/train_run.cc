@@ -40,8 +40,8 @@ TrainView LoadTrainView(const View& view) {
 // Donor inputs of one view: the pseudo-clean frame (geometric mean over the folders, e.g.
 // DCP variants) and the depth maps, matched by image file name / stem.
 void LoadDonorPriors(const View& view, const std::vector<std::string>& pseudo_clean_dirs,
-                     const std::string& depth_prior_dir, const std::string& sparse_depth_dir,
-                     TrainBranch branch, TrainView& tv) {
+                     const std::string& depth_prior_dir, const std::string& sparse_depth_dir, TrainBranch branch,
+                     TrainView& tv) {
   namespace fs = std::filesystem;
   const fs::path file_name = fs::path(view.image_path).filename();
   const std::string stem = fs::path(view.name).stem().string();
@@ -49,10 +49,11 @@ void LoadDonorPriors(const View& view, const std::vector<std::string>& pseudo_cl
   for (const std::string& dir : pseudo_clean_dirs) {
     fs::path path = fs::path(dir) / file_name;
     if (!fs::exists(path)) path = fs::path(dir) / view.name;
-    if (!fs::exists(path)) throw FileError(fs::path(dir) / file_name, "pseudo-clean frame of view " + view.name + " not found");
+    if (!fs::exists(path))
+      throw FileError(fs::path(dir) / file_name, "pseudo-clean frame of view " + view.name + " not found");
     variants.push_back(ReadImage(path));
-    const std::string mismatch = CameraSizeMismatch("pseudo-clean frame", variants.back().width,
-                                                    variants.back().height, tv.camera.width, tv.camera.height);
+    const std::string mismatch = CameraSizeMismatch("pseudo-clean frame", variants.back().width, variants.back().height,
+                                                    tv.camera.width, tv.camera.height);
     if (!mismatch.empty()) throw FileError(path, mismatch);
   }
   if (variants.size() == 1) tv.pseudo_clean = std::move(variants.front());
@@ -85,10 +86,16 @@ nlohmann::json CamerasJson(const std::vector<View>& views) {
     const Eigen::Vector3d c = v.Center();
     nlohmann::json rot = nlohmann::json::array();
     for (int r = 0; r < 3; ++r) rot.push_back({Rc2w(r, 0), Rc2w(r, 1), Rc2w(r, 2)});
-    out.push_back({{"id", i}, {"img_name", v.name}, {"width", v.camera.width},
-                   {"height", v.camera.height}, {"position", {c.x(), c.y(), c.z()}},
-                   {"rotation", rot}, {"fx", v.camera.fx}, {"fy", v.camera.fy},
-                   {"cx", v.camera.cx}, {"cy", v.camera.cy}});
+    out.push_back({{"id", i},
+                   {"img_name", v.name},
+                   {"width", v.camera.width},
+                   {"height", v.camera.height},
+                   {"position", {c.x(), c.y(), c.z()}},
+                   {"rotation", rot},
+                   {"fx", v.camera.fx},
+                   {"fy", v.camera.fy},
+                   {"cx", v.camera.cx},
+                   {"cy", v.camera.cy}});
   }
   return out;
 }
@@ -115,11 +122,13 @@ nlohmann::json SettlingSummary(const std::filesystem::path& log_path, int iterat
   }
   if (count[0] == 0 || count[1] == 0) return nullptr;
   const double before = sum[0] / count[0], last = sum[1] / count[1];
-  return {{"steps", {iterations - 2 * tenth + 1, iterations}}, {"loss_previous_tenth", before},
-          {"loss_last_tenth", last}, {"loss_change", last / before - 1},
-          {"gaussians_previous_tenth", gaussians[0]}, {"gaussians_last_tenth", gaussians[1]}};
+  return {{"steps", {iterations - 2 * tenth + 1, iterations}},
+          {"loss_previous_tenth", before},
+          {"loss_last_tenth", last},
+          {"loss_change", last / before - 1},
+          {"gaussians_previous_tenth", gaussians[0]},
+          {"gaussians_last_tenth", gaussians[1]}};
 }
-
 
 // Training and test views: the scene's test views plus the held-out training views.
 struct ViewSplit {
@@ -168,8 +177,8 @@ Scene LoadTargets(const TrainRunOptions& r) {
 
 // SfM points with INRIA's nearest-neighbour scales, or (no points) random Gaussians in
 // the box of the camera centres and the points one extent in front of each camera.
-GaussianModel InitialModel(const Scene& scene, const std::vector<View>& train, float extent,
-                           const TrainRunOptions& r, const TrainProgress& progress, size_t test_views) {
+GaussianModel InitialModel(const Scene& scene, const std::vector<View>& train, float extent, const TrainRunOptions& r,
+                           const TrainProgress& progress, size_t test_views) {
   if (!scene.points.empty()) {
     std::vector<float> xyz, rgb;
     for (const SfmPoint& p : scene.points) {
@@ -195,7 +204,8 @@ GaussianModel InitialModel(const Scene& scene, const std::vector<View>& train, f
     }
   }
   GaussianModel model = RandomModel(size_t(r.random_points), lo, hi, r.sh_degree, r.train.seed);
-  if (progress.note) progress.note("train: no SfM points; " + std::to_string(model.size()) + " random Gaussians in the camera bounds");
+  if (progress.note)
+    progress.note("train: no SfM points; " + std::to_string(model.size()) + " random Gaussians in the camera bounds");
   return model;
 }
 
@@ -218,7 +228,8 @@ double EvaluateViews(const Trainer& trainer, const std::vector<View>& views, flo
     const TrainView tv = LoadTrainView(v);
     RenderModel(trainer.model(), tv.camera, trainer.options().render, ctx);
     RgbImage target = tv.image;
-    if (target_gamma != 1.f) for (float& x : target.data) x = std::pow(std::max(x, 0.f), target_gamma);
+    if (target_gamma != 1.f)
+      for (float& x : target.data) x = std::pow(std::max(x, 0.f), target_gamma);
     sum += Psnr(ctx.rgb.data(), target);
   }
   return sum / views.size();
@@ -236,18 +247,25 @@ void FillReport(const StepStats& s, double mean_loss, double mean_psnr, double i
 
 nlohmann::json LogLine(const StepStats& s, const TrainStepReport& report, double elapsed, const Trainer& trainer,
                        const TrainOptions& o) {
-  nlohmann::json line = {{"step", s.step}, {"loss", report.loss},
-                         {"psnr", report.psnr}, {"num_gaussians", s.num_gaussians},
-                         {"it_per_s", report.it_per_s}, {"elapsed_s", elapsed},
+  nlohmann::json line = {{"step", s.step},
+                         {"loss", report.loss},
+                         {"psnr", report.psnr},
+                         {"num_gaussians", s.num_gaussians},
+                         {"it_per_s", report.it_per_s},
+                         {"elapsed_s", elapsed},
                          {"eta_s", report.eta_s},
                          {"sh_degree", trainer.model().active_sh_degree}};
   if (IsSmokeAware(o.branch)) {
     // The last step's smoke view: its parameters and loss terms.
     const SmokeViewParams& p = trainer.smoke_params()[s.view];
-    line["smoke"] = {{"view", s.view}, {"beta", p.beta}, {"offset", p.offset},
+    line["smoke"] = {{"view", s.view},
+                     {"beta", p.beta},
+                     {"offset", p.offset},
                      {"airlight", {p.airlight[0], p.airlight[1], p.airlight[2]}},
-                     {"mean_transmission", s.mean_transmission}, {"clean_prior", s.clean_prior},
-                     {"depth_prior_l1", s.depth_prior_l1}, {"sparse_depth_l1", s.sparse_depth_l1}};
+                     {"mean_transmission", s.mean_transmission},
+                     {"clean_prior", s.clean_prior},
+                     {"depth_prior_l1", s.depth_prior_l1},
+                     {"sparse_depth_l1", s.sparse_depth_l1}};
   }
   if (report.evaluated && !std::isnan(report.test_psnr)) line["test_psnr"] = report.test_psnr;
   return line;
@@ -291,10 +309,13 @@ nlohmann::json RunSummary(const TrainRunOptions& r, const Trainer& trainer, cons
                                    {"lr_means_final", o.lr_means_final},
                                    {"smoke_warmup", o.smoke.warmup},
                                    {"text", DescribeSchedule(o)}};
-  nlohmann::json summary = {{"options", opts}, {"schedule", schedule}, {"scene_extent", extent},
+  nlohmann::json summary = {{"options", opts},
+                            {"schedule", schedule},
+                            {"scene_extent", extent},
                             {"num_gaussians", trainer.model().size()},
                             {"initial_gaussians", initial_gaussians},
-                            {"train_views", split.train.size()}, {"test_views", split.test.size()}};
+                            {"train_views", split.train.size()},
+                            {"test_views", split.test.size()}};
   nlohmann::json test_names = nlohmann::json::array();
   for (const View& v : split.test) test_names.push_back(v.name);
   summary["test_view_names"] = test_names;
@@ -303,7 +324,9 @@ nlohmann::json RunSummary(const TrainRunOptions& r, const Trainer& trainer, cons
     nlohmann::json smoke = nlohmann::json::array();
     for (size_t i = 0; i < split.train.size(); ++i) {
       const SmokeViewParams& p = trainer.smoke_params()[i];
-      smoke.push_back({{"name", split.train[i].name}, {"beta", p.beta}, {"offset", p.offset},
+      smoke.push_back({{"name", split.train[i].name},
+                       {"beta", p.beta},
+                       {"offset", p.offset},
                        {"airlight", {p.airlight[0], p.airlight[1], p.airlight[2]}}});
     }
     summary["smoke"] = smoke;
@@ -325,7 +348,8 @@ void TrainRunOptions::Check() const {
       throw Error("--Train.branch " + branch + " needs --Train.depth_prior_path (or --Smoke.depth_prior_weight 0)");
     }
   } else if (!pseudo_clean_dirs.empty() || !depth_prior_path.empty()) {
-    throw Error("--Train.pseudo_clean_path / --Train.depth_prior_path are for the donor branches, not --Train.branch source");
+    throw Error(
+        "--Train.pseudo_clean_path / --Train.depth_prior_path are for the donor branches, not --Train.branch source");
   }
   if (!scene_path.empty() && (!image_path.empty() || !input_path.empty())) {
     throw Error("give either --scene_path or --image_path/--input_path, not both");
@@ -341,7 +365,8 @@ TrainRunResult RunTraining(const TrainRunOptions& r, const TrainProgress& progre
   r.Check();
   const TrainOptions& o = r.train;
   const Scene scene = LoadTargets(r);
-  if (progress.note) for (const std::string& note : scene.notes) progress.note(note);
+  if (progress.note)
+    for (const std::string& note : scene.notes) progress.note(note);
   const ViewSplit split = SplitViews(scene, r);
 
   EnsureDirectory(r.output_path);
@@ -412,7 +437,10 @@ TrainRunResult RunTraining(const TrainRunOptions& r, const TrainProgress& progre
       log << LogLine(s, report, elapsed, trainer, o).dump() << "\n" << std::flush;
     }
     if (progress.step) progress.step(report);
-    if (s.step % r.log_every == 0) { loss_sum = psnr_sum = 0; count = 0; }
+    if (s.step % r.log_every == 0) {
+      loss_sum = psnr_sum = 0;
+      count = 0;
+    }
     const bool stop = r.stop_at > 0 && s.step >= r.stop_at && !report.last;
     try {
       if ((r.checkpoint_every > 0 && s.step % r.checkpoint_every == 0 && !report.last) || stop) save_checkpoint();

@@ -10,7 +10,9 @@ namespace {
 
 constexpr int kInriaIterations = 30000;
 
-int RoundToMultiple(int value, int multiple) { return std::max(multiple, (value + multiple / 2) / multiple * multiple); }
+int RoundToMultiple(int value, int multiple) {
+  return std::max(multiple, (value + multiple / 2) / multiple * multiple);
+}
 
 }  // namespace
 

@@ -111,8 +111,8 @@ float SampleGrid(const SmokeViewParams& p, int width, int height, int px, int py
   return v;
 }
 
-void SmokeCompositeForward(const float* clean, const float* depth, int width, int height,
-                           const SmokeViewParams& p, float min_t, float* composite, float* transmission) {
+void SmokeCompositeForward(const float* clean, const float* depth, int width, int height, const SmokeViewParams& p,
+                           float min_t, float* composite, float* transmission) {
   const bool spatial = !p.grid.empty();
   for (int y = 0; y < height; ++y) {
     for (int x = 0; x < width; ++x) {
@@ -126,10 +126,9 @@ void SmokeCompositeForward(const float* clean, const float* depth, int width, in
   }
 }
 
-void SmokeCompositeBackward(const float* clean, const float* depth, int width, int height,
-                            const SmokeViewParams& p, float min_t, const float* d_composite,
-                            const float* d_transmission, float* d_clean, float* d_depth,
-                            SmokeViewGrads& g) {
+void SmokeCompositeBackward(const float* clean, const float* depth, int width, int height, const SmokeViewParams& p,
+                            float min_t, const float* d_composite, const float* d_transmission, float* d_clean,
+                            float* d_depth, SmokeViewGrads& g) {
   const bool spatial = !p.grid.empty();
   g = SmokeViewGrads{};
   g.grid.assign(p.grid.size(), 0.0);

@@ -2,8 +2,8 @@
 
 #include <algorithm>
 #include <array>
-#include <cmath>
 #include <cctype>
+#include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <limits>
@@ -24,8 +24,8 @@ struct PhotometricLossTerms {
 
 // (1 - lambda) L1 + lambda (1 - SSIM) of `pred` against `target` (n = width * height * 3);
 // d_pred is overwritten with the loss gradient.
-PhotometricLossTerms PhotometricLoss(const float* pred, const float* target, int width, int height,
-                                     float lambda, SsimWorkspace& ssim_ws, std::vector<float>& d_pred) {
+PhotometricLossTerms PhotometricLoss(const float* pred, const float* target, int width, int height, float lambda,
+                                     SsimWorkspace& ssim_ws, std::vector<float>& d_pred) {
   const size_t nv = size_t(width) * height * 3;
   d_pred.assign(nv, 0.f);
   const float l1_scale = (1.f - lambda) / float(nv);
@@ -89,8 +89,7 @@ float SceneExtent(const std::vector<Camera>& cameras) {
   return extent > 0 ? extent : 1.f;
 }
 
-void RenderModel(const GaussianModel& model, const Camera& camera, const RenderOptions& options,
-                 RasterContext& ctx) {
+void RenderModel(const GaussianModel& model, const Camera& camera, const RenderOptions& options, RasterContext& ctx) {
   RenderOptions o = options;
   o.sh_degree = model.active_sh_degree;
   Render(model.Params(), camera, o, ctx);
@@ -107,10 +106,8 @@ double Psnr(const float* rendered, const RgbImage& target) {
   return PsnrFromMse(se / double(std::max<size_t>(n, 1)));
 }
 
-Trainer::Trainer(GaussianModel model, std::vector<TrainView> views, const TrainOptions& options,
-                 float scene_extent)
-    : model_(std::move(model)), views_(std::move(views)), options_(options), extent_(scene_extent),
-      rng_(options.seed) {
+Trainer::Trainer(GaussianModel model, std::vector<TrainView> views, const TrainOptions& options, float scene_extent)
+    : model_(std::move(model)), views_(std::move(views)), options_(options), extent_(scene_extent), rng_(options.seed) {
   options_.Check();
   model_.Check();
   if (views_.empty()) throw Error("Trainer: no training views");
@@ -163,8 +160,7 @@ Trainer::Trainer(GaussianModel model, std::vector<TrainView> views, const TrainO
     adam_airlight_.assign(nviews, AdamState{});
     adam_grid_.assign(nviews, AdamState{});
   }
-  std::copy(std::begin(options_.background), std::end(options_.background),
-            std::begin(options_.render.background));
+  std::copy(std::begin(options_.background), std::end(options_.background), std::begin(options_.render.background));
   const size_t n = model_.size();
   grad_accum_.assign(n, 0.f);
   max_radii_.assign(n, 0.f);
@@ -173,8 +169,8 @@ Trainer::Trainer(GaussianModel model, std::vector<TrainView> views, const TrainO
 
 float Trainer::MeansLearningRate() const {
   const double t = options_.iterations > 0 ? std::clamp(double(step_) / options_.iterations, 0.0, 1.0) : 0.0;
-  const double lr = std::exp(std::log(double(options_.lr_means)) * (1 - t) +
-                             std::log(double(options_.lr_means_final)) * t);
+  const double lr =
+      std::exp(std::log(double(options_.lr_means)) * (1 - t) + std::log(double(options_.lr_means_final)) * t);
   return static_cast<float>(lr * extent_);
 }
 
@@ -212,8 +208,7 @@ StepStats Trainer::Step() {
   if (!std::isfinite(stats.loss)) {
     // Checked before the update: a NaN gradient would poison every parameter it touches.
     throw Error("training diverged at step " + std::to_string(iteration) + ": the loss is " +
-                (std::isnan(stats.loss) ? "NaN" : "infinite") + " (view " + view.name +
-                "; learning rates too high?)");
+                (std::isnan(stats.loss) ? "NaN" : "infinite") + " (view " + view.name + "; learning rates too high?)");
   }
   BackwardOptions bo;
   bo.camera_grad = false;
@@ -238,8 +233,7 @@ StepStats Trainer::Step() {
   AdamStep(model_.means.data(), grads_.means.data(), n * 3, MeansLearningRate(), adam_means_, cfg);
   AdamStep(model_.log_scales.data(), grads_.log_scales.data(), n * 3, options_.lr_scales, adam_scales_, cfg);
   AdamStep(model_.quats.data(), grads_.quats.data(), n * 4, options_.lr_quats, adam_quats_, cfg);
-  AdamStep(model_.opacity_logits.data(), grads_.opacity_logits.data(), n, options_.lr_opacity,
-           adam_opacity_, cfg);
+  AdamStep(model_.opacity_logits.data(), grads_.opacity_logits.data(), n, options_.lr_opacity, adam_opacity_, cfg);
   const size_t row = size_t(model_.sh_stride()) * 3;
   AdamStepTwoRates(model_.sh.data(), grads_.sh.data(), n, row, 3, options_.lr_sh_dc,
                    options_.lr_sh_dc / options_.lr_sh_rest_divisor, adam_sh_, cfg);
@@ -270,8 +264,7 @@ void Trainer::SmokeLoss(int vi, StepStats& stats) {
   const float* target = view.image.data.data();
   composite_.resize(nv);
   transmission_.resize(npix);
-  SmokeCompositeForward(clean, depth, width, height, sp, so.min_transmission, composite_.data(),
-                        transmission_.data());
+  SmokeCompositeForward(clean, depth, width, height, sp, so.min_transmission, composite_.data(), transmission_.data());
 
   // Photometric loss on the composite vs the smoky frame.
   const PhotometricLossTerms photometric =
@@ -381,13 +374,21 @@ float Normal(std::mt19937_64& rng) {
 void QuatToMatrix(const float* q, float R[9]) {
   const float norm = std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
   const float w = q[0] / norm, x = q[1] / norm, y = q[2] / norm, z = q[3] / norm;
-  R[0] = 1 - 2 * (y * y + z * z); R[1] = 2 * (x * y - w * z); R[2] = 2 * (x * z + w * y);
-  R[3] = 2 * (x * y + w * z); R[4] = 1 - 2 * (x * x + z * z); R[5] = 2 * (y * z - w * x);
-  R[6] = 2 * (x * z - w * y); R[7] = 2 * (y * z + w * x); R[8] = 1 - 2 * (x * x + y * y);
+  R[0] = 1 - 2 * (y * y + z * z);
+  R[1] = 2 * (x * y - w * z);
+  R[2] = 2 * (x * z + w * y);
+  R[3] = 2 * (x * y + w * z);
+  R[4] = 1 - 2 * (x * x + z * z);
+  R[5] = 2 * (y * z - w * x);
+  R[6] = 2 * (x * z - w * y);
+  R[7] = 2 * (y * z + w * x);
+  R[8] = 1 - 2 * (x * x + y * y);
 }
 
 template <typename T>
-void AppendZeros(std::vector<T>& v, size_t count) { v.resize(v.size() + count, T(0)); }
+void AppendZeros(std::vector<T>& v, size_t count) {
+  v.resize(v.size() + count, T(0));
+}
 }  // namespace
 
 void Trainer::CompactState(const std::vector<uint8_t>& keep) {
@@ -401,10 +402,16 @@ void Trainer::CompactState(const std::vector<uint8_t>& keep) {
     v.resize(out * width);
   };
   const size_t row = size_t(model_.sh_stride()) * 3;
-  for (AdamState* s : {&adam_means_, &adam_scales_}) { compact(s->m, 3); compact(s->v, 3); }
-  compact(adam_quats_.m, 4); compact(adam_quats_.v, 4);
-  compact(adam_opacity_.m, 1); compact(adam_opacity_.v, 1);
-  compact(adam_sh_.m, row); compact(adam_sh_.v, row);
+  for (AdamState* s : {&adam_means_, &adam_scales_}) {
+    compact(s->m, 3);
+    compact(s->v, 3);
+  }
+  compact(adam_quats_.m, 4);
+  compact(adam_quats_.v, 4);
+  compact(adam_opacity_.m, 1);
+  compact(adam_opacity_.v, 1);
+  compact(adam_sh_.m, row);
+  compact(adam_sh_.v, row);
   model_.Compact(keep);
 }
 
@@ -429,8 +436,7 @@ void Trainer::Densify() {
     std::stable_sort(candidates.begin(), candidates.end(),
                      [](const auto& a, const auto& b) { return a.first > b.first; });
     candidates.resize(budget);
-    std::sort(candidates.begin(), candidates.end(),
-              [](const auto& a, const auto& b) { return a.second < b.second; });
+    std::sort(candidates.begin(), candidates.end(), [](const auto& a, const auto& b) { return a.second < b.second; });
   }
   std::vector<uint8_t> keep(n, 1);
   GaussianModel added;
@@ -459,10 +465,16 @@ void Trainer::Densify() {
   // Append new Gaussians with zero Adam moments.
   const size_t m = added.size();
   for (size_t j = 0; j < m; ++j) model_.AppendFrom(added, j);
-  for (AdamState* s : {&adam_means_, &adam_scales_}) { AppendZeros(s->m, 3 * m); AppendZeros(s->v, 3 * m); }
-  AppendZeros(adam_quats_.m, 4 * m); AppendZeros(adam_quats_.v, 4 * m);
-  AppendZeros(adam_opacity_.m, m); AppendZeros(adam_opacity_.v, m);
-  AppendZeros(adam_sh_.m, row * m); AppendZeros(adam_sh_.v, row * m);
+  for (AdamState* s : {&adam_means_, &adam_scales_}) {
+    AppendZeros(s->m, 3 * m);
+    AppendZeros(s->v, 3 * m);
+  }
+  AppendZeros(adam_quats_.m, 4 * m);
+  AppendZeros(adam_quats_.v, 4 * m);
+  AppendZeros(adam_opacity_.m, m);
+  AppendZeros(adam_opacity_.v, m);
+  AppendZeros(adam_sh_.m, row * m);
+  AppendZeros(adam_sh_.v, row * m);
   keep.resize(n + m, 1);
   std::vector<float> radii = max_radii_;
   radii.resize(n + m, 0.f);
@@ -471,8 +483,7 @@ void Trainer::Densify() {
   const float min_logit = InverseSigmoid(options_.prune_opacity);
   for (size_t i = 0; i < n + m; ++i) {
     if (model_.opacity_logits[i] < min_logit) keep[i] = 0;
-    if (prune_size && (radii[i] > options_.prune_screen_size ||
-                       max_scale(i) > options_.prune_world_size * extent_)) {
+    if (prune_size && (radii[i] > options_.prune_screen_size || max_scale(i) > options_.prune_world_size * extent_)) {
       keep[i] = 0;
     }
   }
@@ -518,8 +529,7 @@ void GetAdam(BinaryReader& in, AdamState& s, size_t params, const std::string& w
   s.v = in.ReadVector<float>("an Adam second moment");
   s.step = in.Read<int64_t>("an Adam step");
   const std::filesystem::path& path = in.path();
-  if (s.m.size() != s.v.size() || (!s.m.empty() && s.m.size() != params) || s.step < 0 ||
-      s.step > kMaxCheckpointStep) {
+  if (s.m.size() != s.v.size() || (!s.m.empty() && s.m.size() != params) || s.step < 0 || s.step > kMaxCheckpointStep) {
     throw FileError(path, "checkpoint Adam state of " + what + " disagrees with the model size");
   }
   const bool finite = std::all_of(s.m.begin(), s.m.end(), [](float x) { return std::isfinite(x); }) &&
@@ -540,15 +550,18 @@ struct SmokeCheckpoint {
 SmokeCheckpoint ParseSmokeCheckpoint(BinaryReader& in, TrainBranch run_branch, size_t num_views) {
   const std::filesystem::path& path = in.path();
   if (in.remaining() == 0) {
-    throw FileError(path, "checkpoint has no smoke parameters (written by a source-branch run), "
-                          "this run is --Train.branch " + TrainBranchName(run_branch));
+    throw FileError(path,
+                    "checkpoint has no smoke parameters (written by a source-branch run), "
+                    "this run is --Train.branch " +
+                        TrainBranchName(run_branch));
   }
   const auto branch = static_cast<TrainBranch>(in.Read<int32_t>("the branch"));
   if (branch != run_branch) {
-    throw FileError(path, "checkpoint was written by --Train.branch " + TrainBranchName(branch) +
-                              ", this run is " + TrainBranchName(run_branch));
+    throw FileError(path, "checkpoint was written by --Train.branch " + TrainBranchName(branch) + ", this run is " +
+                              TrainBranchName(run_branch));
   }
-  if (in.Read<uint64_t>("the smoke view count") != num_views) throw FileError(path, "checkpoint smoke parameters: wrong view count");
+  if (in.Read<uint64_t>("the smoke view count") != num_views)
+    throw FileError(path, "checkpoint smoke parameters: wrong view count");
   SmokeCheckpoint s;
   s.params.resize(num_views);
   s.beta.resize(num_views);
@@ -584,8 +597,8 @@ void Trainer::SaveCheckpoint(const std::filesystem::path& path) const {
   try {
     model_.Check();
   } catch (const Error& e) {
-    throw Error("training diverged by step " + std::to_string(step_) + " (" + e.what() +
-                "); not writing " + path.string() + " over the last good checkpoint");
+    throw Error("training diverged by step " + std::to_string(step_) + " (" + e.what() + "); not writing " +
+                path.string() + " over the last good checkpoint");
   }
   BinaryWriter out;
   for (char c : kMagic) out.Write<char>(c);
@@ -613,15 +626,14 @@ void Trainer::SaveCheckpoint(const std::filesystem::path& path) const {
       for (float a : p.airlight) out.Write<float>(a);
       out.Write<int32_t>(p.grid_size);
       out.WriteVector(p.grid);
-      for (const AdamState* s : {&adam_beta_[v], &adam_offset_[v], &adam_airlight_[v], &adam_grid_[v]}) PutAdam(out, *s);
+      for (const AdamState* s : {&adam_beta_[v], &adam_offset_[v], &adam_airlight_[v], &adam_grid_[v]})
+        PutAdam(out, *s);
     }
   }
   WriteFileAtomic(path, out.bytes());
 }
 
-void Trainer::LoadCheckpoint(const std::filesystem::path& path) {
-  ParseCheckpoint(ReadFileToString(path), path);
-}
+void Trainer::LoadCheckpoint(const std::filesystem::path& path) { ParseCheckpoint(ReadFileToString(path), path); }
 
 void Trainer::ParseCheckpoint(std::string_view bytes, const std::filesystem::path& path) {
   if (bytes.size() >= 8 && std::memcmp(bytes.data(), kMagic, 7) == 0 && bytes[7] != kMagic[7]) {
@@ -645,8 +657,8 @@ void Trainer::ParseCheckpoint(std::string_view bytes, const std::filesystem::pat
   }
   const uint64_t num_views = in.Read<uint64_t>("the view count");
   if (num_views != views_.size()) {
-    throw FileError(path, "checkpoint was written for " + std::to_string(num_views) +
-                              " training views, this run has " + std::to_string(views_.size()));
+    throw FileError(path, "checkpoint was written for " + std::to_string(num_views) + " training views, this run has " +
+                              std::to_string(views_.size()));
   }
   const float extent = in.Read<float>("the scene extent");
   if (!(std::isfinite(extent) && extent > 0)) throw FileError(path, "checkpoint scene extent is not a positive number");
@@ -691,8 +703,10 @@ void Trainer::ParseCheckpoint(std::string_view bytes, const std::filesystem::pat
   SmokeCheckpoint smoke;
   if (IsSmokeAware(options_.branch)) smoke = ParseSmokeCheckpoint(in, options_.branch, smoke_.size());
   if (in.remaining() != 0) {
-    throw FileError(path, "checkpoint has trailing data (smoke parameters of a donor branch?); "
-                          "this run is --Train.branch " + TrainBranchName(options_.branch));
+    throw FileError(path,
+                    "checkpoint has trailing data (smoke parameters of a donor branch?); "
+                    "this run is --Train.branch " +
+                        TrainBranchName(options_.branch));
   }
   step_ = step;
   extent_ = extent;

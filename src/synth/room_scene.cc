@@ -21,8 +21,7 @@ Vector3f Mix(const Vector3f& a, const Vector3f& b, float t) { return a + (b - a)
 float Frac(float x) { return x - std::floor(x); }
 
 // A saturated-ish colour from a hash (HSV with s, v in pleasant ranges), linear RGB.
-Vector3f HashColour(uint64_t h, float s_lo = 0.35f, float s_hi = 0.9f, float v_lo = 0.25f,
-                    float v_hi = 0.85f) {
+Vector3f HashColour(uint64_t h, float s_lo = 0.35f, float s_hi = 0.9f, float v_lo = 0.25f, float v_hi = 0.85f) {
   const float hue = HashToUnit(Mix64(h)) * 6.f;
   const float s = s_lo + (s_hi - s_lo) * HashToUnit(Mix64(h + 1));
   const float v = v_lo + (v_hi - v_lo) * HashToUnit(Mix64(h + 2));
@@ -165,9 +164,7 @@ Vector3f PatternAlbedo(const Material& m, float u, float v) {
       }
       break;
     }
-    case Pattern::kChecker:
-      c = Checker(seed, u, v, s, m.colour_a, m.colour_b);
-      break;
+    case Pattern::kChecker: c = Checker(seed, u, v, s, m.colour_a, m.colour_b); break;
     case Pattern::kStripes: {
       const float w = u + 0.5f * s * Fbm2(seed, u / (3.f * s), v / (3.f * s), 2);
       const int i = FloorInt(w / s);
@@ -176,7 +173,8 @@ Vector3f PatternAlbedo(const Material& m, float u, float v) {
       if (h % 4 == 0) c = HashColour(h);
       if (Frac(w / s) < 0.12f) c *= 0.2f;
       // Cross bands with glyphs so that stripes are not self-similar along v.
-      if (Frac(v / (6.f * s)) < 0.2f) c = Mix(c, Vector3f(0.9f, 0.88f, 0.8f) * 0.8f, 1.f - GlyphInk(seed, u, v, 1.2f * s * 0.5f));
+      if (Frac(v / (6.f * s)) < 0.2f)
+        c = Mix(c, Vector3f(0.9f, 0.88f, 0.8f) * 0.8f, 1.f - GlyphInk(seed, u, v, 1.2f * s * 0.5f));
       break;
     }
     case Pattern::kSpeckle: {
@@ -195,9 +193,7 @@ Vector3f PatternAlbedo(const Material& m, float u, float v) {
       break;
     }
     case Pattern::kPlain:
-    default:
-      c = m.colour_a * (0.9f + 0.1f * ValueNoise2(seed, u / s, v / s));
-      break;
+    default: c = m.colour_a * (0.9f + 0.1f * ValueNoise2(seed, u / s, v / s)); break;
   }
   return (c * grain).cwiseMax(0.f).cwiseMin(0.95f);
 }
@@ -240,8 +236,8 @@ struct Footprint {
 };
 
 // Rejection sampling of a free spot (disc of radius r) in the annulus / rectangle.
-bool PlaceOnRect(RandomStream& rng, float x0, float x1, float y0, float y1, float r,
-                 std::vector<Footprint>* used, float* x, float* y) {
+bool PlaceOnRect(RandomStream& rng, float x0, float x1, float y0, float y1, float r, std::vector<Footprint>* used,
+                 float* x, float* y) {
   for (int attempt = 0; attempt < 60; ++attempt) {
     const float cx = float(rng.Uniform(x0 + r, x1 - r)), cy = float(rng.Uniform(y0 + r, y1 - r));
     bool free = true;
@@ -278,7 +274,7 @@ void AddTeddy(RoomScene* scene, RandomStream& rng, const Vector3f& base, float h
   struct Part {
     const char* name;
     Vector3f c, axes;
-    float roll;  // about the teddy's forward axis (y)
+    float roll;    // about the teddy's forward axis (y)
     int material;  // 0 fur, 1 light fur, 2 dark
   };
   const Part parts[] = {
@@ -352,7 +348,6 @@ void AddRoomFaces(RoomScene* scene, RandomStream& rng, float half_x, float half_
     o.material.specular = 0.f;
     scene->objects.push_back(o);
   }
-
 }
 
 // The table's top and legs; its placement is what the objects on and around it need.
@@ -420,7 +415,8 @@ bool AddTableObjects(RoomScene* scene, RandomStream& rng, const TablePlacement& 
     box.shape = Shape::kBox;
     box.half_size = {float(rng.Uniform(0.06, 0.17)), float(rng.Uniform(0.05, 0.14)), float(rng.Uniform(0.04, 0.16))};
     float x, y;
-    if (!PlaceOnRect(rng, -top_hx, top_hx, -top_hy, top_hy, box.half_size.head<2>().norm(), &on_table, &x, &y)) continue;
+    if (!PlaceOnRect(rng, -top_hx, top_hx, -top_hy, top_hy, box.half_size.head<2>().norm(), &on_table, &x, &y))
+      continue;
     box.centre = table_point(x, y, top_z + box.half_size.z());
     box.rotation = Yaw(table_yaw + float(rng.Uniform(-kPi, kPi)));
     box.material = MakeMaterial(rng, kBoxPatterns[rng.UniformInt(0, 3)], float(rng.Uniform(0.018, 0.035)));
@@ -449,7 +445,8 @@ bool AddTableObjects(RoomScene* scene, RandomStream& rng, const TablePlacement& 
     float x, y;
     if (PlaceOnRect(rng, -top_hx, top_hx, -top_hy, top_hy, r, &on_table, &x, &y)) {
       ball.centre = table_point(x, y, top_z + r);
-      ball.rotation = Eigen::AngleAxisf(float(rng.Uniform(-kPi, kPi)), Vector3f(0.3f, 0.5f, 0.8f).normalized()).toRotationMatrix();
+      ball.rotation =
+          Eigen::AngleAxisf(float(rng.Uniform(-kPi, kPi)), Vector3f(0.3f, 0.5f, 0.8f).normalized()).toRotationMatrix();
       ball.material = MakeMaterial(rng, Pattern::kSpeckle, float(rng.Uniform(0.02, 0.035)));
       scene->objects.push_back(ball);
     }
@@ -507,7 +504,8 @@ void AddFloorObjects(RoomScene* scene, RandomStream& rng, const TablePlacement& 
     if (floor_spot(r, &x, &y)) {
       cyl.centre = {x, y, hh};
       cyl.rotation = Yaw(float(rng.Uniform(-kPi, kPi)));
-      cyl.material = MakeMaterial(rng, rng.Uniform() < 0.5 ? Pattern::kStripes : Pattern::kPrint, float(rng.Uniform(0.03, 0.05)));
+      cyl.material =
+          MakeMaterial(rng, rng.Uniform() < 0.5 ? Pattern::kStripes : Pattern::kPrint, float(rng.Uniform(0.03, 0.05)));
       scene->objects.push_back(cyl);
     }
   }
@@ -520,8 +518,10 @@ void AddFloorObjects(RoomScene* scene, RandomStream& rng, const TablePlacement& 
     float x, y;
     if (floor_spot(r, &x, &y)) {
       ball.centre = {x, y, r};
-      ball.rotation = Eigen::AngleAxisf(float(rng.Uniform(-kPi, kPi)), Vector3f(0.6f, -0.2f, 0.7f).normalized()).toRotationMatrix();
-      ball.material = MakeMaterial(rng, rng.Uniform() < 0.5 ? Pattern::kChecker : Pattern::kSpeckle, float(rng.Uniform(0.03, 0.05)));
+      ball.rotation =
+          Eigen::AngleAxisf(float(rng.Uniform(-kPi, kPi)), Vector3f(0.6f, -0.2f, 0.7f).normalized()).toRotationMatrix();
+      ball.material = MakeMaterial(rng, rng.Uniform() < 0.5 ? Pattern::kChecker : Pattern::kSpeckle,
+                                   float(rng.Uniform(0.03, 0.05)));
       scene->objects.push_back(ball);
     }
   }
@@ -533,7 +533,6 @@ void AddFloorObjects(RoomScene* scene, RandomStream& rng, const TablePlacement& 
       AddTeddy(scene, rng, {x, y, 0.f}, h, kPi + float(rng.Uniform(-0.6, 0.6)));
     }
   }
-
 }
 
 // Lights near the ceiling, warm and cool.
@@ -735,8 +734,7 @@ SceneTracer::~SceneTracer() = default;
 SceneTracer::SceneTracer(SceneTracer&&) noexcept = default;
 SceneTracer& SceneTracer::operator=(SceneTracer&&) noexcept = default;
 
-SceneTracer::SceneTracer(const RoomScene& scene)
-    : scene_(scene), embree_(std::make_unique<embree::EmbreeScene>()) {
+SceneTracer::SceneTracer(const RoomScene& scene) : scene_(scene), embree_(std::make_unique<embree::EmbreeScene>()) {
   std::vector<Vector3f> centres, scales;
   std::vector<Eigen::Quaternionf> rotations;
   for (size_t i = 0; i < scene_.objects.size(); ++i) {
@@ -749,7 +747,8 @@ SceneTracer::SceneTracer(const RoomScene& scene)
         // Slightly oversized so neighbouring faces overlap at the room's edges: no
         // cracks for rays to leak through.
         const float grow = 1.001f;
-        v = {o.centre - grow * (u + w), o.centre + grow * (u - w), o.centre + grow * (u + w), o.centre - grow * (u - w)};
+        v = {o.centre - grow * (u + w), o.centre + grow * (u - w), o.centre + grow * (u + w),
+             o.centre - grow * (u - w)};
         t = {{0, 1, 2}, {0, 2, 3}};
         break;
       }
@@ -854,7 +853,8 @@ Vector3f SceneTracer::Albedo(const SurfaceHit& hit) const {
     const float grey = albedo.dot(Vector3f(0.2126f, 0.7152f, 0.0722f));
     albedo = (Vector3f::Constant(grey) + scene_.albedo_saturation * (albedo - Vector3f::Constant(grey))).cwiseMax(0.f);
   }
-  if (scene_.albedo_floor > 0.f) albedo = Vector3f::Constant(scene_.albedo_floor) + (1.f - scene_.albedo_floor) * albedo;
+  if (scene_.albedo_floor > 0.f)
+    albedo = Vector3f::Constant(scene_.albedo_floor) + (1.f - scene_.albedo_floor) * albedo;
   return albedo;
 }
 

@@ -221,8 +221,8 @@ BakedExtinction SmokeField::Bake(float time, float spacing) const {
   return b;
 }
 
-void SmokeField::March(const Vector3f& origin, const Vector3f& direction, float tmax, float time,
-                       float jitter, MarchedRay* out, const BakedExtinction* baked) const {
+void SmokeField::March(const Vector3f& origin, const Vector3f& direction, float tmax, float time, float jitter,
+                       MarchedRay* out, const BakedExtinction* baked) const {
   const int K = std::clamp(int(std::ceil(tmax / params_.step)), 1, params_.max_steps);
   out->ds = tmax > 0.f ? tmax / float(K) : 0.f;
   out->transmittance.resize(size_t(K) + 1);
@@ -248,10 +248,8 @@ nlohmann::ordered_json SmokeField::ToJson() const {
                            wind_.z() * params_.drift_per_view};
   j["plumes"] = nlohmann::ordered_json::array();
   for (const Plume& p : plumes_) {
-    j["plumes"].push_back({{"source", {p.source.x(), p.source.y()}},
-                           {"strength", p.strength},
-                           {"phase", p.phase},
-                           {"sway", p.sway}});
+    j["plumes"].push_back(
+        {{"source", {p.source.x(), p.source.y()}}, {"strength", p.strength}, {"phase", p.phase}, {"sway", p.sway}});
   }
   j["noise_grid"] = {{"size", {nx_, ny_, nz_}}, {"spacing", spacing_}, {"octaves", 4}};
   j["model"] = "single scattering, emission-absorption: L = T J + sum T_k (1 - exp(-sigma_k ds)) A_k";

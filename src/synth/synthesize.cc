@@ -6,9 +6,9 @@
 #include <cstdio>
 #include <ostream>
 
-#include <Eigen/Geometry>
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
+#include <Eigen/Geometry>
 
 #include "smokegs/eval/metrics.h"
 #include "smokegs/io/error.h"
@@ -30,11 +30,8 @@ struct Preset {
   int width, height, num_train, num_test, points_per_view;
 };
 constexpr Preset kPresets[] = {
-    {"tiny", 96, 64, 6, 2, 200},
-    {"small", 320, 240, 16, 4, 800},
-    {"default", 640, 480, 24, 4, 1500},
-    {"realx3d", 1800, 1200, 24, 4, 3000},
-    {"bench", 320, 240, 20, 4, 1000},
+    {"tiny", 96, 64, 6, 2, 200},          {"small", 320, 240, 16, 4, 800},  {"default", 640, 480, 24, 4, 1500},
+    {"realx3d", 1800, 1200, 24, 4, 3000}, {"bench", 320, 240, 20, 4, 1000},
 };
 
 const Preset* FindPreset(const std::string& name) {
@@ -75,14 +72,12 @@ void SynthOptions::Check() const {
   require(FindPreset(preset) != nullptr,
           "preset '" + preset + "' is unknown (use tiny, small, default, realx3d or bench)");
   require(look == "realistic" || look == "classic", "look '" + look + "' is unknown (use realistic or classic)");
-  require(!scene_name.empty() && scene_name.find('/') == std::string::npos && scene_name != "." &&
-              scene_name != "..",
+  require(!scene_name.empty() && scene_name.find('/') == std::string::npos && scene_name != "." && scene_name != "..",
           "scene_name must be a plain folder name");
   require(seed >= 0, "seed must be >= 0");
   require(width >= 0 && height >= 0 && width <= 16384 && height <= 16384, "width/height out of range");
   require((width == 0) == (height == 0), "give both width and height (or neither)");
-  require(num_train >= 0 && num_train <= 9000 && num_test >= -1 && num_test <= 999,
-          "num_train/num_test out of range");
+  require(num_train >= 0 && num_train <= 9000 && num_test >= -1 && num_test <= 999, "num_train/num_test out of range");
   require(points_per_view >= 0, "points_per_view must be >= 0");
   SmokeLevelDensity(smoke);
   require(std::isfinite(density) && density >= 0, "density must be >= 0");
@@ -176,8 +171,8 @@ std::vector<Capture> MakeCaptures(const SynthOptions& o, const RoomScene& scene)
     Vector3d centre(look_at.x() + o.camera_radius * std::sin(azimuth),
                     look_at.y() - o.camera_radius * std::cos(azimuth), h);
     centre += j * Vector3d(0.03 * rng.Normal(), 0.03 * rng.Normal(), 0.02 * rng.Normal());
-    const Vector3d target = look_at + Vector3d(0, 0, -0.15) +
-                            j * Vector3d(0.06 * rng.Normal(), 0.06 * rng.Normal(), 0.04 * rng.Normal());
+    const Vector3d target =
+        look_at + Vector3d(0, 0, -0.15) + j * Vector3d(0.06 * rng.Normal(), 0.06 * rng.Normal(), 0.04 * rng.Normal());
     const double roll = j * 1.5 * M_PI / 180.0 * rng.Normal();
     const Vector3d forward = (target - centre).normalized();
     const Vector3d right = forward.cross(Vector3d::UnitZ()).normalized();
@@ -365,14 +360,15 @@ std::vector<uint8_t> UnreliablePixels(const std::vector<uint32_t>& parts, const 
 }
 
 nlohmann::ordered_json LayoutJson() {
-  return {
-      {"train", "train/<name>: smoky frames (JPEG), sensor noise included"},
-      {"val", "val/<name>: clean frames at the train poses, same names as train/"},
-      {"test", "test/<name>: clean frames at the held-out test poses"},
-      {"depth", "depth/{train,test}/<stem>.tiff: float32 camera-space z (metres) of the pixel-centre ray; 0 = no surface; val/ shares depth/train/"},
-      {"transmission", "transmission/train/<stem>.tiff: float32 mean transmittance of the smoky pixel"},
-      {"sparse", "sparse/0: COLMAP model of the train poses, both .bin and .txt (identical content)"},
-      {"image_encoding", "sRGB-like gamma 2.2 of linear radiance; smoke is composited in linear space"}};
+  return {{"train", "train/<name>: smoky frames (JPEG), sensor noise included"},
+          {"val", "val/<name>: clean frames at the train poses, same names as train/"},
+          {"test", "test/<name>: clean frames at the held-out test poses"},
+          {"depth",
+           "depth/{train,test}/<stem>.tiff: float32 camera-space z (metres) of the pixel-centre ray; 0 = no surface; "
+           "val/ shares depth/train/"},
+          {"transmission", "transmission/train/<stem>.tiff: float32 mean transmittance of the smoky pixel"},
+          {"sparse", "sparse/0: COLMAP model of the train poses, both .bin and .txt (identical content)"},
+          {"image_encoding", "sRGB-like gamma 2.2 of linear radiance; smoke is composited in linear space"}};
 }
 
 // Moves the finished scene `stage` to final_dir, an existing scene aside to `old` first
@@ -401,8 +397,8 @@ std::string SummaryLines(const SynthesisResult& result, double seconds) {
                 "std smoky %.3f, clean %.3f; clipped smoky %.3f, clean %.3f\n",
                 result.scene_dir.string().c_str(), result.num_points3D, result.num_observations,
                 result.mean_transmission, seconds, st.smoky_vs_clean_psnr, st.smoky_mean.x(), st.smoky_mean.y(),
-                st.smoky_mean.z(), st.clean_mean.x(), st.clean_mean.y(), st.clean_mean.z(), st.smoky_std,
-                st.clean_std, st.smoky_clipped, st.clean_clipped);
+                st.smoky_mean.z(), st.clean_mean.x(), st.clean_mean.y(), st.clean_mean.z(), st.smoky_std, st.clean_std,
+                st.smoky_clipped, st.clean_clipped);
   return line;
 }
 
@@ -534,8 +530,8 @@ Reconstruction SceneSynthesizer::SparseModel(const std::vector<std::vector<uint8
     if (!captures_[i].is_test) train.push_back(i);
   }
   if (unreliable.size() != train.size()) {
-    throw Error("SparseModel: got " + std::to_string(unreliable.size()) + " masks for " +
-                std::to_string(train.size()) + " train captures");
+    throw Error("SparseModel: got " + std::to_string(unreliable.size()) + " masks for " + std::to_string(train.size()) +
+                " train captures");
   }
   const PinholeCamera& cam = captures_[train[0]].view.camera;
   const int W = cam.width, H = cam.height;
@@ -575,43 +571,43 @@ Reconstruction SceneSynthesizer::SparseModel(const std::vector<std::vector<uint8
   const uint64_t seed = uint64_t(options_.seed);
   tbb::parallel_for(tbb::blocked_range<size_t>(0, train.size() * size_t(gx) * gy, 64),
                     [&](const tbb::blocked_range<size_t>& range) {
-    for (size_t job = range.begin(); job != range.end(); ++job) {
-      const size_t ref = job / (size_t(gx) * gy);
-      const size_t cell = job % (size_t(gx) * gy);
-      Candidate& cand = per_view[ref][cell];
-      const uint64_t h = Hash(seed, kTagPointSample, ref, cell);
-      const int px = int(cell % gx) * stride + int(h % uint64_t(stride));
-      const int py = int(cell / gx) * stride + int((h >> 20) % uint64_t(stride));
-      if (px >= W || py >= H || unreliable[ref][size_t(py) * W + px]) continue;
-      const View& rv = captures_[train[ref]].view;
-      const Vector3f eye = rv.Center().cast<float>();
-      const Vector3d d_cam((px + 0.5 - cam.cx) / cam.fx, (py + 0.5 - cam.cy) / cam.fy, 1.0);
-      const Vector3f dir = (rv.R.transpose() * d_cam.normalized()).cast<float>();
-      const SurfaceHit hit = tracer_.Trace(eye, dir);
-      if (!hit.valid || std::abs(hit.normal.dot(dir)) < min_cos) continue;
-      const Vector3d X = hit.position.cast<double>();
-      for (size_t j = 0; j < train.size(); ++j) {
-        const View& v = captures_[train[j]].view;
-        const Vector3d xc = v.R * X + v.t;
-        if (xc.z() < 0.1) continue;
-        const double u = cam.fx * xc.x() / xc.z() + cam.cx;
-        const double w = cam.fy * xc.y() / xc.z() + cam.cy;
-        if (!(u >= 1.0 && u < W - 1.0 && w >= 1.0 && w < H - 1.0)) continue;
-        const int iu = int(u), iv = int(w);
-        if (unreliable[j][size_t(iv) * W + iu]) continue;
-        const Vector3f C = v.Center().cast<float>();
-        const Vector3f to_cam = (C - hit.position).normalized();
-        if (std::abs(hit.normal.dot(to_cam)) < min_cos) continue;
-        if (!tracer_.Visible(C, hit.position)) continue;
-        cand.track.push_back({uint32_t(j), u, w});
-      }
-      if (cand.track.size() < 2) continue;
-      const Vector3f linear = tracer_.Shade(hit, eye) * float(options_.exposure);
-      for (int k = 0; k < 3; ++k) cand.rgb[size_t(k)] = QuantizeTo8Bit(Encode(linear[k]));
-      cand.xyz = X;
-      cand.valid = true;
-    }
-  });
+                      for (size_t job = range.begin(); job != range.end(); ++job) {
+                        const size_t ref = job / (size_t(gx) * gy);
+                        const size_t cell = job % (size_t(gx) * gy);
+                        Candidate& cand = per_view[ref][cell];
+                        const uint64_t h = Hash(seed, kTagPointSample, ref, cell);
+                        const int px = int(cell % gx) * stride + int(h % uint64_t(stride));
+                        const int py = int(cell / gx) * stride + int((h >> 20) % uint64_t(stride));
+                        if (px >= W || py >= H || unreliable[ref][size_t(py) * W + px]) continue;
+                        const View& rv = captures_[train[ref]].view;
+                        const Vector3f eye = rv.Center().cast<float>();
+                        const Vector3d d_cam((px + 0.5 - cam.cx) / cam.fx, (py + 0.5 - cam.cy) / cam.fy, 1.0);
+                        const Vector3f dir = (rv.R.transpose() * d_cam.normalized()).cast<float>();
+                        const SurfaceHit hit = tracer_.Trace(eye, dir);
+                        if (!hit.valid || std::abs(hit.normal.dot(dir)) < min_cos) continue;
+                        const Vector3d X = hit.position.cast<double>();
+                        for (size_t j = 0; j < train.size(); ++j) {
+                          const View& v = captures_[train[j]].view;
+                          const Vector3d xc = v.R * X + v.t;
+                          if (xc.z() < 0.1) continue;
+                          const double u = cam.fx * xc.x() / xc.z() + cam.cx;
+                          const double w = cam.fy * xc.y() / xc.z() + cam.cy;
+                          if (!(u >= 1.0 && u < W - 1.0 && w >= 1.0 && w < H - 1.0)) continue;
+                          const int iu = int(u), iv = int(w);
+                          if (unreliable[j][size_t(iv) * W + iu]) continue;
+                          const Vector3f C = v.Center().cast<float>();
+                          const Vector3f to_cam = (C - hit.position).normalized();
+                          if (std::abs(hit.normal.dot(to_cam)) < min_cos) continue;
+                          if (!tracer_.Visible(C, hit.position)) continue;
+                          cand.track.push_back({uint32_t(j), u, w});
+                        }
+                        if (cand.track.size() < 2) continue;
+                        const Vector3f linear = tracer_.Shade(hit, eye) * float(options_.exposure);
+                        for (int k = 0; k < 3; ++k) cand.rgb[size_t(k)] = QuantizeTo8Bit(Encode(linear[k]));
+                        cand.xyz = X;
+                        cand.valid = true;
+                      }
+                    });
   uint64_t next_id = 1;
   for (const auto& cands : per_view) {
     for (const Candidate& c : cands) {
@@ -734,6 +730,5 @@ SynthesisResult SceneSynthesizer::Write(const fs::path& output_path, std::ostrea
   if (log) *log << SummaryLines(result, seconds()) << std::flush;
   return result;
 }
-
 
 }  // namespace smokegs::synth

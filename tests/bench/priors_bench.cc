@@ -121,8 +121,18 @@ void BM_Pinhole_1800x1200(benchmark::State& state) {
   state.counters["rays/s"] = benchmark::Counter(double(state.iterations()) * t.size(), benchmark::Counter::kIsRate);
   state.counters["hit_fraction"] = double(hits) / double(t.size());
 }
-BENCHMARK(BM_Pinhole_1800x1200<false>)->Name("BM_Pinhole_1800x1200_500kEllipsoids")->DenseRange(0, 4)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(1.0);
-BENCHMARK(BM_Pinhole_1800x1200<true>)->Name("BM_Pinhole_1800x1200_524kTriangleMesh")->DenseRange(0, 4)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(1.0);
+BENCHMARK(BM_Pinhole_1800x1200<false>)
+    ->Name("BM_Pinhole_1800x1200_500kEllipsoids")
+    ->DenseRange(0, 4)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->MinTime(1.0);
+BENCHMARK(BM_Pinhole_1800x1200<true>)
+    ->Name("BM_Pinhole_1800x1200_524kTriangleMesh")
+    ->DenseRange(0, 4)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->MinTime(1.0);
 
 void BM_BuildBvh_500kEllipsoids(benchmark::State& state) {
   const Ellipsoids e = RandomEllipsoids(500000, 1);

@@ -20,9 +20,9 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <ctime>
 #include <random>
 #include <thread>
-#include <ctime>
 #include <vector>
 
 #include <benchmark/benchmark.h>
@@ -85,13 +85,16 @@ Scene MakeRoomScene(size_t n, unsigned seed) {
   std::uniform_real_distribution<float> U(0, 1);
   std::normal_distribution<float> N(0, 1);
   // Room [-4, 4] x [-1.5, 1.5] x [-3, 5] (y down), surfaces weighted by area, plus objects.
-  struct Box { float c[3], h[3]; };
+  struct Box {
+    float c[3], h[3];
+  };
   const Box boxes[] = {{{-1.5f, 1.0f, 2.0f}, {0.6f, 0.5f, 0.6f}},
                        {{1.8f, 0.9f, 3.0f}, {0.8f, 0.6f, 0.4f}},
                        {{0.3f, 1.2f, 1.0f}, {0.3f, 0.3f, 0.3f}}};
-  struct Sphere { float c[3], r; };
-  const Sphere spheres[] = {{{0.0f, 0.1f, 2.5f}, 0.6f}, {{-2.5f, 0.6f, 3.8f}, 0.4f},
-                            {{2.6f, -0.2f, 1.2f}, 0.35f}};
+  struct Sphere {
+    float c[3], r;
+  };
+  const Sphere spheres[] = {{{0.0f, 0.1f, 2.5f}, 0.6f}, {{-2.5f, 0.6f, 3.8f}, 0.4f}, {{2.6f, -0.2f, 1.2f}, 0.35f}};
   Scene s;
   s.means.reserve(3 * n), s.log_scales.reserve(3 * n), s.quats.reserve(4 * n);
   s.logits.reserve(n), s.sh.reserve(48 * n);
@@ -133,12 +136,10 @@ Scene MakeRoomScene(size_t n, unsigned seed) {
     const int ax = std::abs(nrm[0]) < 0.9f ? 0 : 1;
     float e[3] = {0, 0, 0};
     e[ax] = 1;
-    t1[0] = e[1] * nrm[2] - e[2] * nrm[1], t1[1] = e[2] * nrm[0] - e[0] * nrm[2],
-    t1[2] = e[0] * nrm[1] - e[1] * nrm[0];
+    t1[0] = e[1] * nrm[2] - e[2] * nrm[1], t1[1] = e[2] * nrm[0] - e[0] * nrm[2], t1[2] = e[0] * nrm[1] - e[1] * nrm[0];
     float l1 = std::sqrt(t1[0] * t1[0] + t1[1] * t1[1] + t1[2] * t1[2]);
     for (float& v : t1) v /= l1;
-    float t2[3] = {nrm[1] * t1[2] - nrm[2] * t1[1], nrm[2] * t1[0] - nrm[0] * t1[2],
-                   nrm[0] * t1[1] - nrm[1] * t1[0]};
+    float t2[3] = {nrm[1] * t1[2] - nrm[2] * t1[1], nrm[2] * t1[0] - nrm[0] * t1[2], nrm[0] * t1[1] - nrm[1] * t1[0]};
     const float ang = 6.2831853f * U(rng), ca = std::cos(ang), sa = std::sin(ang);
     float u1[3], u2[3];
     for (int k = 0; k < 3; ++k) u1[k] = ca * t1[k] + sa * t2[k], u2[k] = -sa * t1[k] + ca * t2[k];
@@ -224,9 +225,7 @@ double MeasuredPeakFlops() {
 }
 
 using Clock = std::chrono::steady_clock;
-double Ms(Clock::time_point a, Clock::time_point b) {
-  return std::chrono::duration<double, std::milli>(b - a).count();
-}
+double Ms(Clock::time_point a, Clock::time_point b) { return std::chrono::duration<double, std::milli>(b - a).count(); }
 // CPU time of all threads of the process (ms): the work done, independent of how many
 // other processes share the cores (TBB's idle spinning is included: pessimistic).
 double ProcessCpuMs() {
@@ -295,8 +294,7 @@ void BM_Render(benchmark::State& state) {
   state.counters["blend_rowevals_per_s"] = double(ctx.row_evals) / (blend * 1e-3);
   const double peak = MeasuredPeakFlops();
   state.counters["peak_gflops"] = peak * 1e-9;
-  state.counters["peak_fraction"] =
-      peak > 0 ? double(ctx.row_evals) * kBlendFlopsPerEval / (blend * 1e-3) / peak : 0.0;
+  state.counters["peak_fraction"] = peak > 0 ? double(ctx.row_evals) * kBlendFlopsPerEval / (blend * 1e-3) / peak : 0.0;
   // Load-independent view: CPU time of the process spread over all cores, i.e. what the
   // wall time would be on otherwise idle cores (if the work scaled perfectly).
   state.counters["fwd_cpu_ms_per_core"] = fwd_cpu / cores;
@@ -338,8 +336,9 @@ void BM_ModelAllFinite(benchmark::State& state) {
     benchmark::DoNotOptimize(finite);
   }
   if (!finite) state.SkipWithError("model not finite");
-  const double bytes = double(m.means.size() + m.log_scales.size() + m.quats.size() + m.opacity_logits.size() +
-                              m.sh.size()) * sizeof(float);
+  const double bytes =
+      double(m.means.size() + m.log_scales.size() + m.quats.size() + m.opacity_logits.size() + m.sh.size()) *
+      sizeof(float);
   state.SetBytesProcessed(int64_t(bytes) * state.iterations());
 }
 BENCHMARK(BM_ModelAllFinite)->Arg(200000)->Arg(1000000)->Unit(benchmark::kMillisecond)->UseRealTime();

@@ -19,11 +19,11 @@ namespace {
 
 namespace fs = std::filesystem;
 
-#define REQUIRE_BINARY()                                                          \
-  do {                                                                            \
-    if (!fs::exists(test::SmokegsBinary())) {                                     \
+#define REQUIRE_BINARY()                                                            \
+  do {                                                                              \
+    if (!fs::exists(test::SmokegsBinary())) {                                       \
       GTEST_SKIP() << "smokegs binary not built (" << test::SmokegsBinary() << ")"; \
-    }                                                                             \
+    }                                                                               \
   } while (0)
 
 std::string Quote(const fs::path& p) { return "'" + p.string() + "'"; }
@@ -51,8 +51,8 @@ TEST(DehazeCli, WritesSameNamesFormatsAirlightAndTransmission) {
   WriteTinyFolder(in);
   int status = -1;
   const std::string log = RunDehazeCli("--image_path " + Quote(in) + " --output_path " + Quote(out) +
-                                  " --Dehaze.write_transmission 1 --Dehaze.gamma 0.7 --num_threads 2",
-                              &status);
+                                           " --Dehaze.write_transmission 1 --Dehaze.gamma 0.7 --num_threads 2",
+                                       &status);
   ASSERT_EQ(status, 0) << log;
   EXPECT_NE(log.find("[3/3]"), std::string::npos) << log;  // progress on stderr
 
@@ -117,8 +117,7 @@ TEST(DehazeCli, UsesTheTrainFolderOfARealX3DScene) {
   WriteTinyFolder(scene / "train");
   WriteFileAtomic(scene / "transforms_train.json", "{\"frames\": []}\n");
   int status = -1;
-  const std::string log =
-      RunDehazeCli("--image_path " + Quote(scene) + " --output_path " + Quote(out), &status);
+  const std::string log = RunDehazeCli("--image_path " + Quote(scene) + " --output_path " + Quote(out), &status);
   ASSERT_EQ(status, 0) << log;
   EXPECT_EQ(ListImageFiles(out).size(), 3u);
   EXPECT_FALSE(fs::exists(out / "transmission"));
@@ -136,8 +135,7 @@ TEST(DehazeCli, RefusesOutputInsideOrEqualToInput) {
   WriteTinyFolder(in);
   for (const fs::path& out : {in, in / "sub", fs::path(in.string() + "/./")}) {
     int status = -1;
-    const std::string log =
-        RunDehazeCli("--image_path " + Quote(in) + " --output_path " + Quote(out), &status);
+    const std::string log = RunDehazeCli("--image_path " + Quote(in) + " --output_path " + Quote(out), &status);
     EXPECT_EQ(status, 1) << out << ": " << log;
     EXPECT_NE(log.find("error"), std::string::npos) << log;
   }
@@ -153,8 +151,7 @@ TEST(DehazeCli, UnreadableImageFailsNamingTheFile) {
   WriteTinyFolder(in);
   WriteFileAtomic(in / "frame_003.png", "this is not a PNG");
   int status = -1;
-  const std::string log =
-      RunDehazeCli("--image_path " + Quote(in) + " --output_path " + Quote(out), &status);
+  const std::string log = RunDehazeCli("--image_path " + Quote(in) + " --output_path " + Quote(out), &status);
   EXPECT_EQ(status, 1) << log;
   EXPECT_NE(log.find("frame_003.png"), std::string::npos) << log;
   EXPECT_NE(log.find("1 of 4 images failed"), std::string::npos) << log;
@@ -168,13 +165,11 @@ TEST(DehazeCli, BadOptionsAndMissingInputAreErrors) {
   const fs::path in = tmp / "in";
   WriteTinyFolder(in);
   int status = -1;
-  std::string log = RunDehazeCli("--image_path " + Quote(in) + " --output_path " + Quote(tmp / "o") +
-                            " --Dehaze.omega 2",
-                        &status);
+  std::string log =
+      RunDehazeCli("--image_path " + Quote(in) + " --output_path " + Quote(tmp / "o") + " --Dehaze.omega 2", &status);
   EXPECT_EQ(status, 1);
   EXPECT_NE(log.find("Dehaze.omega"), std::string::npos) << log;
-  log = RunDehazeCli("--image_path " + Quote(tmp / "missing") + " --output_path " + Quote(tmp / "o"),
-            &status);
+  log = RunDehazeCli("--image_path " + Quote(tmp / "missing") + " --output_path " + Quote(tmp / "o"), &status);
   EXPECT_EQ(status, 1);
   EXPECT_NE(log.find("missing"), std::string::npos) << log;
   const fs::path empty = tmp / "empty";

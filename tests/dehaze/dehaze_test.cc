@@ -52,7 +52,8 @@ TEST(DehazeOptions, CheckNamesTheBadOption) {
   };
   EXPECT_NE(message([](DehazeOptions& o) { o.patch_size = 0; }).find("Dehaze.patch_size"), std::string::npos);
   EXPECT_NE(message([](DehazeOptions& o) { o.omega = 1.5; }).find("Dehaze.omega"), std::string::npos);
-  EXPECT_NE(message([](DehazeOptions& o) { o.airlight_fraction = 0; }).find("Dehaze.airlight_fraction"), std::string::npos);
+  EXPECT_NE(message([](DehazeOptions& o) { o.airlight_fraction = 0; }).find("Dehaze.airlight_fraction"),
+            std::string::npos);
   EXPECT_NE(message([](DehazeOptions& o) { o.guided_radius = -1; }).find("Dehaze.guided_radius"), std::string::npos);
   EXPECT_NE(message([](DehazeOptions& o) { o.guided_window = -2; }).find("Dehaze.guided_window"), std::string::npos);
   EXPECT_NE(message([](DehazeOptions& o) { o.guided_eps = 0; }).find("Dehaze.guided_eps"), std::string::npos);
@@ -77,8 +78,8 @@ TEST(Airlight, BrightestAndMeanPickTheHaziestRegion) {
     DehazeOptions o;
     o.airlight_method = ParseEnum(AirlightMethods(), method, "method");
     const Airlight est = EstimateAirlight(s.hazy, DarkChannel(s.hazy, o.patch_size), o);
-    std::printf("airlight %-9s est (%.4f %.4f %.4f) true (%.4f %.4f %.4f)\n", method, est[0],
-                est[1], est[2], A[0], A[1], A[2]);
+    std::printf("airlight %-9s est (%.4f %.4f %.4f) true (%.4f %.4f %.4f)\n", method, est[0], est[1], est[2], A[0],
+                A[1], A[2]);
     for (int c = 0; c < 3; ++c) EXPECT_NEAR(est[c], A[c], 0.02) << method << " channel " << c;
   }
 }
@@ -142,12 +143,16 @@ TEST(Airlight, BrightestTakesTheBrightestCandidateAndMeanAveragesThem) {
   for (int y = 40; y < 48; ++y) {
     for (int x = 40; x < 48; ++x) {
       float* p = image.pixel(x, y);
-      p[0] = 0.6f; p[1] = 0.7f; p[2] = 0.8f;
+      p[0] = 0.6f;
+      p[1] = 0.7f;
+      p[2] = 0.8f;
     }
   }
   // Candidates are the 10 lowest-index pixels among the 36 tied inner ones (row 41 first).
   float* peak = image.pixel(43, 41);
-  peak[0] = 0.65f; peak[1] = 0.9f; peak[2] = 0.95f;
+  peak[0] = 0.65f;
+  peak[1] = 0.9f;
+  peak[2] = 0.95f;
   DehazeOptions o;
   o.patch_size = 3;
   const FloatImage dark = DarkChannel(image, o.patch_size);
@@ -166,7 +171,7 @@ struct SyntheticScore {
   double airlight_error = 0.0;  // max over channels
   double psnr = 0.0;            // where the true t >= 0.3
   double hazy_psnr = 0.0;
-  double t_error = 0.0;         // mean |t - t_true| where t_true >= 0.3
+  double t_error = 0.0;  // mean |t - t_true| where t_true >= 0.3
 };
 
 // Runs the pipeline at the method's defaults except omega = 1 (remove all the haze;
@@ -198,10 +203,10 @@ SyntheticScore ScoreSynthetic(test::HazeLayout layout, const char* name) {
   score.t_error /= double(n);
   score.psnr = Psnr(r.J, s.clean, &mask);
   score.hazy_psnr = Psnr(s.hazy, s.clean, &mask);
-  std::printf("synthetic %-6s: A (%.4f %.4f %.4f) vs (%.2f %.2f %.2f), max error %.4f; where "
-              "t >= 0.3: mean |t err| %.4f, PSNR %.2f dB (hazy %.2f dB)\n",
-              name, r.A[0], r.A[1], r.A[2], A[0], A[1], A[2], score.airlight_error,
-              score.t_error, score.psnr, score.hazy_psnr);
+  std::printf(
+      "synthetic %-6s: A (%.4f %.4f %.4f) vs (%.2f %.2f %.2f), max error %.4f; where "
+      "t >= 0.3: mean |t err| %.4f, PSNR %.2f dB (hazy %.2f dB)\n",
+      name, r.A[0], r.A[1], r.A[2], A[0], A[1], A[2], score.airlight_error, score.t_error, score.psnr, score.hazy_psnr);
   return score;
 }
 
@@ -353,7 +358,11 @@ TEST(DehazeBadInput, GreyScaleFileIsProcessedAsEqualChannels) {
 TEST(DehazeBadInput, UnreadableImageIsAnErrorNamingTheFile) {
   test::TempDir dir("dehaze_bad");
   const auto path = dir / "broken.png";
-  { std::FILE* f = std::fopen(path.c_str(), "wb"); std::fputs("not a png", f); std::fclose(f); }
+  {
+    std::FILE* f = std::fopen(path.c_str(), "wb");
+    std::fputs("not a png", f);
+    std::fclose(f);
+  }
   EXPECT_ERROR_CONTAINS(ReadImage(path), "broken.png");
 }
 

@@ -71,8 +71,7 @@ inline float SyntheticTransmission(HazeLayout layout, int x, int y, int width, i
     }
     case HazeLayout::kWave: {
       if (v < 1.f / 3.f) return 0.005f + (0.6f - 0.005f) * blend;
-      return 0.6f + 0.1f * std::sin(2.f * float(M_PI) * u) *
-                        std::sin(float(M_PI) * (v - 1.f / 3.f) * 1.5f);
+      return 0.6f + 0.1f * std::sin(2.f * float(M_PI) * u) * std::sin(float(M_PI) * (v - 1.f / 3.f) * 1.5f);
     }
     case HazeLayout::kBoxes:
     default: {
@@ -84,8 +83,8 @@ inline float SyntheticTransmission(HazeLayout layout, int x, int y, int width, i
 }
 
 template <typename TransmissionFn>
-inline SyntheticHaze MakeSyntheticHazeWith(int width, int height, const Airlight& A,
-                                           TransmissionFn&& transmission, unsigned seed = 7) {
+inline SyntheticHaze MakeSyntheticHazeWith(int width, int height, const Airlight& A, TransmissionFn&& transmission,
+                                           unsigned seed = 7) {
   SyntheticHaze s;
   s.A = A;
   s.clean = RgbImage(width, height);
@@ -110,12 +109,36 @@ inline SyntheticHaze MakeSyntheticHazeWith(int width, int height, const Airlight
       const float f = h6 - float(sector);
       float rgb[3];
       switch (sector) {
-        case 0: rgb[0] = 1; rgb[1] = f; rgb[2] = 0; break;
-        case 1: rgb[0] = 1 - f; rgb[1] = 1; rgb[2] = 0; break;
-        case 2: rgb[0] = 0; rgb[1] = 1; rgb[2] = f; break;
-        case 3: rgb[0] = 0; rgb[1] = 1 - f; rgb[2] = 1; break;
-        case 4: rgb[0] = f; rgb[1] = 0; rgb[2] = 1; break;
-        default: rgb[0] = 1; rgb[1] = 0; rgb[2] = 1 - f; break;
+        case 0:
+          rgb[0] = 1;
+          rgb[1] = f;
+          rgb[2] = 0;
+          break;
+        case 1:
+          rgb[0] = 1 - f;
+          rgb[1] = 1;
+          rgb[2] = 0;
+          break;
+        case 2:
+          rgb[0] = 0;
+          rgb[1] = 1;
+          rgb[2] = f;
+          break;
+        case 3:
+          rgb[0] = 0;
+          rgb[1] = 1 - f;
+          rgb[2] = 1;
+          break;
+        case 4:
+          rgb[0] = f;
+          rgb[1] = 0;
+          rgb[2] = 1;
+          break;
+        default:
+          rgb[0] = 1;
+          rgb[1] = 0;
+          rgb[2] = 1 - f;
+          break;
       }
       float* J = s.clean.pixel(x, y);
       float* I = s.hazy.pixel(x, y);
@@ -129,12 +152,10 @@ inline SyntheticHaze MakeSyntheticHazeWith(int width, int height, const Airlight
   return s;
 }
 
-inline SyntheticHaze MakeSyntheticHaze(int width, int height, const Airlight& A,
-                                       HazeLayout layout = HazeLayout::kFloor,
+inline SyntheticHaze MakeSyntheticHaze(int width, int height, const Airlight& A, HazeLayout layout = HazeLayout::kFloor,
                                        unsigned seed = 7) {
   return MakeSyntheticHazeWith(
-      width, height, A,
-      [&](int x, int y) { return SyntheticTransmission(layout, x, y, width, height); }, seed);
+      width, height, A, [&](int x, int y) { return SyntheticTransmission(layout, x, y, width, height); }, seed);
 }
 
 }  // namespace smokegs::test

@@ -60,15 +60,13 @@ std::vector<double> NaiveMean(const FloatImage& in, const FilterWindow& w) {
 }
 
 // He et al.'s Algorithm 1 written out with naive double-precision means.
-FloatImage NaiveGuided(const FloatImage& I, const FloatImage& p, const FilterWindow& w,
-                       double eps) {
+FloatImage NaiveGuided(const FloatImage& I, const FloatImage& p, const FilterWindow& w, double eps) {
   FloatImage II(I.width, I.height), Ip(I.width, I.height);
   for (size_t i = 0; i < I.data.size(); ++i) {
     II.data[i] = I.data[i] * I.data[i];
     Ip.data[i] = I.data[i] * p.data[i];
   }
-  const auto mI = NaiveMean(I, w), mp = NaiveMean(p, w), mII = NaiveMean(II, w),
-             mIp = NaiveMean(Ip, w);
+  const auto mI = NaiveMean(I, w), mp = NaiveMean(p, w), mII = NaiveMean(II, w), mIp = NaiveMean(Ip, w);
   FloatImage a(I.width, I.height), b(I.width, I.height);
   for (size_t i = 0; i < I.data.size(); ++i) {
     const double ai = (mIp[i] - mI[i] * mp[i]) / (mII[i] - mI[i] * mI[i] + eps);
@@ -145,8 +143,7 @@ TEST(Windows, CenteredAndAnchoredExtents) {
 TEST(Reflect101, MatchesOpenCvBorderInterpolate) {
   for (int len : {1, 2, 3, 7, 50}) {
     for (int p = -130; p < 130; ++p) {
-      ASSERT_EQ(Reflect101(p, len), cv::borderInterpolate(p, len, cv::BORDER_REFLECT_101))
-          << p << " in " << len;
+      ASSERT_EQ(Reflect101(p, len), cv::borderInterpolate(p, len, cv::BORDER_REFLECT_101)) << p << " in " << len;
     }
   }
 }

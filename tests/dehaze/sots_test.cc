@@ -44,8 +44,8 @@ TEST(Sots, DefaultsWithGammaOneBeatTheReferenceScore) {
     worst = std::min(worst, psnr);
   }
   const double mean = sum / double(files.size());
-  std::printf("SOTS-indoor, defaults with gamma 1: mean PSNR %.2f dB (worst %.2f), hazy %.2f dB\n",
-              mean, worst, sum_hazy / double(files.size()));
+  std::printf("SOTS-indoor, defaults with gamma 1: mean PSNR %.2f dB (worst %.2f), hazy %.2f dB\n", mean, worst,
+              sum_hazy / double(files.size()));
   EXPECT_GE(mean, 19.5);
 }
 
@@ -85,9 +85,10 @@ TEST(Sots, AgreesWithTheHeZhangReferenceAtItsParameters) {
     worst_airlight = std::max(worst_airlight, airlight_err);
   }
   const double mean = sum / double(files.size());
-  std::printf("SOTS-indoor vs He-Zhang reference: mean PSNR %.2f dB (worst %.2f), max airlight "
-              "error %.4f\n",
-              mean, worst, worst_airlight);
+  std::printf(
+      "SOTS-indoor vs He-Zhang reference: mean PSNR %.2f dB (worst %.2f), max airlight "
+      "error %.4f\n",
+      mean, worst, worst_airlight);
   EXPECT_GE(mean, 33.0);
 }
 

@@ -59,7 +59,7 @@ TEST_F(CompareTree, TablesAndBestBaseline) {
   c.baselines = ReadBaselineTree(tmp_ / "baseline_results", c.Scenes(), "eval_test.json", &c.notes);
   ASSERT_EQ(c.Methods(), (std::vector<std::string>{"3DGS", "SeaSplat"}));
   EXPECT_EQ(c.baselines["SeaSplat"].count("Koharu"), 1u);  // case-insensitive, split folder skipped
-  EXPECT_EQ(c.notes.size(), 1u);                          // Akikaze is not one of ours
+  EXPECT_EQ(c.notes.size(), 1u);                           // Akikaze is not one of ours
   const std::string md = ComparisonMarkdown(c, Metric::kPsnr);
   // Koharu: best baseline SeaSplat 13.0, ours - best = 3.0; Tsubaki: 3DGS 12.5, -0.5.
   EXPECT_NE(md.find("| Koharu | 16.000 | 11.000 | 13.000 | 13.000 (SeaSplat) | 3.000 |"), std::string::npos) << md;
@@ -141,7 +141,9 @@ TEST(BarChart, PngBarsAreDrawnToScale) {
     int n = 0;
     for (int y = 0; y < H; ++y) {
       const float* p = img.pixel(int(x), y);
-      if (std::abs(p[0] - 214 / 255.f) < 0.02f && std::abs(p[1] - 39 / 255.f) < 0.02f && std::abs(p[2] - 40 / 255.f) < 0.02f) ++n;
+      if (std::abs(p[0] - 214 / 255.f) < 0.02f && std::abs(p[1] - 39 / 255.f) < 0.02f &&
+          std::abs(p[2] - 40 / 255.f) < 0.02f)
+        ++n;
     }
     return n;
   };
@@ -162,8 +164,16 @@ TEST(BarChart, LegendWrapsInsideTheChart) {
   BarChart c;
   c.title = "PSNR";
   c.groups = {"SmokeRoom"};
-  c.series = {"final", "source", "donor_ensemble_spatial", "donor_depth_prior", "donor_dual_depth",
-              "donor_depth_ensemble", "donor_pool", "color_oracle (diagnostic)", "vanilla", "oracle"};
+  c.series = {"final",
+              "source",
+              "donor_ensemble_spatial",
+              "donor_depth_prior",
+              "donor_dual_depth",
+              "donor_depth_ensemble",
+              "donor_pool",
+              "color_oracle (diagnostic)",
+              "vanilla",
+              "oracle"};
   for (size_t s = 0; s < c.series.size(); ++s) c.values.push_back({10.0 + double(s)});
   const int W = 900, H = 360;
   const std::string svg = BarChartSvg(c, W, H);
@@ -199,14 +209,15 @@ TEST(ComparisonStrip, PanelsPlacedResizedAndLabelled) {
   StripOptions o;
   o.label_height = 20;
   o.gap = 4;
-  const RgbImage strip = ComposeStrip({{"smoky input", a}, {"pseudo-clean", b}, {"source", RgbImage()}, {"final", d}}, o);
+  const RgbImage strip =
+      ComposeStrip({{"smoky input", a}, {"pseudo-clean", b}, {"source", RgbImage()}, {"final", d}}, o);
   // Height = tallest panel (60) + label band; widths: 80 (a scaled x2), 80, 80 (n/a uses the first width), 40.
   EXPECT_EQ(strip.height, 80);
   EXPECT_EQ(strip.width, 80 + 80 + 80 + 40 + 3 * 4);
-  EXPECT_NEAR(strip.pixel(84 + 10, 20 + 10)[1], 0.25f, 1e-5);          // panel b copied
-  EXPECT_NEAR(strip.pixel(84 + 84 + 10, 20 + 5)[0], 0.5f, 1e-5);       // n/a placeholder grey
-  EXPECT_NEAR(strip.pixel(84 * 3 + 5, 20 + 30)[2], 0.75f, 1e-5);       // panel d (resized, constant)
-  EXPECT_NEAR(strip.pixel(82, 40)[0], 1.f, 1e-6);                       // gap is background
+  EXPECT_NEAR(strip.pixel(84 + 10, 20 + 10)[1], 0.25f, 1e-5);     // panel b copied
+  EXPECT_NEAR(strip.pixel(84 + 84 + 10, 20 + 5)[0], 0.5f, 1e-5);  // n/a placeholder grey
+  EXPECT_NEAR(strip.pixel(84 * 3 + 5, 20 + 30)[2], 0.75f, 1e-5);  // panel d (resized, constant)
+  EXPECT_NEAR(strip.pixel(82, 40)[0], 1.f, 1e-6);                 // gap is background
   // Labels put ink in the band above each panel.
   auto ink = [&](int x0, int x1) {
     int n = 0;

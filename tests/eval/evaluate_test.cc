@@ -20,7 +20,8 @@ RgbImage Pattern(int w, int h, float offset, uint32_t seed) {
   for (int y = 0; y < h; ++y)
     for (int x = 0; x < w; ++x)
       for (int c = 0; c < 3; ++c)
-        image.pixel(x, y)[c] = std::clamp(0.5f + 0.3f * std::sin(0.4f * x + c) * std::cos(0.3f * y) + offset + u(rng), 0.f, 1.f);
+        image.pixel(x, y)[c] =
+            std::clamp(0.5f + 0.3f * std::sin(0.4f * x + c) * std::cos(0.3f * y) + offset + u(rng), 0.f, 1.f);
   return image;
 }
 
@@ -50,8 +51,17 @@ TEST_F(EvalFolders, MetricsAndFiles) {
   EXPECT_EQ(r.views[0].name, "0031.JPG");
   double mean = 0;
   for (int i = 0; i < 3; ++i) {
-    const RgbImage p = ReadImage(tmp_ / "pred" / ("test_00" + std::string(i == 0 ? "31" : i == 1 ? "40" : "52") + ".JPG.png"));
-    const RgbImage q = ReadImage(tmp_ / "scene" / "test" / (std::string(i == 0 ? "0031" : i == 1 ? "0040" : "0052") + ".JPG"));
+    const RgbImage p = ReadImage(tmp_ / "pred" /
+                                 ("test_00" +
+                                  std::string(i == 0   ? "31"
+                                              : i == 1 ? "40"
+                                                       : "52") +
+                                  ".JPG.png"));
+    const RgbImage q = ReadImage(tmp_ / "scene" / "test" /
+                                 (std::string(i == 0   ? "0031"
+                                              : i == 1 ? "0040"
+                                                       : "0052") +
+                                  ".JPG"));
     EXPECT_NEAR(r.views[i].psnr, Psnr(p, q), 1e-9);
     EXPECT_NEAR(r.views[i].ssim, Ssim(p, q, SsimOptions::Torchmetrics()), 1e-9);  // the default
     mean += r.views[i].psnr / 3;
@@ -98,7 +108,8 @@ TEST_F(EvalFolders, MissingAndUnmatched) {
 
 TEST_F(EvalFolders, SizeMismatchNamesTheFile) {
   WritePng(tmp_ / "pred" / "test_0040.JPG.png", RgbImage(10, 10, 0.5f));
-  EXPECT_ERROR_CONTAINS(EvaluateFolders(tmp_ / "pred", tmp_ / "scene" / "test", EvalOptions{}, nullptr), "test_0040.JPG.png");
+  EXPECT_ERROR_CONTAINS(EvaluateFolders(tmp_ / "pred", tmp_ / "scene" / "test", EvalOptions{}, nullptr),
+                        "test_0040.JPG.png");
 }
 
 TEST_F(EvalFolders, TransformIsAppliedToEachPredictionWithItsReference) {

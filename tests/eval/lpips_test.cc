@@ -25,8 +25,11 @@ struct ConvSpec {
   bool pool_before;
 };
 // AlexNet's layer layout with tiny channel counts.
-const ConvSpec kSpecs[5] = {{3, 4, 11, 4, 2, false}, {4, 6, 5, 1, 2, true}, {6, 8, 3, 1, 1, true},
-                            {8, 6, 3, 1, 1, false},  {6, 5, 3, 1, 1, false}};
+const ConvSpec kSpecs[5] = {{3, 4, 11, 4, 2, false},
+                            {4, 6, 5, 1, 2, true},
+                            {6, 8, 3, 1, 1, true},
+                            {8, 6, 3, 1, 1, false},
+                            {6, 5, 3, 1, 1, false}};
 
 struct TinyLpips {
   std::vector<std::vector<float>> w, b, lin;
@@ -58,7 +61,8 @@ std::string BuildOnnx(const TinyLpips& t, bool with_heads = true) {
     const ConvSpec& s = kSpecs[l];
     if (s.pool_before) {
       const std::string p = "pool" + std::to_string(l);
-      m.AddNode("MaxPool", {x}, {p}, {OnnxAttribute::Ints("kernel_shape", {3, 3}), OnnxAttribute::Ints("strides", {2, 2})});
+      m.AddNode("MaxPool", {x}, {p},
+                {OnnxAttribute::Ints("kernel_shape", {3, 3}), OnnxAttribute::Ints("strides", {2, 2})});
       x = p;
     }
     const std::string wn = "w" + std::to_string(l), bn = "b" + std::to_string(l), cn = "conv" + std::to_string(l);
@@ -178,7 +182,8 @@ RgbImage Smooth(int w, int h, uint32_t seed, float noise) {
   for (int y = 0; y < h; ++y)
     for (int x = 0; x < w; ++x)
       for (int c = 0; c < 3; ++c)
-        image.pixel(x, y)[c] = std::clamp(0.5f + 0.4f * std::sin(0.2f * x + c) * std::cos(0.15f * y) + n(rng), 0.f, 1.f);
+        image.pixel(x, y)[c] =
+            std::clamp(0.5f + 0.4f * std::sin(0.2f * x + c) * std::cos(0.15f * y) + n(rng), 0.f, 1.f);
   return image;
 }
 
@@ -224,11 +229,12 @@ TEST(Lpips, EvaluateCliReportsLpipsFromTheModel) {
     WritePng(tmp / "pred" / ("test_000" + std::to_string(i) + ".JPG.png"), Smooth(64, 48, 20 + i, 0.1f));
     // Direct LPIPS of the 8-bit images as read back.
     expected += DirectLpips(t, ReadImage(tmp / "pred" / ("test_000" + std::to_string(i) + ".JPG.png")),
-                            ReadImage(tmp / "ref" / ("000" + std::to_string(i) + ".JPG"))) / 2;
+                            ReadImage(tmp / "ref" / ("000" + std::to_string(i) + ".JPG"))) /
+                2;
   }
   std::string out;
-  ASSERT_EQ(test::RunCommand(test::SmokegsBinary() + " evaluate --pred_path " + (tmp / "pred").string() + " --ref_path " +
-                                 (tmp / "ref").string() + " --output_path " + (tmp / "res").string() +
+  ASSERT_EQ(test::RunCommand(test::SmokegsBinary() + " evaluate --pred_path " + (tmp / "pred").string() +
+                                 " --ref_path " + (tmp / "ref").string() + " --output_path " + (tmp / "res").string() +
                                  " --Eval.lpips_model " + (tmp / "tiny_lpips.onnx").string(),
                              &out),
             0)

@@ -68,8 +68,7 @@ struct OnnxAttribute {
 
 class OnnxModelBuilder {
  public:
-  void AddInitializer(const std::string& name, const std::vector<int64_t>& dims,
-                      const std::vector<float>& values) {
+  void AddInitializer(const std::string& name, const std::vector<int64_t>& dims, const std::vector<float>& values) {
     ProtoWriter t;
     for (int64_t d : dims) t.Int(1, d);
     t.Int(2, 1);  // FLOAT
@@ -81,8 +80,7 @@ class OnnxModelBuilder {
   }
 
   void AddNode(const std::string& op_type, const std::vector<std::string>& inputs,
-               const std::vector<std::string>& outputs,
-               const std::vector<OnnxAttribute>& attributes = {}) {
+               const std::vector<std::string>& outputs, const std::vector<OnnxAttribute>& attributes = {}) {
     ProtoWriter n;
     for (const auto& s : inputs) n.Bytes(1, s);
     for (const auto& s : outputs) n.Bytes(2, s);
@@ -141,8 +139,10 @@ class OnnxModelBuilder {
     ProtoWriter shape;
     for (int64_t d : dims) {
       ProtoWriter dim;
-      if (d > 0) dim.Int(1, d);
-      else dim.Bytes(2, "N");
+      if (d > 0)
+        dim.Int(1, d);
+      else
+        dim.Bytes(2, "N");
       shape.Message(1, dim);
     }
     ProtoWriter tensor;

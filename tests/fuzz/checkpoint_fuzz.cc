@@ -31,7 +31,8 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   static tbb::global_control one_thread(tbb::global_control::max_allowed_parallelism, 1);
   static const std::vector<smokegs::splat::Trainer> pristine = [] {
     std::vector<smokegs::splat::Trainer> t;
-    for (auto branch : smokegs::fuzz::CheckpointFuzzBranches()) t.push_back(smokegs::fuzz::CheckpointFuzzTrainer(branch));
+    for (auto branch : smokegs::fuzz::CheckpointFuzzBranches())
+      t.push_back(smokegs::fuzz::CheckpointFuzzTrainer(branch));
     return t;
   }();
   const std::string_view bytes = FuzzBytes(data, size);

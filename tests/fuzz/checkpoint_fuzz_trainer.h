@@ -14,8 +14,7 @@
 namespace smokegs::fuzz {
 
 inline std::vector<splat::TrainBranch> CheckpointFuzzBranches() {
-  return {splat::TrainBranch::kSource, splat::TrainBranch::kEnsembleSpatial,
-          splat::TrainBranch::kDepthEnsemble};
+  return {splat::TrainBranch::kSource, splat::TrainBranch::kEnsembleSpatial, splat::TrainBranch::kDepthEnsemble};
 }
 
 inline splat::TrainOptions CheckpointFuzzOptions(splat::TrainBranch branch) {

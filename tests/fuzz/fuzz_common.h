@@ -10,9 +10,9 @@
 #include "smokegs/io/error.h"
 
 #define SMOKEGS_FUZZ_EXPECT_ONLY_ERRORS(body) \
-  try {                                        \
-    body;                                      \
-  } catch (const smokegs::Error&) {            \
+  try {                                       \
+    body;                                     \
+  } catch (const smokegs::Error&) {           \
   }
 
 inline std::string_view FuzzBytes(const uint8_t* data, size_t size) {

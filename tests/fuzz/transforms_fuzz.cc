@@ -8,8 +8,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     smokegs::TransformsReadOptions options;
     options.resolve_images = false;
     (void)smokegs::ViewsFromTransforms(t, "/nonexistent/transforms.json", options);
-    (void)smokegs::ReconstructionFromViews(
-        smokegs::ViewsFromTransforms(t, "/nonexistent/transforms.json", options));
+    (void)smokegs::ReconstructionFromViews(smokegs::ViewsFromTransforms(t, "/nonexistent/transforms.json", options));
   });
   return 0;
 }

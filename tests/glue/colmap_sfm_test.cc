@@ -2,9 +2,9 @@
 // spelling per version, command lines, model choice and log reading.
 #include "third_party_glue/colmap/colmap_sfm.h"
 
-#include <algorithm>
 #include <fcntl.h>
 #include <unistd.h>
+#include <algorithm>
 
 #include <gtest/gtest.h>
 
@@ -171,8 +171,8 @@ TEST(ColmapModels, LargestByImagesThenPoints) {
   EXPECT_EQ(ChooseLargestModel({}), -1);
   EXPECT_EQ(ChooseLargestModel({{0, 5, 100}}), 0);
   EXPECT_EQ(ChooseLargestModel({{0, 5, 900}, {1, 12, 300}, {2, 7, 800}}), 1);
-  EXPECT_EQ(ChooseLargestModel({{0, 8, 100}, {1, 8, 250}}), 1);   // tie: more points
-  EXPECT_EQ(ChooseLargestModel({{3, 8, 100}, {1, 8, 100}}), 1);   // tie: lower index
+  EXPECT_EQ(ChooseLargestModel({{0, 8, 100}, {1, 8, 250}}), 1);  // tie: more points
+  EXPECT_EQ(ChooseLargestModel({{3, 8, 100}, {1, 8, 100}}), 1);  // tie: lower index
 }
 
 TEST(ColmapLogs, CountsUnreadableImages) {
@@ -190,8 +190,8 @@ TEST(ColmapLogs, CountsUnreadableImages) {
   EXPECT_EQ(log.num_failed, 2u);
   EXPECT_EQ(log.first_failure, "1.jpg: Failed to read image file format.");
 
-  const ExtractionLog clean = ParseFeatureExtractionLog(
-      "Processed file [1/1]\n  Name: a.png\n  Features: 12\nElapsed time: 0.001 [minutes]\n");
+  const ExtractionLog clean =
+      ParseFeatureExtractionLog("Processed file [1/1]\n  Name: a.png\n  Features: 12\nElapsed time: 0.001 [minutes]\n");
   EXPECT_EQ(clean.num_processed, 1u);
   EXPECT_EQ(clean.num_failed, 0u);
   EXPECT_TRUE(clean.first_failure.empty());

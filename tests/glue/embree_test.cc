@@ -14,8 +14,7 @@ namespace {
 
 // Unit quad in the plane z = `z`, x,y in [-1,1], facing +z.
 uint32_t AddQuad(EmbreeScene& scene, float z) {
-  return scene.AddTriangleMesh({{-1, -1, z}, {1, -1, z}, {1, 1, z}, {-1, 1, z}},
-                               {{0, 1, 2}, {0, 2, 3}});
+  return scene.AddTriangleMesh({{-1, -1, z}, {1, -1, z}, {1, 1, z}, {-1, 1, z}}, {{0, 1, 2}, {0, 2, 3}});
 }
 
 TEST(EmbreeScene, TriangleHitDistanceNormalAndIds) {
@@ -94,8 +93,7 @@ TEST(EmbreeScene, RotatedEllipsoidSurfaceAndNormal) {
     EXPECT_NEAR(local.norm(), 1.f, 1e-4f);
     // Gradient of the implicit function = normal direction.
     const Eigen::Vector3f grad =
-        (R * s.cwiseInverse().asDiagonal() * s.cwiseInverse().asDiagonal() * R.transpose() * (p - c))
-            .normalized();
+        (R * s.cwiseInverse().asDiagonal() * s.cwiseInverse().asDiagonal() * R.transpose() * (p - c)).normalized();
     EXPECT_GT(hit.normal.dot(grad), 0.9999f);
     EXPECT_LT(hit.normal.dot(target - o), 0.f);  // outward, facing the ray
   }
@@ -195,8 +193,7 @@ TEST(EmbreeScene, BatchesEqualSingleRaysForAnyThreadCount) {
 // IntersectPinhole: every packing against the single-ray reference.
 
 // A camera at `origin` looking along +z of the world rotated by `R` (camera -> world).
-PinholeRays TestCamera(int width, int height, const Eigen::Vector3f& origin,
-                       const Eigen::Matrix3f& camera_to_world) {
+PinholeRays TestCamera(int width, int height, const Eigen::Vector3f& origin, const Eigen::Matrix3f& camera_to_world) {
   PinholeRays cam;
   cam.origin = origin;
   cam.camera_to_world = camera_to_world;
@@ -215,9 +212,8 @@ Ray PixelRay(const PinholeRays& cam, int x, int y) {
   return {cam.origin, cam.camera_to_world * d};
 }
 
-constexpr RayPacking kAllPackings[] = {RayPacking::kSingle, RayPacking::kPacket4,
-                                       RayPacking::kPacket8, RayPacking::kPacket16,
-                                       RayPacking::kStream};
+constexpr RayPacking kAllPackings[] = {RayPacking::kSingle, RayPacking::kPacket4, RayPacking::kPacket8,
+                                       RayPacking::kPacket16, RayPacking::kStream};
 
 // Traces `cam` with every packing and checks them against kSingle (same rays, so the
 // same hits, with t equal up to round-off inside Embree's SIMD kernels) and kSingle
@@ -246,12 +242,11 @@ size_t ExpectPackingsAgree(const EmbreeScene& scene, const PinholeRays& cam) {
     scene.IntersectPinhole(cam, 0, cam.height, t, packing);
     size_t mismatches = 0;
     for (size_t i = 0; i < n; ++i) {
-      const bool same = std::isfinite(single[i])
-                            ? std::abs(t[i] - single[i]) <= 1e-6f * single[i]
-                            : t[i] == std::numeric_limits<float>::infinity();
+      const bool same = std::isfinite(single[i]) ? std::abs(t[i] - single[i]) <= 1e-6f * single[i]
+                                                 : t[i] == std::numeric_limits<float>::infinity();
       if (!same && ++mismatches <= 5) {
-        ADD_FAILURE() << "packing " << int(packing) << " pixel " << i % cam.width << ","
-                      << i / cam.width << ": " << t[i] << " vs single " << single[i];
+        ADD_FAILURE() << "packing " << int(packing) << " pixel " << i % cam.width << "," << i / cam.width << ": "
+                      << t[i] << " vs single " << single[i];
       }
     }
     EXPECT_EQ(mismatches, 0u) << "packing " << int(packing);
@@ -284,8 +279,7 @@ TEST(EmbreeScene, PinholePacketsMatchSingleRaysOnMeshes) {
                         {{0, 1, 2}, {0, 2, 3}});
   scene.Commit();
   // Sizes not divisible by any tile (2x2, 4x2, 4x4, 8x8), and a rotated camera.
-  const Eigen::Matrix3f R =
-      Eigen::AngleAxisf(0.15f, Eigen::Vector3f(0.3f, 1.f, 0.2f).normalized()).toRotationMatrix();
+  const Eigen::Matrix3f R = Eigen::AngleAxisf(0.15f, Eigen::Vector3f(0.3f, 1.f, 0.2f).normalized()).toRotationMatrix();
   for (const auto& [w, h] : {std::pair{37, 23}, std::pair{64, 48}, std::pair{1, 7}, std::pair{9, 1}}) {
     SCOPED_TRACE(std::to_string(w) + "x" + std::to_string(h));
     const size_t hits = ExpectPackingsAgree(scene, TestCamera(w, h, {0.1f, 0.05f, -0.5f}, R));
@@ -346,8 +340,7 @@ TEST(EmbreeScene, PinholeRowRangesAndThreadCountsGiveTheSameImage) {
     // Rows 5..17 (not tile-aligned) equal the same rows of the whole image.
     std::vector<float> band(size_t(12) * cam.width);
     scene.IntersectPinhole(cam, 5, 17, band, packing);
-    EXPECT_TRUE(std::equal(band.begin(), band.end(), full.begin() + 5 * cam.width))
-        << "packing " << int(packing);
+    EXPECT_TRUE(std::equal(band.begin(), band.end(), full.begin() + 5 * cam.width)) << "packing " << int(packing);
   }
   std::vector<float> t(10);
   EXPECT_THROW(scene.IntersectPinhole(cam, 0, cam.height, t), Error);      // wrong size

@@ -133,8 +133,7 @@ TEST_F(SfmCliTest, RegistersCleanFramesWithGoodPosesAndRerunsClean) {
 
   // Back to PINHOLE, with the sequential matcher (frames are in capture order): the
   // stale undistorted frames go.
-  ASSERT_EQ(test::RunCommand(Sfm(images, ws, "--SfM.matcher sequential --SfM.sequential_overlap 5"), &log), 0)
-      << log;
+  ASSERT_EQ(test::RunCommand(Sfm(images, ws, "--SfM.matcher sequential --SfM.sequential_overlap 5"), &log), 0) << log;
   EXPECT_NE(log.find("sfm: sequential_matcher"), std::string::npos) << log;
   EXPECT_FALSE(fs::exists(ws / "images"));
   const nlohmann::json s3 = ReadJson(ws / "sfm_summary.json");
@@ -164,7 +163,8 @@ TEST_F(SfmCliTest, AUsersOwnModelInTheWorkspaceIsRefusedNotReplaced) {
   const auto before = Snapshot(ws);
   std::string log;
   EXPECT_NE(test::RunCommand(Sfm(scene_ / "val", ws), &log), 0);
-  EXPECT_NE(log.find((ws / "sparse").string() + ": exists and was not written by smokegs sfm"), std::string::npos) << log;
+  EXPECT_NE(log.find((ws / "sparse").string() + ": exists and was not written by smokegs sfm"), std::string::npos)
+      << log;
   EXPECT_EQ(Snapshot(ws), before);
 }
 
@@ -227,7 +227,8 @@ TEST_F(SfmCliTest, NewerColmapGetsFeatureOptionsAndItsFailureNamesTheStep) {
   std::string log;
   EXPECT_NE(test::RunCommand(Sfm(scene_ / "val", ws, "--SfM.colmap_path '" + fake.string() + "'"), &log), 0);
   EXPECT_NE(log.find("COLMAP feature_extractor failed (exit code 2): ERROR: fake COLMAP refuses feature_extractor"),
-            std::string::npos) << log;
+            std::string::npos)
+      << log;
   EXPECT_NE(log.find((ws / "colmap.log").string()), std::string::npos) << log;
   const std::string args = ReadFileToString(args_file);
   EXPECT_NE(args.find("--FeatureExtraction.use_gpu 0"), std::string::npos) << args;

@@ -1,7 +1,7 @@
 #include "smokegs/harmonize/harmonize.h"
 
-#include <cmath>
 #include <array>
+#include <cmath>
 #include <fstream>
 #include <map>
 #include <random>
@@ -31,7 +31,8 @@ RgbImage CastImage(int w, int h, float veil, float r, float g, float b, uint32_t
       float* p = image.pixel(x, y);
       const float base = 0.5f + 0.4f * std::sin(0.3f * x) * std::cos(0.2f * y);
       const float col[3] = {r, g, b};
-      for (int c = 0; c < 3; ++c) p[c] = (1 - veil) * std::clamp(base * col[c] + 0.1f * (p[c] - 0.5f), 0.f, 1.f) + veil * 0.7f;
+      for (int c = 0; c < 3; ++c)
+        p[c] = (1 - veil) * std::clamp(base * col[c] + 0.1f * (p[c] - 0.5f), 0.f, 1.f) + veil * 0.7f;
     }
   }
   return image;
@@ -198,18 +199,16 @@ JpegMarkers ParseJpeg(const std::string& bytes) {
 }
 
 // IJG (Annex K) tables in natural order, and the zig-zag order DQT stores them in.
-constexpr int kLuma[64] = {16, 11, 10, 16, 24, 40, 51, 61, 12, 12, 14, 19, 26, 58, 60, 55,
-                           14, 13, 16, 24, 40, 57, 69, 56, 14, 17, 22, 29, 51, 87, 80, 62,
-                           18, 22, 37, 56, 68, 109, 103, 77, 24, 35, 55, 64, 81, 104, 113, 92,
+constexpr int kLuma[64] = {16, 11, 10, 16, 24,  40,  51,  61,  12, 12, 14, 19, 26,  58,  60,  55,
+                           14, 13, 16, 24, 40,  57,  69,  56,  14, 17, 22, 29, 51,  87,  80,  62,
+                           18, 22, 37, 56, 68,  109, 103, 77,  24, 35, 55, 64, 81,  104, 113, 92,
                            49, 64, 78, 87, 103, 121, 120, 101, 72, 92, 95, 98, 112, 100, 103, 99};
-constexpr int kChroma[64] = {17, 18, 24, 47, 99, 99, 99, 99, 18, 21, 26, 66, 99, 99, 99, 99,
-                             24, 26, 56, 99, 99, 99, 99, 99, 47, 66, 99, 99, 99, 99, 99, 99,
-                             99, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99,
-                             99, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99};
-constexpr int kZigZag[64] = {0,  1,  8,  16, 9,  2,  3,  10, 17, 24, 32, 25, 18, 11, 4,  5,
-                             12, 19, 26, 33, 40, 48, 41, 34, 27, 20, 13, 6,  7,  14, 21, 28,
-                             35, 42, 49, 56, 57, 50, 43, 36, 29, 22, 15, 23, 30, 37, 44, 51,
-                             58, 59, 52, 45, 38, 31, 39, 46, 53, 60, 61, 54, 47, 55, 62, 63};
+constexpr int kChroma[64] = {17, 18, 24, 47, 99, 99, 99, 99, 18, 21, 26, 66, 99, 99, 99, 99, 24, 26, 56, 99, 99, 99,
+                             99, 99, 47, 66, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99,
+                             99, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99, 99};
+constexpr int kZigZag[64] = {0,  1,  8,  16, 9,  2,  3,  10, 17, 24, 32, 25, 18, 11, 4,  5,  12, 19, 26, 33, 40, 48,
+                             41, 34, 27, 20, 13, 6,  7,  14, 21, 28, 35, 42, 49, 56, 57, 50, 43, 36, 29, 22, 15, 23,
+                             30, 37, 44, 51, 58, 59, 52, 45, 38, 31, 39, 46, 53, 60, 61, 54, 47, 55, 62, 63};
 
 int IjgScaled(int base, int quality) {
   const int scale = quality < 50 ? 5000 / quality : 200 - 2 * quality;
@@ -253,8 +252,8 @@ TEST(HarmonizeFolders, JpegIsBaseline420Quality95) {
   }
   EXPECT_NE(m.tables.at(0)[0], IjgScaled(kLuma[0], 90));
   // The decoded JPEG is close to the in-memory result.
-  const RgbImage expected = HarmonizeView(ReadImage(tmp / "src" / "test_0031.JPG.png"),
-                                          {ReadImage(tmp / "d1" / "0031.png")}, o);
+  const RgbImage expected =
+      HarmonizeView(ReadImage(tmp / "src" / "test_0031.JPG.png"), {ReadImage(tmp / "d1" / "0031.png")}, o);
   const RgbImage decoded = ReadImage(tmp / "out" / "test_0031.jpg");
   double mse = 0;
   for (size_t i = 0; i < decoded.data.size(); ++i) mse += std::pow(decoded.data[i] - expected.data[i], 2);
@@ -393,9 +392,9 @@ TEST(DarkestLightness, TakesLFromTheDarkestRenderAndABFromTheReference) {
   const ChannelStats dark = ComputeChannelStats(RgbToLab(dark_donor));
   const ChannelStats ref = ComputeChannelStats(RgbToLab(GeometricMean({&source, &dark_donor, &bright_donor})));
   ASSERT_LT(dark.mean[0], ComputeChannelStats(RgbToLab(source)).mean[0]);
-  EXPECT_NEAR(out.mean[0], dark.mean[0], 0.3);      // L* from the darkest render
+  EXPECT_NEAR(out.mean[0], dark.mean[0], 0.3);  // L* from the darkest render
   EXPECT_NEAR(out.stddev[0], dark.stddev[0], 0.3);
-  for (int c = 1; c < 3; ++c) {                      // a*, b* from the geometric mean
+  for (int c = 1; c < 3; ++c) {  // a*, b* from the geometric mean
     EXPECT_NEAR(out.mean[c], ref.mean[c], 0.3) << c;
     EXPECT_NEAR(out.stddev[c], ref.stddev[c], 0.3) << c;
   }
@@ -441,11 +440,11 @@ TEST(HarmonizeCli, RunsOnTinyFolders) {
   // Bad option value: one-line error, non-zero exit.
   EXPECT_NE(test::RunCommand(cmd + " --Harmonize.format gif", &out), 0);
   EXPECT_NE(out.find("--Harmonize.format"), std::string::npos) << out;
-  EXPECT_NE(test::RunCommand(test::SmokegsBinary() + " harmonize --source_path " + (tmp / "src").string() +
-                                 " --reference_paths " + (tmp / "nope").string() + " --output_path " +
-                                 (tmp / "o2").string(),
-                             &out),
-            0);
+  EXPECT_NE(
+      test::RunCommand(test::SmokegsBinary() + " harmonize --source_path " + (tmp / "src").string() +
+                           " --reference_paths " + (tmp / "nope").string() + " --output_path " + (tmp / "o2").string(),
+                       &out),
+      0);
   EXPECT_NE(out.find("nope"), std::string::npos) << out;
   ASSERT_EQ(test::RunCommand(test::SmokegsBinary() + " harmonize -h", &out), 0);
   EXPECT_NE(out.find("Harmonize.blur_sigma"), std::string::npos);

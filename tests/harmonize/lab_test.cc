@@ -16,9 +16,8 @@ void RefRgbToLab(const double rgb[3], double lab[3]) {
   for (int c = 0; c < 3; ++c) {
     lin[c] = rgb[c] > 0.04045 ? std::pow((rgb[c] + 0.055) / 1.055, 2.4) : rgb[c] / 12.92;
   }
-  const double M[3][3] = {{0.412453, 0.357580, 0.180423},
-                          {0.212671, 0.715160, 0.072169},
-                          {0.019334, 0.119193, 0.950227}};
+  const double M[3][3] = {
+      {0.412453, 0.357580, 0.180423}, {0.212671, 0.715160, 0.072169}, {0.019334, 0.119193, 0.950227}};
   const double white[3] = {0.95047, 1.0, 1.08883};
   double f[3];
   for (int r = 0; r < 3; ++r) {
@@ -42,9 +41,8 @@ void RefLabToRgb(const double lab[3], double rgb[3]) {
     xyz[c] = (f > 0.2068966 ? f * f * f : (f - 16.0 / 116.0) / 7.787) * white[c];
   }
   // Inverse of the sRGB matrix by Cramer's rule (independent of lab.cc's code path).
-  const double M[3][3] = {{0.412453, 0.357580, 0.180423},
-                          {0.212671, 0.715160, 0.072169},
-                          {0.019334, 0.119193, 0.950227}};
+  const double M[3][3] = {
+      {0.412453, 0.357580, 0.180423}, {0.212671, 0.715160, 0.072169}, {0.019334, 0.119193, 0.950227}};
   const double det = M[0][0] * (M[1][1] * M[2][2] - M[1][2] * M[2][1]) -
                      M[0][1] * (M[1][0] * M[2][2] - M[1][2] * M[2][0]) +
                      M[0][2] * (M[1][0] * M[2][1] - M[1][1] * M[2][0]);
@@ -130,7 +128,8 @@ TEST(Lab, RoundTrip) {
   image.data[3] = image.data[4] = image.data[5] = 1.f;
   const RgbImage back = LabToRgb(RgbToLab(image), /*clip=*/false);
   double worst = 0;
-  for (size_t i = 0; i < image.data.size(); ++i) worst = std::max(worst, double(std::abs(back.data[i] - image.data[i])));
+  for (size_t i = 0; i < image.data.size(); ++i)
+    worst = std::max(worst, double(std::abs(back.data[i] - image.data[i])));
   EXPECT_LE(worst, 1e-4);
 }
 

@@ -46,8 +46,11 @@ TEST_F(Cli, ModelConverterConvertsAndReportsBadInput) {
   const Reconstruction model = test::RandomModel(31);
   WriteReconstructionBinary(model, dir / "in");
   std::string out;
-  ASSERT_EQ(RunCommand(SmokegsBinary() + " model_converter --input_path " + (dir / "in").string() +
-                           " --output_path " + (dir / "out").string() + " --output_type TXT", &out), 0) << out;
+  ASSERT_EQ(RunCommand(SmokegsBinary() + " model_converter --input_path " + (dir / "in").string() + " --output_path " +
+                           (dir / "out").string() + " --output_type TXT",
+                       &out),
+            0)
+      << out;
   std::string why;
   EXPECT_TRUE(test::SameModel(model, ReadReconstructionText(dir / "out"), &why)) << why;
   EXPECT_EQ(RunCommand(SmokegsBinary() + " model_info --input_path " + (dir / "out").string(), &out), 0);
@@ -55,14 +58,18 @@ TEST_F(Cli, ModelConverterConvertsAndReportsBadInput) {
   // Truncated input: non-zero exit, the message names the file, no output written.
   const std::string bytes = ReadFileToString(dir / "in" / "images.bin");
   WriteFileAtomic(dir / "in" / "images.bin", bytes.substr(0, bytes.size() / 2));
-  EXPECT_EQ(RunCommand(SmokegsBinary() + " model_converter --input_path " + (dir / "in").string() +
-                           " --output_path " + (dir / "out2").string() + " --output_type TXT", &out), 1);
+  EXPECT_EQ(RunCommand(SmokegsBinary() + " model_converter --input_path " + (dir / "in").string() + " --output_path " +
+                           (dir / "out2").string() + " --output_type TXT",
+                       &out),
+            1);
   EXPECT_NE(out.find("images.bin: truncated"), std::string::npos) << out;
   EXPECT_FALSE(fs::exists(dir / "out2"));
   // Same format into the input folder is refused.
   WriteReconstructionBinary(model, dir / "in");
-  EXPECT_NE(RunCommand(SmokegsBinary() + " model_converter --input_path " + (dir / "in").string() +
-                           " --output_path " + (dir / "in").string(), &out), 0);
+  EXPECT_NE(RunCommand(SmokegsBinary() + " model_converter --input_path " + (dir / "in").string() + " --output_path " +
+                           (dir / "in").string(),
+                       &out),
+            0);
   EXPECT_NE(out.find("refusing to overwrite"), std::string::npos) << out;
 }
 

@@ -251,15 +251,21 @@ TEST(ColmapBinaryAgreement, ModelWithEveryCameraModelAndTracks) {
   fs::create_directories(dir / "colmap_bin");
   fs::create_directories(dir / "colmap_txt_from_bin");
   std::string log;
-  ASSERT_EQ(test::RunCommand("colmap model_converter --input_path " + (dir / "ours_txt").string() +
-                                 " --output_path " + (dir / "colmap_txt").string() + " --output_type TXT",
-                             &log), 0) << log;
-  ASSERT_EQ(test::RunCommand("colmap model_converter --input_path " + (dir / "ours_bin").string() +
-                                 " --output_path " + (dir / "colmap_bin").string() + " --output_type BIN",
-                             &log), 0) << log;
-  ASSERT_EQ(test::RunCommand("colmap model_converter --input_path " + (dir / "ours_bin").string() +
-                                 " --output_path " + (dir / "colmap_txt_from_bin").string() +
-                                 " --output_type TXT", &log), 0) << log;
+  ASSERT_EQ(test::RunCommand("colmap model_converter --input_path " + (dir / "ours_txt").string() + " --output_path " +
+                                 (dir / "colmap_txt").string() + " --output_type TXT",
+                             &log),
+            0)
+      << log;
+  ASSERT_EQ(test::RunCommand("colmap model_converter --input_path " + (dir / "ours_bin").string() + " --output_path " +
+                                 (dir / "colmap_bin").string() + " --output_type BIN",
+                             &log),
+            0)
+      << log;
+  ASSERT_EQ(test::RunCommand("colmap model_converter --input_path " + (dir / "ours_bin").string() + " --output_path " +
+                                 (dir / "colmap_txt_from_bin").string() + " --output_type TXT",
+                             &log),
+            0)
+      << log;
   // Text: the same data lines once both are sorted by record.
   ExpectSameTextModels(dir / "ours_txt", dir / "colmap_txt");
   ExpectSameTextModels(dir / "ours_txt", dir / "colmap_txt_from_bin");
@@ -288,7 +294,10 @@ TEST_P(SharedModels, LoadAndAgreeWithColmapModelConverter) {
   fs::create_directories(dir / "colmap");
   std::string log;
   ASSERT_EQ(test::RunCommand("colmap model_converter --input_path " + input.string() + " --output_path " +
-                                 (dir / "colmap").string() + " --output_type TXT", &log), 0) << log;
+                                 (dir / "colmap").string() + " --output_type TXT",
+                             &log),
+            0)
+      << log;
   ExpectSameTextModels(dir / "ours", dir / "colmap");
 }
 

@@ -20,12 +20,36 @@ using Parser = std::function<void(std::string_view)>;
 
 const std::map<std::string, Parser>& Parsers() {
   static const std::map<std::string, Parser> parsers = {
-      {"cameras_binary_fuzz", [](std::string_view b) { Reconstruction m; ParseCamerasBinary(b, "x", &m); }},
-      {"images_binary_fuzz", [](std::string_view b) { Reconstruction m; ParseImagesBinary(b, "x", &m); }},
-      {"points3d_binary_fuzz", [](std::string_view b) { Reconstruction m; ParsePoints3DBinary(b, "x", &m); }},
-      {"cameras_text_fuzz", [](std::string_view b) { Reconstruction m; ParseCamerasText(b, "x", &m); }},
-      {"images_text_fuzz", [](std::string_view b) { Reconstruction m; ParseImagesText(b, "x", &m); }},
-      {"points3d_text_fuzz", [](std::string_view b) { Reconstruction m; ParsePoints3DText(b, "x", &m); }},
+      {"cameras_binary_fuzz",
+       [](std::string_view b) {
+         Reconstruction m;
+         ParseCamerasBinary(b, "x", &m);
+       }},
+      {"images_binary_fuzz",
+       [](std::string_view b) {
+         Reconstruction m;
+         ParseImagesBinary(b, "x", &m);
+       }},
+      {"points3d_binary_fuzz",
+       [](std::string_view b) {
+         Reconstruction m;
+         ParsePoints3DBinary(b, "x", &m);
+       }},
+      {"cameras_text_fuzz",
+       [](std::string_view b) {
+         Reconstruction m;
+         ParseCamerasText(b, "x", &m);
+       }},
+      {"images_text_fuzz",
+       [](std::string_view b) {
+         Reconstruction m;
+         ParseImagesText(b, "x", &m);
+       }},
+      {"points3d_text_fuzz",
+       [](std::string_view b) {
+         Reconstruction m;
+         ParsePoints3DText(b, "x", &m);
+       }},
       {"transforms_fuzz", [](std::string_view b) { ParseTransforms(b, "/nonexistent/t.json"); }},
   };
   return parsers;
@@ -56,10 +80,12 @@ TEST(FuzzRegressions, EveryCommittedCrashInputIsACleanError) {
 // Found by the 10-minute transforms_fuzz run: "w": 6e41 was cast to int (undefined).
 TEST(FuzzRegressions, ImageSizeOutsideIntRangeIsAClearError) {
   for (const char* size : {"6e41", "-1e12", "0.5", "1e7"}) {
-    EXPECT_ERROR_CONTAINS(ParseTransforms(std::string(R"({"fl_x": 100, "w": )") + size +
-                                              R"(, "h": 10, "frames": [{"file_path": "a.png", "transform_matrix": [[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]}]})",
-                                          "t.json"),
-                          "must be in [1, 1048576]")
+    EXPECT_ERROR_CONTAINS(
+        ParseTransforms(
+            std::string(R"({"fl_x": 100, "w": )") + size +
+                R"(, "h": 10, "frames": [{"file_path": "a.png", "transform_matrix": [[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]}]})",
+            "t.json"),
+        "must be in [1, 1048576]")
         << size;
   }
 }

@@ -15,9 +15,9 @@ TEST(GeometricMean, KnownInputs) {
   b.data = {0.2f, 1.00f, 1.0f, 1.0f, 0.5f, 0.9f};
   c.data = {0.4f, 0.0625f, 1.0f, 1.0f, 0.5f, 0.1f};
   const RgbImage m = GeometricMean({&a, &b, &c});
-  EXPECT_NEAR(m.data[0], 0.2f, 1e-6);                              // cbrt(0.1*0.2*0.4)
-  EXPECT_NEAR(m.data[1], 0.25f, 1e-6);                             // cbrt(0.25*1*0.0625)
-  EXPECT_NEAR(m.data[2], std::cbrt(kGeometricMeanFloor), 1e-7);    // zero floored
+  EXPECT_NEAR(m.data[0], 0.2f, 1e-6);                            // cbrt(0.1*0.2*0.4)
+  EXPECT_NEAR(m.data[1], 0.25f, 1e-6);                           // cbrt(0.25*1*0.0625)
+  EXPECT_NEAR(m.data[2], std::cbrt(kGeometricMeanFloor), 1e-7);  // zero floored
   EXPECT_NEAR(m.data[3], 1.0f, 1e-6);
   EXPECT_NEAR(m.data[4], 0.5f, 1e-6);
   EXPECT_NEAR(m.data[5], std::cbrt(0.9 * 0.9 * 0.1), 1e-6);

@@ -138,10 +138,11 @@ TEST(Image, ErrorsNameTheFile) {
 TEST(FileUtil, AtomicWriteLeavesNoTempOnFailureAndReplacesWhole) {
   TempDir dir;
   WriteFileAtomic(dir / "f.txt", "first");
-  EXPECT_THROW(WriteFileAtomicVia(dir / "f.txt", [](const fs::path& tmp) {
-                 WriteFileAtomic(tmp, "partial");
-                 throw Error("simulated failure");
-               }),
+  EXPECT_THROW(WriteFileAtomicVia(dir / "f.txt",
+                                  [](const fs::path& tmp) {
+                                    WriteFileAtomic(tmp, "partial");
+                                    throw Error("simulated failure");
+                                  }),
                Error);
   EXPECT_EQ(ReadFileToString(dir / "f.txt"), "first");
   size_t files = 0;
@@ -212,7 +213,8 @@ TEST(WorkspaceLock, SecondOwnerIsRefusedWithThePid) {
       FAIL() << "second lock in the same process must be refused too";
     } catch (const Error& e) {
       EXPECT_NE(std::string(e.what()).find("in use by another smokegs process (pid " + std::to_string(::getpid())),
-                std::string::npos) << e.what();
+                std::string::npos)
+          << e.what();
     }
   }
   EXPECT_FALSE(fs::exists(dir / ".smokegs.lock"));

@@ -69,7 +69,10 @@ inline Reconstruction RandomModel(uint32_t seed, int num_images = 6, int num_poi
 }
 
 inline bool SameModel(const Reconstruction& a, const Reconstruction& b, std::string* why) {
-  auto fail = [&](const std::string& w) { *why = w; return false; };
+  auto fail = [&](const std::string& w) {
+    *why = w;
+    return false;
+  };
   if (a.cameras.size() != b.cameras.size()) return fail("camera count");
   for (const auto& [id, ca] : a.cameras) {
     auto it = b.cameras.find(id);

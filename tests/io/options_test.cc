@@ -49,7 +49,8 @@ TEST(Options, ErrorsSayWhatIsWrong) {
     Fixture f;
     return test::ErrorMessage([&] { f.options.Parse(args); });
   };
-  EXPECT_NE(message({"--input_path", "a", "--Train.iters", "3"}).find("unknown option --Train.iters"), std::string::npos);
+  EXPECT_NE(message({"--input_path", "a", "--Train.iters", "3"}).find("unknown option --Train.iters"),
+            std::string::npos);
   EXPECT_NE(message({}).find("missing required option(s) --input_path"), std::string::npos);
   EXPECT_NE(message({"--input_path", "a", "--Train.iterations", "1.5"}).find("expected an integer"), std::string::npos);
   EXPECT_NE(message({"--input_path", "a", "--Train.lambda_dssim", "nan"}).find("finite number"), std::string::npos);
@@ -78,7 +79,8 @@ TEST(Options, MultiLineHelpIsIndentedUnderItsOption) {
 
 enum class Look { kClassic, kRealistic, kFoggy };
 const EnumTable<Look>& Looks() {
-  static const EnumTable<Look> table = {{Look::kClassic, "classic"}, {Look::kRealistic, "realistic"}, {Look::kFoggy, "foggy"}};
+  static const EnumTable<Look> table = {
+      {Look::kClassic, "classic"}, {Look::kRealistic, "realistic"}, {Look::kFoggy, "foggy"}};
   return table;
 }
 
@@ -91,7 +93,9 @@ TEST(Options, EnumOptionsParseShowAndRefuseByTheirNames) {
   ASSERT_TRUE(f.options.Parse({"--input_path", "a", "--Synth.look", "foggy"}));
   EXPECT_EQ(look, Look::kFoggy);
   EXPECT_EQ(f.options.Values().at("Synth.look"), "foggy");
-  EXPECT_EQ(test::ErrorMessage([&] { f.options.Parse({"--input_path", "a", "--Synth.look", "Classic"}); }),
+  EXPECT_EQ(test::ErrorMessage([&] {
+              f.options.Parse({"--input_path", "a", "--Synth.look", "Classic"});
+            }),
             "--Synth.look must be classic, realistic or foggy, not 'Classic'");
   EXPECT_EQ(look, Look::kFoggy);  // a refused value leaves the option as it was
   EXPECT_EQ(EnumName(Looks(), Look::kClassic), "classic");

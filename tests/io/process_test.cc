@@ -39,10 +39,8 @@ TEST(Process, RunsWithoutAShellAndReportsStatus) {
   EXPECT_TRUE(RunProcess({"/bin/echo", "three"}, fd).Succeeded());
   ::close(fd);
   EXPECT_EQ(ReadFileToString(path), "one\ntwo\nthree\n");
-  EXPECT_EQ(QuoteCommandLine({"colmap", "--image_path", "/a b/c", "it's"}),
-            "colmap --image_path '/a b/c' 'it'\\''s'");
+  EXPECT_EQ(QuoteCommandLine({"colmap", "--image_path", "/a b/c", "it's"}), "colmap --image_path '/a b/c' 'it'\\''s'");
 }
-
 
 // (That a child dies with its parent is checked end to end by the pipeline_kill_resume
 // ctest: a trainer surviving a SIGKILLed pipeline would hold its model folder's lock.)

@@ -1,7 +1,7 @@
 #include <random>
 
-#include <Eigen/Geometry>
 #include <gtest/gtest.h>
+#include <Eigen/Geometry>
 
 #include "model_fixtures.h"
 #include "smokegs/io/error.h"
@@ -60,7 +60,8 @@ TEST(Transforms, WriteReadRoundTripAndCameraAngle) {
   WriteDummyImages(dir / "train", views);
   WriteTransforms(TransformsFromViews(views, "train/"), dir / "transforms.json");
   std::vector<std::string> warnings;
-  const auto back = ViewsFromTransforms(ReadTransforms(dir / "transforms.json"), dir / "transforms.json", {}, &warnings);
+  const auto back =
+      ViewsFromTransforms(ReadTransforms(dir / "transforms.json"), dir / "transforms.json", {}, &warnings);
   ASSERT_EQ(back.size(), 4u);
   EXPECT_TRUE(warnings.empty());
   for (size_t i = 0; i < views.size(); ++i) {
@@ -109,10 +110,12 @@ TEST(Transforms, MalformedFilesAreClearErrors) {
   expect(R"({"w":4,"h":4,"fl_x":2,"frames":[{"file_path":"a"}]})", "transform_matrix");
   expect(R"({"w":4,"h":4,"frames":[{"file_path":"a","transform_matrix":[[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]}]})",
          "fl_x");
-  expect(R"({"w":4,"h":4,"fl_x":2,"k1":0.1,"frames":[{"file_path":"a","transform_matrix":[[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]}]})",
-         "distortion");
-  expect(R"({"w":4,"h":4,"fl_x":-2,"frames":[{"file_path":"a","transform_matrix":[[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]}]})",
-         "positive");
+  expect(
+      R"({"w":4,"h":4,"fl_x":2,"k1":0.1,"frames":[{"file_path":"a","transform_matrix":[[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]}]})",
+      "distortion");
+  expect(
+      R"({"w":4,"h":4,"fl_x":-2,"frames":[{"file_path":"a","transform_matrix":[[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]}]})",
+      "positive");
 }
 
 TEST(Transforms, ColmapConversionBothWays) {

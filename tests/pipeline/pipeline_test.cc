@@ -3,11 +3,11 @@
 #include <fstream>
 #include <set>
 
+#include "smokegs/eval/plots.h"
 #include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"
 #include "smokegs/pipeline/batch.h"
 #include "smokegs/pipeline/pipeline.h"
-#include "smokegs/eval/plots.h"
 #include "smokegs/pipeline/report.h"
 #include "smokegs/pipeline/stage.h"
 #include "test_util.h"
@@ -121,15 +121,16 @@ TEST(Stage, UserFolderWithAStageNameIsNeverCleared) {
 TEST(Stage, FailureNamesStageAndLog) {
   TempDir dir;
   StageRunner runner(dir / "ws", "/bin/sh", {}, {});
-  EXPECT_ERROR_CONTAINS(runner.Run({{"broken", {{"-c", "echo boom >&2; exit 4"}}, {}, {}, {}, ""}}, ""), "broken", "exit code 4", "log.txt");
+  EXPECT_ERROR_CONTAINS(runner.Run({{"broken", {{"-c", "echo boom >&2; exit 4"}}, {}, {}, {}, ""}}, ""), "broken",
+                        "exit code 4", "log.txt");
   EXPECT_EQ(ReadFileToString(dir / "ws" / "broken" / "log.txt"), "boom\n");
   EXPECT_EQ(StageRunner::ReadManifest(dir / "ws" / "broken")["status"], "running");
 }
 
 TEST(Pipeline, PassThroughIsRoutedBySection) {
   PipelineOptions o;
-  const auto rest = ExtractPassThrough({"--workspace_path", "w", "--Train.seed", "3", "--Dehaze.gamma", "1",
-                                        "--Pipeline.poses", "sfm"}, &o);
+  const auto rest = ExtractPassThrough(
+      {"--workspace_path", "w", "--Train.seed", "3", "--Dehaze.gamma", "1", "--Pipeline.poses", "sfm"}, &o);
   EXPECT_EQ(rest, (std::vector<std::string>{"--workspace_path", "w", "--Pipeline.poses", "sfm"}));
   EXPECT_EQ(o.pass_through["Train"], (std::vector<std::string>{"--Train.seed", "3"}));
   EXPECT_EQ(o.pass_through["Dehaze"], (std::vector<std::string>{"--Dehaze.gamma", "1"}));
@@ -155,8 +156,9 @@ TEST(Report, Base64) {
 TEST(Report, BatchSummaryMeans) {
   TempDir dir;
   auto summary = [](double ours, double vanilla) {
-    return nlohmann::json{{"methods", {{{"name", "final"}, {"PSNR", ours}, {"SSIM", 0.5}},
-                                       {{"name", "vanilla"}, {"PSNR", vanilla}, {"SSIM", 0.25}}}}}
+    return nlohmann::json{{"methods",
+                           {{{"name", "final"}, {"PSNR", ours}, {"SSIM", 0.5}},
+                            {{"name", "vanilla"}, {"PSNR", vanilla}, {"SSIM", 0.25}}}}}
         .dump();
   };
   Write(dir / "ws/a/eval/summary.json", summary(20, 15));
@@ -197,7 +199,8 @@ TEST(PipelineCli, TinySceneEndToEndAndRerunSkips) {
   TempDir dir;
   const std::string bin = test::SmokegsBinary();
   ASSERT_EQ(test::RunCommand(bin + " synthesize_scene --output_path " + (dir / "scene").string() +
-                             " --preset tiny --seed 1 > /dev/null 2>&1"), 0);
+                             " --preset tiny --seed 1 > /dev/null 2>&1"),
+            0);
   const std::string cmd = bin + " pipeline --scene_path " + (dir / "scene/SmokeRoom").string() + " --workspace_path " +
                           (dir / "ws").string() +
                           " --Pipeline.iterations 150 --Pipeline.donor_iterations 60 --Pipeline.donors "
@@ -211,7 +214,8 @@ TEST(PipelineCli, TinySceneEndToEndAndRerunSkips) {
   const auto summary = nlohmann::json::parse(ReadFileToString(dir / "ws/eval/summary.json"));
   std::set<std::string> names;
   for (const auto& m : summary["methods"]) names.insert(m["name"].get<std::string>());
-  for (const char* n : {"final", "source", "donor_ensemble_spatial", "donor_depth_ensemble", "donor_pool", "vanilla", "oracle"}) {
+  for (const char* n :
+       {"final", "source", "donor_ensemble_spatial", "donor_depth_ensemble", "donor_pool", "vanilla", "oracle"}) {
     EXPECT_TRUE(names.count(n)) << n;
   }
   EXPECT_TRUE(summary.contains("psnr_gain_over_vanilla"));
@@ -266,12 +270,16 @@ TEST(PipelineCli, BadInputsAreClearErrors) {
   const std::string bin = test::SmokegsBinary();
   std::string out;
   EXPECT_NE(test::RunCommand(bin + " pipeline --workspace_path " + (dir / "ws").string() + " --scene_path " +
-                             (dir / "none").string(), &out), 0);
+                                 (dir / "none").string(),
+                             &out),
+            0);
   EXPECT_NE(out.find("not a RealX3D-layout scene"), std::string::npos) << out;
   EXPECT_NE(test::RunCommand(bin + " pipeline --workspace_path w --image_path x", &out), 0);
   EXPECT_NE(out.find("--input_path"), std::string::npos) << out;
-  EXPECT_NE(test::RunCommand(bin + " batch --scenes_root " + dir.path().string() + " --workspace_root " +
-                             (dir / "../ws_b").string(), &out), 0);
+  EXPECT_NE(test::RunCommand(
+                bin + " batch --scenes_root " + dir.path().string() + " --workspace_root " + (dir / "../ws_b").string(),
+                &out),
+            0);
   EXPECT_NE(out.find("no RealX3D scenes"), std::string::npos) << out;
 }
 

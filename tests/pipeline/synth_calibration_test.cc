@@ -58,11 +58,12 @@ LookMeasurement MeasureLook(const std::string& look) {
   m.clean_mean /= pixels;
   m.smoky_std = std::sqrt(smoky_sq / (3 * pixels) - std::pow(m.smoky_mean.mean(), 2));
   m.clean_std = std::sqrt(clean_sq / (3 * pixels) - std::pow(m.clean_mean.mean(), 2));
-  std::printf("[ look ] %-9s smoky %.2f %.2f %.2f (std %.3f) clean %.2f %.2f %.2f (std %.3f) DCP gamma 0.5 %.2f dB, "
-              "gamma 1 %.2f dB, airlight min channel %.2f\n",
-              look.c_str(), m.smoky_mean.x(), m.smoky_mean.y(), m.smoky_mean.z(), m.smoky_std, m.clean_mean.x(),
-              m.clean_mean.y(), m.clean_mean.z(), m.clean_std, m.dcp_psnr_gamma_half, m.dcp_psnr_gamma_one,
-              m.airlight_min_channel);
+  std::printf(
+      "[ look ] %-9s smoky %.2f %.2f %.2f (std %.3f) clean %.2f %.2f %.2f (std %.3f) DCP gamma 0.5 %.2f dB, "
+      "gamma 1 %.2f dB, airlight min channel %.2f\n",
+      look.c_str(), m.smoky_mean.x(), m.smoky_mean.y(), m.smoky_mean.z(), m.smoky_std, m.clean_mean.x(),
+      m.clean_mean.y(), m.clean_mean.z(), m.clean_std, m.dcp_psnr_gamma_half, m.dcp_psnr_gamma_one,
+      m.airlight_min_channel);
   return m;
 }
 

@@ -25,8 +25,11 @@ class DepthCliTest : public ::testing::Test {
     dir_ = new test::TempDir("smokegs_priors_cli");
     scene_ = dir_->path() / "scene";
     std::string log;
-    ASSERT_EQ(test::RunCommand(test::SmokegsBinary() + " synthesize_scene --preset tiny --seed 0 --output_path " +
-                                   scene_.string(), &log), 0) << log;
+    ASSERT_EQ(
+        test::RunCommand(
+            test::SmokegsBinary() + " synthesize_scene --preset tiny --seed 0 --output_path " + scene_.string(), &log),
+        0)
+        << log;
     // A "source model": one small, nearly opaque isotropic Gaussian per COLMAP point.
     scene_ /= "SmokeRoom";  // synthesize_scene writes <output_path>/<scene name>
     const Scene scene = LoadRealX3DScene(scene_);
@@ -56,9 +59,12 @@ size_t DepthCliTest::num_points_ = 0;
 TEST_F(DepthCliTest, DepthPriorFromGaussiansMatchesGroundTruth) {
   const fs::path out = dir_->path() / "prior";
   std::string log;
-  ASSERT_EQ(test::RunCommand(test::SmokegsBinary() + " depth_prior --model_path " + ply_.string() +
-                                 " --input_path " + scene_.string() + " --output_path " + out.string() +
-                                 " --DepthPrior.min_opacity 0.5 --DepthPrior.sigma_scale 1", &log), 0) << log;
+  ASSERT_EQ(test::RunCommand(test::SmokegsBinary() + " depth_prior --model_path " + ply_.string() + " --input_path " +
+                                 scene_.string() + " --output_path " + out.string() +
+                                 " --DepthPrior.min_opacity 0.5 --DepthPrior.sigma_scale 1",
+                             &log),
+            0)
+      << log;
   const std::vector<View> views = LoadCameraSet(scene_, "train");
   ASSERT_FALSE(views.empty());
   DepthErrorAccumulator dense, sparse;
@@ -83,9 +89,10 @@ TEST_F(DepthCliTest, DepthPriorFromGaussiansMatchesGroundTruth) {
   }
   coverage /= views.size();
   const DepthErrorStats d = dense.Stats(), s = sparse.Stats();
-  std::printf("tiny scene, %zu points as Gaussians: ray-cast coverage %.3f, AbsRel %.4f RMSE %.4f d1 %.4f (n=%zu); "
-              "sparse AbsRel %.4f d1 %.4f (n=%zu)\n", num_points_, coverage, d.abs_rel, d.rmse, d.delta1, d.count,
-              s.abs_rel, s.delta1, s.count);
+  std::printf(
+      "tiny scene, %zu points as Gaussians: ray-cast coverage %.3f, AbsRel %.4f RMSE %.4f d1 %.4f (n=%zu); "
+      "sparse AbsRel %.4f d1 %.4f (n=%zu)\n",
+      num_points_, coverage, d.abs_rel, d.rmse, d.delta1, d.count, s.abs_rel, s.delta1, s.count);
   EXPECT_GT(coverage, 0.05);
   EXPECT_LT(d.abs_rel, 0.25);
   EXPECT_GT(d.delta1, 0.7);
@@ -102,14 +109,18 @@ TEST_F(DepthCliTest, DepthPriorFromMeshBoxMatchesAnalytic) {
   const fs::path obj = dir_->path() / "box.obj";
   {
     std::ofstream f(obj);
-    for (int i = 0; i < 8; ++i) f << "v " << (i & 1 ? 40 : -40) << " " << (i & 2 ? 40 : -40) << " " << (i & 4 ? 40 : -40) << "\n";
+    for (int i = 0; i < 8; ++i)
+      f << "v " << (i & 1 ? 40 : -40) << " " << (i & 2 ? 40 : -40) << " " << (i & 4 ? 40 : -40) << "\n";
     const int quads[6][4] = {{0, 1, 3, 2}, {4, 6, 7, 5}, {0, 4, 5, 1}, {2, 3, 7, 6}, {0, 2, 6, 4}, {1, 5, 7, 3}};
     for (const auto& q : quads) f << "f " << q[0] + 1 << " " << q[1] + 1 << " " << q[2] + 1 << " " << q[3] + 1 << "\n";
   }
   const fs::path out = dir_->path() / "prior_mesh";
   std::string log;
   ASSERT_EQ(test::RunCommand(test::SmokegsBinary() + " depth_prior --mesh_path " + obj.string() + " --input_path " +
-                                 scene_.string() + " --output_path " + out.string() + " --DepthPrior.split test", &log), 0) << log;
+                                 scene_.string() + " --output_path " + out.string() + " --DepthPrior.split test",
+                             &log),
+            0)
+      << log;
   double max_err = 0;
   for (const View& v : LoadCameraSet(scene_, "test")) {
     const FloatImage depth = ReadFloatTiff(out / "depth" / (fs::path(v.name).stem().string() + ".tiff"));
@@ -137,7 +148,10 @@ TEST_F(DepthCliTest, DepthConsistencyAgreesWithLibrary) {
   std::string log;
   ASSERT_EQ(test::RunCommand(test::SmokegsBinary() + " depth_consistency --model_path " + ply_.string() +
                                  " --input_path " + scene_.string() + " --depth_path " + (scene_ / "depth").string() +
-                                 " --output_path " + json.string(), &log), 0) << log;
+                                 " --output_path " + json.string(),
+                             &log),
+            0)
+      << log;
   EXPECT_NE(log.find("overall (pooled)"), std::string::npos) << log;
   const auto doc = nlohmann::json::parse(ReadFileToString(json));
   const std::vector<View> views = LoadCameraSet(scene_, "train");
@@ -157,9 +171,11 @@ TEST_F(DepthCliTest, DepthConsistencyAgreesWithLibrary) {
   EXPECT_NEAR(dense["delta1"].get<double>(), s.delta1, 1e-9);
   const auto& sparse = doc["overall"]["sparse"];
   EXPECT_GT(sparse["count"].get<size_t>(), 0u);
-  std::printf("depth_consistency (points-as-Gaussians model, tiny): dense AbsRel %.4f RMSE %.4f d1 %.4f; "
-              "sparse AbsRel %.4f d1 %.4f (n=%zu)\n", s.abs_rel, s.rmse, s.delta1,
-              sparse["abs_rel"].get<double>(), sparse["delta1"].get<double>(), sparse["count"].get<size_t>());
+  std::printf(
+      "depth_consistency (points-as-Gaussians model, tiny): dense AbsRel %.4f RMSE %.4f d1 %.4f; "
+      "sparse AbsRel %.4f d1 %.4f (n=%zu)\n",
+      s.abs_rel, s.rmse, s.delta1, sparse["abs_rel"].get<double>(), sparse["delta1"].get<double>(),
+      sparse["count"].get<size_t>());
 }
 
 TEST_F(DepthCliTest, ColmapModelInputGivesSparseOnly) {
@@ -170,7 +186,10 @@ TEST_F(DepthCliTest, ColmapModelInputGivesSparseOnly) {
   const fs::path out = dir_->path() / "prior_colmap";
   std::string log;
   ASSERT_EQ(test::RunCommand(test::SmokegsBinary() + " depth_consistency --model_path " + ply_.string() +
-                                 " --input_path " + model.string() + " --output_path " + json.string(), &log), 0) << log;
+                                 " --input_path " + model.string() + " --output_path " + json.string(),
+                             &log),
+            0)
+      << log;
   const auto doc = nlohmann::json::parse(ReadFileToString(json));
   EXPECT_FALSE(doc["overall"].contains("dense"));
   // Same views and poses as the scene's train split: the same point count as the library.
@@ -183,8 +202,11 @@ TEST_F(DepthCliTest, ColmapModelInputGivesSparseOnly) {
   }
   EXPECT_EQ(doc["overall"]["sparse"]["count"].get<size_t>(), acc.Stats().count);
   EXPECT_NEAR(doc["overall"]["sparse"]["abs_rel"].get<double>(), acc.Stats().abs_rel, 1e-9);
-  ASSERT_EQ(test::RunCommand(test::SmokegsBinary() + " depth_prior --model_path " + ply_.string() +
-                                 " --input_path " + model.string() + " --output_path " + out.string(), &log), 0) << log;
+  ASSERT_EQ(test::RunCommand(test::SmokegsBinary() + " depth_prior --model_path " + ply_.string() + " --input_path " +
+                                 model.string() + " --output_path " + out.string(),
+                             &log),
+            0)
+      << log;
   for (const View& v : set.views) {
     const FloatImage sd = ReadFloatTiff(out / "sparse_depth" / (fs::path(v.name).stem().string() + ".tiff"));
     const FloatImage expected = SparseDepthMap(SparseSamplesForView(*set.sparse, v), v.camera.width, v.camera.height);
@@ -193,7 +215,9 @@ TEST_F(DepthCliTest, ColmapModelInputGivesSparseOnly) {
   // A transforms JSON has no points: without --depth_path there is nothing to compare.
   EXPECT_NE(test::RunCommand(test::SmokegsBinary() + " depth_consistency --model_path " + ply_.string() +
                                  " --input_path " + (scene_ / "transforms_train.json").string() + " --output_path " +
-                                 (dir_->path() / "none.json").string(), &log), 0);
+                                 (dir_->path() / "none.json").string(),
+                             &log),
+            0);
   EXPECT_NE(log.find("no COLMAP points"), std::string::npos) << log;
 }
 
@@ -201,20 +225,28 @@ TEST_F(DepthCliTest, BadInputsFailWithOneLineErrors) {
   std::string log;
   const std::string bin = test::SmokegsBinary();
   EXPECT_NE(test::RunCommand(bin + " depth_prior --input_path " + scene_.string() + " --output_path " +
-                                 (dir_->path() / "x").string(), &log), 0);
+                                 (dir_->path() / "x").string(),
+                             &log),
+            0);
   EXPECT_NE(log.find("--model_path or --mesh_path"), std::string::npos) << log;
   EXPECT_NE(test::RunCommand(bin + " depth_prior --model_path " + ply_.string() + " --input_path " + scene_.string() +
-                                 " --output_path " + (scene_ / "priors").string(), &log), 0);
+                                 " --output_path " + (scene_ / "priors").string(),
+                             &log),
+            0);
   EXPECT_FALSE(fs::exists(scene_ / "priors"));
   EXPECT_NE(test::RunCommand(bin + " depth_prior --model_path " + ply_.string() + " --input_path " + scene_.string() +
-                                 " --output_path " + (dir_->path() / "y").string() + " --DepthPrior.sigma_scale 0", &log), 0);
+                                 " --output_path " + (dir_->path() / "y").string() + " --DepthPrior.sigma_scale 0",
+                             &log),
+            0);
   EXPECT_NE(log.find("sigma_scale"), std::string::npos) << log;
   // A depth folder without the views' TIFFs.
   const fs::path empty = dir_->path() / "empty_depth";
   fs::create_directories(empty);
-  EXPECT_NE(test::RunCommand(bin + " depth_consistency --model_path " + ply_.string() + " --input_path " +
-                                 scene_.string() + " --depth_path " + empty.string() + " --output_path " +
-                                 (dir_->path() / "c.json").string(), &log), 0);
+  EXPECT_NE(
+      test::RunCommand(bin + " depth_consistency --model_path " + ply_.string() + " --input_path " + scene_.string() +
+                           " --depth_path " + empty.string() + " --output_path " + (dir_->path() / "c.json").string(),
+                       &log),
+      0);
   EXPECT_NE(log.find("no depth TIFF"), std::string::npos) << log;
   EXPECT_FALSE(fs::exists(dir_->path() / "c.json"));
 }

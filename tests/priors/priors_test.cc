@@ -3,8 +3,8 @@
 #include <fstream>
 #include <random>
 
-#include <Eigen/Geometry>
 #include <gtest/gtest.h>
+#include <Eigen/Geometry>
 
 #include "smokegs/io/colmap_model.h"
 #include "smokegs/io/error.h"
@@ -38,8 +38,8 @@ TEST(DepthCaster, SphereMatchesAnalyticDepth) {
   const Eigen::Matrix3d R = Eigen::AngleAxisd(0.1, Eigen::Vector3d(0.2, 1, 0.1).normalized()).toRotationMatrix();
   v.R = R;
   v.t = Eigen::Vector3d(0.2, -0.1, 0.4);
-  DepthCaster caster = DepthCaster::FromEllipsoids(
-      GaussiansToEllipsoids([&] {
+  DepthCaster caster = DepthCaster::FromEllipsoids(GaussiansToEllipsoids(
+      [&] {
         splat::GaussianModel m;
         m.max_sh_degree = m.active_sh_degree = 0;
         m.Resize(1);
@@ -48,8 +48,9 @@ TEST(DepthCaster, SphereMatchesAnalyticDepth) {
         m.opacity_logits[0] = 5.f;
         std::fill(m.sh.begin(), m.sh.end(), 0.f);
         return m;
-      }(), {0.5f, 1.0f}));
-  const FloatImage depth = caster.CastDepth(v, {7});  // odd band size: exercises the last band
+      }(),
+      {0.5f, 1.0f}));
+  const FloatImage depth = caster.CastDepth(v, {7});      // odd band size: exercises the last band
   const Eigen::Vector3d cc = R * c.cast<double>() + v.t;  // centre in camera space
   int hits = 0, misses = 0;
   double max_err = 0;
@@ -133,10 +134,11 @@ TEST(DepthCaster, PlaneMeshFromPlyAndObj) {
   // z = 3 / (1 - 0.2 dx) for the camera ray (dx, dy, 1).
   test::TempDir dir;
   WriteText(dir / "plane.obj", "# quad\nv -20 -20 -1\nv 20 -20 7\nv 20 20 7\nv -20 20 -1\nf 1/1 2/2 3/3 -1/4\n");
-  WriteText(dir / "plane.ply", "ply\nformat ascii 1.0\ncomment x\nelement vertex 4\nproperty float x\n"
-                               "property float y\nproperty float z\nproperty uchar red\nelement face 2\n"
-                               "property list uchar int vertex_indices\nend_header\n"
-                               "-20 -20 -1 9\n20 -20 7 9\n20 20 7 9\n-20 20 -1 9\n3 0 1 2\n3 0 2 3\n");
+  WriteText(dir / "plane.ply",
+            "ply\nformat ascii 1.0\ncomment x\nelement vertex 4\nproperty float x\n"
+            "property float y\nproperty float z\nproperty uchar red\nelement face 2\n"
+            "property list uchar int vertex_indices\nend_header\n"
+            "-20 -20 -1 9\n20 -20 7 9\n20 20 7 9\n-20 20 -1 9\n3 0 1 2\n3 0 2 3\n");
   // Binary little endian, double coordinates, uint indices.
   {
     std::ofstream out(dir / "plane_bin.ply", std::ios::binary);
@@ -153,7 +155,8 @@ TEST(DepthCaster, PlaneMeshFromPlyAndObj) {
   {
     std::ofstream out(dir / "plane_be.ply", std::ios::binary);
     out << "ply\nformat binary_big_endian 1.0\nelement vertex 4\nproperty float x\nproperty float y\n"
-           "property float z\nproperty uchar alpha\nelement face 2\nproperty list int short vertex_indices\nend_header\n";
+           "property float z\nproperty uchar alpha\nelement face 2\nproperty list int short "
+           "vertex_indices\nend_header\n";
     auto put = [&](const void* p, size_t n) {
       const char* b = static_cast<const char*>(p);
       for (size_t i = 0; i < n; ++i) out.put(b[n - 1 - i]);  // little-endian host -> big endian
@@ -190,8 +193,9 @@ TEST(DepthCaster, PlaneMeshFromPlyAndObj) {
   }
   WriteText(dir / "bad.obj", "v 0 0 0\nv 1 0 0\nf 1 2 5\n");
   EXPECT_THROW(ReadMesh(dir / "bad.obj"), Error);
-  WriteText(dir / "trunc.ply", "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
-                               "property float z\nend_header\n0 0 0\n1 0\n");
+  WriteText(dir / "trunc.ply",
+            "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+            "property float z\nend_header\n0 0 0\n1 0\n");
   EXPECT_THROW(ReadMesh(dir / "trunc.ply"), Error);
   EXPECT_THROW(ReadMesh(dir / "mesh.stl"), Error);
 }
@@ -246,12 +250,12 @@ TEST(SparseDepth, ProjectsTrackPointsWithVisibility) {
 
 TEST(DepthMetrics, KnownValues) {
   DepthErrorAccumulator acc;
-  acc.Add(1.1, 1.0);   // rel 0.1, ratio 1.1
-  acc.Add(3.0, 2.0);   // rel 0.5, ratio 1.5
-  acc.Add(0.9, 1.0);   // rel 0.1
-  acc.Add(4.0, 5.0);   // rel 0.2, ratio 1.25 (not < 1.25)
-  acc.Add(0.0, 1.0);   // ignored (no prediction)
-  acc.Add(1.0, 0.0);   // ignored (no reference)
+  acc.Add(1.1, 1.0);  // rel 0.1, ratio 1.1
+  acc.Add(3.0, 2.0);  // rel 0.5, ratio 1.5
+  acc.Add(0.9, 1.0);  // rel 0.1
+  acc.Add(4.0, 5.0);  // rel 0.2, ratio 1.25 (not < 1.25)
+  acc.Add(0.0, 1.0);  // ignored (no prediction)
+  acc.Add(1.0, 0.0);  // ignored (no reference)
   const DepthErrorStats s = acc.Stats();
   EXPECT_EQ(s.count, 4u);
   EXPECT_NEAR(s.abs_rel, (0.1 + 0.5 + 0.1 + 0.2) / 4, 1e-12);

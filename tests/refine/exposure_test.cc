@@ -22,8 +22,7 @@ RgbImage Texture(int w, int h, uint64_t seed) {
   for (int y = 0; y < h; ++y) {
     for (int x = 0; x < w; ++x) {
       for (int c = 0; c < 3; ++c) {
-        const float v = 0.45f + 0.2f * std::sin(0.21f * x + phase[c][0]) *
-                                    std::cos(0.17f * y + phase[c][1]) +
+        const float v = 0.45f + 0.2f * std::sin(0.21f * x + phase[c][0]) * std::cos(0.17f * y + phase[c][1]) +
                         0.2f * (u(rng) - 0.5f);
         img.pixel(x, y)[c] = std::clamp(v, 0.05f, 0.85f);
       }
@@ -34,8 +33,7 @@ RgbImage Texture(int w, int h, uint64_t seed) {
 
 // Target = clip(gain * source + bias) + noise, with 5 % of the pixels replaced by unrelated
 // values (specular highlights, moving smoke) that the Huber loss must shrug off.
-RgbImage Expose(const RgbImage& src, const Exposure& e, double noise_sigma, double outlier_fraction,
-                uint64_t seed) {
+RgbImage Expose(const RgbImage& src, const Exposure& e, double noise_sigma, double outlier_fraction, uint64_t seed) {
   std::mt19937_64 rng(seed);
   std::normal_distribution<float> noise(0, float(noise_sigma));
   std::uniform_real_distribution<float> u(0, 1);
@@ -76,8 +74,7 @@ TEST(Exposure, RecoversGainsAndBiasesWithinOnePercent) {
     EXPECT_LT(fit.final_cost, 0.5 * fit.initial_cost);
     EXPECT_GT(fit.iterations, 0);
   }
-  std::printf("exposure: worst gain error %.2e (relative), worst bias error %.2e (absolute)\n",
-              worst_gain, worst_bias);
+  std::printf("exposure: worst gain error %.2e (relative), worst bias error %.2e (absolute)\n", worst_gain, worst_bias);
 
   // Without the robust loss the 5 % outliers bias the fit visibly.
   ExposureFitOptions plain;
@@ -85,7 +82,8 @@ TEST(Exposure, RecoversGainsAndBiasesWithinOnePercent) {
   const RgbImage target = Expose(src, cases[0], 0.003, 0.05, 100);
   const ExposureFit naive = FitAffineExposure(src, target, plain);
   double naive_gain = 0;
-  for (int c = 0; c < 3; ++c) naive_gain = std::max(naive_gain, std::abs(naive.exposure.gain[c] / cases[0].gain[c] - 1.0));
+  for (int c = 0; c < 3; ++c)
+    naive_gain = std::max(naive_gain, std::abs(naive.exposure.gain[c] / cases[0].gain[c] - 1.0));
   EXPECT_GT(naive_gain, 3 * worst_gain);
 }
 
@@ -114,8 +112,7 @@ TEST(Exposure, BadInputIsAnError) {
 
 TEST(Exposure, TableRoundTrip) {
   test::TempDir dir("refine_exposure");
-  std::vector<NamedExposure> rows = {{"a.png", {{1.1, 0.9, 1.0}, {0.01, -0.02, 0.0}}, 2.0, 0.5},
-                                     {"b.png", {}, 0, 0}};
+  std::vector<NamedExposure> rows = {{"a.png", {{1.1, 0.9, 1.0}, {0.01, -0.02, 0.0}}, 2.0, 0.5}, {"b.png", {}, 0, 0}};
   WriteExposureTable(dir / "exposure.json", rows);
   const auto back = ReadExposureTable(dir / "exposure.json");
   ASSERT_EQ(back.size(), 2u);

@@ -3,8 +3,8 @@
 #include <cmath>
 #include <random>
 
-#include <Eigen/Geometry>
 #include <gtest/gtest.h>
+#include <Eigen/Geometry>
 
 #include "smokegs/io/error.h"
 #include "smokegs/splat/train_model.h"
@@ -39,14 +39,12 @@ TestScene MakeScene(uint64_t seed, float wall_jitter = 0.2f, int num_blobs = 600
   for (int i = 0; i < grid; ++i) {
     for (int j = 0; j < grid; ++j) {
       const float jx = wall_jitter > 0 ? u(rng) : 0.5f, jy = wall_jitter > 0 ? u(rng) : 0.5f;
-      add(-4.5f + 9.f * (i + jx) / grid, -3.5f + 7.f * (j + jy) / grid, 6.f + wall_jitter * u(rng),
-          0.12f, 0.95f);
+      add(-4.5f + 9.f * (i + jx) / grid, -3.5f + 7.f * (j + jy) / grid, 6.f + wall_jitter * u(rng), 0.12f, 0.95f);
     }
   }
   for (int k = 0; k < num_blobs; ++k) {
     const float z = 2.5f + 2.5f * u(rng);
-    add((u(rng) - 0.5f) * 1.2f * z, (u(rng) - 0.5f) * 0.9f * z, z, 0.04f + 0.06f * u(rng),
-        0.5f + 0.45f * u(rng));
+    add((u(rng) - 0.5f) * 1.2f * z, (u(rng) - 0.5f) * 0.9f * z, z, 0.04f + 0.06f * u(rng), 0.5f + 0.45f * u(rng));
   }
   Eigen::Vector3d lo = Eigen::Vector3d::Constant(1e9), hi = -lo;
   for (size_t i = 0; i < s.model.size(); ++i) {
@@ -116,11 +114,12 @@ void RunRecovery(const std::string& jacobian, uint64_t seed) {
     gain_err = std::max(gain_err, std::abs(r.exposure.gain[c] / exposure.gain[c] - 1));
     bias_err = std::max(bias_err, std::abs(r.exposure.bias[c] - exposure.bias[c]));
   }
-  std::printf("%s seed %llu: rotation error %.4f deg, centre error %.4f %% of extent, gain error "
-              "%.2e, bias error %.2e, PSNR %.2f -> %.2f dB, cost %.3e -> %.3e, %d iterations, %d "
-              "renders\n",
-              jacobian.c_str(), (unsigned long long)seed, rot_err, 100 * centre, gain_err, bias_err,
-              r.initial_psnr, r.final_psnr, r.initial_cost, r.final_cost, r.iterations, r.renders);
+  std::printf(
+      "%s seed %llu: rotation error %.4f deg, centre error %.4f %% of extent, gain error "
+      "%.2e, bias error %.2e, PSNR %.2f -> %.2f dB, cost %.3e -> %.3e, %d iterations, %d "
+      "renders\n",
+      jacobian.c_str(), (unsigned long long)seed, rot_err, 100 * centre, gain_err, bias_err, r.initial_psnr,
+      r.final_psnr, r.initial_cost, r.final_cost, r.iterations, r.renders);
   EXPECT_LE(rot_err, 0.1);
   EXPECT_LE(centre, 0.002);
   EXPECT_LT(gain_err, 0.01);

@@ -3,8 +3,8 @@
 #include <cmath>
 #include <random>
 
-#include <Eigen/Geometry>
 #include <gtest/gtest.h>
+#include <Eigen/Geometry>
 
 #include "smokegs/io/error.h"
 #include "test_util.h"
@@ -21,8 +21,7 @@ Sim3 RandomSim3(std::mt19937_64& rng) {
   std::uniform_real_distribution<double> u(-1, 1);
   Sim3 s;
   s.scale = std::exp(1.5 * u(rng));  // 0.22 .. 4.5
-  s.rotation = Eigen::Quaterniond(Eigen::Vector4d(u(rng), u(rng), u(rng), u(rng)).normalized())
-                   .toRotationMatrix();
+  s.rotation = Eigen::Quaterniond(Eigen::Vector4d(u(rng), u(rng), u(rng), u(rng)).normalized()).toRotationMatrix();
   s.translation = Eigen::Vector3d(u(rng), u(rng), u(rng)) * 10.0;
   return s;
 }
@@ -33,8 +32,7 @@ std::vector<Eigen::Vector3d> RingCentres(size_t n, std::mt19937_64& rng) {
   std::vector<Eigen::Vector3d> c;
   for (size_t i = 0; i < n; ++i) {
     const double a = 2 * M_PI * double(i) / double(n);
-    c.emplace_back(3 * std::cos(a) + noise(rng), 3 * std::sin(a) + noise(rng),
-                   0.5 * std::sin(3 * a) + noise(rng));
+    c.emplace_back(3 * std::cos(a) + noise(rng), 3 * std::sin(a) + noise(rng), 0.5 * std::sin(3 * a) + noise(rng));
   }
   return c;
 }
@@ -90,13 +88,14 @@ TEST(Sim3, RobustAlignmentWithTenPercentOutliers) {
     EXPECT_GT(r.rms_all, 10 * r.rms_inliers);
     // The plain closed form on all matches is visibly worse: the robust stages matter.
     const Sim3 naive = EstimateSim3Umeyama(src, dst);
-    EXPECT_GT(std::abs(naive.scale / truth.scale - 1.0) +
-                  RotationAngleDeg(naive.rotation, truth.rotation) * M_PI / 180.0,
-              5 * (rel_scale + rot_rad));
-    std::printf("seed %llu: scale err %.2e rot err %.2e rad t err %.2e (rel), rms %.3g, %zu/%zu "
-                "inliers, naive scale err %.2e\n",
-                (unsigned long long)seed, rel_scale, rot_rad, rel_t, r.rms_inliers, r.num_inliers,
-                n, std::abs(naive.scale / truth.scale - 1.0));
+    EXPECT_GT(
+        std::abs(naive.scale / truth.scale - 1.0) + RotationAngleDeg(naive.rotation, truth.rotation) * M_PI / 180.0,
+        5 * (rel_scale + rot_rad));
+    std::printf(
+        "seed %llu: scale err %.2e rot err %.2e rad t err %.2e (rel), rms %.3g, %zu/%zu "
+        "inliers, naive scale err %.2e\n",
+        (unsigned long long)seed, rel_scale, rot_rad, rel_t, r.rms_inliers, r.num_inliers, n,
+        std::abs(naive.scale / truth.scale - 1.0));
   }
 }
 

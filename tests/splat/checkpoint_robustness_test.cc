@@ -88,7 +88,8 @@ TEST(CheckpointReader, AnotherFormatVersionIsNamed) {
   EXPECT_EQ(test::ErrorMessage([&] { t.ParseCheckpoint(bytes, "m/checkpoint.bin"); }),
             "m/checkpoint.bin: checkpoint format version 2, this smokegs reads version 1 "
             "(written by another SmokeGS version; train afresh without --resume)");
-  EXPECT_EQ(test::ErrorMessage([&] { t.ParseCheckpoint("PNG\r\n....", "x.bin"); }), "x.bin: not a SmokeGS training checkpoint");
+  EXPECT_EQ(test::ErrorMessage([&] { t.ParseCheckpoint("PNG\r\n....", "x.bin"); }),
+            "x.bin: not a SmokeGS training checkpoint");
 }
 
 TEST(CheckpointReader, EveryTruncationIsAnErrorAndLeavesTheTrainerAsItWas) {
@@ -97,7 +98,8 @@ TEST(CheckpointReader, EveryTruncationIsAnErrorAndLeavesTheTrainerAsItWas) {
   Trainer t = fuzz::CheckpointFuzzTrainer(TrainBranch::kSource);
   const Trainer before = t;
   for (size_t n = 0; n < bytes.size(); n += (n < 64 || n + 2048 > bytes.size()) ? 1 : 97) {
-    const std::string error = test::ErrorMessage([&] { t.ParseCheckpoint(std::string_view(bytes).substr(0, n), "c.bin"); });
+    const std::string error =
+        test::ErrorMessage([&] { t.ParseCheckpoint(std::string_view(bytes).substr(0, n), "c.bin"); });
     ASSERT_NE(error, "") << "prefix of " << n << " bytes accepted";
     ASSERT_TRUE(SameState(t, before)) << "prefix of " << n << " bytes changed the trainer";
   }
@@ -164,12 +166,13 @@ TEST(CheckpointReader, DensificationCountsBeyondTheStepAndStepsNearOverflowAreRe
   t.ParseCheckpoint(bytes, "c.bin");
   const size_t n = t.model().size();
   ASSERT_GT(n, 0u);
-  const size_t counts = bytes.size() - 4 * n;  // the source layout ends with the counts
+  const size_t counts = bytes.size() - 4 * n;                           // the source layout ends with the counts
   for (int32_t count : {9, -1, std::numeric_limits<int32_t>::max()}) {  // 8 steps were taken
     std::string broken = bytes;
     std::memcpy(broken.data() + counts, &count, 4);
     EXPECT_EQ(test::ErrorMessage([&] { t.ParseCheckpoint(broken, "c.bin"); }),
-              "c.bin: checkpoint densification statistics are out of range") << count;
+              "c.bin: checkpoint densification statistics are out of range")
+        << count;
   }
   std::string broken = bytes;
   const float nan = std::numeric_limits<float>::quiet_NaN();

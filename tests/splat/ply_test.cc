@@ -65,9 +65,9 @@ TEST(Ply, HeaderIsTheInriaLayoutWithChannelMajorRest) {
   EXPECT_NE(header.find("property float rot_3\n"), std::string::npos);
   const float* v = reinterpret_cast<const float*>(bytes.data() + end + 11);
   ASSERT_EQ(bytes.size() - end - 11, 62 * sizeof(float));
-  EXPECT_EQ(v[6], 0.f);    // f_dc_0 = R DC
-  EXPECT_EQ(v[7], 100.f);  // f_dc_1 = G DC
-  EXPECT_EQ(v[9], 1.f);    // f_rest_0 = R coefficient 1
+  EXPECT_EQ(v[6], 0.f);         // f_dc_0 = R DC
+  EXPECT_EQ(v[7], 100.f);       // f_dc_1 = G DC
+  EXPECT_EQ(v[9], 1.f);         // f_rest_0 = R coefficient 1
   EXPECT_EQ(v[9 + 14], 15.f);   // f_rest_14 = R coefficient 15
   EXPECT_EQ(v[9 + 15], 101.f);  // f_rest_15 = G coefficient 1
   EXPECT_EQ(v[9 + 44], 215.f);  // f_rest_44 = B coefficient 15

@@ -94,12 +94,11 @@ TEST_P(SplatForward, MatchesNaiveReference) {
   }
 }
 
-INSTANTIATE_TEST_SUITE_P(
-    Scenes, SplatForward,
-    ::testing::Values(ForwardCase{64, 48, 300, 3, false, -2, 3},
-                      ForwardCase{37, 29, 200, 2, true, -2, 3},     // not a multiple of 16
-                      ForwardCase{50, 33, 1500, 1, false, 1, 5},    // opaque: terminations
-                      ForwardCase{16, 16, 100, 0, false, -6, 0}));  // faint: alpha cut-off
+INSTANTIATE_TEST_SUITE_P(Scenes, SplatForward,
+                         ::testing::Values(ForwardCase{64, 48, 300, 3, false, -2, 3},
+                                           ForwardCase{37, 29, 200, 2, true, -2, 3},     // not a multiple of 16
+                                           ForwardCase{50, 33, 1500, 1, false, 1, 5},    // opaque: terminations
+                                           ForwardCase{16, 16, 100, 0, false, -6, 0}));  // faint: alpha cut-off
 
 // ----------------------------------------------------------------------------------
 // Gradients. The compositing rule has discontinuities (3-sigma cut, alpha >= 1/255, early
@@ -153,8 +152,8 @@ void CheckBlock(const char* name, const std::vector<float>& analytic, const std:
     const double tol = 2e-3 * scale + 1e-2 * std::abs(fd[i]);
     if (std::abs(analytic[i] - fd[i]) > tol) {
       if (++bad <= 5) {
-        ADD_FAILURE() << name << "[" << i << "]: analytic " << analytic[i] << " fd " << fd[i]
-                      << " (scale " << scale << ")";
+        ADD_FAILURE() << name << "[" << i << "]: analytic " << analytic[i] << " fd " << fd[i] << " (scale " << scale
+                      << ")";
       }
     }
   }
@@ -172,8 +171,7 @@ struct GradFixture {
   void RunAnalytic() {
     const FloatScene fs(scene);
     Render(fs.Params(), cam.ToFloat(), opt, ctx);
-    Backward(fs.Params(), cam.ToFloat(), opt, ctx, {w.rgb.data(), w.alpha.data(), w.depth.data()},
-             grads);
+    Backward(fs.Params(), cam.ToFloat(), opt, ctx, {w.rgb.data(), w.alpha.data(), w.depth.data()}, grads);
   }
   std::vector<double> Fd(std::vector<double> RefScene::*field, size_t count, double h = 1e-5) {
     std::vector<double> out(count);
@@ -273,8 +271,7 @@ TEST(SplatGradPose, CameraTwistMatchesFiniteDifferences) {
       RefCamera cp = f.cam, cm = f.cam;
       cp.R(k / 3, k % 3) += h;
       cm.R(k / 3, k % 3) -= h;
-      fdR[k] = (RefLoss(RefRender(f.scene, cp, f.opt), f.w) -
-                RefLoss(RefRender(f.scene, cm, f.opt), f.w)) / (2 * h);
+      fdR[k] = (RefLoss(RefRender(f.scene, cp, f.opt), f.w) - RefLoss(RefRender(f.scene, cm, f.opt), f.w)) / (2 * h);
     }
     CheckBlock("camera_R", std::vector<float>(f.grads.camera_R, f.grads.camera_R + 9), fdR);
   }
@@ -298,8 +295,7 @@ TEST(SplatGradMean2d, ScreenSpaceGradientMatchesFiniteDifferences) {
     EXPECT_GE(f.grads.means2d_abs[i], std::abs(f.grads.means2d[i]) * (1 - 1e-5));
   }
   for (size_t i = 0; i < n; ++i) {
-    EXPECT_FLOAT_EQ(f.grads.Mean2dGradNorm(i),
-                    std::hypot(f.grads.means2d[2 * i], f.grads.means2d[2 * i + 1]));
+    EXPECT_FLOAT_EQ(f.grads.Mean2dGradNorm(i), std::hypot(f.grads.means2d[2 * i], f.grads.means2d[2 * i + 1]));
   }
 }
 
@@ -426,20 +422,20 @@ TEST(SplatEdge, DegenerateAndExtremeGaussiansStayFinite) {
     const Eigen::Vector3d pw = cam.R.transpose() * (Eigen::Vector3d(x, y, z) - cam.t);
     for (int k = 0; k < 3; ++k) s.means[3 * i + k] = pw(k);
   };
-  set_cam_pos(0, 0.1, 0.1, -2.0);    // behind the camera
-  set_cam_pos(1, 0.0, 0.0, 0.005);   // in front of the camera but before the near plane
-  set_cam_pos(2, 0.0, 0.0, 0.011);   // just past the near plane: straddles it
+  set_cam_pos(0, 0.1, 0.1, -2.0);   // behind the camera
+  set_cam_pos(1, 0.0, 0.0, 0.005);  // in front of the camera but before the near plane
+  set_cam_pos(2, 0.0, 0.0, 0.011);  // just past the near plane: straddles it
   s.log_scales[6] = s.log_scales[7] = s.log_scales[8] = -1.0;
-  set_cam_pos(3, 50.0, 0.0, 2.0);    // far off-screen
-  set_cam_pos(4, 0.2, 0.1, 3.0);     // very thin (needle)
+  set_cam_pos(3, 50.0, 0.0, 2.0);  // far off-screen
+  set_cam_pos(4, 0.2, 0.1, 3.0);   // very thin (needle)
   s.log_scales[12] = -25, s.log_scales[13] = -25, s.log_scales[14] = 0.0;
-  set_cam_pos(5, 0.1, 0.0, 3.0);     // huge
+  set_cam_pos(5, 0.1, 0.0, 3.0);  // huge
   s.log_scales[15] = s.log_scales[16] = s.log_scales[17] = 9.0;
-  s.logits[6] = -60;                 // zero opacity
-  set_cam_pos(7, 0.0, 0.1, 2.5);     // completely flat (all scales tiny)
+  s.logits[6] = -60;              // zero opacity
+  set_cam_pos(7, 0.0, 0.1, 2.5);  // completely flat (all scales tiny)
   s.log_scales[21] = s.log_scales[22] = s.log_scales[23] = -40;
   s.quats[32] = s.quats[33] = s.quats[34] = s.quats[35] = 0;  // zero quaternion (#8)
-  set_cam_pos(9, 1e20, 1e20, 1e20);  // absurdly far
+  set_cam_pos(9, 1e20, 1e20, 1e20);                           // absurdly far
   for (bool mip : {false, true}) {
     RenderOptions opt;
     opt.mip_filter = mip;

@@ -198,7 +198,7 @@ inline RefCamera MakeCamera(int w, int h, double f) {
 struct SceneSpec {
   size_t n = 100;
   double depth_min = 2, depth_max = 6;
-  double spread = 0.8;           // |x/z|, |y/z| range in units of the half field of view
+  double spread = 0.8;  // |x/z|, |y/z| range in units of the half field of view
   double log_scale_min = -3.5, log_scale_max = -1.5;
   double logit_min = -2, logit_max = 3;
   double sh_dc = 1.0, sh_rest = 0.3;

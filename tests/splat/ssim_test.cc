@@ -43,7 +43,11 @@ double SsimReference(const std::vector<float>& x, const std::vector<float>& y, i
             if (qx < 0 || qy < 0 || qx >= w || qy >= h) continue;
             const double g = win[dx + 5] * win[dy + 5];
             const double a = x[(size_t(qy) * w + qx) * 3 + c], b = y[(size_t(qy) * w + qx) * 3 + c];
-            mx += g * a; my += g * b; xx += g * a * a; yy += g * b * b; xy += g * a * b;
+            mx += g * a;
+            my += g * b;
+            xx += g * a * a;
+            yy += g * b * b;
+            xy += g * a * b;
           }
         const double sx = xx - mx * mx, sy = yy - my * my, sxy = xy - mx * my;
         total += (2 * mx * my + c1) * (2 * sxy + c2) / ((mx * mx + my * my + c1) * (sx + sy + c2));

@@ -24,7 +24,11 @@ TEST(Adam, ConvergesOnAQuadratic) {
   const std::vector<float> a = {1.f, 100.f, 0.01f}, c = {3.f, -1.f, 0.5f};
   std::vector<float> p = {0.f, 0.f, 0.f}, g(3);
   AdamState s;
-  const double f0 = [&] { double f = 0; for (int i = 0; i < 3; ++i) f += a[i] * (p[i] - c[i]) * (p[i] - c[i]); return f; }();
+  const double f0 = [&] {
+    double f = 0;
+    for (int i = 0; i < 3; ++i) f += a[i] * (p[i] - c[i]) * (p[i] - c[i]);
+    return f;
+  }();
   for (int it = 0; it < 3000; ++it) {
     for (int i = 0; i < 3; ++i) g[i] = 2 * a[i] * (p[i] - c[i]);
     AdamStep(p.data(), g.data(), 3, 0.01f, s);

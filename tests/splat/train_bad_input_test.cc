@@ -60,10 +60,14 @@ TEST(TrainBadInput, DivergedRunStopsNamingTheStepAndKeepsTheLastGoodCheckpoint) 
   ASSERT_NE(at, std::string::npos) << log;
   const std::string line = log.substr(at, log.find('\n', at) - at);
   EXPECT_EQ(line.rfind("smokegs train: error: training diverged at step 11: a Gaussian parameter is no longer "
-                       "finite (learning rates too high?); ", 0), 0u) << line;
+                       "finite (learning rates too high?); ",
+                       0),
+            0u)
+      << line;
   EXPECT_NE(line.find((model / "point_cloud.ply").string() + " not written"), std::string::npos) << line;
   EXPECT_NE(line.find("the last checkpoint " + (model / "checkpoint.bin").string() + " (step 10) is kept"),
-            std::string::npos) << line;
+            std::string::npos)
+      << line;
   EXPECT_TRUE(ReadFileToString(model / "checkpoint.bin") == good) << "the last good checkpoint changed";
   EXPECT_FALSE(fs::exists(model / "point_cloud.ply"));
   EXPECT_FALSE(fs::exists(model / "options.json"));

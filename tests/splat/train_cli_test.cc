@@ -70,18 +70,20 @@ class TrainCli : public ::testing::Test {
       EnsureDirectory(dir_ / "prior" / "depth");
       EnsureDirectory(dir_ / "prior" / "sparse_depth");
       WriteFloatTiff(dir_ / "prior" / "depth" / (stem + ".tiff"), depth);
-      for (size_t i = 0; i < depth.data.size(); ++i) if (i % 7) depth.data[i] = 0.f;  // sparse
+      for (size_t i = 0; i < depth.data.size(); ++i)
+        if (i % 7) depth.data[i] = 0.f;  // sparse
       WriteFloatTiff(dir_ / "prior" / "sparse_depth" / (stem + ".tiff"), depth);
       views.push_back(v);
     }
     WriteTransforms(TransformsFromViews(views, "images/"), dir_ / "transforms.json");
   }
   std::string Train(const std::string& out, const std::string& extra) {
-    return SmokegsBinary() + " train --input_path " + (dir_ / "transforms.json").string() +
-           " --output_path " + (dir_ / out).string() +
+    return SmokegsBinary() + " train --input_path " + (dir_ / "transforms.json").string() + " --output_path " +
+           (dir_ / out).string() +
            " --Train.iterations 40 --Train.random_points 80 --Train.densify_from 10"
            " --Train.densify_every 10 --Train.densify_grad_threshold 0.00001"
-           " --Train.test_every 5 --Train.checkpoint_every 15 --Train.eval_every 20 " + extra;
+           " --Train.test_every 5 --Train.checkpoint_every 15 --Train.eval_every 20 " +
+           extra;
   }
   test::TempDir dir_;
 };
@@ -115,7 +117,10 @@ TEST_F(TrainCli, TrainsResumesExactlyAndRenders) {
 
   ASSERT_EQ(RunCommand(SmokegsBinary() + " render --model_path " + (dir_ / "a").string() + " --input_path " +
                            (dir_ / "transforms.json").string() + " --output_path " + (dir_ / "r").string() +
-                           " --Render.images v1.png,v3.png", &log), 0) << log;
+                           " --Render.images v1.png,v3.png",
+                       &log),
+            0)
+      << log;
   EXPECT_TRUE(fs::exists(dir_ / "r" / "rgb" / "v1.png"));
   EXPECT_TRUE(fs::exists(dir_ / "r" / "depth" / "v3.tiff"));
   EXPECT_FALSE(fs::exists(dir_ / "r" / "rgb" / "v0.png"));
@@ -123,7 +128,9 @@ TEST_F(TrainCli, TrainsResumesExactlyAndRenders) {
   EXPECT_EQ(depth.width, 24);
   EXPECT_NE(RunCommand(SmokegsBinary() + " render --model_path " + (dir_ / "a").string() + " --input_path " +
                            (dir_ / "transforms.json").string() + " --output_path " + (dir_ / "r").string() +
-                           " --Render.images nope.png", &log), 0);
+                           " --Render.images nope.png",
+                       &log),
+            0);
   EXPECT_NE(log.find("nope.png"), std::string::npos) << log;
 }
 
@@ -143,8 +150,8 @@ TEST_F(TrainCli, SecondProcessOnTheSameModelFolderIsRefused) {
 TEST_F(TrainCli, DonorBranchesTrainAndResumeExactly) {
   std::string log;
   const std::string donor = "--Train.branch depth_ensemble --Smoke.warmup 5 --Train.pseudo_clean_path " +
-                            (dir_ / "pc1").string() + "," + (dir_ / "pc2").string() +
-                            " --Train.depth_prior_path " + (dir_ / "prior").string();
+                            (dir_ / "pc1").string() + "," + (dir_ / "pc2").string() + " --Train.depth_prior_path " +
+                            (dir_ / "prior").string();
   ASSERT_EQ(RunCommand(Train("d", donor), &log), 0) << log;
   EXPECT_NE(log.find("step 40/40"), std::string::npos) << log;  // explicit iterations win over 1000
   const std::string summary = ReadFileToString(dir_ / "d" / "options.json");
@@ -163,12 +170,16 @@ TEST_F(TrainCli, DonorBranchesTrainAndResumeExactly) {
   EXPECT_EQ(smoke_d.dump(), smoke_e.dump());
   EXPECT_NE(smoke_d[0]["beta"].get<double>(), 0.18f) << "the smoke did not learn";
   // dual_depth reads prior/sparse_depth; a missing folder is a clear error naming the file.
-  ASSERT_EQ(RunCommand(Train("f", "--Train.branch dual_depth --Smoke.warmup 5 --Train.pseudo_clean_path " +
-                                      (dir_ / "pc1").string() + " --Train.depth_prior_path " +
-                                      (dir_ / "prior").string()), &log), 0) << log;
-  EXPECT_NE(RunCommand(Train("g", "--Train.branch depth_prior --Train.pseudo_clean_path " +
-                                      (dir_ / "nope").string() + " --Train.depth_prior_path " +
-                                      (dir_ / "prior").string()), &log), 0);
+  ASSERT_EQ(
+      RunCommand(Train("f", "--Train.branch dual_depth --Smoke.warmup 5 --Train.pseudo_clean_path " +
+                                (dir_ / "pc1").string() + " --Train.depth_prior_path " + (dir_ / "prior").string()),
+                 &log),
+      0)
+      << log;
+  EXPECT_NE(RunCommand(Train("g", "--Train.branch depth_prior --Train.pseudo_clean_path " + (dir_ / "nope").string() +
+                                      " --Train.depth_prior_path " + (dir_ / "prior").string()),
+                       &log),
+            0);
   EXPECT_NE(log.find("nope"), std::string::npos) << log;
   EXPECT_NE(RunCommand(Train("h", "--Train.branch ensemble"), &log), 0);
   EXPECT_NE(log.find("--Train.branch"), std::string::npos) << log;

@@ -28,11 +28,19 @@ struct CompositeProblem {
     std::mt19937_64 rng(7);
     std::uniform_real_distribution<float> u(0.f, 1.f);
     const size_t n = size_t(w) * h;
-    for (size_t i = 0; i < n * 3; ++i) { clean.push_back(0.1f + 0.8f * u(rng)); r.push_back(u(rng) - 0.5f); }
-    for (size_t i = 0; i < n; ++i) { depth.push_back(1.f + 3.f * u(rng)); s.push_back(u(rng) - 0.5f); }
+    for (size_t i = 0; i < n * 3; ++i) {
+      clean.push_back(0.1f + 0.8f * u(rng));
+      r.push_back(u(rng) - 0.5f);
+    }
+    for (size_t i = 0; i < n; ++i) {
+      depth.push_back(1.f + 3.f * u(rng));
+      s.push_back(u(rng) - 0.5f);
+    }
     p.beta = 0.3f;
     p.offset = 0.1f;
-    p.airlight[0] = 0.8f; p.airlight[1] = 0.85f; p.airlight[2] = 0.9f;
+    p.airlight[0] = 0.8f;
+    p.airlight[1] = 0.85f;
+    p.airlight[2] = 0.9f;
     p.grid_size = 4;
     for (int i = 0; i < 16; ++i) p.grid.push_back(0.8f + 0.4f * u(rng));
   }
@@ -57,14 +65,14 @@ TEST(SmokeComposite, AnalyticGradientsMatchFiniteDifferences) {
   // Stay away from the clamp of T, where the derivative does not exist.
   {
     std::vector<float> comp(n * 3), t(n);
-    SmokeCompositeForward(prob.clean.data(), prob.depth.data(), prob.w, prob.h, prob.p, prob.min_t,
-                          comp.data(), t.data());
+    SmokeCompositeForward(prob.clean.data(), prob.depth.data(), prob.w, prob.h, prob.p, prob.min_t, comp.data(),
+                          t.data());
     for (float x : t) ASSERT_TRUE(x > 0.06f && x < 0.99f) << x;
   }
   std::vector<float> d_clean(n * 3, 0.f), d_depth(n, 0.f);
   SmokeViewGrads g;
-  SmokeCompositeBackward(prob.clean.data(), prob.depth.data(), prob.w, prob.h, prob.p, prob.min_t,
-                         prob.r.data(), prob.s.data(), d_clean.data(), d_depth.data(), g);
+  SmokeCompositeBackward(prob.clean.data(), prob.depth.data(), prob.w, prob.h, prob.p, prob.min_t, prob.r.data(),
+                         prob.s.data(), d_clean.data(), d_depth.data(), g);
   const float eps = 1e-3f;
   auto central = [&](float& x) {
     const float saved = x;
@@ -90,13 +98,13 @@ TEST(SmokeComposite, AnalyticGradientsMatchFiniteDifferences) {
     check(d_depth[i], prob.depth[i], "depth");
     for (int c = 0; c < 3; ++c) check(d_clean[i * 3 + c], prob.clean[i * 3 + c], "clean rgb");
   }
-  std::printf("composite gradients: beta %.5f b %.5f A0 %.5f grid0 %.5f; worst rel. error %.2e\n",
-              g.beta, g.offset, g.airlight[0], g.grid[0], worst);
+  std::printf("composite gradients: beta %.5f b %.5f A0 %.5f grid0 %.5f; worst rel. error %.2e\n", g.beta, g.offset,
+              g.airlight[0], g.grid[0], worst);
   // Without a grid the composite is the plain T = exp(-beta (d + b)) one.
   prob.p.grid.clear();
   prob.p.grid_size = 0;
-  SmokeCompositeBackward(prob.clean.data(), prob.depth.data(), prob.w, prob.h, prob.p, prob.min_t,
-                         prob.r.data(), prob.s.data(), nullptr, nullptr, g);
+  SmokeCompositeBackward(prob.clean.data(), prob.depth.data(), prob.w, prob.h, prob.p, prob.min_t, prob.r.data(),
+                         prob.s.data(), nullptr, nullptr, g);
   check(g.beta, prob.p.beta, "beta (no grid)");
   EXPECT_TRUE(g.grid.empty());
 }
@@ -180,8 +188,8 @@ constexpr float kTrueBeta = 0.3f, kTrueOffset = 0.05f;
 constexpr float kTrueAirlight[3] = {0.75f, 0.8f, 0.85f};
 
 struct SmokyScene {
-  std::vector<TrainView> views;      // smoky targets + pseudo-clean + depth prior
-  std::vector<RgbImage> clean;       // the truth
+  std::vector<TrainView> views;  // smoky targets + pseudo-clean + depth prior
+  std::vector<RgbImage> clean;   // the truth
   std::vector<FloatImage> transmission;
 };
 
@@ -291,12 +299,15 @@ TEST(DonorTrainer, RecoversKnownSmokeAndBeatsTheSourceOnSmokyFrames) {
     pseudo_psnr += Psnr(scene.views[k].pseudo_clean.data.data(), scene.clean[k]) / scene.views.size();
   }
   const double donor_psnr = CleanPsnr(donor, scene), source_psnr = CleanPsnr(source, scene);
-  std::printf("donor: beta %.3f (true %.2f) b %.3f (true %.2f) A %.3f %.3f %.3f (true %.2f %.2f %.2f), "
-              "mean |T - T_true| %.4f, last composite PSNR %.2f, depth L1 %.4f\n",
-              beta, kTrueBeta, offset, kTrueOffset, air[0], air[1], air[2], kTrueAirlight[0],
-              kTrueAirlight[1], kTrueAirlight[2], t_err, last.psnr, last.depth_prior_l1);
-  std::printf("clean-render PSNR vs clean truth: donor %.2f dB, source on smoky frames %.2f dB, "
-              "pseudo-clean frames %.2f dB\n", donor_psnr, source_psnr, pseudo_psnr);
+  std::printf(
+      "donor: beta %.3f (true %.2f) b %.3f (true %.2f) A %.3f %.3f %.3f (true %.2f %.2f %.2f), "
+      "mean |T - T_true| %.4f, last composite PSNR %.2f, depth L1 %.4f\n",
+      beta, kTrueBeta, offset, kTrueOffset, air[0], air[1], air[2], kTrueAirlight[0], kTrueAirlight[1],
+      kTrueAirlight[2], t_err, last.psnr, last.depth_prior_l1);
+  std::printf(
+      "clean-render PSNR vs clean truth: donor %.2f dB, source on smoky frames %.2f dB, "
+      "pseudo-clean frames %.2f dB\n",
+      donor_psnr, source_psnr, pseudo_psnr);
   // Approximate recovery from the initial beta 0.18 / A 0.85: once the clean model absorbs
   // the composite residual, the L1 composite term no longer tells beta which way to go, so
   // beta stops short of the truth (measured ~0.20); A and T get much closer.
@@ -338,16 +349,23 @@ TEST(DonorTrainer, SpatialGridHelpsUnderSpatiallyVaryingSmoke) {
   double fit_spatial = 0, fit_plain = 0;
   for (int i = 0; i < iterations; ++i) {
     const StepStats a = spatial.Step(), b = plain.Step();
-    if (i >= iterations - 60) { fit_spatial += a.psnr / 60; fit_plain += b.psnr / 60; }
+    if (i >= iterations - 60) {
+      fit_spatial += a.psnr / 60;
+      fit_plain += b.psnr / 60;
+    }
   }
   const double ps = CleanPsnr(spatial, scene), pp = CleanPsnr(plain, scene);
   // Learned grid, left vs right column (mean over views and rows).
   double left = 0, right = 0;
   for (const SmokeViewParams& p : spatial.smoke_params())
-    for (int y = 0; y < 8; ++y) { left += p.grid[y * 8] / 48; right += p.grid[y * 8 + 7] / 48; }
-  std::printf("spatially varying smoke: clean PSNR spatial donor %.2f dB, no grid %.2f dB; composite PSNR "
-              "%.2f vs %.2f; learned grid left %.3f right %.3f (true 0.6, 1.4)\n",
-              ps, pp, fit_spatial, fit_plain, left, right);
+    for (int y = 0; y < 8; ++y) {
+      left += p.grid[y * 8] / 48;
+      right += p.grid[y * 8 + 7] / 48;
+    }
+  std::printf(
+      "spatially varying smoke: clean PSNR spatial donor %.2f dB, no grid %.2f dB; composite PSNR "
+      "%.2f vs %.2f; learned grid left %.3f right %.3f (true 0.6, 1.4)\n",
+      ps, pp, fit_spatial, fit_plain, left, right);
   EXPECT_GT(ps, pp + 2.0);
   EXPECT_LT(left + 0.15, right);
 }
@@ -358,7 +376,10 @@ TEST(DonorTrainer, DepthPriorLowersTheDepthError) {
   without.smoke.depth_prior_weight = 0;
   const SmokyScene scene = MakeSmokyScene(with.background);
   Trainer a(Initial(), scene.views, with, 1.f), b(Initial(), scene.views, without, 1.f);
-  for (int i = 0; i < with.iterations; ++i) { a.Step(); b.Step(); }
+  for (int i = 0; i < with.iterations; ++i) {
+    a.Step();
+    b.Step();
+  }
   const double ea = DepthError(a, scene), eb = DepthError(b, scene);
   std::printf("depth L1 vs truth after 300 steps: with the depth prior %.4f, without %.4f (depth ~3-4.4)\n", ea, eb);
   EXPECT_LT(ea, 0.8 * eb);

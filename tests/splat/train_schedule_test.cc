@@ -46,11 +46,8 @@ struct Expected {
 
 TEST(TrainSchedule, ShortRunsGrowEarlyAndSettle) {
   const Expected table[] = {
-      {300, 60, 150, 30, 0, 30, 60},
-      {500, 100, 250, 50, 0, 50, 100},
-      {1000, 200, 500, 100, 0, 100, 200},
-      {5000, 500, 2500, 100, 0, 500, 200},
-      {15000, 500, 7500, 100, 1500, 1000, 200},
+      {300, 60, 150, 30, 0, 30, 60},       {500, 100, 250, 50, 0, 50, 100},          {1000, 200, 500, 100, 0, 100, 200},
+      {5000, 500, 2500, 100, 0, 500, 200}, {15000, 500, 7500, 100, 1500, 1000, 200},
   };
   for (const Expected& e : table) {
     SCOPED_TRACE(e.iterations);
@@ -78,11 +75,9 @@ TEST(TrainSchedule, ExplicitOptionsWin) {
   o.iterations = 500;
   o.densify_from = 7;
   o.opacity_reset_every = 123;
-  ApplySchedule(DeriveSchedule(500, TrainBranch::kSource),
-                [](const std::string& name) {
-                  return name == "Train.densify_from" || name == "Train.opacity_reset_every";
-                },
-                o);
+  ApplySchedule(
+      DeriveSchedule(500, TrainBranch::kSource),
+      [](const std::string& name) { return name == "Train.densify_from" || name == "Train.opacity_reset_every"; }, o);
   EXPECT_EQ(o.densify_from, 7);
   EXPECT_EQ(o.opacity_reset_every, 123);
   EXPECT_EQ(o.densify_until, 250);
@@ -99,7 +94,8 @@ TEST(TrainSchedule, ExplicitOptionsWin) {
 TEST(TrainSchedule, DescriptionNamesEveryPart) {
   TrainOptions o;
   o.iterations = 500;
-  ApplySchedule(DeriveSchedule(500, TrainBranch::kSource), [](const std::string&) { return false; }, o);
+  ApplySchedule(
+      DeriveSchedule(500, TrainBranch::kSource), [](const std::string&) { return false; }, o);
   const std::string text = DescribeSchedule(o);
   EXPECT_NE(text.find("densify 100..250 every 50"), std::string::npos) << text;
   EXPECT_NE(text.find("no opacity reset"), std::string::npos) << text;
@@ -137,7 +133,7 @@ TEST(TrainScheduleCli, HelpShowsTheDerivedValuesAndOptionsJsonRecordsThem) {
   ASSERT_EQ(test::RunCommand(cmd, &log), 0) << log;
   EXPECT_NE(log.find("train: schedule: 40 steps: densify 8..20 every 7"), std::string::npos) << log;
   const auto j = nlohmann::json::parse(ReadFileToString(dir / "m" / "options.json"));
-  EXPECT_EQ(j["schedule"]["densify_every"].get<int>(), 7);  // explicit
+  EXPECT_EQ(j["schedule"]["densify_every"].get<int>(), 7);   // explicit
   EXPECT_EQ(j["schedule"]["densify_until"].get<int>(), 20);  // derived
   EXPECT_EQ(j["schedule"]["opacity_reset_every"].get<int>(), 0);
   EXPECT_EQ(j["options"]["Train.sh_increase_every"].get<std::string>(), "4");

@@ -80,10 +80,13 @@ TEST(Trainer, FitsASyntheticImage) {
   for (int i = 1; i < o.iterations; ++i) {
     const StepStats s = trainer.Step();
     if (i < 10) early += s.loss / 9;
-    if (i >= o.iterations - 20) { late += s.loss / 20; late_psnr += s.psnr / 20; }
+    if (i >= o.iterations - 20) {
+      late += s.loss / 20;
+      late_psnr += s.psnr / 20;
+    }
   }
-  std::printf("fit: first loss %.4f PSNR %.2f, early loss %.4f, late loss %.4f PSNR %.2f\n",
-              first.loss, first.psnr, early, late, late_psnr);
+  std::printf("fit: first loss %.4f PSNR %.2f, early loss %.4f, late loss %.4f PSNR %.2f\n", first.loss, first.psnr,
+              early, late, late_psnr);
   EXPECT_EQ(trainer.step(), o.iterations);
   EXPECT_EQ(trainer.model().active_sh_degree, 1);
   EXPECT_LT(late, 0.35 * early) << "first " << first.loss;

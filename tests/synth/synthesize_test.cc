@@ -5,9 +5,9 @@
 #include <map>
 #include <set>
 
-#include <Eigen/Geometry>
 #include <gtest/gtest.h>
 #include <tbb/global_control.h>
+#include <Eigen/Geometry>
 
 #include "smokegs/eval/metrics.h"
 #include "smokegs/io/colmap_model.h"
@@ -46,9 +46,9 @@ TEST(SynthOptions, PresetsResolveAndBadValuesThrow) {
     const char* name;
     int w, h, n, m;
   };
-  for (const Expect& e : {Expect{"tiny", 96, 64, 6, 2}, Expect{"small", 320, 240, 16, 4},
-                          Expect{"default", 640, 480, 24, 4}, Expect{"realx3d", 1800, 1200, 24, 4},
-                          Expect{"bench", 320, 240, 20, 4}}) {
+  for (const Expect& e :
+       {Expect{"tiny", 96, 64, 6, 2}, Expect{"small", 320, 240, 16, 4}, Expect{"default", 640, 480, 24, 4},
+        Expect{"realx3d", 1800, 1200, 24, 4}, Expect{"bench", 320, 240, 20, 4}}) {
     SynthOptions o;
     o.preset = e.name;
     const SynthOptions r = o.Resolved();
@@ -142,8 +142,8 @@ TEST(SmokeField, DriftsBetweenCapturesAndAirlightVaries) {
       }
     }
   }
-  EXPECT_GT(diff / sum, 0.05);  // the state changes between consecutive captures
-  EXPECT_LT(diff / sum, 1.0);   // ... but only slightly
+  EXPECT_GT(diff / sum, 0.05);            // the state changes between consecutive captures
+  EXPECT_LT(diff / sum, 1.0);             // ... but only slightly
   EXPECT_GT((hi - lo).maxCoeff(), 0.1f);  // non-uniform airlight colour
   // The floor layer: denser low than high on average.
   double low = 0, high = 0;
@@ -215,8 +215,7 @@ TEST(SceneSynthesizer, SameSeedIsByteIdenticalDifferentSeedDiffers) {
     SceneSynthesizer(Tiny(7)).Write(dir / "b");
   }
   SceneSynthesizer(Tiny(8)).Write(dir / "c");
-  const auto ta = ReadTree(a.scene_dir), tb = ReadTree(dir / "b" / "SmokeRoom"),
-             tc = ReadTree(dir / "c" / "SmokeRoom");
+  const auto ta = ReadTree(a.scene_dir), tb = ReadTree(dir / "b" / "SmokeRoom"), tc = ReadTree(dir / "c" / "SmokeRoom");
   ASSERT_GT(ta.size(), 30u);
   ASSERT_EQ(ta.size(), tb.size());
   for (const auto& [name, bytes] : ta) {
@@ -269,8 +268,8 @@ void CheckModelAgainstDepth(const fs::path& scene_dir, size_t min_points) {
       ASSERT_TRUE(ix >= 0 && iy >= 0 && ix < d.width && iy < d.height);
       const double rel = std::abs(d.at(ix, iy) - xc.z()) / xc.z();
       worst_rel = std::max(worst_rel, rel);
-      EXPECT_LT(rel, 0.01) << "point " << pid << " in image " << el.image_id << ": depth map "
-                           << d.at(ix, iy) << " vs point z " << xc.z();
+      EXPECT_LT(rel, 0.01) << "point " << pid << " in image " << el.image_id << ": depth map " << d.at(ix, iy)
+                           << " vs point z " << xc.z();
       ++observations;
     }
   }
@@ -393,9 +392,8 @@ TEST(SynthesizeSceneCommand, WritesTheLayoutAndRejectsBadOptions) {
       << output;
   const fs::path scene = dir / "Room";
   for (const char* f : {"train/0001.JPG", "val/0001.JPG", "transforms_train.json", "transforms_val.json",
-                        "transforms_test.json", "sparse/0/cameras.bin", "sparse/0/images.txt",
-                        "sparse/0/points3D.bin", "depth/train/0001.tiff", "transmission/train/0001.tiff",
-                        "scene.json"}) {
+                        "transforms_test.json", "sparse/0/cameras.bin", "sparse/0/images.txt", "sparse/0/points3D.bin",
+                        "depth/train/0001.tiff", "transmission/train/0001.tiff", "scene.json"}) {
     EXPECT_TRUE(fs::exists(scene / f)) << f;
   }
   EXPECT_EQ(ListImageFiles(scene / "train").size(), 6u);
@@ -403,9 +401,8 @@ TEST(SynthesizeSceneCommand, WritesTheLayoutAndRejectsBadOptions) {
   const std::string json = ReadFileToString(scene / "scene.json");
   EXPECT_NE(json.find("\"seed\": 3"), std::string::npos);
   EXPECT_NE(json.find("\"density\": 0.5"), std::string::npos);
-  EXPECT_NE(test::RunCommand(bin + " synthesize_scene --output_path " + dir.path().string() + " --preset huge",
-                             &output),
-            0);
+  EXPECT_NE(
+      test::RunCommand(bin + " synthesize_scene --output_path " + dir.path().string() + " --preset huge", &output), 0);
   EXPECT_NE(output.find("preset 'huge'"), std::string::npos) << output;
 }
 
@@ -437,7 +434,8 @@ TEST(SceneSynthesizer, ColmapRegistersSmallValImages) {
                              &log),
             0)
       << log;
-  ASSERT_EQ(test::RunCommand(env + "colmap exhaustive_matcher --database_path " + db + " --SiftMatching.use_gpu 0", &log), 0)
+  ASSERT_EQ(
+      test::RunCommand(env + "colmap exhaustive_matcher --database_path " + db + " --SiftMatching.use_gpu 0", &log), 0)
       << log;
   ASSERT_EQ(test::RunCommand(env + "colmap mapper --database_path " + db + " --image_path " + images +
                                  " --output_path " + (ws / "sparse").string(),
@@ -450,8 +448,8 @@ TEST(SceneSynthesizer, ColmapRegistersSmallValImages) {
     if (model.images.size() > best.images.size()) best = std::move(model);
   }
   const Reconstruction truth = ReadReconstruction(result.scene_dir / "sparse/0");
-  std::printf("[ colmap ] registered %zu of %zu val images, %zu points\n", best.images.size(),
-              truth.images.size(), best.points3D.size());
+  std::printf("[ colmap ] registered %zu of %zu val images, %zu points\n", best.images.size(), truth.images.size(),
+              best.points3D.size());
   EXPECT_GE(double(best.images.size()), 0.9 * double(truth.images.size()));
   // Camera centres agree with the ground truth after a similarity transform.
   Eigen::Matrix3Xd src(3, best.images.size()), dst(3, best.images.size());

@@ -85,8 +85,7 @@ class DenseEvaluationCache {
     }
     if (same && (has_jacobians_ || !need_jacobians)) return ok_;
     for (size_t b = 0; b < offsets_.size(); ++b) {
-      std::memcpy(values_.data() + offsets_[b], parameters[b],
-                  sizeof(double) * problem_.parameter_block_sizes[b]);
+      std::memcpy(values_.data() + offsets_[b], parameters[b], sizeof(double) * problem_.parameter_block_sizes[b]);
     }
     std::vector<double*> jac(offsets_.size(), nullptr);
     if (need_jacobians) {
@@ -101,12 +100,9 @@ class DenseEvaluationCache {
     return ok_;
   }
 
-  const double* residuals(int group) const {
-    return residuals_.data() + size_t(group) * problem_.group_size;
-  }
+  const double* residuals(int group) const { return residuals_.data() + size_t(group) * problem_.group_size; }
   const double* jacobian(size_t block, int group) const {
-    return jacobians_[block].data() +
-           size_t(group) * problem_.group_size * problem_.parameter_block_sizes[block];
+    return jacobians_[block].data() + size_t(group) * problem_.group_size * problem_.parameter_block_sizes[block];
   }
   int evaluations() const { return evaluations_; }
 
@@ -125,19 +121,17 @@ class GroupCost : public ceres::CostFunction {
   GroupCost(DenseEvaluationCache* cache, const DenseResidualProblem& problem, int group)
       : cache_(cache), group_(group) {
     set_num_residuals(problem.group_size);
-    *mutable_parameter_block_sizes() = std::vector<int32_t>(
-        problem.parameter_block_sizes.begin(), problem.parameter_block_sizes.end());
+    *mutable_parameter_block_sizes() =
+        std::vector<int32_t>(problem.parameter_block_sizes.begin(), problem.parameter_block_sizes.end());
   }
-  bool Evaluate(double const* const* parameters, double* residuals,
-                double** jacobians) const override {
+  bool Evaluate(double const* const* parameters, double* residuals, double** jacobians) const override {
     if (!cache_->Ensure(parameters, jacobians != nullptr)) return false;
     const int rows = num_residuals();
     std::copy_n(cache_->residuals(group_), rows, residuals);
     if (jacobians != nullptr) {
       for (size_t b = 0; b < parameter_block_sizes().size(); ++b) {
         if (jacobians[b] == nullptr) continue;
-        std::copy_n(cache_->jacobian(b, group_), size_t(rows) * parameter_block_sizes()[b],
-                    jacobians[b]);
+        std::copy_n(cache_->jacobian(b, group_), size_t(rows) * parameter_block_sizes()[b], jacobians[b]);
       }
     }
     return true;
@@ -172,9 +166,8 @@ RobustLoss ParseRobustLoss(const std::string& name) {
   throw Error("unknown robust loss '" + name + "' (expected none, huber or cauchy)");
 }
 
-SolverReport SolveSim3(const std::vector<Eigen::Vector3d>& src,
-                       const std::vector<Eigen::Vector3d>& dst, RobustLoss loss,
-                       double loss_scale, double* log_scale, double quat_wxyz[4],
+SolverReport SolveSim3(const std::vector<Eigen::Vector3d>& src, const std::vector<Eigen::Vector3d>& dst,
+                       RobustLoss loss, double loss_scale, double* log_scale, double quat_wxyz[4],
                        double translation[3], const SolverSettings& settings) {
   if (src.size() != dst.size() || src.empty()) {
     throw Error("SolveSim3: need equally many (and at least one) source and target points");
@@ -199,11 +192,9 @@ SolverReport SolveSim3(const std::vector<Eigen::Vector3d>& src,
   return report;
 }
 
-SolverReport SolveDenseResidualProblem(const DenseResidualProblem& problem,
-                                       const SolverSettings& settings) {
-  if (problem.parameter_blocks.size() != problem.parameter_block_sizes.size() ||
-      problem.parameter_blocks.empty() || problem.num_groups <= 0 || problem.group_size <= 0 ||
-      !problem.evaluate) {
+SolverReport SolveDenseResidualProblem(const DenseResidualProblem& problem, const SolverSettings& settings) {
+  if (problem.parameter_blocks.size() != problem.parameter_block_sizes.size() || problem.parameter_blocks.empty() ||
+      problem.num_groups <= 0 || problem.group_size <= 0 || !problem.evaluate) {
     throw Error("SolveDenseResidualProblem: malformed problem (no groups, parameters or callback)");
   }
   DenseEvaluationCache cache(problem);
@@ -212,8 +203,7 @@ SolverReport SolveDenseResidualProblem(const DenseResidualProblem& problem,
   problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
   ceres::Problem ceres_problem(problem_options);
   for (int g = 0; g < problem.num_groups; ++g) {
-    ceres_problem.AddResidualBlock(new GroupCost(&cache, problem, g), loss_function.get(),
-                                   problem.parameter_blocks);
+    ceres_problem.AddResidualBlock(new GroupCost(&cache, problem, g), loss_function.get(), problem.parameter_blocks);
   }
   for (size_t b = 0; b < problem.constant_blocks.size(); ++b) {
     if (problem.constant_blocks[b]) ceres_problem.SetParameterBlockConstant(problem.parameter_blocks[b]);
@@ -226,8 +216,7 @@ SolverReport SolveDenseResidualProblem(const DenseResidualProblem& problem,
   return report;
 }
 
-SolverReport SolveFirstOrderProblem(const FirstOrderProblem& problem, double* x,
-                                    const SolverSettings& settings) {
+SolverReport SolveFirstOrderProblem(const FirstOrderProblem& problem, double* x, const SolverSettings& settings) {
   if (problem.num_parameters <= 0 || !problem.evaluate) {
     throw Error("SolveFirstOrderProblem: malformed problem (no parameters or callback)");
   }

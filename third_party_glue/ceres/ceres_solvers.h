@@ -32,17 +32,16 @@ struct SolverSettings {
 struct SolverReport {
   double initial_cost = 0;  // Ceres' cost: 1/2 sum of rho(squared group norms)
   double final_cost = 0;
-  int iterations = 0;       // Ceres iterations (successful + unsuccessful steps)
-  int evaluations = 0;      // callback evaluations
-  bool usable = false;      // Ceres' IsSolutionUsable()
-  std::string message;      // Ceres' termination message
+  int iterations = 0;   // Ceres iterations (successful + unsuccessful steps)
+  int evaluations = 0;  // callback evaluations
+  bool usable = false;  // Ceres' IsSolutionUsable()
+  std::string message;  // Ceres' termination message
 };
 
 // dst_i ~ exp(log_scale) * R(q) * src_i + t with loss rho(|r_i|^2) (loss_scale in the units
 // of dst). q = (w, x, y, z) is kept unit on Ceres' quaternion manifold.
-SolverReport SolveSim3(const std::vector<Eigen::Vector3d>& src,
-                       const std::vector<Eigen::Vector3d>& dst, RobustLoss loss,
-                       double loss_scale, double* log_scale, double quat_wxyz[4],
+SolverReport SolveSim3(const std::vector<Eigen::Vector3d>& src, const std::vector<Eigen::Vector3d>& dst,
+                       RobustLoss loss, double loss_scale, double* log_scale, double quat_wxyz[4],
                        double translation[3], const SolverSettings& settings);
 
 struct DenseResidualProblem {
@@ -54,8 +53,7 @@ struct DenseResidualProblem {
   // Fills residuals[num_groups * group_size] and, where jacobians[b] is not null, the
   // row-major Jacobian [num_groups * group_size][parameter_block_sizes[b]] of block b.
   // Return false when the parameters cannot be evaluated (Ceres then shrinks the step).
-  std::function<bool(const double* const* parameters, double* residuals, double** jacobians)>
-      evaluate;
+  std::function<bool(const double* const* parameters, double* residuals, double** jacobians)> evaluate;
   RobustLoss loss = RobustLoss::kTrivial;
   double loss_scale = 1.0;
 };
@@ -63,8 +61,7 @@ struct DenseResidualProblem {
 // Levenberg-Marquardt with dense normal equations (few parameters, many residuals). The
 // callback is invoked once per distinct parameter vector (results are cached across the
 // per-group cost functions).
-SolverReport SolveDenseResidualProblem(const DenseResidualProblem& problem,
-                                       const SolverSettings& settings);
+SolverReport SolveDenseResidualProblem(const DenseResidualProblem& problem, const SolverSettings& settings);
 
 struct FirstOrderProblem {
   int num_parameters = 0;
@@ -73,7 +70,6 @@ struct FirstOrderProblem {
 };
 
 // L-BFGS with a Wolfe line search.
-SolverReport SolveFirstOrderProblem(const FirstOrderProblem& problem, double* x,
-                                    const SolverSettings& settings);
+SolverReport SolveFirstOrderProblem(const FirstOrderProblem& problem, double* x, const SolverSettings& settings);
 
 }  // namespace smokegs::glue

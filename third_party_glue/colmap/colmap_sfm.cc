@@ -123,11 +123,19 @@ bool IsPinholeModel(const std::string& name) { return name == "SIMPLE_PINHOLE" |
 std::vector<std::string> FeatureExtractorArgs(const ColmapOptionNames& names, const SfmOptions& options,
                                               const fs::path& database, const fs::path& image_path,
                                               const fs::path& image_list) {
-  std::vector<std::string> args = {"feature_extractor", "--database_path", database.string(),
-                                   "--image_path", image_path.string(), "--image_list_path",
-                                   image_list.string(), "--ImageReader.camera_model", options.camera_model,
-                                   "--ImageReader.single_camera", options.single_camera ? "1" : "0",
-                                   "--" + names.extraction + ".use_gpu", "0",
+  std::vector<std::string> args = {"feature_extractor",
+                                   "--database_path",
+                                   database.string(),
+                                   "--image_path",
+                                   image_path.string(),
+                                   "--image_list_path",
+                                   image_list.string(),
+                                   "--ImageReader.camera_model",
+                                   options.camera_model,
+                                   "--ImageReader.single_camera",
+                                   options.single_camera ? "1" : "0",
+                                   "--" + names.extraction + ".use_gpu",
+                                   "0",
                                    "--" + names.extraction + ".num_threads",
                                    std::to_string(options.num_threads)};
   AddLogOption(names, &args);
@@ -139,9 +147,13 @@ std::vector<std::string> MatcherArgs(const ColmapOptionNames& names, const SfmOp
   if (matcher != "exhaustive" && matcher != "sequential") {
     throw Error("MatcherArgs: unknown matcher '" + matcher + "'");
   }
-  std::vector<std::string> args = {matcher + "_matcher", "--database_path", database.string(),
-                                   "--" + names.matching + ".use_gpu", "0",
-                                   "--" + names.matching + ".num_threads", std::to_string(options.num_threads)};
+  std::vector<std::string> args = {matcher + "_matcher",
+                                   "--database_path",
+                                   database.string(),
+                                   "--" + names.matching + ".use_gpu",
+                                   "0",
+                                   "--" + names.matching + ".num_threads",
+                                   std::to_string(options.num_threads)};
   if (matcher == "sequential") {
     args.insert(args.end(), {"--SequentialMatching.overlap", std::to_string(options.sequential_overlap)});
   }
@@ -149,12 +161,11 @@ std::vector<std::string> MatcherArgs(const ColmapOptionNames& names, const SfmOp
   return args;
 }
 
-std::vector<std::string> MapperArgs(const ColmapOptionNames& names, const SfmOptions& options,
-                                    const fs::path& database, const fs::path& image_path,
-                                    const fs::path& output_path) {
-  std::vector<std::string> args = {"mapper", "--database_path", database.string(), "--image_path",
-                                   image_path.string(), "--output_path", output_path.string(),
-                                   "--Mapper.num_threads", std::to_string(options.num_threads),
+std::vector<std::string> MapperArgs(const ColmapOptionNames& names, const SfmOptions& options, const fs::path& database,
+                                    const fs::path& image_path, const fs::path& output_path) {
+  std::vector<std::string> args = {"mapper", "--database_path", database.string(), "--image_path", image_path.string(),
+                                   "--output_path", output_path.string(), "--Mapper.num_threads",
+                                   std::to_string(options.num_threads),
                                    // COLMAP drops models under min(10, 0.8 x images); keep every
                                    // model our own --SfM.min_registered accepts, so a weak scene
                                    // reports how many it registered instead of "no model".
@@ -165,9 +176,9 @@ std::vector<std::string> MapperArgs(const ColmapOptionNames& names, const SfmOpt
 
 std::vector<std::string> UndistorterArgs(const ColmapOptionNames& names, const fs::path& image_path,
                                          const fs::path& model_path, const fs::path& output_path) {
-  std::vector<std::string> args = {"image_undistorter", "--image_path", image_path.string(),
-                                   "--input_path", model_path.string(), "--output_path",
-                                   output_path.string(), "--output_type", "COLMAP"};
+  std::vector<std::string> args = {"image_undistorter",  "--image_path",      image_path.string(),
+                                   "--input_path",       model_path.string(), "--output_path",
+                                   output_path.string(), "--output_type",     "COLMAP"};
   AddLogOption(names, &args);
   return args;
 }
@@ -181,7 +192,7 @@ int ChooseLargestModel(const std::vector<ModelSize>& models) {
     }
     const ModelSize& a = models[i];
     const ModelSize& b = models[static_cast<size_t>(best)];
-    if (a.num_images != b.num_images ? a.num_images > b.num_images
+    if (a.num_images != b.num_images       ? a.num_images > b.num_images
         : a.num_points3D != b.num_points3D ? a.num_points3D > b.num_points3D
                                            : a.index < b.index) {
       best = static_cast<int>(i);
@@ -279,9 +290,7 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-double SecondsSince(Clock::time_point start) {
-  return std::chrono::duration<double>(Clock::now() - start).count();
-}
+double SecondsSince(Clock::time_point start) { return std::chrono::duration<double>(Clock::now() - start).count(); }
 
 // The open WS/colmap.log; every step appends to it.
 class ColmapLog {
@@ -344,8 +353,7 @@ StepResult RunStep(const std::string& colmap, const std::vector<std::string>& ar
   if (!status.Succeeded()) {
     const std::string line = LastErrorLine(result.output);
     throw Error("COLMAP " + args[0] + " failed (" + status.Describe() + ")" +
-                (line.empty() ? std::string() : ": " + line) + hint_on_failure +
-                "; full log: " + log.path().string());
+                (line.empty() ? std::string() : ": " + line) + hint_on_failure + "; full log: " + log.path().string());
   }
   return result;
 }
@@ -363,9 +371,8 @@ ColmapVersion QueryVersion(const std::string& colmap, ColmapLog& log) {
             output.substr(0, output.find('\n')) + "\n");
   const std::optional<ColmapVersion> v = ParseColmapVersion(output);
   if (!v) {
-    throw Error("'" + colmap + " help' printed no 'COLMAP <version>' line (" + status.Describe() +
-                "; first line: '" + LastErrorLine(output.substr(0, output.find('\n'))) +
-                "'); is --SfM.colmap_path a COLMAP binary?");
+    throw Error("'" + colmap + " help' printed no 'COLMAP <version>' line (" + status.Describe() + "; first line: '" +
+                LastErrorLine(output.substr(0, output.find('\n'))) + "'); is --SfM.colmap_path a COLMAP binary?");
   }
   return *v;
 }
@@ -433,17 +440,18 @@ void CheckWorkspaceMayBeReplaced(const fs::path& image_path_in, const fs::path& 
       fs::exists(workspace / ".smokegs_sfm_products") || fs::exists(workspace / "sfm_summary.json");
   for (const char* product : {"sparse", "sparse_all", "database.db"}) {
     if (!earlier_products_are_ours && fs::exists(workspace / product)) {
-      throw FileError(workspace / product, "exists and was not written by smokegs sfm, which replaces it: "
-                                           "move it away or use another --workspace_path");
+      throw FileError(workspace / product,
+                      "exists and was not written by smokegs sfm, which replaces it: "
+                      "move it away or use another --workspace_path");
     }
   }
 }
 
 void CheckRegisteredEnough(size_t registered, size_t total, const fs::path& image_path, const SfmOptions& options,
                            const fs::path& log_path) {
-  const size_t need = std::max<size_t>(
-      static_cast<size_t>(options.min_registered),
-      static_cast<size_t>(std::ceil(options.min_registered_fraction * double(total) - 1e-9)));
+  const size_t need =
+      std::max<size_t>(static_cast<size_t>(options.min_registered),
+                       static_cast<size_t>(std::ceil(options.min_registered_fraction * double(total) - 1e-9)));
   if (registered < need) {
     throw Error("COLMAP registered only " + std::to_string(registered) + " of " + std::to_string(total) +
                 " images of " + image_path.string() + " in its largest model (need " + std::to_string(need) +
@@ -458,7 +466,8 @@ void CheckRegisteredEnough(size_t registered, size_t total, const fs::path& imag
 void PublishProducts(const fs::path& workspace, const fs::path& database, const fs::path& sparse_all,
                      const fs::path& final_model, const fs::path& undistorted_images) {
   const fs::path images_marker = workspace / ".smokegs_sfm_images";
-  WriteFileAtomic(workspace / ".smokegs_sfm_products", "sparse/, sparse_all/ and database.db were written by smokegs sfm\n");
+  WriteFileAtomic(workspace / ".smokegs_sfm_products",
+                  "sparse/, sparse_all/ and database.db were written by smokegs sfm\n");
   RemoveIfExists(workspace / "sfm_summary.json");
   RemoveIfExists(workspace / "database.db");
   Rename(database, workspace / "database.db");
@@ -473,8 +482,10 @@ void PublishProducts(const fs::path& workspace, const fs::path& database, const 
   }
   if (!undistorted_images.empty()) {
     if (fs::exists(workspace / "images")) {
-      throw FileError(workspace / "images", "exists and was not written by smokegs sfm; the undistorted frames "
-                                            "are in " + undistorted_images.string());
+      throw FileError(workspace / "images",
+                      "exists and was not written by smokegs sfm; the undistorted frames "
+                      "are in " +
+                          undistorted_images.string());
     }
     WriteFileAtomic(images_marker, "WS/images holds frames undistorted by smokegs sfm\n");
     Rename(undistorted_images, workspace / "images");
@@ -495,9 +506,9 @@ void ExtractFeatures(const SfmOptions& options, const ColmapOptionNames& names, 
   }
   report("sfm: feature_extractor " + std::to_string(num_images - extraction.num_failed) + " images, " +
          FormatSeconds(extract.seconds) +
-         (extraction.num_failed ? " (" + std::to_string(extraction.num_failed) + " unreadable, first " +
-                                      extraction.first_failure + ")"
-                                : std::string()));
+         (extraction.num_failed
+              ? " (" + std::to_string(extraction.num_failed) + " unreadable, first " + extraction.first_failure + ")"
+              : std::string()));
 }
 
 // The chosen model as binary in final_model, undistorted to PINHOLE (with its frames, whose
@@ -506,8 +517,8 @@ fs::path WritePinholeModel(const SfmOptions& options, const ColmapOptionNames& n
                            const fs::path& chosen_dir, const fs::path& work, const fs::path& final_model,
                            ColmapLog& log, const std::function<void(const std::string&)>& report, SfmSummary& summary) {
   const Reconstruction chosen_model = ReadReconstruction(chosen_dir);
-  summary.camera_model = chosen_model.cameras.empty() ? options.camera_model
-                                                      : chosen_model.cameras.begin()->second.ModelName();
+  summary.camera_model =
+      chosen_model.cameras.empty() ? options.camera_model : chosen_model.cameras.begin()->second.ModelName();
   bool needs_undistortion = false;
   for (const auto& [id, cam] : chosen_model.cameras) needs_undistortion |= !IsPinholeModel(cam.model_id);
   if (!needs_undistortion) {
@@ -580,16 +591,15 @@ SfmSummary RunSfm(const fs::path& image_path_in, const fs::path& workspace, cons
 
   // 2. Matches.
   summary.matcher = ChooseMatcher(options.matcher, images.size(), options.sequential_threshold);
-  const StepResult match =
-      RunStep(options.colmap_path, MatcherArgs(names, options, summary.matcher, database), log);
+  const StepResult match = RunStep(options.colmap_path, MatcherArgs(names, options, summary.matcher, database), log);
   summary.step_seconds.emplace_back(summary.matcher + "_matcher", match.seconds);
   report("sfm: " + summary.matcher + "_matcher " + FormatSeconds(match.seconds));
 
   // 3. Mapping.
   const fs::path sparse_all = work / "sparse_all";
   EnsureDirectory(sparse_all);
-  const StepResult map = RunStep(options.colmap_path, MapperArgs(names, options, database, image_path, sparse_all),
-                                 log, " (no image pair with enough matches to start a model?)");
+  const StepResult map = RunStep(options.colmap_path, MapperArgs(names, options, database, image_path, sparse_all), log,
+                                 " (no image pair with enough matches to start a model?)");
   summary.step_seconds.emplace_back("mapper", map.seconds);
   const std::vector<std::pair<int, fs::path>> model_dirs = ListModels(sparse_all);
   if (model_dirs.empty()) {
@@ -629,9 +639,10 @@ SfmSummary RunSfm(const fs::path& image_path_in, const fs::path& workspace, cons
   summary.total_seconds = SecondsSince(start);
   WriteFileAtomic(workspace / "sfm_summary.json", SummaryJson(summary));
   char line[256];
-  std::snprintf(line, sizeof line, "sfm: registered %zu of %zu images, %zu points, mean reprojection error %.3f px, total %.1f s",
-                summary.images_registered, summary.images_total, summary.points3D,
-                summary.mean_reprojection_error, summary.total_seconds);
+  std::snprintf(line, sizeof line,
+                "sfm: registered %zu of %zu images, %zu points, mean reprojection error %.3f px, total %.1f s",
+                summary.images_registered, summary.images_total, summary.points3D, summary.mean_reprojection_error,
+                summary.total_seconds);
   report(line);
   return summary;
 }

@@ -33,9 +33,7 @@ struct ColmapVersion {
   int minor = 0;
   int patch = 0;
   std::string text;  // as printed: "3.8", "3.14.0.dev0"
-  bool AtLeast(int major_, int minor_) const {
-    return major != major_ ? major > major_ : minor >= minor_;
-  }
+  bool AtLeast(int major_, int minor_) const { return major != major_ ? major > major_ : minor >= minor_; }
 };
 
 // The version in the output of `colmap help` ("COLMAP 3.8 -- Structure-from-Motion ...");
@@ -44,22 +42,22 @@ std::optional<ColmapVersion> ParseColmapVersion(std::string_view help_output);
 
 // Option sections and flags that differ between COLMAP versions.
 struct ColmapOptionNames {
-  std::string extraction;  // "SiftExtraction" (<= 3.12) or "FeatureExtraction" (>= 3.13)
-  std::string matching;    // "SiftMatching" (<= 3.12) or "FeatureMatching" (>= 3.13)
+  std::string extraction;      // "SiftExtraction" (<= 3.12) or "FeatureExtraction" (>= 3.13)
+  std::string matching;        // "SiftMatching" (<= 3.12) or "FeatureMatching" (>= 3.13)
   bool log_to_stderr = false;  // --log_to_stderr (>= 3.8): glog output into our log, not /tmp
 };
 ColmapOptionNames OptionNamesFor(const ColmapVersion& version);
 
 struct SfmOptions {
   std::string colmap_path = "colmap";
-  std::string matcher = "auto";      // auto, exhaustive, sequential
-  int sequential_threshold = 50;     // auto: sequential matching above this many images
-  int sequential_overlap = 10;       // neighbours matched by the sequential matcher
+  std::string matcher = "auto";          // auto, exhaustive, sequential
+  int sequential_threshold = 50;         // auto: sequential matching above this many images
+  int sequential_overlap = 10;           // neighbours matched by the sequential matcher
   std::string camera_model = "PINHOLE";  // any COLMAP camera model name
-  bool single_camera = true;         // one shared camera for all frames
-  int min_registered = 3;            // fewer registered images is an error
-  double min_registered_fraction = 0;  // registered / total below this is an error (0: off)
-  int num_threads = -1;              // COLMAP's -1: all cores
+  bool single_camera = true;             // one shared camera for all frames
+  int min_registered = 3;                // fewer registered images is an error
+  double min_registered_fraction = 0;    // registered / total below this is an error (0: off)
+  int num_threads = -1;                  // COLMAP's -1: all cores
 
   // Throws Error naming the --SfM.<option> that is invalid.
   void Check() const;
@@ -76,11 +74,9 @@ std::vector<std::string> FeatureExtractorArgs(const ColmapOptionNames& names, co
 std::vector<std::string> MatcherArgs(const ColmapOptionNames& names, const SfmOptions& options,
                                      const std::string& matcher, const std::filesystem::path& database);
 std::vector<std::string> MapperArgs(const ColmapOptionNames& names, const SfmOptions& options,
-                                    const std::filesystem::path& database,
-                                    const std::filesystem::path& image_path,
+                                    const std::filesystem::path& database, const std::filesystem::path& image_path,
                                     const std::filesystem::path& output_path);
-std::vector<std::string> UndistorterArgs(const ColmapOptionNames& names,
-                                         const std::filesystem::path& image_path,
+std::vector<std::string> UndistorterArgs(const ColmapOptionNames& names, const std::filesystem::path& image_path,
                                          const std::filesystem::path& model_path,
                                          const std::filesystem::path& output_path);
 
@@ -95,8 +91,8 @@ int ChooseLargestModel(const std::vector<ModelSize>& models);
 
 // What feature_extractor printed about the images it could not read.
 struct ExtractionLog {
-  size_t num_processed = 0;  // "Processed file [i/N]" blocks
-  size_t num_failed = 0;     // blocks with an ERROR line ("Failed to read image file format.")
+  size_t num_processed = 0;   // "Processed file [i/N]" blocks
+  size_t num_failed = 0;      // blocks with an ERROR line ("Failed to read image file format.")
   std::string first_failure;  // "<name>: <error>"
 };
 ExtractionLog ParseFeatureExtractionLog(std::string_view output);
@@ -125,8 +121,7 @@ struct SfmSummary {
 // `progress` receives one line per finished step. Throws Error when COLMAP is missing or
 // fails (naming the step and WS/colmap.log), or registers too few images.
 SfmSummary RunSfm(const std::filesystem::path& image_path, const std::filesystem::path& workspace,
-                  const SfmOptions& options,
-                  const std::function<void(const std::string&)>& progress = {});
+                  const SfmOptions& options, const std::function<void(const std::string&)>& progress = {});
 
 // The JSON written to WS/sfm_summary.json.
 std::string SummaryJson(const SfmSummary& summary);

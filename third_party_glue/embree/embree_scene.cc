@@ -33,8 +33,7 @@ template <int N>
 using FloatLanes = stdx::simd<float, stdx::simd_abi::deduce_t<float, N>>;
 
 template <typename T, typename Abi>
-[[gnu::always_inline]] inline stdx::simd<T, Abi> Select(const stdx::simd_mask<T, Abi>& m,
-                                                        stdx::simd<T, Abi> a,
+[[gnu::always_inline]] inline stdx::simd<T, Abi> Select(const stdx::simd_mask<T, Abi>& m, stdx::simd<T, Abi> a,
                                                         stdx::simd<T, Abi> b) {
   stdx::where(m, b) = a;
   return b;
@@ -58,11 +57,9 @@ template <typename T, typename Abi>
 // differ, by the compiler's FMA contraction). Branch-free (every lane computes every
 // step; divisions never by zero) so that a packet is one straight run of SIMD code.
 template <typename V>
-[[gnu::always_inline]] inline auto EllipsoidKernel(const Eigen::Vector3f& c,
-                                                   const Eigen::Matrix3f& M, const V& ox,
-                                                   const V& oy, const V& oz, const V& dx,
-                                                   const V& dy, const V& dz, const V& tnear,
-                                                   const V& tfar, V& t, V& nx, V& ny, V& nz) {
+[[gnu::always_inline]] inline auto EllipsoidKernel(const Eigen::Vector3f& c, const Eigen::Matrix3f& M, const V& ox,
+                                                   const V& oy, const V& oz, const V& dx, const V& dy, const V& dz,
+                                                   const V& tnear, const V& tfar, V& t, V& nx, V& ny, V& nz) {
   const V rx = ox - c.x(), ry = oy - c.y(), rz = oz - c.z();
   const V px = M(0, 0) * rx + M(0, 1) * ry + M(0, 2) * rz;
   const V py = M(1, 0) * rx + M(1, 1) * ry + M(1, 2) * rz;
@@ -104,8 +101,8 @@ void EllipsoidBounds(const RTCBoundsFunctionArguments* args) {
   b->upper_z = c.z() + h.z();
 }
 
-inline void WriteLaneHit(const RTCIntersectFunctionNArguments* args, RTCRayN* ray, RTCHitN* hit,
-                         unsigned n, unsigned i, float t, float nx, float ny, float nz) {
+inline void WriteLaneHit(const RTCIntersectFunctionNArguments* args, RTCRayN* ray, RTCHitN* hit, unsigned n, unsigned i,
+                         float t, float nx, float ny, float nz) {
   RTCRayN_tfar(ray, n, i) = t;
   RTCHitN_Ng_x(hit, n, i) = nx;
   RTCHitN_Ng_y(hit, n, i) = ny;
@@ -135,9 +132,8 @@ void IntersectEllipsoidPacket(const RTCIntersectFunctionNArguments* args) {
   const float* soa = reinterpret_cast<const float*>(ray);  // org_x[N], org_y[N], ... (rtcore_ray.h)
   const auto load = [&](int field) { return V(soa + field * N, stdx::element_aligned); };
   V t, nx, ny, nz;
-  const auto hits = EllipsoidKernel(set->centres[args->primID], set->to_unit[args->primID],
-                                    load(0), load(1), load(2), load(4), load(5), load(6),
-                                    load(3), load(8), t, nx, ny, nz);
+  const auto hits = EllipsoidKernel(set->centres[args->primID], set->to_unit[args->primID], load(0), load(1), load(2),
+                                    load(4), load(5), load(6), load(3), load(8), t, nx, ny, nz);
   const V valid([&](int i) { return float(args->valid[i]); });  // -1 valid, 0 not
   const auto take = hits && valid == -1.f;
   if (stdx::none_of(take)) return;
@@ -159,10 +155,10 @@ void IntersectEllipsoidLanes(const RTCIntersectFunctionNArguments* args) {
   for (unsigned i = 0; i < N; ++i) {
     if (args->valid[i] != -1) continue;
     V t, nx, ny, nz;
-    const auto hits = EllipsoidKernel<V>(
-        c, M, RTCRayN_org_x(ray, N, i), RTCRayN_org_y(ray, N, i), RTCRayN_org_z(ray, N, i),
-        RTCRayN_dir_x(ray, N, i), RTCRayN_dir_y(ray, N, i), RTCRayN_dir_z(ray, N, i),
-        RTCRayN_tnear(ray, N, i), RTCRayN_tfar(ray, N, i), t, nx, ny, nz);
+    const auto hits =
+        EllipsoidKernel<V>(c, M, RTCRayN_org_x(ray, N, i), RTCRayN_org_y(ray, N, i), RTCRayN_org_z(ray, N, i),
+                           RTCRayN_dir_x(ray, N, i), RTCRayN_dir_y(ray, N, i), RTCRayN_dir_z(ray, N, i),
+                           RTCRayN_tnear(ray, N, i), RTCRayN_tfar(ray, N, i), t, nx, ny, nz);
     if (hits[0]) WriteLaneHit(args, ray, hit, N, i, t[0], nx[0], ny[0], nz[0]);
   }
 }
@@ -187,10 +183,10 @@ void EllipsoidOccluded(const RTCOccludedFunctionNArguments* args) {
   for (unsigned i = 0; i < N; ++i) {
     if (args->valid[i] != -1) continue;
     V t, nx, ny, nz;
-    const auto hits = EllipsoidKernel<V>(
-        c, M, RTCRayN_org_x(ray, N, i), RTCRayN_org_y(ray, N, i), RTCRayN_org_z(ray, N, i),
-        RTCRayN_dir_x(ray, N, i), RTCRayN_dir_y(ray, N, i), RTCRayN_dir_z(ray, N, i),
-        RTCRayN_tnear(ray, N, i), RTCRayN_tfar(ray, N, i), t, nx, ny, nz);
+    const auto hits =
+        EllipsoidKernel<V>(c, M, RTCRayN_org_x(ray, N, i), RTCRayN_org_y(ray, N, i), RTCRayN_org_z(ray, N, i),
+                           RTCRayN_dir_x(ray, N, i), RTCRayN_dir_y(ray, N, i), RTCRayN_dir_z(ray, N, i),
+                           RTCRayN_tnear(ray, N, i), RTCRayN_tfar(ray, N, i), t, nx, ny, nz);
     if (hits[0]) RTCRayN_tfar(ray, N, i) = -std::numeric_limits<float>::infinity();
   }
 }
@@ -263,16 +259,13 @@ struct PinholeJob {
   }
 };
 
-inline void PacketIntersect(const int* valid, RTCScene scene, RTCIntersectContext* context,
-                            RTCRayHit4* rayhit) {
+inline void PacketIntersect(const int* valid, RTCScene scene, RTCIntersectContext* context, RTCRayHit4* rayhit) {
   rtcIntersect4(valid, scene, context, rayhit);
 }
-inline void PacketIntersect(const int* valid, RTCScene scene, RTCIntersectContext* context,
-                            RTCRayHit8* rayhit) {
+inline void PacketIntersect(const int* valid, RTCScene scene, RTCIntersectContext* context, RTCRayHit8* rayhit) {
   rtcIntersect8(valid, scene, context, rayhit);
 }
-inline void PacketIntersect(const int* valid, RTCScene scene, RTCIntersectContext* context,
-                            RTCRayHit16* rayhit) {
+inline void PacketIntersect(const int* valid, RTCScene scene, RTCIntersectContext* context, RTCRayHit16* rayhit) {
   rtcIntersect16(valid, scene, context, rayhit);
 }
 
@@ -280,16 +273,15 @@ inline void PacketIntersect(const int* valid, RTCScene scene, RTCIntersectContex
 // image (tiles cut by the right or bottom border) are masked off; they still get a finite
 // ray (the border pixel's) so that no NaN enters Embree's SIMD code.
 template <int K, int tile_w, typename RayHitK>
-void TracePacketTile(RTCScene scene, RTCIntersectContext* context, const PinholeJob& job,
-                     int x0, int y0) {
+void TracePacketTile(RTCScene scene, RTCIntersectContext* context, const PinholeJob& job, int x0, int y0) {
   const PinholeRays& cam = job.cam;
   RayHitK rayhit;  // RTC_ALIGN(16/32/64) members: aligned as rtcIntersect4/8/16 require
   alignas(64) int valid[K];
   for (int k = 0; k < K; ++k) {
     const int x = x0 + k % tile_w, y = y0 + k / tile_w;
     valid[k] = x < cam.width && y < job.row_end ? -1 : 0;
-    job.Direction(std::min(x, cam.width - 1), std::min(y, job.row_end - 1), rayhit.ray.dir_x[k],
-                  rayhit.ray.dir_y[k], rayhit.ray.dir_z[k]);
+    job.Direction(std::min(x, cam.width - 1), std::min(y, job.row_end - 1), rayhit.ray.dir_x[k], rayhit.ray.dir_y[k],
+                  rayhit.ray.dir_z[k]);
     rayhit.ray.org_x[k] = cam.origin.x();
     rayhit.ray.org_y[k] = cam.origin.y();
     rayhit.ray.org_z[k] = cam.origin.z();
@@ -314,9 +306,8 @@ void TracePacketTile(RTCScene scene, RTCIntersectContext* context, const Pinhole
       }
       continue;
     }
-    job.at(x0 + k % tile_w, y0 + k / tile_w) = rayhit.hit.geomID[k] != RTC_INVALID_GEOMETRY_ID
-                                                      ? rayhit.ray.tfar[k]
-                                                      : std::numeric_limits<float>::infinity();
+    job.at(x0 + k % tile_w, y0 + k / tile_w) =
+        rayhit.hit.geomID[k] != RTC_INVALID_GEOMETRY_ID ? rayhit.ray.tfar[k] : std::numeric_limits<float>::infinity();
   }
 }
 
@@ -338,14 +329,13 @@ inline void FillPixelRay(const PinholeJob& job, int x, int y, RTCRayHit& rh) {
 }
 
 inline float HitT(const RTCRayHit& rh) {
-  return rh.hit.geomID != RTC_INVALID_GEOMETRY_ID ? rh.ray.tfar
-                                                  : std::numeric_limits<float>::infinity();
+  return rh.hit.geomID != RTC_INVALID_GEOMETRY_ID ? rh.ray.tfar : std::numeric_limits<float>::infinity();
 }
 
 // The in-image pixels of a tile, one rtcIntersect1 each (packing == kSingle) or as one
 // rtcIntersect1M stream (kStream, at most 64 rays).
-void TraceRayTile(RTCScene scene, RTCIntersectContext* context, const PinholeJob& job, int x0,
-                  int y0, TileShape tile, bool stream) {
+void TraceRayTile(RTCScene scene, RTCIntersectContext* context, const PinholeJob& job, int x0, int y0, TileShape tile,
+                  bool stream) {
   const PinholeRays& cam = job.cam;
   const int x1 = std::min(x0 + tile.w, cam.width), y1 = std::min(y0 + tile.h, job.row_end);
   if (!stream) {
@@ -384,8 +374,7 @@ struct EmbreeScene::Impl {
   void Check(const char* what) {
     const RTCError code = rtcGetDeviceError(device);
     if (code != RTC_ERROR_NONE) {
-      throw Error(std::string("Embree: ") + what + " failed" +
-                  (last_error.empty() ? "" : " (" + last_error + ")"));
+      throw Error(std::string("Embree: ") + what + " failed" + (last_error.empty() ? "" : " (" + last_error + ")"));
     }
   }
   void CheckNotCommitted(const char* what) const {
@@ -418,17 +407,17 @@ uint32_t EmbreeScene::AddTriangleMesh(const std::vector<Eigen::Vector3f>& vertic
   for (const Eigen::Vector3i& tri : triangles) {
     for (int k = 0; k < 3; ++k) {
       if (tri[k] < 0 || size_t(tri[k]) >= vertices.size()) {
-        throw Error("EmbreeScene::AddTriangleMesh: triangle index " + std::to_string(tri[k]) +
-                    " out of range (" + std::to_string(vertices.size()) + " vertices)");
+        throw Error("EmbreeScene::AddTriangleMesh: triangle index " + std::to_string(tri[k]) + " out of range (" +
+                    std::to_string(vertices.size()) + " vertices)");
       }
     }
   }
   RTCGeometry geom = rtcNewGeometry(impl_->device, RTC_GEOMETRY_TYPE_TRIANGLE);
   // rtcSetNewGeometryBuffer pads the allocation as Embree's SIMD loads require.
-  auto* v = static_cast<float*>(rtcSetNewGeometryBuffer(
-      geom, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, 3 * sizeof(float), vertices.size()));
-  auto* idx = static_cast<unsigned*>(rtcSetNewGeometryBuffer(
-      geom, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, 3 * sizeof(unsigned), triangles.size()));
+  auto* v = static_cast<float*>(
+      rtcSetNewGeometryBuffer(geom, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, 3 * sizeof(float), vertices.size()));
+  auto* idx = static_cast<unsigned*>(rtcSetNewGeometryBuffer(geom, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3,
+                                                             3 * sizeof(unsigned), triangles.size()));
   impl_->Check("allocating mesh buffers");
   for (size_t i = 0; i < vertices.size(); ++i) {
     v[3 * i + 0] = vertices[i].x();
@@ -452,8 +441,8 @@ uint32_t EmbreeScene::AddEllipsoids(const std::vector<Eigen::Vector3f>& centres,
   impl_->CheckNotCommitted("AddEllipsoids");
   if (rotations.size() != centres.size() || scales.size() != centres.size()) {
     throw Error("EmbreeScene::AddEllipsoids: " + std::to_string(centres.size()) + " centres, " +
-                std::to_string(rotations.size()) + " rotations and " +
-                std::to_string(scales.size()) + " scales (sizes must agree)");
+                std::to_string(rotations.size()) + " rotations and " + std::to_string(scales.size()) +
+                " scales (sizes must agree)");
   }
   auto set = std::make_unique<EllipsoidSet>();
   set->centres = centres;
@@ -487,8 +476,7 @@ uint32_t EmbreeScene::AddEllipsoids(const std::vector<Eigen::Vector3f>& centres,
   return id;
 }
 
-uint32_t EmbreeScene::AddSpheres(const std::vector<Eigen::Vector3f>& centres,
-                                 const std::vector<float>& radii) {
+uint32_t EmbreeScene::AddSpheres(const std::vector<Eigen::Vector3f>& centres, const std::vector<float>& radii) {
   if (radii.size() != centres.size()) {
     throw Error("EmbreeScene::AddSpheres: " + std::to_string(centres.size()) + " centres but " +
                 std::to_string(radii.size()) + " radii");
@@ -541,39 +529,35 @@ bool EmbreeScene::Occluded(const Ray& r) const {
 
 void EmbreeScene::Intersect(std::span<const Ray> rays, std::span<Hit> hits) const {
   if (hits.size() != rays.size()) throw Error("EmbreeScene::Intersect: hits.size() != rays.size()");
-  tbb::parallel_for(tbb::blocked_range<size_t>(0, rays.size(), 1024),
-                    [&](const tbb::blocked_range<size_t>& range) {
-                      for (size_t i = range.begin(); i != range.end(); ++i) hits[i] = Intersect(rays[i]);
-                    });
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, rays.size(), 1024), [&](const tbb::blocked_range<size_t>& range) {
+    for (size_t i = range.begin(); i != range.end(); ++i) hits[i] = Intersect(rays[i]);
+  });
 }
 
 void EmbreeScene::Occluded(std::span<const Ray> rays, std::span<uint8_t> occluded) const {
   if (occluded.size() != rays.size()) {
     throw Error("EmbreeScene::Occluded: occluded.size() != rays.size()");
   }
-  tbb::parallel_for(tbb::blocked_range<size_t>(0, rays.size(), 1024),
-                    [&](const tbb::blocked_range<size_t>& range) {
-                      for (size_t i = range.begin(); i != range.end(); ++i) {
-                        occluded[i] = Occluded(rays[i]) ? 1 : 0;
-                      }
-                    });
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, rays.size(), 1024), [&](const tbb::blocked_range<size_t>& range) {
+    for (size_t i = range.begin(); i != range.end(); ++i) {
+      occluded[i] = Occluded(rays[i]) ? 1 : 0;
+    }
+  });
 }
 
-void EmbreeScene::IntersectPinhole(const PinholeRays& cam, int row_begin, int row_end,
-                                   std::span<float> t, RayPacking packing) const {
+void EmbreeScene::IntersectPinhole(const PinholeRays& cam, int row_begin, int row_end, std::span<float> t,
+                                   RayPacking packing) const {
   if (cam.width <= 0 || cam.height <= 0 || !(cam.fx > 0.0) || !(cam.fy > 0.0)) {
-    throw Error("EmbreeScene::IntersectPinhole: invalid camera (" + std::to_string(cam.width) +
-                "x" + std::to_string(cam.height) + ", fx " + std::to_string(cam.fx) + ", fy " +
-                std::to_string(cam.fy) + ")");
+    throw Error("EmbreeScene::IntersectPinhole: invalid camera (" + std::to_string(cam.width) + "x" +
+                std::to_string(cam.height) + ", fx " + std::to_string(cam.fx) + ", fy " + std::to_string(cam.fy) + ")");
   }
   if (row_begin < 0 || row_end > cam.height || row_begin > row_end) {
-    throw Error("EmbreeScene::IntersectPinhole: rows [" + std::to_string(row_begin) + ", " +
-                std::to_string(row_end) + ") outside the image (" + std::to_string(cam.height) +
-                " rows)");
+    throw Error("EmbreeScene::IntersectPinhole: rows [" + std::to_string(row_begin) + ", " + std::to_string(row_end) +
+                ") outside the image (" + std::to_string(cam.height) + " rows)");
   }
   if (t.size() != size_t(row_end - row_begin) * size_t(cam.width)) {
-    throw Error("EmbreeScene::IntersectPinhole: t has " + std::to_string(t.size()) +
-                " entries, expected " + std::to_string(size_t(row_end - row_begin) * cam.width));
+    throw Error("EmbreeScene::IntersectPinhole: t has " + std::to_string(t.size()) + " entries, expected " +
+                std::to_string(size_t(row_end - row_begin) * cam.width));
   }
   if (!impl_->committed) throw Error("EmbreeScene::IntersectPinhole before Commit()");
   if (row_begin == row_end) return;
@@ -584,35 +568,34 @@ void EmbreeScene::IntersectPinhole(const PinholeRays& cam, int row_begin, int ro
   RTCScene scene = impl_->scene;
   // Tasks of one tile row by up to 32 tiles: ~512 rays each, enough to amortise a task and
   // small enough to balance the (very uneven) cost of rays across the image.
-  tbb::parallel_for(
-      tbb::blocked_range2d<int>(0, tiles_y, 1, 0, tiles_x, 32),
-      [&](const tbb::blocked_range2d<int>& range) {
-        RTCIntersectContext context;
-        rtcInitIntersectContext(&context);
-        // Neighbouring pixels' rays share their origin and nearly their direction.
-        if (packing != RayPacking::kSingle) context.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
-        for (int ty = range.rows().begin(); ty != range.rows().end(); ++ty) {
-          const int y0 = row_begin + ty * tile.h;
-          for (int tx = range.cols().begin(); tx != range.cols().end(); ++tx) {
-            const int x0 = tx * tile.w;
-            switch (packing) {
-              case RayPacking::kPacket4:
-                TracePacketTile<4, 2, RTCRayHit4>(scene, &context, job, x0, y0);
-                break;
-              case RayPacking::kPacket8:
-                TracePacketTile<8, 4, RTCRayHit8>(scene, &context, job, x0, y0);
-                break;
-              case RayPacking::kPacket16:
-                TracePacketTile<16, 4, RTCRayHit16>(scene, &context, job, x0, y0);
-                break;
-              case RayPacking::kSingle:
-              case RayPacking::kStream:
-                TraceRayTile(scene, &context, job, x0, y0, tile, packing == RayPacking::kStream);
-                break;
-            }
-          }
-        }
-      });
+  tbb::parallel_for(tbb::blocked_range2d<int>(0, tiles_y, 1, 0, tiles_x, 32),
+                    [&](const tbb::blocked_range2d<int>& range) {
+                      RTCIntersectContext context;
+                      rtcInitIntersectContext(&context);
+                      // Neighbouring pixels' rays share their origin and nearly their direction.
+                      if (packing != RayPacking::kSingle) context.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
+                      for (int ty = range.rows().begin(); ty != range.rows().end(); ++ty) {
+                        const int y0 = row_begin + ty * tile.h;
+                        for (int tx = range.cols().begin(); tx != range.cols().end(); ++tx) {
+                          const int x0 = tx * tile.w;
+                          switch (packing) {
+                            case RayPacking::kPacket4:
+                              TracePacketTile<4, 2, RTCRayHit4>(scene, &context, job, x0, y0);
+                              break;
+                            case RayPacking::kPacket8:
+                              TracePacketTile<8, 4, RTCRayHit8>(scene, &context, job, x0, y0);
+                              break;
+                            case RayPacking::kPacket16:
+                              TracePacketTile<16, 4, RTCRayHit16>(scene, &context, job, x0, y0);
+                              break;
+                            case RayPacking::kSingle:
+                            case RayPacking::kStream:
+                              TraceRayTile(scene, &context, job, x0, y0, tile, packing == RayPacking::kStream);
+                              break;
+                          }
+                        }
+                      }
+                    });
 }
 
 }  // namespace smokegs::embree

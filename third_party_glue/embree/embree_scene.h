@@ -37,8 +37,8 @@ struct Ray {
 
 struct Hit {
   float t = std::numeric_limits<float>::infinity();  // in units of |direction|
-  uint32_t geom_id = kInvalidId;  // as returned by Add*()
-  uint32_t prim_id = kInvalidId;  // triangle index or ellipsoid index within the geometry
+  uint32_t geom_id = kInvalidId;                     // as returned by Add*()
+  uint32_t prim_id = kInvalidId;                     // triangle index or ellipsoid index within the geometry
   // Unit geometric normal in world space. Triangles: right-handed (v1-v0)x(v2-v0);
   // ellipsoids: outward. Not flipped towards the ray.
   Eigen::Vector3f normal = Eigen::Vector3f::Zero();
@@ -81,15 +81,13 @@ class EmbreeScene {
   EmbreeScene& operator=(const EmbreeScene&) = delete;
 
   // Triangles index `vertices` (counter-clockwise seen from the front). Returns geom id.
-  uint32_t AddTriangleMesh(const std::vector<Eigen::Vector3f>& vertices,
-                           const std::vector<Eigen::Vector3i>& triangles);
+  uint32_t AddTriangleMesh(const std::vector<Eigen::Vector3f>& vertices, const std::vector<Eigen::Vector3i>& triangles);
 
   // Ellipsoids {x : |S^-1 R^T (x - c)| = 1}: centre c, rotation R (local -> world, given
   // as a unit quaternion) and semi-axis lengths S = diag(scales). All three vectors must
   // have the same size; scales must be positive. Returns geom id; prim_id of a hit is
   // the ellipsoid's index. A ray starting inside an ellipsoid hits its far side.
-  uint32_t AddEllipsoids(const std::vector<Eigen::Vector3f>& centres,
-                         const std::vector<Eigen::Quaternionf>& rotations,
+  uint32_t AddEllipsoids(const std::vector<Eigen::Vector3f>& centres, const std::vector<Eigen::Quaternionf>& rotations,
                          const std::vector<Eigen::Vector3f>& scales);
   // Spheres: ellipsoids with identity rotation and equal scales.
   uint32_t AddSpheres(const std::vector<Eigen::Vector3f>& centres, const std::vector<float>& radii);

@@ -65,15 +65,15 @@
 
 namespace smokegs {
 
-enum class AirlightMethod { kBrightest, kMean };  // He et al.'s brightest candidate | He-Zhang's mean
-enum class AirlightScope { kFrame, kScene };       // an A per image | one A for a folder
+enum class AirlightMethod { kBrightest, kMean };     // He et al.'s brightest candidate | He-Zhang's mean
+enum class AirlightScope { kFrame, kScene };         // an A per image | one A for a folder
 const EnumTable<AirlightMethod>& AirlightMethods();  // "brightest", "mean"
 const EnumTable<AirlightScope>& AirlightScopes();    // "frame", "scene"
 
 struct DehazeOptions {
-  int patch_size = 15;               // dark-channel patch (pixels, square)
-  double omega = 0.95;               // fraction of haze removed, (0, 1]
-  double airlight_fraction = 0.001;  // top fraction of dark-channel pixels (0.1 %)
+  int patch_size = 15;                                          // dark-channel patch (pixels, square)
+  double omega = 0.95;                                          // fraction of haze removed, (0, 1]
+  double airlight_fraction = 0.001;                             // top fraction of dark-channel pixels (0.1 %)
   AirlightMethod airlight_method = AirlightMethod::kBrightest;  // He et al. (or He-Zhang's mean)
   // Pixels whose dark channel or own darkest channel is at or above this are not airlight
   // candidates: clipped windows and lamps (near white in every channel) are brighter than
@@ -83,11 +83,11 @@ struct DehazeOptions {
   // "frame": A per image (the method). "scene": one smoke, one A for a folder: the per-channel
   // median of the frames' own estimates (DehazeFolder; a single image is its own scene).
   AirlightScope airlight_scope = AirlightScope::kFrame;
-  int guided_radius = 61;            // guided-filter radius r: window 2r+1
-  int guided_window = 0;             // > 0: explicit OpenCV-anchored box width (reference: 60)
-  double guided_eps = 1e-3;          // guided-filter regulariser (guide in [0,1])
-  double t_min = 0.1;                // lower bound of t in the recovery
-  double gamma = 0.5;                // J^gamma after recovery; 1 = off
+  int guided_radius = 61;    // guided-filter radius r: window 2r+1
+  int guided_window = 0;     // > 0: explicit OpenCV-anchored box width (reference: 60)
+  double guided_eps = 1e-3;  // guided-filter regulariser (guide in [0,1])
+  double t_min = 0.1;        // lower bound of t in the recovery
+  double gamma = 0.5;        // J^gamma after recovery; 1 = off
 
   // Throws Error naming the option ("Dehaze.omega ...") when a value is out of range.
   void Check() const;
@@ -100,9 +100,9 @@ struct DehazeOptions {
 using Airlight = std::array<float, 3>;  // RGB
 
 struct DehazeResult {
-  RgbImage J;      // recovered (and gamma-enhanced) image, [0,1]
-  FloatImage t;    // transmission used for the recovery: max(refined t, t_min)
-  Airlight A{};    // estimated airlight, RGB
+  RgbImage J;    // recovered (and gamma-enhanced) image, [0,1]
+  FloatImage t;  // transmission used for the recovery: max(refined t, t_min)
+  Airlight A{};  // estimated airlight, RGB
 };
 
 // min_c image^c / scale^c per pixel (scale = {1,1,1} for the plain dark channel).
@@ -112,24 +112,21 @@ FloatImage MinOverChannels(const RgbImage& image, const Airlight& scale = {1.f, 
 FloatImage DarkChannel(const RgbImage& image, int patch_size);
 
 // Airlight from the dark channel, per options.airlight_method / airlight_fraction.
-Airlight EstimateAirlight(const RgbImage& image, const FloatImage& dark,
-                          const DehazeOptions& options);
+Airlight EstimateAirlight(const RgbImage& image, const FloatImage& dark, const DehazeOptions& options);
 
 // Raw transmission 1 - omega * dark(I / A) (before refinement).
-FloatImage EstimateTransmission(const RgbImage& image, const Airlight& airlight,
-                                const DehazeOptions& options);
+FloatImage EstimateTransmission(const RgbImage& image, const Airlight& airlight, const DehazeOptions& options);
 
 // Grey guide 0.299 R + 0.587 G + 0.114 B.
 FloatImage GreyFromRgb(const RgbImage& image);
 
 // Guided-filter refinement of the raw transmission with the grey image as guide.
-FloatImage RefineTransmission(const RgbImage& image, const FloatImage& raw_transmission,
-                              const DehazeOptions& options);
+FloatImage RefineTransmission(const RgbImage& image, const FloatImage& raw_transmission, const DehazeOptions& options);
 
 // J = (I - A) / max(t, t_min) + A clipped to [0,1], then J^gamma (in the same pass; the
 // default gamma 1 leaves it linear). `t` is overwritten with max(t, t_min).
-RgbImage RecoverRadiance(const RgbImage& image, FloatImage* t, const Airlight& airlight,
-                         double t_min, double gamma = 1.0);
+RgbImage RecoverRadiance(const RgbImage& image, FloatImage* t, const Airlight& airlight, double t_min,
+                         double gamma = 1.0);
 
 // image <- image^gamma (values are expected in [0,1]).
 void ApplyGamma(RgbImage* image, double gamma);
@@ -147,8 +144,8 @@ struct DehazeWorkspace {
 // same-size frames nothing is allocated after the first (fresh pages are expensive:
 // see tests/bench/dehaze_bench.cc). Same output as Dehaze().
 // With `given_airlight`, A is not estimated (result->A = *given_airlight).
-void DehazeInto(const RgbImage& image, const DehazeOptions& options, DehazeResult* result,
-                DehazeWorkspace* workspace, const Airlight* given_airlight = nullptr);
+void DehazeInto(const RgbImage& image, const DehazeOptions& options, DehazeResult* result, DehazeWorkspace* workspace,
+                const Airlight* given_airlight = nullptr);
 
 // Per-channel median of per-frame airlights (the "scene" scope). Throws on an empty list.
 Airlight MedianAirlight(const std::vector<Airlight>& frames);

@@ -35,15 +35,14 @@ struct DehazeFolderOptions {
 };
 
 struct DehazeFolderSummary {
-  std::filesystem::path input_dir;              // the folder actually read
-  std::map<std::string, Airlight> airlight;     // file name -> A (RGB)
+  std::filesystem::path input_dir;           // the folder actually read
+  std::map<std::string, Airlight> airlight;  // file name -> A (RGB)
 };
 
 // image_path itself when it holds images, else image_path/train when that does;
 // throws Error naming the path otherwise.
 std::filesystem::path ResolveDehazeInputFolder(const std::filesystem::path& image_path);
 
-DehazeFolderSummary DehazeFolder(const DehazeFolderOptions& folder_options,
-                                 const DehazeOptions& options);
+DehazeFolderSummary DehazeFolder(const DehazeFolderOptions& folder_options, const DehazeOptions& options);
 
 }  // namespace smokegs

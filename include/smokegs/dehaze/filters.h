@@ -45,14 +45,12 @@ FloatImage BoxMean(const FloatImage& image, const FilterWindow& window);
 //   a = cov(I,p) / (var(I) + eps),  b = mean(p) - a mean(I),  q = mean(a) I + mean(b).
 // Fused: the four first-stage means are computed in one sweep and a, b are formed per row
 // without storing the means; the second sweep forms q directly.
-FloatImage GuidedFilter(const FloatImage& guide, const FloatImage& input,
-                        const FilterWindow& window, double eps);
+FloatImage GuidedFilter(const FloatImage& guide, const FloatImage& input, const FilterWindow& window, double eps);
 // The same into *output, with the a/b planes in caller-owned scratch: buffers of the
 // right size are reused, so repeated calls on same-size frames allocate nothing.
 // `output` must not alias guide or input.
-void GuidedFilterInto(const FloatImage& guide, const FloatImage& input,
-                      const FilterWindow& window, double eps, FloatImage* output,
-                      std::vector<float>* scratch_a, std::vector<float>* scratch_b);
+void GuidedFilterInto(const FloatImage& guide, const FloatImage& input, const FilterWindow& window, double eps,
+                      FloatImage* output, std::vector<float>* scratch_a, std::vector<float>* scratch_b);
 
 // Sets the size of *image, keeping its buffer when it already has that many pixels.
 void Reshape(FloatImage* image, int width, int height);
@@ -60,7 +58,6 @@ void Reshape(FloatImage* image, int width, int height);
 // The same filter through OpenCV contrib's cv::ximgproc::guidedFilter (window 2r+1,
 // BORDER_REFLECT, float). Kept for the speed comparison in tests/bench/dehaze_bench.cc
 // and as a cross-check in the tests; the pipeline uses GuidedFilter above.
-FloatImage GuidedFilterOpenCv(const FloatImage& guide, const FloatImage& input, int radius,
-                              double eps);
+FloatImage GuidedFilterOpenCv(const FloatImage& guide, const FloatImage& input, int radius, double eps);
 
 }  // namespace smokegs

@@ -35,8 +35,8 @@ struct Comparison {
   std::map<std::string, std::map<std::string, EvalSummary>> baselines;
   std::vector<std::string> notes;
 
-  std::vector<std::string> Scenes() const;    // ours' scenes, sorted
-  std::vector<std::string> Methods() const;   // baseline names, sorted
+  std::vector<std::string> Scenes() const;   // ours' scenes, sorted
+  std::vector<std::string> Methods() const;  // baseline names, sorted
 };
 
 // Our scenes: `path` is one eval file (scene = its folder's name, or `scene` if given)
@@ -47,9 +47,9 @@ std::map<std::string, EvalSummary> ReadOurResults(const std::filesystem::path& p
 // component that names one of `scenes` (case-insensitive) is the scene, the others
 // (split names train/test/val left out) form the method name.
 std::map<std::string, std::map<std::string, EvalSummary>> ReadBaselineTree(const std::filesystem::path& root,
-                                                                          const std::vector<std::string>& scenes,
-                                                                          const std::string& file_name,
-                                                                          std::vector<std::string>* notes);
+                                                                           const std::vector<std::string>& scenes,
+                                                                           const std::string& file_name,
+                                                                           std::vector<std::string>* notes);
 
 // Markdown table for one metric: scene rows + mean, columns ours | baselines... |
 // best baseline | ours - best. Means are over our scenes; a baseline missing a scene

@@ -26,10 +26,10 @@ class LpipsModel;
 
 struct EvalOptions {
   std::string ssim_window = "torchmetrics";  // torchmetrics (the benchmark's scorer) | inria | skimage
-  std::string lpips_model;               // ONNX file; empty = LPIPS not computed (null)
-  bool match_by_order = false;           // pair sorted file lists when no names match
-  bool allow_missing = false;            // references without a prediction are skipped, not errors
-  std::string scene_name;                // for eval_test.json (default: the reference's scene folder)
+  std::string lpips_model;                   // ONNX file; empty = LPIPS not computed (null)
+  bool match_by_order = false;               // pair sorted file lists when no names match
+  bool allow_missing = false;                // references without a prediction are skipped, not errors
+  std::string scene_name;                    // for eval_test.json (default: the reference's scene folder)
   void Check() const;
 };
 
@@ -59,7 +59,7 @@ struct EvalResult {
   std::optional<double> lpips;
   std::string ssim_description;
   std::string ssim_convention;  // the --Eval.ssim_window name: torchmetrics | inria | skimage
-  std::string lpips_model;  // empty when not computed
+  std::string lpips_model;      // empty when not computed
   std::string scene;
   std::vector<std::string> notes;
 };

@@ -36,8 +36,8 @@ struct SsimOptions {
   int window_size = 11;
   double gaussian_sigma = 1.5;
   Border border = Border::kZero;
-  bool crop_border = false;       // drop (window_size - 1) / 2 pixels per side before the mean
-  bool sample_covariance = false; // scale variances by N / (N - 1), N = window_size^2
+  bool crop_border = false;        // drop (window_size - 1) / 2 pixels per side before the mean
+  bool sample_covariance = false;  // scale variances by N / (N - 1), N = window_size^2
   double k1 = 0.01;
   double k2 = 0.03;
   double data_range = 1.0;

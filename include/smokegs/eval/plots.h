@@ -13,10 +13,10 @@ namespace smokegs {
 struct BarChart {
   std::string title;
   std::string y_label;
-  std::vector<std::string> groups;           // x axis (scenes)
-  std::vector<std::string> series;           // legend (methods); series 0 is highlighted
-  std::vector<std::vector<double>> values;   // [series][group]; NaN = missing (no bar)
-  void Check() const;                        // throws Error on ragged data
+  std::vector<std::string> groups;          // x axis (scenes)
+  std::vector<std::string> series;          // legend (methods); series 0 is highlighted
+  std::vector<std::vector<double>> values;  // [series][group]; NaN = missing (no bar)
+  void Check() const;                       // throws Error on ragged data
 };
 
 // Shared layout so the SVG and the PNG agree: y axis from 0 to a rounded maximum.
@@ -27,8 +27,8 @@ std::string BarChartSvg(const BarChart& chart, int width = 960, int height = 440
 std::string XmlEscape(const std::string& text);
 RgbImage RenderBarChart(const BarChart& chart, int width = 960, int height = 440);
 // Either path may be empty (skipped).
-void WriteBarChart(const BarChart& chart, const std::filesystem::path& svg_path,
-                   const std::filesystem::path& png_path, int width = 960, int height = 440);
+void WriteBarChart(const BarChart& chart, const std::filesystem::path& svg_path, const std::filesystem::path& png_path,
+                   int width = 960, int height = 440);
 
 struct StripPanel {
   std::string label;

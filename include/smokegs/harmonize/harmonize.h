@@ -38,8 +38,8 @@ struct ChannelStats {
 ChannelStats ComputeChannelStats(const LabImage& image);
 
 struct ReinhardOptions {
-  double alpha = 1.0;     // output = alpha * transferred + (1 - alpha) * source, in LAB
-  bool ab_only = false;   // transfer a and b only; keep the source's L
+  double alpha = 1.0;    // output = alpha * transferred + (1 - alpha) * source, in LAB
+  bool ab_only = false;  // transfer a and b only; keep the source's L
   // A source channel whose std is below this is only shifted (its scale is undefined).
   double min_stddev = 1e-6;
   void Check() const;
@@ -49,8 +49,7 @@ struct ReinhardOptions {
 LabImage ReinhardTransferLab(const LabImage& source, const ChannelStats& reference_stats,
                              const ReinhardOptions& options = {});
 // sRGB in, sRGB out (clipped to [0,1]).
-RgbImage ReinhardTransfer(const RgbImage& source, const RgbImage& reference,
-                          const ReinhardOptions& options = {});
+RgbImage ReinhardTransfer(const RgbImage& source, const RgbImage& reference, const ReinhardOptions& options = {});
 
 // Separable Gaussian blur, kernel radius ceil(truncate * sigma), edge pixels replicated
 // (like PIL's GaussianBlur the method used). sigma <= 0 returns the input unchanged.
@@ -61,8 +60,8 @@ RgbImage GaussianBlur(const RgbImage& image, double sigma, double truncate = 4.0
 // ---------------------------------------------------------------------------
 
 struct HarmonizeOptions {
-  double epsilon = 1e-7;        // floor before the log of the geometric mean
-  bool include_source = true;   // the source render is one of the K averaged renders
+  double epsilon = 1e-7;       // floor before the log of the geometric mean
+  bool include_source = true;  // the source render is one of the K averaged renders
   double alpha = 1.0;
   bool ab_only = false;
   double min_stddev = 1e-6;
@@ -72,9 +71,9 @@ struct HarmonizeOptions {
   // L*'s mean and std from the darkest averaged render instead of the reference (a/b
   // still from the reference); false = the paper's recipe.
   bool darkest_lightness = true;
-  double blur_sigma = 0.35;     // 0 = off
+  double blur_sigma = 0.35;  // 0 = off
   double blur_truncate = 4.0;
-  std::string format = "jpg";   // "jpg" or "png"
+  std::string format = "jpg";  // "jpg" or "png"
   int jpeg_quality = 95;
   int chroma_subsampling = 420;
   bool progressive = false;
@@ -93,18 +92,18 @@ double DonorContrastRatio(const RgbImage& source, const RgbImage& donor);
 // Reference, transfer and blur for one view (no file I/O). Donor images must have the
 // source's size. With no donors and include_source the reference is the source itself.
 // `kept`, when given, receives per donor whether it entered the reference.
-RgbImage HarmonizeView(const RgbImage& source, const std::vector<RgbImage>& donors,
-                       const HarmonizeOptions& options, std::vector<bool>* kept = nullptr);
+RgbImage HarmonizeView(const RgbImage& source, const std::vector<RgbImage>& donors, const HarmonizeOptions& options,
+                       std::vector<bool>* kept = nullptr);
 
 struct HarmonizedView {
-  std::string name;                       // output file name
+  std::string name;  // output file name
   std::filesystem::path source_path;
   std::vector<std::filesystem::path> donor_paths;
 };
 
 struct HarmonizeSummary {
   std::vector<HarmonizedView> views;
-  std::vector<std::string> notes;         // views skipped and why
+  std::vector<std::string> notes;  // views skipped and why
 };
 
 // Output file name of a source render: its name with every image extension removed
@@ -117,7 +116,7 @@ std::string HarmonizedFileName(const std::string& source_name, const std::string
 // is left out for the view and a note is added). Refuses to write into an input folder.
 HarmonizeSummary HarmonizeFolders(const std::filesystem::path& source_dir,
                                   const std::vector<std::filesystem::path>& donor_dirs,
-                                  const std::filesystem::path& output_dir,
-                                  const HarmonizeOptions& options, bool allow_missing = false);
+                                  const std::filesystem::path& output_dir, const HarmonizeOptions& options,
+                                  bool allow_missing = false);
 
 }  // namespace smokegs

@@ -47,8 +47,8 @@ class BinaryReader {
   uint64_t ReadCount(size_t min_record_bytes, const char* what) {
     const uint64_t n = Read<uint64_t>(what);
     if (min_record_bytes > 0 && n > remaining() / min_record_bytes) {
-      throw FileError(path_, std::string("corrupt: ") + what + " is " + std::to_string(n) +
-                                 " but only " + std::to_string(remaining()) + " bytes remain");
+      throw FileError(path_, std::string("corrupt: ") + what + " is " + std::to_string(n) + " but only " +
+                                 std::to_string(remaining()) + " bytes remain");
     }
     return n;
   }
@@ -78,8 +78,8 @@ class BinaryReader {
 
   void ExpectEnd() const {
     if (remaining() != 0) {
-      throw FileError(path_, "corrupt: " + std::to_string(remaining()) +
-                                 " unexpected trailing bytes after the last record");
+      throw FileError(path_,
+                      "corrupt: " + std::to_string(remaining()) + " unexpected trailing bytes after the last record");
     }
   }
 

@@ -118,8 +118,7 @@ void ParseImagesText(std::string_view bytes, const std::filesystem::path& source
 void ParsePoints3DText(std::string_view bytes, const std::filesystem::path& source, Reconstruction* model);
 
 // Writers create `dir` if needed and write each file atomically.
-void WriteReconstruction(const Reconstruction& model, const std::filesystem::path& dir,
-                         ModelFormat format);
+void WriteReconstruction(const Reconstruction& model, const std::filesystem::path& dir, ModelFormat format);
 void WriteReconstructionBinary(const Reconstruction& model, const std::filesystem::path& dir);
 void WriteReconstructionText(const Reconstruction& model, const std::filesystem::path& dir);
 

@@ -36,7 +36,8 @@ void CheckOutputNotInsideInput(const std::filesystem::path& output, const std::f
 
 // CheckOutputNotInsideInput for each input that names an existing folder; empty paths and
 // files (a transforms .json, a .ply) are skipped.
-void CheckOutputNotInsideInputFolders(const std::filesystem::path& output, std::initializer_list<std::filesystem::path> inputs);
+void CheckOutputNotInsideInputFolders(const std::filesystem::path& output,
+                                      std::initializer_list<std::filesystem::path> inputs);
 
 // Throws when `input` is `written_dir` (a folder an output step fills) or lies inside it,
 // so that the step would replace the input's files, naming both.

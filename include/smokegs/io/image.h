@@ -6,8 +6,8 @@
 
 #include <cmath>
 #include <cstdint>
-#include <limits>
 #include <filesystem>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -57,14 +57,13 @@ RgbImage ReadImage(const std::filesystem::path& path, ImageFileInfo* info = null
 void ReadImageSize(const std::filesystem::path& path, int* width, int* height);
 
 struct JpegOptions {
-  int quality = 95;          // 1..100
+  int quality = 95;              // 1..100
   int chroma_subsampling = 420;  // 444, 422 or 420
-  bool progressive = false;  // baseline by default
+  bool progressive = false;      // baseline by default
 };
 
 // Quantises to 8 bit (round half up, clamp to [0,1]) and writes a JPEG with libjpeg-turbo.
-void WriteJpeg(const std::filesystem::path& path, const RgbImage& image,
-               const JpegOptions& options = {});
+void WriteJpeg(const std::filesystem::path& path, const RgbImage& image, const JpegOptions& options = {});
 // PNG, 8 or 16 bit.
 void WritePng(const std::filesystem::path& path, const RgbImage& image, int bit_depth = 8);
 // By extension: .jpg/.jpeg -> WriteJpeg(default options), .png -> 8-bit PNG.
@@ -79,7 +78,7 @@ void WriteGreyPng(const std::filesystem::path& path, const FloatImage& image);
 // Conversions to OpenCV (CV_32FC3 in RGB channel order, CV_32FC1). The Mat copies.
 cv::Mat ToMat(const RgbImage& image);
 cv::Mat ToMat(const FloatImage& image);
-RgbImage RgbFromMat(const cv::Mat& mat);    // CV_32FC3 RGB order
+RgbImage RgbFromMat(const cv::Mat& mat);      // CV_32FC3 RGB order
 FloatImage FloatFromMat(const cv::Mat& mat);  // CV_32FC1
 
 // 8-bit quantisation used by every 8-bit writer: round(clamp(v,0,1)*255).

@@ -15,8 +15,8 @@ namespace smokegs {
 enum class PlyType { kInt8, kUint8, kInt16, kUint16, kInt32, kUint32, kFloat32, kFloat64 };
 
 bool ParsePlyType(const std::string& name, PlyType* type);  // "uchar", "float32", ...; false if unknown
-size_t PlyTypeSize(PlyType type);                            // bytes
-std::string PlyTypeName(PlyType type);                       // "uchar", "float", "double", ...
+size_t PlyTypeSize(PlyType type);                           // bytes
+std::string PlyTypeName(PlyType type);                      // "uchar", "float", "double", ...
 
 struct PlyProperty {
   std::string name;

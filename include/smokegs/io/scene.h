@@ -24,12 +24,12 @@ struct SfmPoint {
 
 struct Scene {
   std::filesystem::path root;
-  std::vector<View> train_views;              // image_path -> the (smoky) training frame
+  std::vector<View> train_views;                         // image_path -> the (smoky) training frame
   std::vector<std::filesystem::path> train_clean_paths;  // val/<name> per train view, or empty
-  std::vector<View> test_views;               // image_path -> clean test image if present
-  std::vector<SfmPoint> points;               // from sparse/0 when present
-  std::optional<Reconstruction> sparse;       // the model the train views came from, if any
-  std::vector<std::string> notes;             // what the loader decided (model choice, skips)
+  std::vector<View> test_views;                          // image_path -> clean test image if present
+  std::vector<SfmPoint> points;                          // from sparse/0 when present
+  std::optional<Reconstruction> sparse;                  // the model the train views came from, if any
+  std::vector<std::string> notes;                        // what the loader decided (model choice, skips)
 
   bool HasCleanTrain() const { return !train_clean_paths.empty(); }
   bool HasTestImages() const;
@@ -52,8 +52,7 @@ Scene LoadTransformsScene(const std::filesystem::path& json_path);
 
 // Loads any of the above from the usual CLI options: scene_path (RealX3D) or
 // image_path + input_path (COLMAP model or transforms .json).
-Scene LoadSceneFromOptions(const std::string& scene_path, const std::string& image_path,
-                           const std::string& input_path);
+Scene LoadSceneFromOptions(const std::string& scene_path, const std::string& image_path, const std::string& input_path);
 
 // Views of any camera set: a COLMAP model folder, a transforms JSON, or a RealX3D scene
 // (its test split). Used by render-like commands.

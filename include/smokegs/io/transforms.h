@@ -43,8 +43,7 @@ void WriteTransforms(const Transforms& transforms, const std::filesystem::path& 
 // Views in OpenCV convention; image_path resolved next to the JSON (extension guessed
 // when the file_path has none). Missing images are skipped with a warning line appended
 // to *warnings, or throw when options.require_images.
-std::vector<View> ViewsFromTransforms(const Transforms& transforms,
-                                      const std::filesystem::path& json_path,
+std::vector<View> ViewsFromTransforms(const Transforms& transforms, const std::filesystem::path& json_path,
                                       const TransformsReadOptions& options = {},
                                       std::vector<std::string>* warnings = nullptr);
 
@@ -56,7 +55,6 @@ void OpenGlC2WToOpenCvPose(const Eigen::Matrix4d& c2w, Eigen::Matrix3d* R, Eigen
 // (one PINHOLE camera per distinct intrinsics, image ids 1..N in frame order, no points).
 Transforms TransformsFromViews(const std::vector<View>& views, const std::string& path_prefix = "");
 Reconstruction ReconstructionFromViews(const std::vector<View>& views);
-std::vector<View> ViewsFromReconstruction(const Reconstruction& model,
-                                          const std::filesystem::path& image_dir = {});
+std::vector<View> ViewsFromReconstruction(const Reconstruction& model, const std::filesystem::path& image_dir = {});
 
 }  // namespace smokegs

@@ -18,11 +18,11 @@ struct PinholeCamera {
 };
 
 struct View {
-  std::string name;                   // image file name as in the model ("0016.JPG")
+  std::string name;  // image file name as in the model ("0016.JPG")
   PinholeCamera camera;
   Eigen::Matrix3d R = Eigen::Matrix3d::Identity();  // world -> camera rotation
   Eigen::Vector3d t = Eigen::Vector3d::Zero();      // world -> camera translation
-  std::filesystem::path image_path;   // where the pixels are (may be empty)
+  std::filesystem::path image_path;                 // where the pixels are (may be empty)
 
   Eigen::Vector3d Center() const { return -R.transpose() * t; }
 };

@@ -15,8 +15,8 @@ namespace smokegs::pipeline {
 std::vector<std::filesystem::path> FindScenes(const std::filesystem::path& root);
 
 // Workspace of a scene: workspace_root/<path of the scene relative to scenes_root>.
-std::filesystem::path SceneWorkspace(const std::filesystem::path& scenes_root, const std::filesystem::path& workspace_root,
-                                     const std::filesystem::path& scene);
+std::filesystem::path SceneWorkspace(const std::filesystem::path& scenes_root,
+                                     const std::filesystem::path& workspace_root, const std::filesystem::path& scene);
 
 struct BatchOptions {
   std::string scenes_root, workspace_root;

@@ -21,26 +21,26 @@
 
 namespace smokegs::pipeline {
 
-enum class PoseSource { kGiven, kSfm };  // the given cameras | COLMAP SfM on the dehazed frames, Sim3 to them
+enum class PoseSource { kGiven, kSfm };      // the given cameras | COLMAP SfM on the dehazed frames, Sim3 to them
 enum class RefineMode { kAuto, kOn, kOff };  // auto: on with SfM poses
 const EnumTable<PoseSource>& PoseSources();  // "given", "sfm"
 const EnumTable<RefineMode>& RefineModes();  // "auto", "on", "off"
 
 struct PipelineOptions {
-  std::string scene_path;       // RealX3D scene, or:
-  std::string image_path;       // COLMAP workspace: smoky images
-  std::string input_path;       //   + model (folder) of those images
-  std::string reference_path;   // COLMAP workspace: optional clean references (file names as the images)
+  std::string scene_path;      // RealX3D scene, or:
+  std::string image_path;      // COLMAP workspace: smoky images
+  std::string input_path;      //   + model (folder) of those images
+  std::string reference_path;  // COLMAP workspace: optional clean references (file names as the images)
   std::string workspace_path;
   PoseSource poses = PoseSource::kGiven;
   RefineMode refine = RefineMode::kAuto;
   std::vector<std::string> donors = splat::DonorBranchNames();  // every donor of the branch table
-  std::vector<std::string> baselines;  // vanilla (+ oracle when clean frames exist), oracle
-  int iterations = 5000;        // source model and baselines (the method's 5,000)
-  int donor_iterations = 1000;  // each donor (the authors' donor recipe)
-  std::string lpips_model;      // ONNX for LPIPS in the evaluation (empty: LPIPS null)
-  std::string from_stage;       // restart point (that stage and every later one rerun)
-  int checkpoint_every = 250;   // trainers' checkpoint period (resume granularity)
+  std::vector<std::string> baselines;                           // vanilla (+ oracle when clean frames exist), oracle
+  int iterations = 5000;                                        // source model and baselines (the method's 5,000)
+  int donor_iterations = 1000;                                  // each donor (the authors' donor recipe)
+  std::string lpips_model;                                      // ONNX for LPIPS in the evaluation (empty: LPIPS null)
+  std::string from_stage;                                       // restart point (that stage and every later one rerun)
+  int checkpoint_every = 250;                                   // trainers' checkpoint period (resume granularity)
   // Stage options by section ("Train" -> {"--Train.seed", "3", ...}).
   std::map<std::string, std::vector<std::string>> pass_through;
   void Check() const;

@@ -31,12 +31,12 @@ ProcessStatus RunLogged(const std::vector<std::string>& argv, const std::filesys
                         const std::function<void(std::string_view)>& echo = {});
 
 struct Stage {
-  std::string name;                                // folder under the workspace
-  std::vector<std::vector<std::string>> commands;  // `smokegs` sub-command argvs (no program)
+  std::string name;                                                  // folder under the workspace
+  std::vector<std::vector<std::string>> commands;                    // `smokegs` sub-command argvs (no program)
   std::function<void(const std::filesystem::path& dir)> in_process;  // run after the commands
-  std::vector<std::string> depends_on;             // names of earlier stages
-  std::vector<std::filesystem::path> inputs;       // outside inputs, hashed by content
-  std::string summary;                             // one line for progress and the report
+  std::vector<std::string> depends_on;                               // names of earlier stages
+  std::vector<std::filesystem::path> inputs;                         // outside inputs, hashed by content
+  std::string summary;                                               // one line for progress and the report
 };
 
 struct StageRecord {

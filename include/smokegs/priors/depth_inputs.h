@@ -38,5 +38,4 @@ std::optional<std::filesystem::path> FindDepthTiff(const std::filesystem::path& 
 // thresholds, active SH degree), zeroed where the accumulated alpha < min_alpha.
 FloatImage RenderModelDepth(const splat::GaussianModel& model, const View& view, float min_alpha);
 
-
 }  // namespace smokegs::priors

@@ -33,7 +33,6 @@ class DepthErrorAccumulator {
 // Dense maps of the same size; throws Error when the sizes differ.
 DepthErrorAccumulator CompareDepthMaps(const FloatImage& predicted, const FloatImage& reference);
 // Predicted map sampled at each sample's pixel floor(u), floor(v).
-DepthErrorAccumulator CompareDepthAtSamples(const FloatImage& predicted,
-                                            const std::vector<DepthSample>& samples);
+DepthErrorAccumulator CompareDepthAtSamples(const FloatImage& predicted, const std::vector<DepthSample>& samples);
 
 }  // namespace smokegs::priors

@@ -15,14 +15,14 @@
 namespace smokegs::priors {
 
 struct DepthPriorFolderOptions {
-  std::string model_path;   // model folder or .ply (needed without mesh_path)
-  std::string mesh_path;    // a triangle mesh to ray cast instead of the Gaussians
-  std::string input_path;   // cameras: COLMAP model, transforms .json or RealX3D scene
+  std::string model_path;  // model folder or .ply (needed without mesh_path)
+  std::string mesh_path;   // a triangle mesh to ray cast instead of the Gaussians
+  std::string input_path;  // cameras: COLMAP model, transforms .json or RealX3D scene
   std::string output_path;
   std::string split = "train";  // of a RealX3D scene
   EllipsoidOptions ellipsoid;
-  bool write_sparse = true;     // sparse_depth/ from the COLMAP points when present
-  void Check() const;           // throws Error
+  bool write_sparse = true;  // sparse_depth/ from the COLMAP points when present
+  void Check() const;        // throws Error
 };
 
 struct DepthPriorFolderSummary {

@@ -20,8 +20,8 @@ struct DepthSample {
 // Points observed by `image_id` projected with `view` (normally model.ViewOf(image_id));
 // those behind the camera (z <= min_depth) or outside the image are dropped. Each
 // point appears once even if observed twice. Throws Error on an unknown image id.
-std::vector<DepthSample> ProjectTrackPoints(const Reconstruction& model, uint32_t image_id,
-                                            const View& view, float min_depth = 1e-6f);
+std::vector<DepthSample> ProjectTrackPoints(const Reconstruction& model, uint32_t image_id, const View& view,
+                                            float min_depth = 1e-6f);
 
 // Rasterises samples to a width x height map: pixel floor(u), floor(v) gets the nearest
 // sample's z; 0 elsewhere.

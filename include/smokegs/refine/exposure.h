@@ -48,8 +48,7 @@ struct ExposureFit {
 // Throws smokegs::Error naming `what` when an image is empty, the sizes differ, a channel
 // has fewer than min_samples usable samples, or the source is flat in a channel (the
 // gain is then unobservable).
-ExposureFit FitAffineExposure(const RgbImage& source, const RgbImage& target,
-                              const ExposureFitOptions& options = {},
+ExposureFit FitAffineExposure(const RgbImage& source, const RgbImage& target, const ExposureFitOptions& options = {},
                               const FloatImage* mask = nullptr, const std::string& what = "exposure fit");
 
 // A donor render aligned to the source render: the fit of donor -> source and the donor
@@ -58,8 +57,7 @@ struct DonorAlignment {
   ExposureFit fit;
   RgbImage aligned;
 };
-DonorAlignment AlignDonorExposure(const RgbImage& donor, const RgbImage& source,
-                                  const ExposureFitOptions& options = {},
+DonorAlignment AlignDonorExposure(const RgbImage& donor, const RgbImage& source, const ExposureFitOptions& options = {},
                                   const std::string& what = "donor");
 
 // JSON table {"<name>": {"gain": [r,g,b], "bias": [r,g,b], ...}} written atomically.

@@ -39,33 +39,31 @@ struct PhotometricRefineOptions {
   std::string loss = "huber";  // huber, cauchy or none, per pixel on the RGB residual norm
   double loss_scale = 0.05;    // intensity units
   RefineJacobian jacobian = RefineJacobian::kNumeric;
-  double rotation_step = 1e-3;       // numeric: central-difference step (rad) at full resolution
-  double translation_step = 1e-3;    // numeric: step as a fraction of the mean view depth
+  double rotation_step = 1e-3;     // numeric: central-difference step (rad) at full resolution
+  double translation_step = 1e-3;  // numeric: step as a fraction of the mean view depth
   // Target pixels within clip_margin of 0 or 1 in any channel are left out (clipped).
   double clip_margin = 0.002;
   splat::RenderOptions render;  // sh_degree is capped at what the model stores
-  void Check() const;  // throws smokegs::Error
+  void Check() const;           // throws smokegs::Error
 };
 
 struct ViewRefinement {
   Eigen::Matrix3d R = Eigen::Matrix3d::Identity();  // refined world -> camera
   Eigen::Vector3d t = Eigen::Vector3d::Zero();
-  Exposure exposure;                    // target ~ gain * render + bias
+  Exposure exposure;  // target ~ gain * render + bias
   // Full resolution, mean per used pixel of 1/2 rho(|r|^2), at the start and the end.
   double initial_cost = 0, final_cost = 0;
   double initial_psnr = 0, final_psnr = 0;  // exposure-applied render vs target (dB)
-  int iterations = 0;                   // solver iterations over all levels
-  int renders = 0;                      // forward renders (numeric) / render+backward (analytic)
-  double rotation_change_deg = 0;       // |refined vs initial| orientation
-  double translation_change = 0;        // |refined vs initial| camera centre
+  int iterations = 0;                       // solver iterations over all levels
+  int renders = 0;                          // forward renders (numeric) / render+backward (analytic)
+  double rotation_change_deg = 0;           // |refined vs initial| orientation
+  double translation_change = 0;            // |refined vs initial| camera centre
 };
 
 // Throws smokegs::Error naming view.name when the target is empty or its size differs
 // from the camera, the model is empty, or the model covers too little of the view.
-ViewRefinement RefineViewPhotometric(const splat::GaussianParams& gaussians, const View& view,
-                                     const RgbImage& target,
-                                     const PhotometricRefineOptions& options,
-                                     const Exposure& initial_exposure = {});
+ViewRefinement RefineViewPhotometric(const splat::GaussianParams& gaussians, const View& view, const RgbImage& target,
+                                     const PhotometricRefineOptions& options, const Exposure& initial_exposure = {});
 
 // SO(3) exponential map and its left Jacobian (Exp(w + dw) ~ Exp(J_l(w) dw) Exp(w)).
 Eigen::Matrix3d ExpSO3(const Eigen::Vector3d& w);
@@ -74,8 +72,7 @@ Eigen::Matrix3d LeftJacobianSO3(const Eigen::Vector3d& w);
 // For tests: the robust cost (Ceres' 1/2 sum rho) of a view at exposure-space parameters
 // x = (w, v, gain[3], bias[3]) around (R0, t0) at full resolution, and its analytic
 // gradient (rasterizer backward) when gradient != null.
-double PhotometricCost(const splat::GaussianParams& gaussians, const View& view,
-                       const RgbImage& target, const PhotometricRefineOptions& options,
-                       const double x[12], double gradient[12]);
+double PhotometricCost(const splat::GaussianParams& gaussians, const View& view, const RgbImage& target,
+                       const PhotometricRefineOptions& options, const double x[12], double gradient[12]);
 
 }  // namespace smokegs::refine

@@ -18,13 +18,13 @@
 namespace smokegs::refine {
 
 struct RefineCamerasOptions {
-  std::string model_path;                         // trained model folder or .ply
-  std::string scene_path;                         // a RealX3D scene, or:
-  std::string image_path, input_path;             //   frames + their COLMAP model / transforms
+  std::string model_path;              // trained model folder or .ply
+  std::string scene_path;              // a RealX3D scene, or:
+  std::string image_path, input_path;  //   frames + their COLMAP model / transforms
   std::string output_path;
-  std::vector<std::string> images;                // only these views (empty: every training view)
-  PhotometricRefineOptions photometric;           // render.sh_degree is taken from the model
-  void Check() const;                             // throws Error
+  std::vector<std::string> images;       // only these views (empty: every training view)
+  PhotometricRefineOptions photometric;  // render.sh_degree is taken from the model
+  void Check() const;                    // throws Error
 };
 
 struct RefineCamerasSummary {

@@ -23,9 +23,7 @@ struct Sim3 {
   Eigen::Matrix3d rotation = Eigen::Matrix3d::Identity();
   Eigen::Vector3d translation = Eigen::Vector3d::Zero();
 
-  Eigen::Vector3d operator*(const Eigen::Vector3d& x) const {
-    return scale * (rotation * x) + translation;
-  }
+  Eigen::Vector3d operator*(const Eigen::Vector3d& x) const { return scale * (rotation * x) + translation; }
   Sim3 Inverse() const;
   Eigen::Matrix4d Matrix() const;
 };
@@ -34,14 +32,12 @@ struct Sim3 {
 // either is (near) collinear: singular values s2 <= collinear_ratio * s1 of the centred
 // points (the rotation about the line is then unobservable). `what` names the data in
 // the message.
-void CheckSim3Observable(const std::vector<Eigen::Vector3d>& src,
-                         const std::vector<Eigen::Vector3d>& dst, double collinear_ratio,
-                         const std::string& what);
+void CheckSim3Observable(const std::vector<Eigen::Vector3d>& src, const std::vector<Eigen::Vector3d>& dst,
+                         double collinear_ratio, const std::string& what);
 
 // Least-squares similarity dst ~ S * src (Umeyama 1991, reflection-safe). Checks
 // observability first (collinear_ratio 1e-3).
-Sim3 EstimateSim3Umeyama(const std::vector<Eigen::Vector3d>& src,
-                         const std::vector<Eigen::Vector3d>& dst);
+Sim3 EstimateSim3Umeyama(const std::vector<Eigen::Vector3d>& src, const std::vector<Eigen::Vector3d>& dst);
 
 struct Sim3AlignmentOptions {
   // Inlier threshold on |S * src - dst| in target units; <= 0: max_error_fraction times
@@ -63,14 +59,13 @@ struct Sim3AlignmentResult {
   std::vector<double> errors;   // |S * src_i - dst_i| per match
   std::vector<uint8_t> inlier;  // errors[i] <= max_error
   size_t num_inliers = 0;
-  double rms_inliers = 0;       // RMS error over inliers
-  double rms_all = 0;           // RMS error over all matches
+  double rms_inliers = 0;                   // RMS error over inliers
+  double rms_all = 0;                       // RMS error over all matches
   double initial_cost = 0, final_cost = 0;  // Ceres robust cost (first / last round)
   int iterations = 0;
 };
 
-Sim3AlignmentResult AlignPointSets(const std::vector<Eigen::Vector3d>& src,
-                                   const std::vector<Eigen::Vector3d>& dst,
+Sim3AlignmentResult AlignPointSets(const std::vector<Eigen::Vector3d>& src, const std::vector<Eigen::Vector3d>& dst,
                                    const Sim3AlignmentOptions& options = {});
 
 // Camera centres of `model` images and of `reference` views with the same name (exact
@@ -81,8 +76,7 @@ struct CameraCorrespondence {
   uint32_t image_id = 0;
   Eigen::Vector3d model_center, reference_center;
 };
-std::vector<CameraCorrespondence> MatchCamerasByName(const Reconstruction& model,
-                                                     const std::vector<View>& reference);
+std::vector<CameraCorrespondence> MatchCamerasByName(const Reconstruction& model, const std::vector<View>& reference);
 
 // Moves a reconstruction by S: points X' = S X, camera centres C' = S C, orientations
 // R' = R S.rotation^T, translations t' = scale t - R' S.translation (images unchanged).
@@ -95,7 +89,6 @@ struct ModelAlignment {
 // Aligns `model` to `reference` by matched camera centres; throws Error naming
 // `model_name` when fewer than 3 cameras match or the centres are collinear.
 ModelAlignment AlignModelToCameras(const Reconstruction& model, const std::vector<View>& reference,
-                                   const Sim3AlignmentOptions& options,
-                                   const std::string& model_name);
+                                   const Sim3AlignmentOptions& options, const std::string& model_name);
 
 }  // namespace smokegs::refine

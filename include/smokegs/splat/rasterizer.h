@@ -61,12 +61,12 @@ struct GaussianParams {
 };
 
 struct RenderOptions {
-  int sh_degree = 3;                       // degree in use, <= sqrt(sh_stride) - 1
+  int sh_degree = 3;  // degree in use, <= sqrt(sh_stride) - 1
   float background[3] = {0, 0, 0};
-  float near_plane = 0.01f;                // cull z < near_plane
-  float low_pass = 0.3f;                   // added to the 2D covariance diagonal (px^2)
-  bool mip_filter = false;                 // Mip-Splatting 2D filter: opacity *=
-                                           //   sqrt(det(S2) / det(S2 + low_pass I))
+  float near_plane = 0.01f;  // cull z < near_plane
+  float low_pass = 0.3f;     // added to the 2D covariance diagonal (px^2)
+  bool mip_filter = false;   // Mip-Splatting 2D filter: opacity *=
+                             //   sqrt(det(S2) / det(S2 + low_pass I))
   // Thresholds of the compositing rule (defaults = 3DGS). Tests relax them to make the
   // rendered function smooth for finite differences.
   float sigma_cutoff = 3.0f;
@@ -78,14 +78,14 @@ struct RenderOptions {
 
 // One projected Gaussian as the blend kernels read it (one cache line).
 struct alignas(64) Splat {
-  float mx, my;        // 2D mean (continuous image coordinates)
-  float ca, cb, cc;    // conic = inverse dilated 2D covariance [[ca, cb], [cb, cc]]
-  float opacity;       // sigmoid(logit) (* mip compensation)
-  float r, g, b;       // colour from SH (+0.5, clamped at 0)
-  float z;             // view depth
-  float ey;            // vertical half-extent of the contributing ellipse (px, padded)
-  float sxx, sxy, syy; // dilated 2D covariance
-  float k;             // effective cutoff in sigmas (<= sigma_cutoff, from min_alpha)
+  float mx, my;         // 2D mean (continuous image coordinates)
+  float ca, cb, cc;     // conic = inverse dilated 2D covariance [[ca, cb], [cb, cc]]
+  float opacity;        // sigmoid(logit) (* mip compensation)
+  float r, g, b;        // colour from SH (+0.5, clamped at 0)
+  float z;              // view depth
+  float ey;             // vertical half-extent of the contributing ellipse (px, padded)
+  float sxx, sxy, syy;  // dilated 2D covariance
+  float k;              // effective cutoff in sigmas (<= sigma_cutoff, from min_alpha)
   float pad;
 };
 
@@ -96,46 +96,44 @@ struct RasterContext {
   std::vector<float> alpha;  // [H][W]   accumulated alpha = 1 - T_final
   std::vector<float> depth;  // [H][W]   expected view depth
   // ---- per-Gaussian screen-space data from Project (length N; for densification) ----
-  std::vector<int32_t> radii;   // ceil(3 sqrt(lambda_max)) px; 0 = culled / not drawn
-  std::vector<float> means2d;   // [N][2]
+  std::vector<int32_t> radii;      // ceil(3 sqrt(lambda_max)) px; 0 = culled / not drawn
+  std::vector<float> means2d;      // [N][2]
   std::vector<float> view_depths;  // [N] view z (valid where radii > 0)
   // ---- statistics of the last Blend ----
-  size_t num_visible = 0;       // Gaussians with at least one tile
-  size_t num_pairs = 0;         // (tile, Gaussian) pairs
-  uint64_t tile_evals = 0;      // sum over tiles of (list entries processed) * 256
-  uint64_t row_evals = 0;       // Gaussian-pixel evaluations actually executed (16/row)
+  size_t num_visible = 0;   // Gaussians with at least one tile
+  size_t num_pairs = 0;     // (tile, Gaussian) pairs
+  uint64_t tile_evals = 0;  // sum over tiles of (list entries processed) * 256
+  uint64_t row_evals = 0;   // Gaussian-pixel evaluations actually executed (16/row)
 
   // ---- internal (saved for Backward) ----
   Camera camera;
   RenderOptions options;
   size_t count = 0;
   int tiles_x = 0, tiles_y = 0;
-  std::vector<Splat> splats;            // [N] by Gaussian id
-  std::vector<uint32_t> tile_count;     // [N] tiles per Gaussian
-  std::vector<uint32_t> sorted;         // visible ids, front to back
+  std::vector<Splat> splats;         // [N] by Gaussian id
+  std::vector<uint32_t> tile_count;  // [N] tiles per Gaussian
+  std::vector<uint32_t> sorted;      // visible ids, front to back
   std::vector<uint32_t> sort_tmp;
   std::vector<uint32_t> keys, keys_tmp;
-  std::vector<uint64_t> pair_offset;    // [visible + 1] by depth rank
-  std::vector<uint32_t> pair_tile;      // [pairs] Gaussian-major (rank order)
-  std::vector<uint32_t> pair_pos;       // [pairs] position of the pair in tile_list
-  std::vector<uint32_t> tile_start;     // [tiles + 1]
-  std::vector<uint32_t> tile_list;      // [pairs] Gaussian ids, tile-major, front to back
-  std::vector<uint32_t> chunk_counts;   // binning scratch
-  std::vector<float> final_T;           // [H][W]
-  std::vector<float> weight_sum;        // [H][W] sum of blend weights
-  std::vector<uint32_t> last_contrib;   // [H][W] 1 + list index of the last applied one
-  std::vector<uint32_t> tile_processed; // [tiles] list entries processed (fwd)
-  std::vector<uint64_t> tile_row_evals; // [tiles]
-  std::vector<float> pair_grads;        // [pairs][kPairGrads] backward scratch
+  std::vector<uint64_t> pair_offset;     // [visible + 1] by depth rank
+  std::vector<uint32_t> pair_tile;       // [pairs] Gaussian-major (rank order)
+  std::vector<uint32_t> pair_pos;        // [pairs] position of the pair in tile_list
+  std::vector<uint32_t> tile_start;      // [tiles + 1]
+  std::vector<uint32_t> tile_list;       // [pairs] Gaussian ids, tile-major, front to back
+  std::vector<uint32_t> chunk_counts;    // binning scratch
+  std::vector<float> final_T;            // [H][W]
+  std::vector<float> weight_sum;         // [H][W] sum of blend weights
+  std::vector<uint32_t> last_contrib;    // [H][W] 1 + list index of the last applied one
+  std::vector<uint32_t> tile_processed;  // [tiles] list entries processed (fwd)
+  std::vector<uint64_t> tile_row_evals;  // [tiles]
+  std::vector<float> pair_grads;         // [pairs][kPairGrads] backward scratch
 };
 
-void Project(const GaussianParams& params, const Camera& camera, const RenderOptions& options,
-             RasterContext& ctx);
+void Project(const GaussianParams& params, const Camera& camera, const RenderOptions& options, RasterContext& ctx);
 void Bin(RasterContext& ctx);
 void Blend(RasterContext& ctx);
 // Project + Bin + Blend.
-void Render(const GaussianParams& params, const Camera& camera, const RenderOptions& options,
-            RasterContext& ctx);
+void Render(const GaussianParams& params, const Camera& camera, const RenderOptions& options, RasterContext& ctx);
 
 // Gradients of the loss w.r.t. the outputs; any may be null (= zero). Sizes as the outputs.
 struct OutputGrads {
@@ -166,9 +164,8 @@ struct BackwardOptions {
   bool camera_grad = true;
 };
 
-void Backward(const GaussianParams& params, const Camera& camera, const RenderOptions& options,
-              RasterContext& ctx, const OutputGrads& out_grads, GaussianGrads& grads,
-              const BackwardOptions& backward_options = {});
+void Backward(const GaussianParams& params, const Camera& camera, const RenderOptions& options, RasterContext& ctx,
+              const OutputGrads& out_grads, GaussianGrads& grads, const BackwardOptions& backward_options = {});
 
 // exp(x) for x in [-87, 0] (clamped below), vectorisable; max relative error <= 3e-7
 // (checked in tests against std::exp). Exposed for the tests.

@@ -10,13 +10,13 @@ namespace smokegs::splat {
 
 // Scratch reused between calls (no allocation after warm-up).
 struct SsimWorkspace {
-  std::vector<float> planes;      // planar working buffers
-  std::vector<double> row_sums;   // per-row SSIM sums (fixed-order reduction)
+  std::vector<float> planes;     // planar working buffers
+  std::vector<double> row_sums;  // per-row SSIM sums (fixed-order reduction)
 };
 
 // x, y: [H][W][3] interleaved. Returns mean SSIM. When d_x is non-null it receives
 // d(mean SSIM)/dx scaled by `grad_scale` and ADDED to d_x ([H][W][3]).
-double Ssim(const float* x, const float* y, int width, int height, SsimWorkspace& ws,
-            float* d_x = nullptr, float grad_scale = 1.f);
+double Ssim(const float* x, const float* y, int width, int height, SsimWorkspace& ws, float* d_x = nullptr,
+            float grad_scale = 1.f);
 
 }  // namespace smokegs::splat

@@ -49,7 +49,6 @@ std::vector<float> MeanNeighbourDistanceBruteForce(const std::vector<float>& xyz
 
 // `count` Gaussians uniformly in the axis-aligned box [lo, hi], random colours, isotropic
 // scale from the mean spacing (volume / count)^(1/3), opacity 0.1. Deterministic in seed.
-GaussianModel RandomModel(size_t count, const float lo[3], const float hi[3], int max_sh_degree,
-                          uint64_t seed);
+GaussianModel RandomModel(size_t count, const float lo[3], const float hi[3], int max_sh_degree, uint64_t seed);
 
 }  // namespace smokegs::splat

@@ -20,22 +20,22 @@ namespace smokegs::splat {
 struct TrainRunOptions {
   // Inputs: a RealX3D scene, or an image folder with a COLMAP model / transforms JSON.
   std::string scene_path, image_path, input_path;
-  std::string output_path;                   // the model folder (created)
-  bool resume = false;                       // continue from OUT/checkpoint.bin when present
-  std::vector<std::string> exclude_images;   // training views kept out (become test views)
-  int test_every = 0;                        // > 0: every N-th training view is a test view
-  int log_every = 10;                        // steps between train_log.jsonl lines
-  int eval_every = 1000;                     // steps between test-view evaluations (0: at the end)
-  int checkpoint_every = 1000;               // 0: none
-  int stop_at = 0;                           // > 0: stop after this step, checkpoint only
-  bool clean_targets = false;                // RealX3D: train on the clean val/ frames
-  std::string target_path;                   // folder of replacement targets (same names)
-  int random_points = 100000;                // initial Gaussians when the scene has no points
+  std::string output_path;                  // the model folder (created)
+  bool resume = false;                      // continue from OUT/checkpoint.bin when present
+  std::vector<std::string> exclude_images;  // training views kept out (become test views)
+  int test_every = 0;                       // > 0: every N-th training view is a test view
+  int log_every = 10;                       // steps between train_log.jsonl lines
+  int eval_every = 1000;                    // steps between test-view evaluations (0: at the end)
+  int checkpoint_every = 1000;              // 0: none
+  int stop_at = 0;                          // > 0: stop after this step, checkpoint only
+  bool clean_targets = false;               // RealX3D: train on the clean val/ frames
+  std::string target_path;                  // folder of replacement targets (same names)
+  int random_points = 100000;               // initial Gaussians when the scene has no points
   int sh_degree = 3;
   // Donor priors: pseudo-clean folders (geometric mean when several) and depth priors.
   std::vector<std::string> pseudo_clean_dirs;
   std::string depth_prior_path, sparse_depth_path;
-  TrainOptions train;                        // the trainer's options (schedule already derived)
+  TrainOptions train;  // the trainer's options (schedule already derived)
   // The command line's option values, recorded in options.json under "options".
   std::map<std::string, std::string> recorded_options;
 
@@ -45,24 +45,24 @@ struct TrainRunOptions {
 // What one step did, for a progress display (the caller decides what to print).
 struct TrainStepReport {
   int step = 0, iterations = 0;
-  double loss = 0, psnr = 0;         // means over the steps since the last log line
+  double loss = 0, psnr = 0;  // means over the steps since the last log line
   size_t num_gaussians = 0;
   double it_per_s = 0, eta_s = 0;
-  bool evaluated = false;            // test views were evaluated at this step
-  double test_psnr = std::nan("");   // the latest evaluation (NaN: none yet / no test views)
+  bool evaluated = false;           // test views were evaluated at this step
+  double test_psnr = std::nan("");  // the latest evaluation (NaN: none yet / no test views)
   bool last = false;
 };
 
 struct TrainProgress {
-  std::function<void(const std::string&)> note;     // one-line messages ("train: ...")
+  std::function<void(const std::string&)> note;      // one-line messages ("train: ...")
   std::function<void(const TrainStepReport&)> step;  // after every step
 };
 
 struct TrainRunResult {
-  bool stopped = false;              // stop_at reached: only the checkpoint was written
+  bool stopped = false;  // stop_at reached: only the checkpoint was written
   int step = 0;
   size_t num_gaussians = 0;
-  size_t eval_views = 0;             // test views with an image (the evaluated ones)
+  size_t eval_views = 0;  // test views with an image (the evaluated ones)
   double test_psnr = std::nan("");
   std::string ply_path;
 };

@@ -26,7 +26,7 @@ struct TrainSchedule {
   int sh_increase_every = 1000;
   float lr_means_final = 1.6e-6f;  // reached at the last step (the decay spans the run)
   float densify_grad_threshold = 2e-4f;
-  int smoke_warmup = 200;          // donors: steps before the smoke parameters learn
+  int smoke_warmup = 200;  // donors: steps before the smoke parameters learn
 };
 
 // The schedule for `iterations` steps of `branch` (the same rule for every branch: all
@@ -35,8 +35,7 @@ TrainSchedule DeriveSchedule(int iterations, TrainBranch branch);
 
 // Writes the schedule into `options`, except the fields named in `explicitly_set`
 // (returns true for the `--Train.*` / `--Smoke.*` option name of a field the user gave).
-void ApplySchedule(const TrainSchedule& schedule,
-                   const std::function<bool(const std::string& option)>& explicitly_set,
+void ApplySchedule(const TrainSchedule& schedule, const std::function<bool(const std::string& option)>& explicitly_set,
                    TrainOptions& options);
 
 // One line for logs: "densify 100..250 every 50, no opacity reset, SH +1 every 50, ...".

@@ -35,20 +35,20 @@ enum class TrainBranch {
 struct TrainBranchTraits {
   TrainBranch branch;
   const char* name;
-  bool smoke_aware;        // trains on the smoky frames through a learned smoke composite
-  bool spatial_grid;       // per-view transmission grid
-  bool depth_prior;        // L1 to the ray-cast depth prior (the pipeline's priors stage)
-  bool sparse_depth;       // L1 to sparse COLMAP depth
-  bool ensemble_prior;     // clean prior: geometric mean of DCP variants (patch 7 / 15 / 31)
-  uint64_t default_seed;   // a second seed keeps dual_depth from repeating depth_prior
-  const char* summary;     // for help texts and the report
+  bool smoke_aware;       // trains on the smoky frames through a learned smoke composite
+  bool spatial_grid;      // per-view transmission grid
+  bool depth_prior;       // L1 to the ray-cast depth prior (the pipeline's priors stage)
+  bool sparse_depth;      // L1 to sparse COLMAP depth
+  bool ensemble_prior;    // clean prior: geometric mean of DCP variants (patch 7 / 15 / 31)
+  uint64_t default_seed;  // a second seed keeps dual_depth from repeating depth_prior
+  const char* summary;    // for help texts and the report
 };
 const std::vector<TrainBranchTraits>& TrainBranches();  // source first, then the donors
 const TrainBranchTraits& Traits(TrainBranch branch);
-std::vector<std::string> DonorBranchNames();             // every smoke-aware branch, in table order
+std::vector<std::string> DonorBranchNames();  // every smoke-aware branch, in table order
 std::string JoinNames(const std::vector<std::string>& names, const std::string& separator = ", ");
 
-const EnumTable<TrainBranch>& TrainBranchTable();      // the branches' names, from the table above
+const EnumTable<TrainBranch>& TrainBranchTable();       // the branches' names, from the table above
 TrainBranch ParseTrainBranch(const std::string& name);  // throws smokegs::Error
 std::string TrainBranchName(TrainBranch branch);
 bool IsSmokeAware(TrainBranch branch);       // every branch but source
@@ -62,10 +62,10 @@ bool UsesEnsemblePrior(TrainBranch branch);  // depth_ensemble
 // `--Smoke.*` options (weights are of mean-per-element terms).
 struct SmokeOptions {
   float init_beta = 0.18f;
-  float init_offset = 0.05f;     // b
-  float init_airlight = 0.85f;   // A, all channels
+  float init_offset = 0.05f;    // b
+  float init_airlight = 0.85f;  // A, all channels
   float min_transmission = 0.05f;
-  int grid_size = 16;            // spatial grid cells per side
+  int grid_size = 16;  // spatial grid cells per side
   float lr_beta = 1e-2f;
   float lr_offset = 1e-2f;
   float lr_airlight = 1e-2f;
@@ -74,13 +74,13 @@ struct SmokeOptions {
   // random initial model renders near-background colours, and the gradient it gives the
   // smoke (make T -> 1) would otherwise drive beta to its floor before the model is fit.
   int warmup = 200;
-  float min_beta = 1e-3f;  // floor: beta = 0 would clamp T at 1 and kill its gradient
-  float clean_prior_weight = 0.15f;  // confidence-weighted L1(clean render, pseudo-clean)
-  float confidence_floor = 0.2f;     // w = max((1 - |pseudo_clean - smoky|)^2, floor)
-  float transmission_reg = 1e-3f;    // * mean(1 - T)
-  float airlight_reg = 1e-3f;        // * sum_c (A_c - 1)^2
-  float depth_prior_weight = 0.05f;  // * mean over valid pixels |depth - prior|
-  float sparse_depth_weight = 0.05f; // * mean over valid pixels |depth - sparse|
+  float min_beta = 1e-3f;             // floor: beta = 0 would clamp T at 1 and kill its gradient
+  float clean_prior_weight = 0.15f;   // confidence-weighted L1(clean render, pseudo-clean)
+  float confidence_floor = 0.2f;      // w = max((1 - |pseudo_clean - smoky|)^2, floor)
+  float transmission_reg = 1e-3f;     // * mean(1 - T)
+  float airlight_reg = 1e-3f;         // * sum_c (A_c - 1)^2
+  float depth_prior_weight = 0.05f;   // * mean over valid pixels |depth - prior|
+  float sparse_depth_weight = 0.05f;  // * mean over valid pixels |depth - sparse|
   void Check() const;
 };
 
@@ -102,20 +102,18 @@ struct SmokeViewGrads {
 // Bilinear grid sample at pixel (px, py) of a width x height image (cell centres at
 // ((i + 0.5) * W / G, ...), clamped at the border). Returns the value; the four corner
 // indices/weights are written when non-null.
-float SampleGrid(const SmokeViewParams& p, int width, int height, int px, int py,
-                 int idx[4] = nullptr, float w[4] = nullptr);
+float SampleGrid(const SmokeViewParams& p, int width, int height, int px, int py, int idx[4] = nullptr,
+                 float w[4] = nullptr);
 
 // clean: [H][W][3], depth: [H][W]. Writes composite [H][W][3] and transmission [H][W].
-void SmokeCompositeForward(const float* clean, const float* depth, int width, int height,
-                           const SmokeViewParams& params, float min_transmission,
-                           float* composite, float* transmission);
+void SmokeCompositeForward(const float* clean, const float* depth, int width, int height, const SmokeViewParams& params,
+                           float min_transmission, float* composite, float* transmission);
 
 // Backward of SmokeCompositeForward given dL/dcomposite (and optionally dL/dT, for
 // regularisers on T). d_clean / d_depth receive their gradients ADDED (may be null);
 // grads is overwritten.
 void SmokeCompositeBackward(const float* clean, const float* depth, int width, int height,
-                            const SmokeViewParams& params, float min_transmission,
-                            const float* d_composite, const float* d_transmission,
-                            float* d_clean, float* d_depth, SmokeViewGrads& grads);
+                            const SmokeViewParams& params, float min_transmission, const float* d_composite,
+                            const float* d_transmission, float* d_clean, float* d_depth, SmokeViewGrads& grads);
 
 }  // namespace smokegs::splat

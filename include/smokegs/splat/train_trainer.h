@@ -51,8 +51,8 @@ struct TrainOptions {
   float prune_opacity = 0.005f;
   // The defaults above are INRIA's 30,000-step schedule; `smokegs train` replaces them by
   // DeriveSchedule(iterations) (train_schedule.h) unless given explicitly.
-  float prune_screen_size = 20.f;  // px, applied after the first opacity reset
-  float prune_world_size = 0.1f;   // * extent, applied after the first opacity reset
+  float prune_screen_size = 20.f;   // px, applied after the first opacity reset
+  float prune_world_size = 0.1f;    // * extent, applied after the first opacity reset
   int64_t max_gaussians = 2000000;  // memory cap (see kBytesPerGaussian)
   RenderOptions render;             // background overwritten from `background`
   // Donor recipe (train_smoke.h). source = the plain trainer above, unchanged; every other
@@ -74,9 +74,9 @@ struct TrainView {
   RgbImage image;  // the training target (gamma already applied by the caller or not)
   // Donor branches only (empty otherwise). Same size as the image; gamma is applied to
   // pseudo_clean as to image. Depth maps: camera-space z, 0 (or non-finite) = invalid.
-  RgbImage pseudo_clean;   // the clean prior (e.g. dark channel prior output)
-  FloatImage depth_prior;  // ray-cast depth (depth_prior, dual_depth, depth_ensemble)
-  FloatImage sparse_depth; // projected SfM points (dual_depth)
+  RgbImage pseudo_clean;    // the clean prior (e.g. dark channel prior output)
+  FloatImage depth_prior;   // ray-cast depth (depth_prior, dual_depth, depth_ensemble)
+  FloatImage sparse_depth;  // projected SfM points (dual_depth)
 };
 
 // INRIA's "cameras_extent": 1.1 * the largest distance of a camera centre from their mean.
@@ -96,8 +96,7 @@ struct StepStats {
 
 class Trainer {
  public:
-  Trainer(GaussianModel model, std::vector<TrainView> views, const TrainOptions& options,
-          float scene_extent);
+  Trainer(GaussianModel model, std::vector<TrainView> views, const TrainOptions& options, float scene_extent);
 
   // One optimisation step (render, loss, backward, Adam, schedules, densification).
   // Throws smokegs::Error naming the step when the loss is not finite (the run diverged,
@@ -153,8 +152,7 @@ class Trainer {
 };
 
 // Renders `model` (at its active SH degree) for one camera.
-void RenderModel(const GaussianModel& model, const Camera& camera, const RenderOptions& options,
-                 RasterContext& ctx);
+void RenderModel(const GaussianModel& model, const Camera& camera, const RenderOptions& options, RasterContext& ctx);
 // PSNR (dB) of an [H][W][3] rendering against a target of the same size.
 double Psnr(const float* rendered, const RgbImage& target);
 

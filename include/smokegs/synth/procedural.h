@@ -67,8 +67,8 @@ inline float Smoothstep(float e0, float e1, float x) {
 
 // Cheap lattice hash for noise (one mix; texture noise evaluates millions of these).
 inline float LatticeValue2(uint64_t seed, int x, int y) {
-  const uint64_t h = Mix64(seed ^ (uint64_t(uint32_t(x)) * 0x9E3779B97F4A7C15ull) ^
-                           (uint64_t(uint32_t(y)) * 0xC2B2AE3D27D4EB4Full));
+  const uint64_t h =
+      Mix64(seed ^ (uint64_t(uint32_t(x)) * 0x9E3779B97F4A7C15ull) ^ (uint64_t(uint32_t(y)) * 0xC2B2AE3D27D4EB4Full));
   return HashToUnit(h) * 2.f - 1.f;
 }
 
@@ -106,8 +106,7 @@ inline float PeriodicValueNoise3(uint64_t seed, float x, float y, float z, int p
   auto wrap = [](int i, int p) { return ((i % p) + p) % p; };
   float v[8];
   for (int k = 0; k < 8; ++k) {
-    const int cx = wrap(ix + (k & 1), px), cy = wrap(iy + ((k >> 1) & 1), py),
-              cz = wrap(iz + ((k >> 2) & 1), pz);
+    const int cx = wrap(ix + (k & 1), px), cy = wrap(iy + ((k >> 1) & 1), py), cz = wrap(iz + ((k >> 2) & 1), pz);
     v[k] = HashToUnit(Hash(seed, uint64_t(cx), uint64_t(cy), uint64_t(cz))) * 2.f - 1.f;
   }
   const float x00 = Lerp(v[0], v[1], fx), x10 = Lerp(v[2], v[3], fx);

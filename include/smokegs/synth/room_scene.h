@@ -107,9 +107,9 @@ void ApplyLighting(const RoomLighting& lighting, uint64_t seed, RoomScene* scene
 
 struct SurfaceHit {
   bool valid = false;
-  float t = 0.f;                   // distance along the unit ray direction
-  int object = -1;                 // index into RoomScene::objects
-  uint32_t part = 0;               // object * 8 + face/part: changes across creases
+  float t = 0.f;      // distance along the unit ray direction
+  int object = -1;    // index into RoomScene::objects
+  uint32_t part = 0;  // object * 8 + face/part: changes across creases
   Eigen::Vector3f position = Eigen::Vector3f::Zero();
   Eigen::Vector3f normal = Eigen::Vector3f::Zero();  // shading normal, facing the ray
 };

@@ -17,16 +17,16 @@
 namespace smokegs::synth {
 
 struct SmokeParams {
-  float density = 1.f;            // multiplier of every extinction term (0 = no smoke)
-  float haze_extinction = 0.04f;  // 1/m everywhere
-  float layer_extinction = 0.13f; // 1/m at the floor
-  float layer_height = 0.6f;      // e-folding height of the floor layer, m
-  float noise_amount = 0.7f;      // std of log m (heterogeneity)
-  float noise_scale = 1.2f;       // m, largest noise octave
+  float density = 1.f;             // multiplier of every extinction term (0 = no smoke)
+  float haze_extinction = 0.04f;   // 1/m everywhere
+  float layer_extinction = 0.13f;  // 1/m at the floor
+  float layer_height = 0.6f;       // e-folding height of the floor layer, m
+  float noise_amount = 0.7f;       // std of log m (heterogeneity)
+  float noise_scale = 1.2f;        // m, largest noise octave
   int num_plumes = 3;
-  float plume_extinction = 0.25f; // 1/m on a plume's axis at the floor
-  float plume_radius = 0.25f;     // m at the floor; grows with height
-  float drift_per_view = 0.06f;   // m the field moves between consecutive captures
+  float plume_extinction = 0.25f;                   // 1/m on a plume's axis at the floor
+  float plume_radius = 0.25f;                       // m at the floor; grows with height
+  float drift_per_view = 0.06f;                     // m the field moves between consecutive captures
   Eigen::Vector3f airlight_a{0.78f, 0.76f, 0.72f};  // linear radiance of lit smoke
   Eigen::Vector3f airlight_b{0.55f, 0.62f, 0.78f};
   float airlight_variation = 1.f;  // 0 = uniform airlight (airlight_a/b average)
@@ -41,7 +41,7 @@ struct SmokeParams {
 // marched ray (k = 0..K); Sample() interpolates at any distance in [0, K ds].
 struct MarchedRay {
   float ds = 0.f;
-  std::vector<float> transmittance;      // K + 1
+  std::vector<float> transmittance;        // K + 1
   std::vector<Eigen::Vector3f> inscatter;  // K + 1, linear RGB
 
   void Sample(float t, float* T, Eigen::Vector3f* S) const;
@@ -65,14 +65,13 @@ class SmokeField {
   SmokeField(const SmokeParams& params, const RoomScene& scene, uint64_t seed);
 
   float Extinction(const Eigen::Vector3f& x, float time) const;  // 1/m
-  Eigen::Vector3f Airlight(const Eigen::Vector3f& x) const;       // linear RGB
+  Eigen::Vector3f Airlight(const Eigen::Vector3f& x) const;      // linear RGB
 
   // Marches the unit ray o + s d, s in [0, tmax], at capture `time`; `jitter` in [0,1)
   // offsets the samples inside each step (decorrelates banding between pixels).
   // With `baked` (from Bake(time)), extinction comes from the grid.
-  void March(const Eigen::Vector3f& origin, const Eigen::Vector3f& direction, float tmax,
-             float time, float jitter, MarchedRay* out,
-             const BakedExtinction* baked = nullptr) const;
+  void March(const Eigen::Vector3f& origin, const Eigen::Vector3f& direction, float tmax, float time, float jitter,
+             MarchedRay* out, const BakedExtinction* baked = nullptr) const;
 
   // The extinction at `time` on a grid of `spacing` over the room (parallel, deterministic).
   BakedExtinction Bake(float time, float spacing = 0.08f) const;
@@ -87,7 +86,7 @@ class SmokeField {
     Eigen::Vector2f source;
     float strength;  // relative
     float phase;
-    float sway;      // m
+    float sway;  // m
   };
   SmokeParams params_;
   float room_height_;

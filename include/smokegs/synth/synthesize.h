@@ -31,7 +31,7 @@
 namespace smokegs::synth {
 
 struct SynthOptions {
-  std::string preset = "small";        // tiny | small | default | realx3d | bench
+  std::string preset = "small";  // tiny | small | default | realx3d | bench
   // realistic: warm tungsten light, a daylit window and bulbs that clip, a bright warm
   // veil (calibrated to real smoke photographs, see SceneLook); classic: the neutral look
   // of earlier versions (cool-grey airlight, no emitters).
@@ -43,28 +43,28 @@ struct SynthOptions {
   int height = 0;
   int num_train = 0;
   int num_test = -1;
-  int points_per_view = 0;             // SfM point candidates sampled per train view
+  int points_per_view = 0;  // SfM point candidates sampled per train view
   // Smoke: a named level times `density` (both multiply the extinction).
-  std::string smoke = "medium";        // none | haze | light | medium | heavy | dense
+  std::string smoke = "medium";  // none | haze | light | medium | heavy | dense
   double density = 1.0;
-  double noise_amount = 0.7;           // heterogeneity of the smoke
+  double noise_amount = 0.7;  // heterogeneity of the smoke
   int num_plumes = 3;
-  double drift = 0.06;                 // m the smoke moves between consecutive captures
-  double airlight_variation = 1.0;     // 0 = uniform airlight colour
+  double drift = 0.06;              // m the smoke moves between consecutive captures
+  double airlight_variation = 1.0;  // 0 = uniform airlight colour
   // Cameras: an inward-facing arc around the table with hand-held jitter.
   double fov_x_deg = 60.0;
   double arc_deg = 140.0;
   double camera_radius = 2.8;
   double camera_height = 1.45;
-  double jitter = 1.0;                 // scale of the hand-held jitter (0 = none)
+  double jitter = 1.0;  // scale of the hand-held jitter (0 = none)
   // Imaging.
-  int supersampling = 2;               // s x s samples per pixel
+  int supersampling = 2;  // s x s samples per pixel
   double exposure = 1.0;
-  double specular = 1.0;               // multiplies the materials' mild specular
-  double sensor_noise = 0.01;          // std of Gaussian noise on smoky frames, [0,1] units
+  double specular = 1.0;       // multiplies the materials' mild specular
+  double sensor_noise = 0.01;  // std of Gaussian noise on smoky frames, [0,1] units
   int jpeg_quality = 95;
 
-  void Check() const;                  // throws Error naming the bad option
+  void Check() const;  // throws Error naming the bad option
   // The preset's values filled in for the zeros; Check()ed.
   SynthOptions Resolved() const;
   nlohmann::ordered_json ToJson() const;
@@ -73,8 +73,8 @@ struct SynthOptions {
 // What the look (and, for the bench preset, the seed) makes of the lighting and the smoke.
 struct SceneLook {
   RoomLighting lighting;
-  float albedo_saturation = 1.f;  // RoomScene::albedo_saturation
-  float albedo_floor = 0.f;       // RoomScene::albedo_floor
+  float albedo_saturation = 1.f;                    // RoomScene::albedo_saturation
+  float albedo_floor = 0.f;                         // RoomScene::albedo_floor
   Eigen::Vector3f airlight_a{0.78f, 0.76f, 0.72f};  // linear radiance of lit smoke
   Eigen::Vector3f airlight_b{0.55f, 0.62f, 0.78f};
   double density_scale = 1.0;  // multiplies the smoke level's extinction
@@ -105,19 +105,19 @@ double SmokeLevelDensity(const std::string& level);
 const std::vector<std::string>& PresetNames();
 
 struct Capture {
-  View view;          // name "0001.JPG", numbered along the arc
+  View view;  // name "0001.JPG", numbered along the arc
   bool is_test = false;
-  int sequence = 0;   // position along the arc = capture time of the smoke state
+  int sequence = 0;  // position along the arc = capture time of the smoke state
 };
 
 // N train + M test captures along the arc; test captures sit between train captures.
 std::vector<Capture> MakeCaptures(const SynthOptions& resolved, const RoomScene& scene);
 
 struct RenderedView {
-  RgbImage clean;              // display-referred [0,1] (gamma 2.2), no noise
-  RgbImage smoky;              // with smoke and sensor noise; empty when not asked for
-  FloatImage depth;            // camera z of the pixel-centre ray; 0 where no surface
-  FloatImage transmission;     // mean transmittance over the pixel's samples (smoky only)
+  RgbImage clean;                   // display-referred [0,1] (gamma 2.2), no noise
+  RgbImage smoky;                   // with smoke and sensor noise; empty when not asked for
+  FloatImage depth;                 // camera z of the pixel-centre ray; 0 where no surface
+  FloatImage transmission;          // mean transmittance over the pixel's samples (smoky only)
   std::vector<uint8_t> unreliable;  // 1 near silhouettes, creases and depth jumps
 };
 
@@ -149,8 +149,7 @@ class SceneSynthesizer {
   // Renders and writes the whole data set to <output_path>/<scene_name>/ (staged in a
   // sibling folder and renamed into place; an existing scene folder is replaced).
   // `log` (optional) receives progress lines.
-  SynthesisResult Write(const std::filesystem::path& output_path,
-                        std::ostream* log = nullptr) const;
+  SynthesisResult Write(const std::filesystem::path& output_path, std::ostream* log = nullptr) const;
 
  private:
   SynthOptions options_;

@@ -34,7 +34,8 @@ int RunCompare(int argc, char** argv) {
   options.AddDefault("Compare.scene", &scene, "scene name when --ours_path is a single file");
   options.AddDefault("Compare.eval_file_name", &eval_file_name, "file name of the baselines' evaluation files");
   if (HandleHelp(options, argc, argv)) return 0;
-  if (input_paths.empty() && ours_path.empty()) throw Error("give --input_paths or --ours_path (see smokegs compare -h)");
+  if (input_paths.empty() && ours_path.empty())
+    throw Error("give --input_paths or --ours_path (see smokegs compare -h)");
 
   if (!input_paths.empty()) {
     std::printf("| file | PSNR | SSIM | LPIPS | views |\n|---|---:|---:|---:|---:|\n");

@@ -20,8 +20,7 @@ int RunDehaze(int argc, char** argv) {
                         "scene's train/), same file names in the output folder, plus "
                         "airlight.json and optional transmission maps.");
   options.AddRequired("image_path", &image_path, "folder of smoky frames, or a RealX3D scene");
-  options.AddRequired("output_path", &output_path,
-                      "output folder (not the input folder or inside it)");
+  options.AddRequired("output_path", &output_path, "output folder (not the input folder or inside it)");
   options.AddDefault("num_threads", &folder.num_threads, "images in parallel; -1: all cores");
   options.AddDefault("Dehaze.patch_size", &dehaze.patch_size, "dark-channel patch size (px)");
   options.AddDefault("Dehaze.omega", &dehaze.omega, "fraction of haze removed, (0, 1]");
@@ -35,8 +34,7 @@ int RunDehaze(int argc, char** argv) {
                      "not airlight candidates; 1 = keep all");
   options.AddDefault("Dehaze.airlight_scope", &dehaze.airlight_scope, AirlightScopes(),
                      "frame (A per image, the method) or scene (one A: the median of the frames' estimates)");
-  options.AddDefault("Dehaze.guided_radius", &dehaze.guided_radius,
-                     "guided-filter radius r (window 2r+1)");
+  options.AddDefault("Dehaze.guided_radius", &dehaze.guided_radius, "guided-filter radius r (window 2r+1)");
   options.AddDefault("Dehaze.guided_window", &dehaze.guided_window,
                      "> 0: explicit guided-filter box width with OpenCV's anchor (the He-Zhang "
                      "reference uses 60); 0: use guided_radius");
@@ -57,8 +55,6 @@ int RunDehaze(int argc, char** argv) {
 
 }  // namespace
 
-SMOKEGS_REGISTER_COMMAND("dehaze",
-                         "dark-channel-prior pseudo-clean images for a folder of smoky frames",
-                         RunDehaze);
+SMOKEGS_REGISTER_COMMAND("dehaze", "dark-channel-prior pseudo-clean images for a folder of smoky frames", RunDehaze);
 
 }  // namespace smokegs

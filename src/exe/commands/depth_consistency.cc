@@ -6,13 +6,13 @@
 #include <nlohmann/json.hpp>
 
 #include "../command.h"
-#include "smokegs/splat/ply.h"
 #include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"
 #include "smokegs/io/image.h"
 #include "smokegs/io/options.h"
 #include "smokegs/priors/depth_inputs.h"
 #include "smokegs/priors/depth_metrics.h"
+#include "smokegs/splat/ply.h"
 
 namespace smokegs {
 namespace {
@@ -39,7 +39,8 @@ int RunDepthConsistency(int argc, char** argv) {
   options.AddDefault("depth_path", &depth_path, "folder of reference depth TIFFs <stem>.tiff (or <split>/<stem>.tiff)");
   options.AddDefault("output_path", &output_path, "JSON report (default: depth_consistency.json beside the model)");
   options.AddDefault("DepthConsistency.split", &split, "split of a RealX3D scene (train or test)");
-  options.AddDefault("DepthConsistency.min_alpha", &min_alpha, "rendered pixels with alpha below this are not compared");
+  options.AddDefault("DepthConsistency.min_alpha", &min_alpha,
+                     "rendered pixels with alpha below this are not compared");
   if (HandleHelp(options, argc, argv)) return 0;
   if (!(min_alpha >= 0.f && min_alpha <= 1.f)) throw Error("--DepthConsistency.min_alpha must be in [0, 1]");
   if (!depth_path.empty() && !std::filesystem::is_directory(depth_path)) {
@@ -87,8 +88,8 @@ int RunDepthConsistency(int argc, char** argv) {
       d_stats = acc.Stats();
       entry["dense"] = StatsJson(d_stats);
     }
-    std::printf("%-24s %8zu %26s %8zu %26s\n", v.name.c_str(), s_stats.count, Cell(s_stats).c_str(),
-                d_stats.count, Cell(d_stats).c_str());
+    std::printf("%-24s %8zu %26s %8zu %26s\n", v.name.c_str(), s_stats.count, Cell(s_stats).c_str(), d_stats.count,
+                Cell(d_stats).c_str());
     views.push_back(entry);
   }
   nlohmann::json overall;
@@ -96,9 +97,8 @@ int RunDepthConsistency(int argc, char** argv) {
   if (!depth_path.empty()) overall["dense"] = StatsJson(all_dense.Stats());
   std::printf("%-24s %8zu %26s %8zu %26s\n", "overall (pooled)", all_sparse.Stats().count,
               Cell(all_sparse.Stats()).c_str(), all_dense.Stats().count, Cell(all_dense.Stats()).c_str());
-  const nlohmann::json doc = {{"model_path", model_path}, {"input_path", input_path},
-                              {"depth_path", depth_path}, {"split", split},
-                              {"min_alpha", min_alpha},   {"views", views},
+  const nlohmann::json doc = {{"model_path", model_path}, {"input_path", input_path}, {"depth_path", depth_path},
+                              {"split", split},           {"min_alpha", min_alpha},   {"views", views},
                               {"overall", overall}};
   WriteFileAtomic(report, doc.dump(2) + "\n");
   std::fprintf(stderr, "depth_consistency: %zu views -> %s\n", cameras.views.size(), report.string().c_str());

@@ -25,9 +25,11 @@ int RunDepthPrior(int argc, char** argv) {
   options.AddRequired("output_path", &o.output_path, "output folder");
   options.AddDefault("mesh_path", &o.mesh_path, "triangle mesh (.ply or .obj) to ray cast instead of the Gaussians");
   options.AddDefault("DepthPrior.split", &o.split, "split of a RealX3D scene (train or test)");
-  options.AddDefault("DepthPrior.min_opacity", &o.ellipsoid.min_opacity, "Gaussians with opacity >= this become ellipsoids");
+  options.AddDefault("DepthPrior.min_opacity", &o.ellipsoid.min_opacity,
+                     "Gaussians with opacity >= this become ellipsoids");
   options.AddDefault("DepthPrior.sigma_scale", &o.ellipsoid.sigma_scale, "ellipsoid semi-axes in Gaussian sigmas (k)");
-  options.AddDefault("DepthPrior.sparse", &o.write_sparse, "also write sparse_depth/ from the COLMAP points when present");
+  options.AddDefault("DepthPrior.sparse", &o.write_sparse,
+                     "also write sparse_depth/ from the COLMAP points when present");
   if (HandleHelp(options, argc, argv)) return 0;
 
   const priors::DepthPriorFolderSummary s = priors::WriteDepthPriors(o);

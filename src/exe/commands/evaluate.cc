@@ -26,12 +26,16 @@ int RunEvaluate(int argc, char** argv) {
   options.AddDefault("ref_path", &ref_path, "folder of reference images");
   options.AddDefault("scene_path", &scene_path, "a RealX3D scene: its test/ folder holds the references");
   options.AddDefault("output_path", &output_path, "folder for the result files (default: pred_path)");
-  options.AddDefault("Eval.ssim_window", &o.ssim_window, "SSIM convention: torchmetrics (11x11 Gaussian sigma 1.5, border windows dropped: the RealX3D / NTIRE 3DRR scorer), inria (11x11 Gaussian, zero padding, whole map: gaussian-splatting's metrics) or skimage (7x7 uniform, sample covariance)");
+  options.AddDefault("Eval.ssim_window", &o.ssim_window,
+                     "SSIM convention: torchmetrics (11x11 Gaussian sigma 1.5, border windows dropped: the RealX3D / "
+                     "NTIRE 3DRR scorer), inria (11x11 Gaussian, zero padding, whole map: gaussian-splatting's "
+                     "metrics) or skimage (7x7 uniform, sample covariance)");
   options.AddDefault("Eval.lpips_model", &o.lpips_model,
                      "LPIPS AlexNet ONNX file (scripts/export_lpips_onnx.py); empty: LPIPS is null");
   options.AddDefault("Eval.match_by_order", &o.match_by_order, "pair sorted file lists when no view names match");
   options.AddDefault("Eval.allow_missing", &o.allow_missing, "skip references that have no prediction");
-  options.AddDefault("Eval.scene_name", &o.scene_name, "scene name for eval_test.json (default: from the reference path)");
+  options.AddDefault("Eval.scene_name", &o.scene_name,
+                     "scene name for eval_test.json (default: from the reference path)");
   options.AddDefault("Eval.color_oracle", &color_oracle,
                      "also score the predictions given each reference's own LAB mean/std (Reinhard transfer) into "
                      "OUT/color_oracle/: a DIAGNOSTIC that reads the reference (how much error is global colour), "
@@ -50,13 +54,16 @@ int RunEvaluate(int argc, char** argv) {
   const EvalResult result = EvaluateFolders(pred_path, ref_path, o, lpips.get());
   for (const std::string& note : result.notes) std::cout << "note: " << note << "\n";
   if (!lpips) {
-    std::cout << "note: LPIPS not computed (no --Eval.lpips_model; see scripts/export_lpips_onnx.py), reported as null\n";
+    std::cout
+        << "note: LPIPS not computed (no --Eval.lpips_model; see scripts/export_lpips_onnx.py), reported as null\n";
   }
   std::cout << "SSIM: " << result.ssim_description << "\n" << FormatEvalTable(result);
   WriteEvalFiles(result, output_path);
   std::cout << "wrote results.json, per_view.json, eval_test.json to " << output_path << "\n";
   if (color_oracle) {
-    const auto to_reference_colours = [](const RgbImage& pred, const RgbImage& ref) { return ReinhardTransfer(pred, ref); };
+    const auto to_reference_colours = [](const RgbImage& pred, const RgbImage& ref) {
+      return ReinhardTransfer(pred, ref);
+    };
     EvalResult oracle = EvaluateFolders(pred_path, ref_path, o, lpips.get(), to_reference_colours);
     oracle.notes.push_back("DIAGNOSTIC, reads the references: predictions given each reference's LAB statistics");
     const std::filesystem::path dir = std::filesystem::path(output_path) / "color_oracle";

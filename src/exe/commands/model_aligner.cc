@@ -31,7 +31,8 @@ int RunModelAligner(int argc, char** argv) {
   options.AddDefault("output_type", &output_type, "BIN or TXT");
   options.AddDefault("Align.ref_split", &split, "split of a RealX3D reference scene");
   options.AddDefault("Align.max_error", &align.max_error, "inlier threshold in reference units (0: auto)");
-  options.AddDefault("Align.max_error_fraction", &align.max_error_fraction, "auto threshold as a fraction of the reference cameras' RMS spread");
+  options.AddDefault("Align.max_error_fraction", &align.max_error_fraction,
+                     "auto threshold as a fraction of the reference cameras' RMS spread");
   options.AddDefault("Align.ransac_iterations", &align.ransac_iterations, "minimal-sample RANSAC iterations (0: none)");
   options.AddDefault("Align.loss", &align.loss, "robust loss of the Ceres stage: cauchy, huber, none");
   if (HandleHelp(options, argc, argv)) return 0;
@@ -51,8 +52,7 @@ int RunModelAligner(int argc, char** argv) {
   const Reconstruction model = ReadReconstruction(model_path);
   const std::filesystem::path ref(ref_path);
   const std::vector<View> reference = LoadCameraSet(ref, split);
-  const refine::ModelAlignment a =
-      refine::AlignModelToCameras(model, reference, align, model_path.string());
+  const refine::ModelAlignment a = refine::AlignModelToCameras(model, reference, align, model_path.string());
   const refine::Sim3AlignmentResult& r = a.result;
 
   const Reconstruction aligned = refine::TransformReconstruction(model, r.sim3);
@@ -84,14 +84,13 @@ int RunModelAligner(int argc, char** argv) {
   std::fprintf(stderr,
                "model_aligner: %zu of %zu images matched; scale %.6g; %zu inliers (max error "
                "%.4g), RMS %.4g (inliers) / %.4g (all); %zu outliers%s\n",
-               a.matches.size(), model.images.size(), r.sim3.scale, r.num_inliers, r.max_error,
-               r.rms_inliers, r.rms_all, outliers.size(), outliers.empty() ? "" : ":");
+               a.matches.size(), model.images.size(), r.sim3.scale, r.num_inliers, r.max_error, r.rms_inliers,
+               r.rms_all, outliers.size(), outliers.empty() ? "" : ":");
   for (const std::string& name : outliers) std::fprintf(stderr, "  outlier %s\n", name.c_str());
   return 0;
 }
 
 }  // namespace
-SMOKEGS_REGISTER_COMMAND("model_aligner",
-                         "similarity-align a COLMAP model to reference cameras by image name",
+SMOKEGS_REGISTER_COMMAND("model_aligner", "similarity-align a COLMAP model to reference cameras by image name",
                          RunModelAligner);
 }  // namespace smokegs

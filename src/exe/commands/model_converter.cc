@@ -15,7 +15,9 @@ int RunModelConverter(int argc, char** argv) {
   OptionManager options("model_converter",
                         "Convert a COLMAP sparse model between binary and text formats "
                         "(records written sorted by id; COLMAP 3.8 layouts and %.17g numbers).");
-  options.AddRequired("input_path", &input_path, "model folder (cameras/images/points3D .bin or .txt), or a sparse/ folder of models (the largest is used)");
+  options.AddRequired(
+      "input_path", &input_path,
+      "model folder (cameras/images/points3D .bin or .txt), or a sparse/ folder of models (the largest is used)");
   options.AddRequired("output_path", &output_path, "output folder (created if missing)");
   options.AddDefault("output_type", &output_type, "BIN or TXT");
   if (HandleHelp(options, argc, argv)) return 0;
@@ -42,6 +44,5 @@ int RunModelConverter(int argc, char** argv) {
 }
 
 }  // namespace
-SMOKEGS_REGISTER_COMMAND("model_converter", "convert a COLMAP model between BIN and TXT",
-                         RunModelConverter);
+SMOKEGS_REGISTER_COMMAND("model_converter", "convert a COLMAP model between BIN and TXT", RunModelConverter);
 }  // namespace smokegs

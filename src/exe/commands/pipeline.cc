@@ -7,9 +7,9 @@
 #include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"
 #include "smokegs/io/options.h"
+#include "smokegs/io/process.h"
 #include "smokegs/pipeline/batch.h"
 #include "smokegs/pipeline/pipeline.h"
-#include "smokegs/io/process.h"
 #include "smokegs/pipeline/report.h"
 
 namespace smokegs {
@@ -17,7 +17,8 @@ namespace {
 
 std::string PassThroughHelp() {
   std::string sections;
-  for (const std::string& s : pipeline::PassThroughSections()) sections += (sections.empty() ? "--" : ", --") + s + ".*";
+  for (const std::string& s : pipeline::PassThroughSections())
+    sections += (sections.empty() ? "--" : ", --") + s + ".*";
   return sections;
 }
 
@@ -41,19 +42,24 @@ int RunPipelineCommand(int argc, char** argv) {
       "The whole method on one scene: dehaze -> [sfm] -> source 3DGS -> [refine] -> depth priors -> donors ->\n"
       "donor pool -> harmonized final views (WS/final/) -> [baselines] -> evaluation -> WS/report/report.html.\n"
       "Each stage has its folder in the workspace with a manifest; re-running skips finished stages and resumes\n"
-      "an interrupted one. Stage options pass through: " + PassThroughHelp() + " (e.g. --Dehaze.gamma 0.5).");
+      "an interrupted one. Stage options pass through: " +
+          PassThroughHelp() + " (e.g. --Dehaze.gamma 0.5).");
   options.AddDefault("scene_path", &o.scene_path, "a RealX3D-layout scene (train/ smoky frames, test cameras)");
   options.AddDefault("image_path", &o.image_path, "or a COLMAP workspace: folder of smoky images ...");
   options.AddDefault("input_path", &o.input_path, "... and its model folder (its views are restored)");
   options.AddDefault("reference_path", &o.reference_path, "COLMAP workspace: clean references to evaluate against");
   options.AddRequired("workspace_path", &o.workspace_path, "workspace folder (created; resumable)");
-  options.AddDefault("Pipeline.poses", &o.poses, pipeline::PoseSources(), "given, or sfm (COLMAP on the dehazed frames, Sim3 to the given cameras)");
-  options.AddDefault("Pipeline.refine", &o.refine, pipeline::RefineModes(), "camera refinement: auto (with sfm poses), on, off");
+  options.AddDefault("Pipeline.poses", &o.poses, pipeline::PoseSources(),
+                     "given, or sfm (COLMAP on the dehazed frames, Sim3 to the given cameras)");
+  options.AddDefault("Pipeline.refine", &o.refine, pipeline::RefineModes(),
+                     "camera refinement: auto (with sfm poses), on, off");
   options.AddDefault("Pipeline.donors", &donors, "donor branches, comma separated (empty: none):\n" + DonorHelp());
-  options.AddDefault("Pipeline.baselines", &baselines, "vanilla (plain 3DGS on the smoky frames, + the clean oracle when val/ exists), oracle");
+  options.AddDefault("Pipeline.baselines", &baselines,
+                     "vanilla (plain 3DGS on the smoky frames, + the clean oracle when val/ exists), oracle");
   options.AddDefault("Pipeline.iterations", &o.iterations, "source model and baselines (--Train.iterations overrides)");
   options.AddDefault("Pipeline.donor_iterations", &o.donor_iterations, "each donor");
-  options.AddDefault("Pipeline.lpips_model", &o.lpips_model, "LPIPS AlexNet ONNX (scripts/export_lpips_onnx.py); empty: no LPIPS");
+  options.AddDefault("Pipeline.lpips_model", &o.lpips_model,
+                     "LPIPS AlexNet ONNX (scripts/export_lpips_onnx.py); empty: no LPIPS");
   options.AddDefault("Pipeline.from_stage", &o.from_stage, "rerun from this stage (e.g. donors/depth_prior, final)");
   options.AddDefault("Pipeline.checkpoint_every", &o.checkpoint_every, "trainers' checkpoint period (steps)");
   options.AddDefault("Pipeline.quiet", &quiet, "do not echo the stage commands' output (it is in WS/<stage>/log.txt)");
@@ -83,10 +89,12 @@ int RunBatchCommand(int argc, char** argv) {
   pipeline::BatchOptions o;
   std::string emit_slurm;
   bool summarize_only = false;
-  OptionManager options("batch",
-                        "Run `smokegs pipeline` on every RealX3D scene under --scenes_root (up to --jobs at once), then\n"
-                        "write WORKSPACE_ROOT/summary/{summary.md,summary.csv,summary.json,psnr_per_scene.svg,png,report.html}.\n"
-                        "Pipeline options (--Pipeline.*, " + PassThroughHelp() + ") pass to every scene.");
+  OptionManager options(
+      "batch",
+      "Run `smokegs pipeline` on every RealX3D scene under --scenes_root (up to --jobs at once), then\n"
+      "write WORKSPACE_ROOT/summary/{summary.md,summary.csv,summary.json,psnr_per_scene.svg,png,report.html}.\n"
+      "Pipeline options (--Pipeline.*, " +
+          PassThroughHelp() + ") pass to every scene.");
   options.AddRequired("scenes_root", &o.scenes_root, "folder of scenes (or of groups of scenes)");
   options.AddRequired("workspace_root", &o.workspace_root, "one workspace per scene is created under it");
   options.AddDefault("jobs", &o.jobs, "scenes run at once");
@@ -110,7 +118,8 @@ int RunBatchCommand(int argc, char** argv) {
   if (!emit_slurm.empty()) {
     const auto scenes = pipeline::FindScenes(o.scenes_root);
     WriteFileAtomic(emit_slurm, pipeline::SlurmScript(o, SelfExecutable(), scenes));
-    std::fprintf(stderr, "wrote %s (%zu scenes); submit with: bash %s\n", emit_slurm.c_str(), scenes.size(), emit_slurm.c_str());
+    std::fprintf(stderr, "wrote %s (%zu scenes); submit with: bash %s\n", emit_slurm.c_str(), scenes.size(),
+                 emit_slurm.c_str());
     return 0;
   }
   if (summarize_only) {
@@ -119,7 +128,8 @@ int RunBatchCommand(int argc, char** argv) {
     const auto results = pipeline::RunBatch(o, SelfExecutable(), LogLine);
     int failed = 0;
     for (const auto& r : results) failed += !r.ok;
-    if (failed) std::fprintf(stderr, "batch: %d of %zu scenes failed (see their pipeline.log)\n", failed, results.size());
+    if (failed)
+      std::fprintf(stderr, "batch: %d of %zu scenes failed (see their pipeline.log)\n", failed, results.size());
   }
   const std::filesystem::path summary = std::filesystem::path(o.workspace_root) / "summary";
   std::cout << ReadFileToString(summary / "summary.md");
@@ -130,6 +140,7 @@ int RunBatchCommand(int argc, char** argv) {
 }  // namespace
 
 SMOKEGS_REGISTER_COMMAND("pipeline", "the whole method on one scene (resumable stages, report)", RunPipelineCommand);
-SMOKEGS_REGISTER_COMMAND("batch", "the pipeline on every scene under a folder, summary table; or a Slurm script", RunBatchCommand);
+SMOKEGS_REGISTER_COMMAND("batch", "the pipeline on every scene under a folder, summary table; or a Slurm script",
+                         RunBatchCommand);
 
 }  // namespace smokegs

@@ -25,7 +25,8 @@ int RunRefine(int argc, char** argv) {
   options.AddDefault("input_path", &o.input_path, "COLMAP model or transforms .json of the frames");
   options.AddRequired("output_path", &o.output_path, "output folder");
   options.AddDefault("Refine.images", &images, "a.jpg,b.jpg: only these views");
-  options.AddDefault("Refine.jacobian", &ro.jacobian, refine::RefineJacobians(), "numeric (LM, per-pixel central differences) or analytic (rasterizer gradient, L-BFGS)");
+  options.AddDefault("Refine.jacobian", &ro.jacobian, refine::RefineJacobians(),
+                     "numeric (LM, per-pixel central differences) or analytic (rasterizer gradient, L-BFGS)");
   options.AddDefault("Refine.num_levels", &ro.num_levels, "pyramid levels");
   options.AddDefault("Refine.max_iterations", &ro.max_iterations, "solver iterations per level");
   options.AddDefault("Refine.loss", &ro.loss, "huber, cauchy or none");
@@ -37,21 +38,20 @@ int RunRefine(int argc, char** argv) {
   o.images = SplitList(images);
   ParseColorOption("Refine.background", background, ro.render.background);
 
-  const refine::RefineCamerasSummary summary = refine::RefineCameras(o, [](const View& view, const refine::ViewRefinement& r) {
-    std::fprintf(stderr,
-                 "refine %s: cost %.4g -> %.4g, PSNR %.2f -> %.2f dB, %d iterations, moved %.3f deg "
-                 "/ %.4g, gain %.3f %.3f %.3f bias %+.3f %+.3f %+.3f\n",
-                 view.name.c_str(), r.initial_cost, r.final_cost, r.initial_psnr, r.final_psnr,
-                 r.iterations, r.rotation_change_deg, r.translation_change, r.exposure.gain[0],
-                 r.exposure.gain[1], r.exposure.gain[2], r.exposure.bias[0], r.exposure.bias[1],
-                 r.exposure.bias[2]);
-  });
+  const refine::RefineCamerasSummary summary =
+      refine::RefineCameras(o, [](const View& view, const refine::ViewRefinement& r) {
+        std::fprintf(stderr,
+                     "refine %s: cost %.4g -> %.4g, PSNR %.2f -> %.2f dB, %d iterations, moved %.3f deg "
+                     "/ %.4g, gain %.3f %.3f %.3f bias %+.3f %+.3f %+.3f\n",
+                     view.name.c_str(), r.initial_cost, r.final_cost, r.initial_psnr, r.final_psnr, r.iterations,
+                     r.rotation_change_deg, r.translation_change, r.exposure.gain[0], r.exposure.gain[1],
+                     r.exposure.gain[2], r.exposure.bias[0], r.exposure.bias[1], r.exposure.bias[2]);
+      });
   std::fprintf(stderr, "refine: %zu views, mean PSNR %.2f -> %.2f dB -> %s\n", summary.num_views,
                summary.mean_initial_psnr, summary.mean_final_psnr, o.output_path.c_str());
   return 0;
 }
 
 }  // namespace
-SMOKEGS_REGISTER_COMMAND("refine", "refine training cameras and exposure photometrically (Ceres)",
-                         RunRefine);
+SMOKEGS_REGISTER_COMMAND("refine", "refine training cameras and exposure photometrically (Ceres)", RunRefine);
 }  // namespace smokegs

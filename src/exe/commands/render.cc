@@ -54,12 +54,10 @@ int RunRender(int argc, char** argv) {
     const std::string stem = std::filesystem::path(v.name).stem().string();
     WritePng(layout::RgbFile(out, stem), rgb);
     WriteFloatTiff(layout::DepthFile(out, stem), depth);
-    std::fprintf(stderr, "render [%zu/%zu] %s  %dx%d  %.2f s\n", k + 1, views.size(), v.name.c_str(),
-                 camera.width, camera.height,
-                 std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+    std::fprintf(stderr, "render [%zu/%zu] %s  %dx%d  %.2f s\n", k + 1, views.size(), v.name.c_str(), camera.width,
+                 camera.height, std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
   }
-  std::fprintf(stderr, "render: %zu views of %zu Gaussians -> %s\n", views.size(), model.size(),
-               output_path.c_str());
+  std::fprintf(stderr, "render: %zu views of %zu Gaussians -> %s\n", views.size(), model.size(), output_path.c_str());
   return 0;
 }
 

@@ -38,8 +38,8 @@ int RunSfmCommand(int argc, char** argv) {
                      "error when registered/total is below this (0: off)");
   options.AddDefault("SfM.num_threads", &sfm.num_threads, "COLMAP threads; -1: all cores");
   if (HandleHelp(options, argc, argv)) return 0;
-  const colmap::SfmSummary summary = colmap::RunSfm(
-      image_path, workspace_path, sfm, [](const std::string& line) { std::cerr << line << std::endl; });
+  const colmap::SfmSummary summary =
+      colmap::RunSfm(image_path, workspace_path, sfm, [](const std::string& line) { std::cerr << line << std::endl; });
   std::cerr << "sfm: model in " << workspace_path << "/sparse/0, images in " << summary.image_path.string()
             << ", summary " << workspace_path << "/sfm_summary.json\n";
   return 0;

@@ -19,8 +19,13 @@ int RunSynthesizeScene(int argc, char** argv) {
                         "val/ and test/, depth, transmission, COLMAP model, transforms) into "
                         "<output_path>/<Synth.scene_name>/.");
   options.AddRequired("output_path", &output_path, "folder that receives <scene_name>/");
-  options.AddDefault("preset", &o.preset, "tiny (6+2 views, 96x64), small (16+4, 320x240), default (24+4, 640x480), realx3d (24+4, 1800x1200), bench (20+4, 320x240; smoke colour, density, heterogeneity and lighting vary with the seed)");
-  options.AddDefault("Synth.look", &o.look, "realistic (warm light, clipping window and bulbs, bright warm veil, as real smoke photographs) or classic (the neutral look of earlier versions: cool-grey veil, no emitters)");
+  options.AddDefault(
+      "preset", &o.preset,
+      "tiny (6+2 views, 96x64), small (16+4, 320x240), default (24+4, 640x480), realx3d (24+4, 1800x1200), bench "
+      "(20+4, 320x240; smoke colour, density, heterogeneity and lighting vary with the seed)");
+  options.AddDefault("Synth.look", &o.look,
+                     "realistic (warm light, clipping window and bulbs, bright warm veil, as real smoke photographs) "
+                     "or classic (the neutral look of earlier versions: cool-grey veil, no emitters)");
   options.AddDefault("seed", &o.seed, "layout, textures, smoke, camera jitter and noise all follow from it");
   options.AddDefault("Synth.scene_name", &o.scene_name, "name of the scene folder");
   options.AddDefault("Synth.width", &o.width, "image width (0 = preset)");
@@ -33,7 +38,8 @@ int RunSynthesizeScene(int argc, char** argv) {
   options.AddDefault("Synth.noise_amount", &o.noise_amount, "heterogeneity of the smoke (std of log density)");
   options.AddDefault("Synth.num_plumes", &o.num_plumes, "rising smoke plumes");
   options.AddDefault("Synth.drift", &o.drift, "metres the smoke drifts between consecutive captures");
-  options.AddDefault("Synth.airlight_variation", &o.airlight_variation, "spatial variation of the airlight colour (0 = uniform)");
+  options.AddDefault("Synth.airlight_variation", &o.airlight_variation,
+                     "spatial variation of the airlight colour (0 = uniform)");
   options.AddDefault("Synth.fov_x_deg", &o.fov_x_deg, "horizontal field of view");
   options.AddDefault("Synth.arc_deg", &o.arc_deg, "angle spanned by the camera arc");
   options.AddDefault("Synth.camera_radius", &o.camera_radius, "distance of the cameras from the table (m)");
@@ -61,8 +67,7 @@ int RunSynthesizeScene(int argc, char** argv) {
 
 }  // namespace
 
-SMOKEGS_REGISTER_COMMAND("synthesize_scene",
-                         "render a synthetic smoky scene with ground truth (RealX3D layout)",
+SMOKEGS_REGISTER_COMMAND("synthesize_scene", "render a synthetic smoky scene with ground truth (RealX3D layout)",
                          RunSynthesizeScene);
 
 }  // namespace smokegs

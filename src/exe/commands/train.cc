@@ -37,8 +37,9 @@ std::string PrescanOption(int argc, char** argv, const std::string& name) {
 
 // The derived schedule of `o.iterations` steps of `o.branch`, except what the user gave.
 void ApplyDerivedSchedule(const OptionManager* options, TrainOptions& o) {
-  splat::ApplySchedule(splat::DeriveSchedule(o.iterations, o.branch),
-                       [options](const std::string& name) { return options && options->WasSet(name); }, o);
+  splat::ApplySchedule(
+      splat::DeriveSchedule(o.iterations, o.branch),
+      [options](const std::string& name) { return options && options->WasSet(name); }, o);
 }
 
 // The progress display of a run: a live line on a terminal (4 updates a second), else a
@@ -50,8 +51,7 @@ class ProgressLine {
   void Update(const splat::TrainStepReport& s) {
     const auto now = Clock::now();
     const double interval_s = live_ ? 0.25 : 10.0;
-    if (!(std::chrono::duration<double>(now - last_print_).count() > interval_s || s.last ||
-          (s.evaluated && !live_))) {
+    if (!(std::chrono::duration<double>(now - last_print_).count() > interval_s || s.last || (s.evaluated && !live_))) {
       return;
     }
     std::fprintf(stderr, "%sstep %d/%d  loss %.4f  PSNR %.2f  #G %zu  %.1f it/s  ETA %s", live_ ? "\r" : "", s.step,
@@ -99,7 +99,8 @@ void AddTrainOptions(OptionManager& options, TrainArgs& a) {
   options.AddDefault("Train.seed", &a.seed, "seed of view order, random init and splits");
   options.AddDefault("Train.sh_degree", &a.run.sh_degree, "maximum SH degree (0..3)");
   options.AddDefault("Train.background", &a.background, "white, black or r,g,b");
-  options.AddDefault("Train.target_gamma", &a.run.train.target_gamma, "targets raised to this power (1 = off; the authors' augmentation: 0.5)");
+  options.AddDefault("Train.target_gamma", &a.run.train.target_gamma,
+                     "targets raised to this power (1 = off; the authors' augmentation: 0.5)");
   options.AddDefault("Train.lambda_dssim", &a.run.train.lambda_dssim, "SSIM weight of the loss");
   options.AddDefault("Train.lr_means", &a.run.train.lr_means, "initial position rate (* scene extent)");
   options.AddDefault("Train.lr_means_final", &a.run.train.lr_means_final, "final position rate (* scene extent)");
@@ -108,22 +109,33 @@ void AddTrainOptions(OptionManager& options, TrainArgs& a) {
   options.AddDefault("Train.lr_opacity", &a.run.train.lr_opacity, "");
   options.AddDefault("Train.lr_scales", &a.run.train.lr_scales, "");
   options.AddDefault("Train.lr_quats", &a.run.train.lr_quats, "");
-  options.AddDefault("Train.sh_increase_every", &a.run.train.sh_increase_every, "active SH degree +1 every N steps (derived: iterations / 10, at most 1000)");
+  options.AddDefault("Train.sh_increase_every", &a.run.train.sh_increase_every,
+                     "active SH degree +1 every N steps (derived: iterations / 10, at most 1000)");
   options.AddDefault("Train.densify", &a.run.train.densify, "adaptive density control");
-  options.AddDefault("Train.densify_from", &a.run.train.densify_from, "first densification step (derived: min(500, iterations / 5))");
-  options.AddDefault("Train.densify_until", &a.run.train.densify_until, "densification stops here (derived: min(15000, iterations / 2); the rest settles)");
-  options.AddDefault("Train.densify_every", &a.run.train.densify_every, "steps between densifications (derived: iterations / 20 in [10, 100])");
-  options.AddDefault("Train.densify_grad_threshold", &a.run.train.densify_grad_threshold, "view-space (NDC) gradient threshold");
+  options.AddDefault("Train.densify_from", &a.run.train.densify_from,
+                     "first densification step (derived: min(500, iterations / 5))");
+  options.AddDefault("Train.densify_until", &a.run.train.densify_until,
+                     "densification stops here (derived: min(15000, iterations / 2); the rest settles)");
+  options.AddDefault("Train.densify_every", &a.run.train.densify_every,
+                     "steps between densifications (derived: iterations / 20 in [10, 100])");
+  options.AddDefault("Train.densify_grad_threshold", &a.run.train.densify_grad_threshold,
+                     "view-space (NDC) gradient threshold");
   options.AddDefault("Train.percent_dense", &a.run.train.percent_dense, "clone below / split above this * extent");
-  options.AddDefault("Train.opacity_reset_every", &a.run.train.opacity_reset_every, "0 = never (derived: iterations / 10 from 15,000 steps, else 0)");
+  options.AddDefault("Train.opacity_reset_every", &a.run.train.opacity_reset_every,
+                     "0 = never (derived: iterations / 10 from 15,000 steps, else 0)");
   options.AddDefault("Train.prune_opacity", &a.run.train.prune_opacity, "");
-  options.AddDefault("Train.max_gaussians", &a.max_gaussians,
-                     "cap on the count (about " + std::to_string(splat::kBytesPerGaussian) + " bytes each while training)");
-  options.AddDefault("Train.random_points", &a.run.random_points, "random initial Gaussians when the scene has no points");
-  options.AddDefault("Train.exclude_images", &a.exclude_images, "a.jpg,b.jpg: kept out of training (become test views)");
-  options.AddDefault("Train.test_every", &a.run.test_every, "N > 0: every N-th training view (0, N, 2N..) becomes a test view");
+  options.AddDefault(
+      "Train.max_gaussians", &a.max_gaussians,
+      "cap on the count (about " + std::to_string(splat::kBytesPerGaussian) + " bytes each while training)");
+  options.AddDefault("Train.random_points", &a.run.random_points,
+                     "random initial Gaussians when the scene has no points");
+  options.AddDefault("Train.exclude_images", &a.exclude_images,
+                     "a.jpg,b.jpg: kept out of training (become test views)");
+  options.AddDefault("Train.test_every", &a.run.test_every,
+                     "N > 0: every N-th training view (0, N, 2N..) becomes a test view");
   options.AddDefault("Train.log_every", &a.run.log_every, "steps between train_log.jsonl lines");
-  options.AddDefault("Train.eval_every", &a.run.eval_every, "steps between test-view PSNR evaluations (0: only at the end)");
+  options.AddDefault("Train.eval_every", &a.run.eval_every,
+                     "steps between test-view PSNR evaluations (0: only at the end)");
   options.AddDefault("Train.checkpoint_every", &a.run.checkpoint_every, "steps between checkpoints (0: none)");
   options.AddDefault("Train.target_path", &a.run.target_path,
                      "folder whose images (same file names) replace the training targets, e.g. pseudo-clean frames "
@@ -135,8 +147,9 @@ void AddTrainOptions(OptionManager& options, TrainArgs& a) {
   options.AddDefault("Train.branch", &a.branch_name,
                      "source (plain 3DGS) or a smoke-aware donor: " + splat::JoinNames(splat::DonorBranchNames()) +
                          " (donors default to 1000 iterations; dual_depth to seed 1)");
-  options.AddDefault("Train.pseudo_clean_path", &a.pseudo_clean_path,
-                     "donors: folder(s) of pseudo-clean frames (same file names), comma separated -> per-pixel geometric mean");
+  options.AddDefault(
+      "Train.pseudo_clean_path", &a.pseudo_clean_path,
+      "donors: folder(s) of pseudo-clean frames (same file names), comma separated -> per-pixel geometric mean");
   options.AddDefault("Train.depth_prior_path", &a.run.depth_prior_path,
                      "depth_prior/dual_depth/depth_ensemble: DIR with DIR/depth/<stem>.tiff (camera z, 0 = invalid)");
   options.AddDefault("Train.sparse_depth_path", &a.run.sparse_depth_path,
@@ -146,21 +159,28 @@ void AddTrainOptions(OptionManager& options, TrainArgs& a) {
 void AddSmokeOptions(OptionManager& options, TrainArgs& a) {
   options.AddDefault("Smoke.init_beta", &a.run.train.smoke.init_beta, "initial extinction beta (per view, learned)");
   options.AddDefault("Smoke.init_offset", &a.run.train.smoke.init_offset, "initial depth offset b (per view, learned)");
-  options.AddDefault("Smoke.init_airlight", &a.run.train.smoke.init_airlight, "initial airlight A, all channels (per view, learned)");
+  options.AddDefault("Smoke.init_airlight", &a.run.train.smoke.init_airlight,
+                     "initial airlight A, all channels (per view, learned)");
   options.AddDefault("Smoke.min_transmission", &a.run.train.smoke.min_transmission, "T clamped to [this, 1]");
-  options.AddDefault("Smoke.grid_size", &a.run.train.smoke.grid_size, "ensemble_spatial: cells per side of the transmission grid");
+  options.AddDefault("Smoke.grid_size", &a.run.train.smoke.grid_size,
+                     "ensemble_spatial: cells per side of the transmission grid");
   options.AddDefault("Smoke.lr_beta", &a.run.train.smoke.lr_beta, "");
   options.AddDefault("Smoke.lr_offset", &a.run.train.smoke.lr_offset, "");
   options.AddDefault("Smoke.lr_airlight", &a.run.train.smoke.lr_airlight, "");
   options.AddDefault("Smoke.lr_grid", &a.run.train.smoke.lr_grid, "");
-  options.AddDefault("Smoke.warmup", &a.run.train.smoke.warmup, "steps before the smoke parameters start to learn (derived: min(200, iterations / 5))");
+  options.AddDefault("Smoke.warmup", &a.run.train.smoke.warmup,
+                     "steps before the smoke parameters start to learn (derived: min(200, iterations / 5))");
   options.AddDefault("Smoke.min_beta", &a.run.train.smoke.min_beta, "floor of beta");
-  options.AddDefault("Smoke.clean_prior_weight", &a.run.train.smoke.clean_prior_weight, "weight of the confidence-weighted L1 to the pseudo-clean frame");
-  options.AddDefault("Smoke.confidence_floor", &a.run.train.smoke.confidence_floor, "floor of the confidence (1 - |pseudo_clean - smoky|)^2");
+  options.AddDefault("Smoke.clean_prior_weight", &a.run.train.smoke.clean_prior_weight,
+                     "weight of the confidence-weighted L1 to the pseudo-clean frame");
+  options.AddDefault("Smoke.confidence_floor", &a.run.train.smoke.confidence_floor,
+                     "floor of the confidence (1 - |pseudo_clean - smoky|)^2");
   options.AddDefault("Smoke.transmission_reg", &a.run.train.smoke.transmission_reg, "weight of mean(1 - T)");
   options.AddDefault("Smoke.airlight_reg", &a.run.train.smoke.airlight_reg, "weight of sum_c (A_c - 1)^2");
-  options.AddDefault("Smoke.depth_prior_weight", &a.run.train.smoke.depth_prior_weight, "weight of L1(depth, depth prior)");
-  options.AddDefault("Smoke.sparse_depth_weight", &a.run.train.smoke.sparse_depth_weight, "dual_depth: weight of L1(depth, sparse depth)");
+  options.AddDefault("Smoke.depth_prior_weight", &a.run.train.smoke.depth_prior_weight,
+                     "weight of L1(depth, depth prior)");
+  options.AddDefault("Smoke.sparse_depth_weight", &a.run.train.smoke.sparse_depth_weight,
+                     "dual_depth: weight of L1(depth, sparse depth)");
 }
 
 // The parsed values -> the run's options (branch defaults, derived schedule, lists).

@@ -19,8 +19,8 @@ int RunUndistort(int argc, char** argv) {
   options.AddRequired("output_path", &output_path, "output workspace folder");
   if (HandleHelp(options, argc, argv)) return 0;
   const size_t n = UndistortWorkspace(image_path, input_path, output_path);
-  std::cerr << "Undistorted " << n << " images into " << output_path << "/images, model in "
-            << output_path << "/sparse\n";
+  std::cerr << "Undistorted " << n << " images into " << output_path << "/images, model in " << output_path
+            << "/sparse\n";
   return 0;
 }
 
