@@ -612,7 +612,7 @@ void Trainer::SaveCheckpoint(const std::filesystem::path& path) const {
   const std::string r = rng.str();
   out.WriteVector(std::vector<char>(r.begin(), r.end()));
   for (const auto* v : ModelArrays(model_)) out.WriteVector(*v);
-  for (const AdamState* s : {&adam_means_, &adam_scales_, &adam_quats_, &adam_opacity_, &adam_sh_}) PutAdam(out, *s);
+  for (const AdamState* s : GaussianAdamStates(*this)) PutAdam(out, *s);
   out.WriteVector(grad_accum_);
   out.WriteVector(max_radii_);
   out.WriteVector(grad_count_);
@@ -681,12 +681,11 @@ void Trainer::ParseCheckpoint(std::string_view bytes, const std::filesystem::pat
     throw FileError(path, std::string("checkpoint ") + e.what());
   }
   const size_t n = m.size();
-  AdamState adam_means, adam_scales, adam_quats, adam_opacity, adam_sh;
-  GetAdam(in, adam_means, 3 * n, "the means");
-  GetAdam(in, adam_scales, 3 * n, "the scales");
-  GetAdam(in, adam_quats, 4 * n, "the rotations");
-  GetAdam(in, adam_opacity, n, "the opacities");
-  GetAdam(in, adam_sh, m.sh.size(), "the SH coefficients");
+  // One Adam state per Gaussian array, of its length.
+  constexpr const char* kAdamOf[] = {"the means", "the scales", "the rotations", "the opacities",
+                                     "the SH coefficients"};
+  std::array<AdamState, 5> adam;
+  for (size_t k = 0; k < adam.size(); ++k) GetAdam(in, adam[k], ModelArrays(m)[k]->size(), kAdamOf[k]);
   std::vector<float> grad_accum = in.ReadVector<float>("the densification gradients");
   std::vector<float> max_radii = in.ReadVector<float>("the densification radii");
   std::vector<int32_t> grad_count = in.ReadVector<int32_t>("the densification counts");
@@ -712,11 +711,7 @@ void Trainer::ParseCheckpoint(std::string_view bytes, const std::filesystem::pat
   extent_ = extent;
   rng_ = engine;
   model_ = std::move(m);
-  adam_means_ = std::move(adam_means);
-  adam_scales_ = std::move(adam_scales);
-  adam_quats_ = std::move(adam_quats);
-  adam_opacity_ = std::move(adam_opacity);
-  adam_sh_ = std::move(adam_sh);
+  for (size_t k = 0; k < adam.size(); ++k) *GaussianAdamStates(*this)[k] = std::move(adam[k]);
   grad_accum_ = std::move(grad_accum);
   max_radii_ = std::move(max_radii);
   grad_count_ = std::move(grad_count);

@@ -7,6 +7,7 @@
 //   WritePly(out / "point_cloud.ply", trainer.model());
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <filesystem>
 #include <random>
@@ -137,6 +138,12 @@ class Trainer {
   int step_ = 0;
   std::mt19937_64 rng_;
   AdamState adam_means_, adam_scales_, adam_quats_, adam_opacity_, adam_sh_;  // sh: DC + rest rates
+  // The Gaussians' Adam states in the order of ModelArrays (train_trainer.cc): the
+  // checkpoint's one field list for them.
+  template <typename Self>  // Trainer or const Trainer
+  static auto GaussianAdamStates(Self& t) {
+    return std::array{&t.adam_means_, &t.adam_scales_, &t.adam_quats_, &t.adam_opacity_, &t.adam_sh_};
+  }
   std::vector<float> grad_accum_, max_radii_;
   std::vector<int32_t> grad_count_;
   // scratch
