@@ -8,7 +8,7 @@
 
 #include "smokegs/io/error.h"
 
-namespace smokegs {
+namespace smokegs::dehaze {
 
 namespace {
 
@@ -352,4 +352,4 @@ void DehazeInto(const RgbImage& image, const DehazeOptions& options, DehazeResul
   RecoverRadianceInto(image, &result->t, result->A, options.t_min, options.gamma, &result->J);
 }
 
-}  // namespace smokegs
+}  // namespace smokegs::dehaze

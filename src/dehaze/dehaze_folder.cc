@@ -20,7 +20,7 @@
 #include "smokegs/io/file_util.h"
 #include "smokegs/io/image.h"
 
-namespace smokegs {
+namespace smokegs::dehaze {
 
 namespace fs = std::filesystem;
 
@@ -238,4 +238,4 @@ DehazeFolderSummary DehazeFolder(const DehazeFolderOptions& folder_options, cons
   return summary;
 }
 
-}  // namespace smokegs
+}  // namespace smokegs::dehaze

@@ -10,7 +10,7 @@
 
 #include "smokegs/io/error.h"
 
-namespace smokegs {
+namespace smokegs::dehaze {
 
 FilterWindow CenteredWindow(int radius) {
   if (radius < 0) throw Error("filter radius must be >= 0, got " + std::to_string(radius));
@@ -327,4 +327,4 @@ FloatImage GuidedFilterOpenCv(const FloatImage& guide, const FloatImage& input, 
   return FloatFromMat(dst);
 }
 
-}  // namespace smokegs
+}  // namespace smokegs::dehaze

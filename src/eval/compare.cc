@@ -13,7 +13,7 @@
 #include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"
 
-namespace smokegs {
+namespace smokegs::eval {
 namespace {
 
 std::string Lower(std::string s) {
@@ -275,4 +275,4 @@ BarChart ComparisonBarChart(const Comparison& c, Metric m) {
   return chart;
 }
 
-}  // namespace smokegs
+}  // namespace smokegs::eval

@@ -9,7 +9,7 @@
 #include "smokegs/io/file_util.h"
 #include "smokegs/io/view_names.h"
 
-namespace smokegs {
+namespace smokegs::eval {
 
 void EvalOptions::Check() const { SsimOptions::FromName(ssim_window).Check(); }
 
@@ -207,4 +207,4 @@ std::string FormatEvalTable(const EvalResult& r) {
   return out.str();
 }
 
-}  // namespace smokegs
+}  // namespace smokegs::eval

@@ -7,7 +7,7 @@
 #include "smokegs/eval/metrics.h"
 #include "smokegs/io/error.h"
 
-namespace smokegs {
+namespace smokegs::eval {
 
 namespace {
 constexpr float kShift[3] = {-0.030f, -0.088f, -0.188f};
@@ -129,4 +129,4 @@ double LpipsModel::Distance(const RgbImage& a, const RgbImage& b) {
   return total;
 }
 
-}  // namespace smokegs
+}  // namespace smokegs::eval

@@ -8,7 +8,7 @@
 
 #include "smokegs/io/error.h"
 
-namespace smokegs {
+namespace smokegs::eval {
 
 void CheckSameSize(const RgbImage& a, const RgbImage& b, const std::string& what) {
   if (a.width != b.width || a.height != b.height) {
@@ -171,4 +171,4 @@ double Ssim(const RgbImage& prediction, const RgbImage& reference, const SsimOpt
   return total / 3.0;
 }
 
-}  // namespace smokegs
+}  // namespace smokegs::eval

@@ -12,7 +12,7 @@
 #include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"
 
-namespace smokegs {
+namespace smokegs::eval {
 namespace {
 
 // Colour per series: series 0 (ours) red, the rest a qualitative palette.
@@ -304,4 +304,4 @@ void WriteComparisonStrip(const std::filesystem::path& png_path, const std::vect
   WritePng(png_path, ComposeStrip(panels, options));
 }
 
-}  // namespace smokegs
+}  // namespace smokegs::eval

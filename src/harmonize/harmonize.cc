@@ -12,7 +12,7 @@
 #include "smokegs/io/file_util.h"
 #include "smokegs/io/view_names.h"
 
-namespace smokegs {
+namespace smokegs::harmonize {
 
 ChannelStats ComputeChannelStats(const LabImage& image) {
   ChannelStats stats;
@@ -256,4 +256,4 @@ HarmonizeSummary HarmonizeFolders(const std::filesystem::path& source_dir,
   return summary;
 }
 
-}  // namespace smokegs
+}  // namespace smokegs::harmonize

@@ -6,7 +6,7 @@
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
-namespace smokegs {
+namespace smokegs::harmonize {
 namespace {
 
 using Mat3 = std::array<std::array<double, 3>, 3>;
@@ -115,4 +115,4 @@ RgbImage LabToRgb(const LabImage& lab, bool clip) {
   return image;
 }
 
-}  // namespace smokegs
+}  // namespace smokegs::harmonize

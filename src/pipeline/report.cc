@@ -51,10 +51,10 @@ std::string StageTableHtml(const json& stages) {
   double total = 0;
   for (const json& s : stages) {
     total += NumberOr(s.value("seconds", json()), 0);
-    h << "<tr><td>" << XmlEscape(s.value("stage", "")) << "</td><td>" << XmlEscape(s.value("status", "")) << "</td><td>"
-      << Number(s.value("seconds", json()), 1) << "</td><td>"
+    h << "<tr><td>" << eval::XmlEscape(s.value("stage", "")) << "</td><td>" << eval::XmlEscape(s.value("status", ""))
+      << "</td><td>" << Number(s.value("seconds", json()), 1) << "</td><td>"
       << (s.contains("peak_rss_bytes") ? Number(json(s["peak_rss_bytes"].get<double>() / 1e6), 0) : "–") << "</td><td>"
-      << XmlEscape(s.value("summary", "")) << "</td></tr>";
+      << eval::XmlEscape(s.value("summary", "")) << "</td></tr>";
   }
   h << "<tr><td>total</td><td></td><td>" << Number(json(total), 1) << "</td><td></td><td></td></tr></table>";
   return h.str();
@@ -171,20 +171,20 @@ void WriteSceneReport(const fs::path& workspace, const std::string& scene_name,
                       const std::vector<std::pair<std::string, fs::path>>& panels, const fs::path& reference_dir,
                       const fs::path& html_path) {
   std::ostringstream h;
-  h << "<!DOCTYPE html><html><head><meta charset=\"utf-8\"><title>SmokeGS report: " << XmlEscape(scene_name)
-    << "</title>" << kStyle << "</head><body><h1>SmokeGS: " << XmlEscape(scene_name) << "</h1>";
-  h << "<p class=\"note\">workspace " << XmlEscape(fs::absolute(workspace).string()) << "</p>";
+  h << "<!DOCTYPE html><html><head><meta charset=\"utf-8\"><title>SmokeGS report: " << eval::XmlEscape(scene_name)
+    << "</title>" << kStyle << "</head><body><h1>SmokeGS: " << eval::XmlEscape(scene_name) << "</h1>";
+  h << "<p class=\"note\">workspace " << eval::XmlEscape(fs::absolute(workspace).string()) << "</p>";
   const fs::path summary_path = workspace / "eval" / "summary.json";
   if (fs::exists(summary_path)) {
     const json summary = json::parse(ReadFileToString(summary_path));
     h << "<h2>Test views</h2><table><tr><th>method</th><th>PSNR</th><th>SSIM</th><th>LPIPS</th><th>views</th></tr>";
-    BarChart chart;
+    eval::BarChart chart;
     chart.title = scene_name + ": test PSNR";
     chart.y_label = "PSNR (dB)";
     chart.groups = {scene_name};
     for (const json& m : summary["methods"]) {
       h << "<tr" << (m["name"] == "final" ? " class=\"best\"" : "") << "><td>"
-        << XmlEscape(MethodLabel(m.value("name", ""))) << "</td><td>" << Number(m["PSNR"], 2) << "</td><td>"
+        << eval::XmlEscape(MethodLabel(m.value("name", ""))) << "</td><td>" << Number(m["PSNR"], 2) << "</td><td>"
         << Number(m["SSIM"], 4) << "</td><td>" << Number(m["LPIPS"], 4) << "</td><td>" << m.value("num_views", 0)
         << "</td></tr>";
       chart.series.push_back(MethodLabel(m.value("name", "")));
@@ -192,11 +192,11 @@ void WriteSceneReport(const fs::path& workspace, const std::string& scene_name,
     }
     h << "</table>";
     if (HasReferenceDiagnostic(summary["methods"]))
-      h << "<p class=\"note\">" << XmlEscape(kReferenceDiagnosticNote) << "</p>";
+      h << "<p class=\"note\">" << eval::XmlEscape(kReferenceDiagnosticNote) << "</p>";
     if (summary.contains("psnr_gain_over_vanilla")) {
       h << "<p>final − vanilla 3DGS: <b>" << Number(summary["psnr_gain_over_vanilla"], 2) << " dB</b></p>";
     }
-    if (!chart.series.empty()) h << BarChartSvg(chart, 900, 360);
+    if (!chart.series.empty()) h << eval::BarChartSvg(chart, 900, 360);
   } else {
     h << "<p class=\"note\">No clean references: nothing evaluated.</p>";
   }
@@ -214,14 +214,14 @@ void WriteSceneReport(const fs::path& workspace, const std::string& scene_name,
     int shown = 0;
     for (const auto& [key, path] : indexed.front().second) {
       if (shown++ >= 4) break;
-      std::vector<StripPanel> strip;
+      std::vector<eval::StripPanel> strip;
       for (const auto& [name, files] : indexed) {
         const auto it = files.find(key);
         strip.push_back({name, it == files.end() ? RgbImage() : ReadImage(it->second)});
       }
-      StripOptions so;
+      eval::StripOptions so;
       so.panel_height = 240;
-      h << "<h3>" << XmlEscape(key) << "</h3><img src=\"" << JpegDataUri(ComposeStrip(strip, so)) << "\">";
+      h << "<h3>" << eval::XmlEscape(key) << "</h3><img src=\"" << JpegDataUri(eval::ComposeStrip(strip, so)) << "\">";
     }
   }
   h << "<h2>Stages</h2>" << StageTableHtml(CollectStageManifests(workspace));
@@ -261,7 +261,7 @@ json WriteBatchSummary(const std::vector<std::pair<std::string, fs::path>>& scen
   md << "\n";
   csv << "\n";
   std::map<std::string, std::pair<double, int>> psnr_sum, ssim_sum;
-  BarChart chart;
+  eval::BarChart chart;
   chart.title = "test PSNR per scene";
   chart.y_label = "PSNR (dB)";
   for (const std::string& m : methods) chart.series.push_back(MethodLabel(m));
@@ -307,16 +307,16 @@ json WriteBatchSummary(const std::vector<std::pair<std::string, fs::path>>& scen
   WriteFileAtomic(output_dir / "summary.md", md.str());
   WriteFileAtomic(output_dir / "summary.csv", csv.str());
   if (!chart.groups.empty() && !methods.empty()) {
-    WriteBarChart(chart, output_dir / "psnr_per_scene.svg", output_dir / "psnr_per_scene.png");
+    eval::WriteBarChart(chart, output_dir / "psnr_per_scene.svg", output_dir / "psnr_per_scene.png");
   }
   std::ostringstream h;
   h << "<!DOCTYPE html><html><head><meta charset=\"utf-8\"><title>SmokeGS batch report</title>" << kStyle
     << "</head><body><h1>SmokeGS batch: " << rows.size() << " scenes</h1><table><tr><th>scene</th>";
-  for (const std::string& m : methods) h << "<th>" << XmlEscape(MethodLabel(m)) << " PSNR</th><th>SSIM</th>";
+  for (const std::string& m : methods) h << "<th>" << eval::XmlEscape(MethodLabel(m)) << " PSNR</th><th>SSIM</th>";
   h << "</tr>";
   for (const json& e : table["scenes"]) {
     const std::string scene = e["scene"];
-    h << "<tr><td>" << XmlEscape(scene) << "</td>";
+    h << "<tr><td>" << eval::XmlEscape(scene) << "</td>";
     for (const std::string& m : methods)
       h << "<td>" << Number(e[m]["PSNR"], 2) << "</td><td>" << Number(e[m]["SSIM"], 4) << "</td>";
     h << "</tr>";
@@ -325,13 +325,14 @@ json WriteBatchSummary(const std::vector<std::pair<std::string, fs::path>>& scen
   for (const std::string& m : methods)
     h << "<td>" << Number(mean[m]["PSNR"], 2) << "</td><td>" << Number(mean[m]["SSIM"], 4) << "</td>";
   h << "</tr></table>";
-  if (HasReferenceDiagnostic(json(methods))) h << "<p class=\"note\">" << XmlEscape(kReferenceDiagnosticNote) << "</p>";
-  if (!chart.groups.empty() && !methods.empty()) h << BarChartSvg(chart, 960, 400);
+  if (HasReferenceDiagnostic(json(methods)))
+    h << "<p class=\"note\">" << eval::XmlEscape(kReferenceDiagnosticNote) << "</p>";
+  if (!chart.groups.empty() && !methods.empty()) h << eval::BarChartSvg(chart, 960, 400);
   for (const auto& [scene, ws] : scene_workspaces) {
     const fs::path report = ws / "report" / "report.html";
     if (fs::exists(report)) {
-      h << "<p><a href=\"" << XmlEscape(fs::relative(report, output_dir).string()) << "\">" << XmlEscape(scene)
-        << " report</a></p>";
+      h << "<p><a href=\"" << eval::XmlEscape(fs::relative(report, output_dir).string()) << "\">"
+        << eval::XmlEscape(scene) << " report</a></p>";
     }
   }
   h << "</body></html>\n";

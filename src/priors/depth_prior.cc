@@ -45,7 +45,7 @@ Ellipsoids GaussiansToEllipsoids(const splat::GaussianModel& model, const Ellips
   return out;
 }
 
-DepthCaster::DepthCaster() : scene_(std::make_unique<embree::EmbreeScene>()) {}
+DepthCaster::DepthCaster() : scene_(std::make_unique<glue::EmbreeScene>()) {}
 DepthCaster::DepthCaster(DepthCaster&&) noexcept = default;
 DepthCaster& DepthCaster::operator=(DepthCaster&&) noexcept = default;
 DepthCaster::~DepthCaster() = default;
@@ -83,7 +83,7 @@ FloatImage DepthCaster::CastDepth(const View& view, const CastOptions& options) 
   // 8 rows high) and leave packets part empty.
   const int band = (std::max(1, options.rows_per_batch) + 7) / 8 * 8;
   FloatImage depth(cam.width, cam.height, 0.f);
-  embree::PinholeRays rays;
+  glue::PinholeRays rays;
   rays.origin = view.Center().cast<float>();
   // Camera-space directions with z = 1: the hit distance t is then the camera z.
   rays.camera_to_world = view.R.transpose().cast<float>();

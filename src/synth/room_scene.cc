@@ -734,7 +734,7 @@ SceneTracer::~SceneTracer() = default;
 SceneTracer::SceneTracer(SceneTracer&&) noexcept = default;
 SceneTracer& SceneTracer::operator=(SceneTracer&&) noexcept = default;
 
-SceneTracer::SceneTracer(const RoomScene& scene) : scene_(scene), embree_(std::make_unique<embree::EmbreeScene>()) {
+SceneTracer::SceneTracer(const RoomScene& scene) : scene_(scene), embree_(std::make_unique<glue::EmbreeScene>()) {
   std::vector<Vector3f> centres, scales;
   std::vector<Eigen::Quaternionf> rotations;
   for (size_t i = 0; i < scene_.objects.size(); ++i) {
@@ -771,7 +771,7 @@ SceneTracer::SceneTracer(const RoomScene& scene) : scene_(scene), embree_(std::m
 
 SurfaceHit SceneTracer::Trace(const Vector3f& origin, const Vector3f& direction) const {
   SurfaceHit out;
-  const embree::Hit hit = embree_->Intersect({origin, direction});
+  const glue::Hit hit = embree_->Intersect({origin, direction});
   if (!hit.valid()) return out;
   int object;
   if (hit.geom_id == ellipsoid_geom_) {

@@ -289,7 +289,7 @@ struct StatisticsAccumulator {
     smoky.Add(smoky_image);
     clean.Add(clean_image);
     pixels += smoky_image.num_pixels();
-    psnr_sum += Psnr(smoky_image, clean_image);
+    psnr_sum += eval::Psnr(smoky_image, clean_image);
     ++views;
   }
   ImageStatistics Finish() const {

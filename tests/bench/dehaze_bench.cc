@@ -10,7 +10,7 @@
 #include "smokegs/dehaze/dark_channel.h"
 #include "smokegs/dehaze/filters.h"
 
-namespace smokegs {
+namespace smokegs::dehaze {
 namespace {
 
 constexpr int kWidth = 1800, kHeight = 1200;
@@ -124,6 +124,6 @@ void BM_RecoverAndGamma(benchmark::State& state) {
 BENCHMARK(BM_RecoverAndGamma)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 }  // namespace
-}  // namespace smokegs
+}  // namespace smokegs::dehaze
 
 BENCHMARK_MAIN();

@@ -1,8 +1,8 @@
 // Ray casting depth priors: one 1800x1200 view (2.16 M pixel-centre rays) against 500k
 // random anisotropic ellipsoids (the size of a trained 3DGS model) or a 524k-triangle
 // height field, and the BVH build. BM_Pinhole_* trace the same view through
-// embree::EmbreeScene::IntersectPinhole with each ray packing (single rays, packets of
-// 4/8/16, streams), to choose embree::kDefaultPacking.
+// glue::EmbreeScene::IntersectPinhole with each ray packing (single rays, packets of
+// 4/8/16, streams), to choose glue::kDefaultPacking.
 //   smokegs_priors_bench [--benchmark_filter=...]
 #include <cmath>
 #include <random>
@@ -90,8 +90,8 @@ BENCHMARK(BM_CastDepth_1800x1200_524kTriangleMesh)->Unit(benchmark::kMillisecond
 // (argument: 0 single rays, 1/2/3 packets of 4/8/16, 4 streams of 8x8).
 template <bool kMesh>
 void BM_Pinhole_1800x1200(benchmark::State& state) {
-  static const embree::EmbreeScene* scene = [] {
-    auto* s = new embree::EmbreeScene;
+  static const glue::EmbreeScene* scene = [] {
+    auto* s = new glue::EmbreeScene;
     if (kMesh) {
       const TriangleMesh mesh = HeightField(512);
       s->AddTriangleMesh(mesh.vertices, mesh.triangles);
@@ -103,14 +103,14 @@ void BM_Pinhole_1800x1200(benchmark::State& state) {
     return s;
   }();
   const View view = BenchView();
-  embree::PinholeRays rays;
+  glue::PinholeRays rays;
   rays.fx = view.camera.fx;
   rays.fy = view.camera.fy;
   rays.cx = view.camera.cx;
   rays.cy = view.camera.cy;
   rays.width = view.camera.width;
   rays.height = view.camera.height;
-  const auto packing = embree::RayPacking(state.range(0));
+  const auto packing = glue::RayPacking(state.range(0));
   std::vector<float> t(size_t(rays.width) * rays.height);
   for (auto _ : state) {
     scene->IntersectPinhole(rays, 0, rays.height, t, packing);

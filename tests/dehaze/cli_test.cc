@@ -14,7 +14,7 @@
 #include "smokegs/io/image.h"
 #include "test_util.h"
 
-namespace smokegs {
+namespace smokegs::dehaze {
 namespace {
 
 namespace fs = std::filesystem;
@@ -242,4 +242,4 @@ TEST(DehazeFolderLibrary, GreyAndTinyImagesInAFolder) {
 }
 
 }  // namespace
-}  // namespace smokegs
+}  // namespace smokegs::dehaze

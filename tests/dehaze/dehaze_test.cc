@@ -12,7 +12,7 @@
 #include "smokegs/io/error.h"
 #include "test_util.h"
 
-namespace smokegs {
+namespace smokegs::dehaze {
 namespace {
 
 using test::MakeSyntheticHaze;
@@ -367,4 +367,4 @@ TEST(DehazeBadInput, UnreadableImageIsAnErrorNamingTheFile) {
 }
 
 }  // namespace
-}  // namespace smokegs
+}  // namespace smokegs::dehaze

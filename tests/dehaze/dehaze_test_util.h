@@ -46,7 +46,7 @@ struct SyntheticHaze {
   RgbImage clean;
   RgbImage hazy;
   FloatImage t;
-  Airlight A{};
+  dehaze::Airlight A{};
 };
 
 // Depth layouts (v = y / height, u = x / width). All have a far background band at the
@@ -83,8 +83,8 @@ inline float SyntheticTransmission(HazeLayout layout, int x, int y, int width, i
 }
 
 template <typename TransmissionFn>
-inline SyntheticHaze MakeSyntheticHazeWith(int width, int height, const Airlight& A, TransmissionFn&& transmission,
-                                           unsigned seed = 7) {
+inline SyntheticHaze MakeSyntheticHazeWith(int width, int height, const dehaze::Airlight& A,
+                                           TransmissionFn&& transmission, unsigned seed = 7) {
   SyntheticHaze s;
   s.A = A;
   s.clean = RgbImage(width, height);
@@ -152,8 +152,8 @@ inline SyntheticHaze MakeSyntheticHazeWith(int width, int height, const Airlight
   return s;
 }
 
-inline SyntheticHaze MakeSyntheticHaze(int width, int height, const Airlight& A, HazeLayout layout = HazeLayout::kFloor,
-                                       unsigned seed = 7) {
+inline SyntheticHaze MakeSyntheticHaze(int width, int height, const dehaze::Airlight& A,
+                                       HazeLayout layout = HazeLayout::kFloor, unsigned seed = 7) {
   return MakeSyntheticHazeWith(
       width, height, A, [&](int x, int y) { return SyntheticTransmission(layout, x, y, width, height); }, seed);
 }

@@ -13,7 +13,7 @@
 
 #include "smokegs/io/error.h"
 
-namespace smokegs {
+namespace smokegs::dehaze {
 namespace {
 
 FloatImage RandomImage(int w, int h, unsigned seed, bool quantized = false) {
@@ -251,4 +251,4 @@ TEST(GuidedFilter, RejectsMismatchedSizesAndBadEps) {
 }
 
 }  // namespace
-}  // namespace smokegs
+}  // namespace smokegs::dehaze

@@ -16,7 +16,7 @@
 #include "smokegs/io/file_util.h"
 #include "test_util.h"
 
-namespace smokegs {
+namespace smokegs::dehaze {
 namespace {
 
 namespace fs = std::filesystem;
@@ -93,4 +93,4 @@ TEST(Sots, AgreesWithTheHeZhangReferenceAtItsParameters) {
 }
 
 }  // namespace
-}  // namespace smokegs
+}  // namespace smokegs::dehaze

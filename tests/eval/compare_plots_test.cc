@@ -10,7 +10,7 @@
 #include "smokegs/io/file_util.h"
 #include "test_util.h"
 
-namespace smokegs {
+namespace smokegs::eval {
 namespace {
 
 void WriteJson(const std::filesystem::path& p, const std::string& text) {
@@ -234,4 +234,4 @@ TEST(ComparisonStrip, PanelsPlacedResizedAndLabelled) {
 }
 
 }  // namespace
-}  // namespace smokegs
+}  // namespace smokegs::eval

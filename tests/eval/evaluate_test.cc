@@ -10,7 +10,7 @@
 #include "smokegs/io/file_util.h"
 #include "test_util.h"
 
-namespace smokegs {
+namespace smokegs::eval {
 namespace {
 
 RgbImage Pattern(int w, int h, float offset, uint32_t seed) {
@@ -176,4 +176,4 @@ TEST_F(EvalFolders, Cli) {
 }
 
 }  // namespace
-}  // namespace smokegs
+}  // namespace smokegs::eval

@@ -17,7 +17,7 @@
 #include "smokegs/io/file_util.h"
 #include "test_util.h"
 
-namespace smokegs {
+namespace smokegs::eval {
 namespace {
 
 struct ConvSpec {
@@ -248,4 +248,4 @@ TEST(Lpips, EvaluateCliReportsLpipsFromTheModel) {
 }
 
 }  // namespace
-}  // namespace smokegs
+}  // namespace smokegs::eval

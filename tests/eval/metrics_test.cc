@@ -9,7 +9,7 @@
 
 #include "smokegs/io/error.h"
 
-namespace smokegs {
+namespace smokegs::eval {
 namespace {
 
 RgbImage RandomImage(int w, int h, uint32_t seed) {
@@ -184,4 +184,4 @@ TEST(Ssim, RandomImagesNearZeroAndErrors) {
 }
 
 }  // namespace
-}  // namespace smokegs
+}  // namespace smokegs::eval

@@ -12,7 +12,7 @@
 #include "smokegs/io/file_util.h"
 #include "test_util.h"
 
-namespace smokegs::colmap {
+namespace smokegs::glue {
 namespace {
 
 bool Contains(const std::vector<std::string>& args, const std::string& a) {
@@ -212,4 +212,4 @@ TEST(ColmapLogs, LastErrorLinePrefersErrorsAndChecks) {
 }
 
 }  // namespace
-}  // namespace smokegs::colmap
+}  // namespace smokegs::glue

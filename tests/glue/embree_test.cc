@@ -9,7 +9,7 @@
 
 #include "smokegs/io/error.h"
 
-namespace smokegs::embree {
+namespace smokegs::glue {
 namespace {
 
 // Unit quad in the plane z = `z`, x,y in [-1,1], facing +z.
@@ -363,4 +363,4 @@ TEST(EmbreeScene, RejectsBadInput) {
 }
 
 }  // namespace
-}  // namespace smokegs::embree
+}  // namespace smokegs::glue

@@ -12,7 +12,7 @@
 #include "smokegs/io/file_util.h"
 #include "test_util.h"
 
-namespace smokegs {
+namespace smokegs::harmonize {
 namespace {
 
 RgbImage RandomImage(int w, int h, uint32_t seed, float lo = 0.f, float hi = 1.f) {
@@ -451,4 +451,4 @@ TEST(HarmonizeCli, RunsOnTinyFolders) {
 }
 
 }  // namespace
-}  // namespace smokegs
+}  // namespace smokegs::harmonize

@@ -7,7 +7,7 @@
 
 #include "smokegs/harmonize/lab.h"
 
-namespace smokegs {
+namespace smokegs::harmonize {
 namespace {
 
 // --- reference, double precision, written from the formulas (not from lab.cc) -------
@@ -148,4 +148,4 @@ TEST(Lab, ClipClamps) {
 }
 
 }  // namespace
-}  // namespace smokegs
+}  // namespace smokegs::harmonize

@@ -45,13 +45,13 @@ LookMeasurement MeasureLook(const std::string& look) {
       }
     }
     pixels += double(r.clean.num_pixels());
-    DehazeOptions dcp;
+    dehaze::DehazeOptions dcp;
     dcp.gamma = 1.0;
-    const DehazeResult one = Dehaze(r.smoky, dcp);
+    const dehaze::DehazeResult one = Dehaze(r.smoky, dcp);
     dcp.gamma = 0.5;
-    const DehazeResult half = Dehaze(r.smoky, dcp);
-    m.dcp_psnr_gamma_one += Psnr(one.J, r.clean) / double(views);
-    m.dcp_psnr_gamma_half += Psnr(half.J, r.clean) / double(views);
+    const dehaze::DehazeResult half = Dehaze(r.smoky, dcp);
+    m.dcp_psnr_gamma_one += eval::Psnr(one.J, r.clean) / double(views);
+    m.dcp_psnr_gamma_half += eval::Psnr(half.J, r.clean) / double(views);
     m.airlight_min_channel += std::min({one.A[0], one.A[1], one.A[2]}) / double(views);
   }
   m.smoky_mean /= pixels;

@@ -317,7 +317,7 @@ double MeanPsnr(const fs::path& scene_dir) {
   double sum = 0;
   int n = 0;
   for (const fs::path& p : ListImageFiles(scene_dir / "train")) {
-    sum += Psnr(ReadImage(p), ReadImage(scene_dir / "val" / p.filename()));
+    sum += eval::Psnr(ReadImage(p), ReadImage(scene_dir / "val" / p.filename()));
     ++n;
   }
   return sum / n;

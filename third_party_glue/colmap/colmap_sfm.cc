@@ -18,7 +18,7 @@
 #include "smokegs/io/format.h"
 #include "smokegs/io/process.h"
 
-namespace smokegs::colmap {
+namespace smokegs::glue {
 
 namespace fs = std::filesystem;
 
@@ -667,4 +667,4 @@ std::string SummaryJson(const SfmSummary& s) {
   return j.dump(2) + "\n";
 }
 
-}  // namespace smokegs::colmap
+}  // namespace smokegs::glue

@@ -26,7 +26,7 @@
 #include <string_view>
 #include <vector>
 
-namespace smokegs::colmap {
+namespace smokegs::glue {
 
 struct ColmapVersion {
   int major = 0;
@@ -126,4 +126,4 @@ SfmSummary RunSfm(const std::filesystem::path& image_path, const std::filesystem
 // The JSON written to WS/sfm_summary.json.
 std::string SummaryJson(const SfmSummary& summary);
 
-}  // namespace smokegs::colmap
+}  // namespace smokegs::glue

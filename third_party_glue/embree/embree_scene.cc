@@ -13,7 +13,7 @@
 
 #include "smokegs/io/error.h"
 
-namespace smokegs::embree {
+namespace smokegs::glue {
 namespace {
 
 namespace stdx = std::experimental;
@@ -598,4 +598,4 @@ void EmbreeScene::IntersectPinhole(const PinholeRays& cam, int row_begin, int ro
                     });
 }
 
-}  // namespace smokegs::embree
+}  // namespace smokegs::glue

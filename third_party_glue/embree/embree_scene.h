@@ -4,11 +4,11 @@
 // ray packets (IntersectPinhole). The only file of the project that includes Embree
 // headers; everything above it speaks Eigen.
 //
-//   embree::EmbreeScene scene;
+//   glue::EmbreeScene scene;
 //   uint32_t floor = scene.AddTriangleMesh(vertices, triangles);
 //   uint32_t blobs = scene.AddEllipsoids(centres, rotations, scales);
 //   scene.Commit();
-//   embree::Hit hit = scene.Intersect({origin, direction});
+//   glue::Hit hit = scene.Intersect({origin, direction});
 //   if (hit.valid()) { ... hit.t, hit.geom_id, hit.prim_id, hit.normal ... }
 //
 // Queries are const and thread-safe after Commit(). Results do not depend on the
@@ -24,7 +24,7 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
-namespace smokegs::embree {
+namespace smokegs::glue {
 
 constexpr uint32_t kInvalidId = std::numeric_limits<uint32_t>::max();
 
@@ -118,4 +118,4 @@ class EmbreeScene {
   std::unique_ptr<Impl> impl_;
 };
 
-}  // namespace smokegs::embree
+}  // namespace smokegs::glue

@@ -63,7 +63,7 @@
 #include "smokegs/io/enum_table.h"
 #include "smokegs/io/image.h"
 
-namespace smokegs {
+namespace smokegs::dehaze {
 
 enum class AirlightMethod { kBrightest, kMean };     // He et al.'s brightest candidate | He-Zhang's mean
 enum class AirlightScope { kFrame, kScene };         // an A per image | one A for a folder
@@ -150,4 +150,4 @@ void DehazeInto(const RgbImage& image, const DehazeOptions& options, DehazeResul
 // Per-channel median of per-frame airlights (the "scene" scope). Throws on an empty list.
 Airlight MedianAirlight(const std::vector<Airlight>& frames);
 
-}  // namespace smokegs
+}  // namespace smokegs::dehaze

@@ -24,7 +24,7 @@
 
 #include "smokegs/dehaze/dark_channel.h"
 
-namespace smokegs {
+namespace smokegs::dehaze {
 
 struct DehazeFolderOptions {
   std::filesystem::path image_path;
@@ -45,4 +45,4 @@ std::filesystem::path ResolveDehazeInputFolder(const std::filesystem::path& imag
 
 DehazeFolderSummary DehazeFolder(const DehazeFolderOptions& folder_options, const DehazeOptions& options);
 
-}  // namespace smokegs
+}  // namespace smokegs::dehaze

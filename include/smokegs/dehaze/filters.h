@@ -10,7 +10,7 @@
 
 #include "smokegs/io/image.h"
 
-namespace smokegs {
+namespace smokegs::dehaze {
 
 // The 1-D extent of a square window: pixels x-before .. x+after (same in x and y).
 struct FilterWindow {
@@ -60,4 +60,4 @@ void Reshape(FloatImage* image, int width, int height);
 // and as a cross-check in the tests; the pipeline uses GuidedFilter above.
 FloatImage GuidedFilterOpenCv(const FloatImage& guide, const FloatImage& input, int radius, double eps);
 
-}  // namespace smokegs
+}  // namespace smokegs::dehaze

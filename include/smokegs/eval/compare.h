@@ -11,7 +11,7 @@
 
 #include "smokegs/eval/plots.h"
 
-namespace smokegs {
+namespace smokegs::eval {
 
 struct EvalSummary {
   std::optional<double> psnr, ssim, lpips;
@@ -60,4 +60,4 @@ std::string ComparisonCsv(const Comparison& c);
 // Per-scene bar chart data for one metric (ours first, then each baseline).
 BarChart ComparisonBarChart(const Comparison& c, Metric m);
 
-}  // namespace smokegs
+}  // namespace smokegs::eval

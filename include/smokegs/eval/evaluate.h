@@ -20,7 +20,7 @@
 
 #include "smokegs/eval/metrics.h"
 
-namespace smokegs {
+namespace smokegs::eval {
 
 class LpipsModel;
 
@@ -90,4 +90,4 @@ void WriteEvalFiles(const EvalResult& result, const std::filesystem::path& dir);
 // A short fixed-width table: one row per view and a mean row.
 std::string FormatEvalTable(const EvalResult& result);
 
-}  // namespace smokegs
+}  // namespace smokegs::eval

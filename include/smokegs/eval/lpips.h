@@ -19,7 +19,7 @@
 
 #include "smokegs/io/image.h"
 
-namespace smokegs {
+namespace smokegs::eval {
 
 class LpipsModel {
  public:
@@ -46,4 +46,4 @@ class LpipsModel {
 // Exposed for tests and for building other front ends.
 void LpipsInputBlob(const RgbImage& image, float* out_chw);
 
-}  // namespace smokegs
+}  // namespace smokegs::eval

@@ -19,7 +19,7 @@
 
 #include "smokegs/io/image.h"
 
-namespace smokegs {
+namespace smokegs::eval {
 
 // mean squared error over all pixels and channels (double accumulation)
 double MeanSquaredError(const RgbImage& a, const RgbImage& b);
@@ -58,4 +58,4 @@ double Ssim(const RgbImage& prediction, const RgbImage& reference, const SsimOpt
 // Throws Error when sizes differ, naming `what` (e.g. the file pair).
 void CheckSameSize(const RgbImage& a, const RgbImage& b, const std::string& what);
 
-}  // namespace smokegs
+}  // namespace smokegs::eval

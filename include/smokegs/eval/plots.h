@@ -8,7 +8,7 @@
 
 #include "smokegs/io/image.h"
 
-namespace smokegs {
+namespace smokegs::eval {
 
 struct BarChart {
   std::string title;
@@ -48,4 +48,4 @@ RgbImage ComposeStrip(const std::vector<StripPanel>& panels, const StripOptions&
 void WriteComparisonStrip(const std::filesystem::path& png_path, const std::vector<StripPanel>& panels,
                           const StripOptions& options = {});
 
-}  // namespace smokegs
+}  // namespace smokegs::eval

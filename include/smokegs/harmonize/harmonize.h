@@ -24,7 +24,7 @@
 #include "smokegs/io/geometric_mean.h"  // GeometricMean, the reference
 #include "smokegs/io/image.h"
 
-namespace smokegs {
+namespace smokegs::harmonize {
 
 // ---------------------------------------------------------------------------
 // Building blocks
@@ -119,4 +119,4 @@ HarmonizeSummary HarmonizeFolders(const std::filesystem::path& source_dir,
                                   const std::filesystem::path& output_dir, const HarmonizeOptions& options,
                                   bool allow_missing = false);
 
-}  // namespace smokegs
+}  // namespace smokegs::harmonize

@@ -14,7 +14,7 @@
 
 #include "smokegs/io/image.h"
 
-namespace smokegs {
+namespace smokegs::harmonize {
 
 // Three float channels per pixel, L in [0,100], a/b roughly [-128,127]. Same layout as
 // RgbImage (interleaved, row-major) but a different meaning, hence a different type.
@@ -38,4 +38,4 @@ LabImage RgbToLab(const RgbImage& image);
 // `clip` clamps the sRGB result to [0,1] (skimage's lab2rgb always clips).
 RgbImage LabToRgb(const LabImage& image, bool clip = true);
 
-}  // namespace smokegs
+}  // namespace smokegs::harmonize

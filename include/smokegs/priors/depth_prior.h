@@ -17,7 +17,7 @@
 #include "smokegs/priors/mesh.h"
 #include "smokegs/splat/train_model.h"
 
-namespace smokegs::embree {
+namespace smokegs::glue {
 class EmbreeScene;
 }
 
@@ -71,7 +71,7 @@ class DepthCaster {
 
  private:
   DepthCaster();
-  std::unique_ptr<embree::EmbreeScene> scene_;
+  std::unique_ptr<glue::EmbreeScene> scene_;
   size_t num_primitives_ = 0;
 };
 

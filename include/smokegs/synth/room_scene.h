@@ -15,9 +15,9 @@
 #include <Eigen/Core>
 #include <nlohmann/json.hpp>
 
-namespace smokegs::embree {
+namespace smokegs::glue {
 class EmbreeScene;  // third_party_glue/embree/embree_scene.h: only room_scene.cc touches Embree
-}  // namespace smokegs::embree
+}  // namespace smokegs::glue
 
 namespace smokegs::synth {
 
@@ -135,9 +135,9 @@ class SceneTracer {
 
  private:
   RoomScene scene_;
-  std::unique_ptr<embree::EmbreeScene> embree_;
+  std::unique_ptr<glue::EmbreeScene> embree_;
   std::vector<int> geom_to_object_;       // mesh geometries
-  uint32_t ellipsoid_geom_ = UINT32_MAX;  // embree::kInvalidId: no ellipsoids
+  uint32_t ellipsoid_geom_ = UINT32_MAX;  // glue::kInvalidId: no ellipsoids
   std::vector<int> ellipsoid_to_object_;  // prim id -> object
 };
 

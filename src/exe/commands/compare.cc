@@ -40,28 +40,30 @@ int RunCompare(int argc, char** argv) {
   if (!input_paths.empty()) {
     std::printf("| file | PSNR | SSIM | LPIPS | views |\n|---|---:|---:|---:|---:|\n");
     for (const std::string& p : SplitList(input_paths)) {
-      const EvalSummary s = ReadEvalSummary(p);
+      const eval::EvalSummary s = eval::ReadEvalSummary(p);
       std::printf("| %s | %s | %s | %s | %s |\n", p.c_str(), Cell(s.psnr, "%.3f").c_str(), Cell(s.ssim, "%.4f").c_str(),
                   Cell(s.lpips, "%.4f").c_str(), s.num_views ? std::to_string(*s.num_views).c_str() : "-");
     }
   }
   if (ours_path.empty()) return 0;
 
-  Comparison c;
-  c.ours = ReadOurResults(ours_path, scene);
-  if (!baseline_path.empty()) c.baselines = ReadBaselineTree(baseline_path, c.Scenes(), eval_file_name, &c.notes);
+  eval::Comparison c;
+  c.ours = eval::ReadOurResults(ours_path, scene);
+  if (!baseline_path.empty()) c.baselines = eval::ReadBaselineTree(baseline_path, c.Scenes(), eval_file_name, &c.notes);
   for (const std::string& n : c.notes) std::cout << "note: " << n << "\n";
   std::string markdown;
-  for (Metric m : {Metric::kPsnr, Metric::kSsim, Metric::kLpips}) markdown += ComparisonMarkdown(c, m) + "\n";
+  for (eval::Metric m : {eval::Metric::kPsnr, eval::Metric::kSsim, eval::Metric::kLpips})
+    markdown += eval::ComparisonMarkdown(c, m) + "\n";
   std::cout << "\n" << markdown;
-  const std::string csv = ComparisonCsv(c);
+  const std::string csv = eval::ComparisonCsv(c);
   std::cout << csv;
   if (!output_path.empty()) {
     EnsureDirectory(output_path);
     const std::filesystem::path out(output_path);
     WriteFileAtomic(out / "compare.md", markdown);
     WriteFileAtomic(out / "compare.csv", csv);
-    WriteBarChart(ComparisonBarChart(c, Metric::kPsnr), out / "psnr_per_scene.svg", out / "psnr_per_scene.png");
+    eval::WriteBarChart(eval::ComparisonBarChart(c, eval::Metric::kPsnr), out / "psnr_per_scene.svg",
+                        out / "psnr_per_scene.png");
     std::cout << "wrote compare.md, compare.csv, psnr_per_scene.svg, psnr_per_scene.png to " << output_path << "\n";
   }
   return 0;

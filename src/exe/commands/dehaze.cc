@@ -13,8 +13,8 @@ namespace {
 
 int RunDehaze(int argc, char** argv) {
   std::string image_path, output_path;
-  DehazeFolderOptions folder;
-  DehazeOptions dehaze;
+  dehaze::DehazeFolderOptions folder;
+  dehaze::DehazeOptions dcp;
   OptionManager options("dehaze",
                         "Dark-channel-prior dehazing of every image in a folder (or a RealX3D "
                         "scene's train/), same file names in the output folder, plus "
@@ -22,32 +22,32 @@ int RunDehaze(int argc, char** argv) {
   options.AddRequired("image_path", &image_path, "folder of smoky frames, or a RealX3D scene");
   options.AddRequired("output_path", &output_path, "output folder (not the input folder or inside it)");
   options.AddDefault("num_threads", &folder.num_threads, "images in parallel; -1: all cores");
-  options.AddDefault("Dehaze.patch_size", &dehaze.patch_size, "dark-channel patch size (px)");
-  options.AddDefault("Dehaze.omega", &dehaze.omega, "fraction of haze removed, (0, 1]");
-  options.AddDefault("Dehaze.airlight_fraction", &dehaze.airlight_fraction,
+  options.AddDefault("Dehaze.patch_size", &dcp.patch_size, "dark-channel patch size (px)");
+  options.AddDefault("Dehaze.omega", &dcp.omega, "fraction of haze removed, (0, 1]");
+  options.AddDefault("Dehaze.airlight_fraction", &dcp.airlight_fraction,
                      "top fraction of dark-channel pixels considered for the airlight");
-  options.AddDefault("Dehaze.airlight_method", &dehaze.airlight_method, AirlightMethods(),
+  options.AddDefault("Dehaze.airlight_method", &dcp.airlight_method, dehaze::AirlightMethods(),
                      "brightest (He et al.: the brightest candidate) or mean (He-Zhang "
                      "dehaze.py: mean of the candidates)");
-  options.AddDefault("Dehaze.airlight_clip", &dehaze.airlight_clip,
+  options.AddDefault("Dehaze.airlight_clip", &dcp.airlight_clip,
                      "pixels whose dark channel or own darkest channel is >= this (clipped windows, lamps) are "
                      "not airlight candidates; 1 = keep all");
-  options.AddDefault("Dehaze.airlight_scope", &dehaze.airlight_scope, AirlightScopes(),
+  options.AddDefault("Dehaze.airlight_scope", &dcp.airlight_scope, dehaze::AirlightScopes(),
                      "frame (A per image, the method) or scene (one A: the median of the frames' estimates)");
-  options.AddDefault("Dehaze.guided_radius", &dehaze.guided_radius, "guided-filter radius r (window 2r+1)");
-  options.AddDefault("Dehaze.guided_window", &dehaze.guided_window,
+  options.AddDefault("Dehaze.guided_radius", &dcp.guided_radius, "guided-filter radius r (window 2r+1)");
+  options.AddDefault("Dehaze.guided_window", &dcp.guided_window,
                      "> 0: explicit guided-filter box width with OpenCV's anchor (the He-Zhang "
                      "reference uses 60); 0: use guided_radius");
-  options.AddDefault("Dehaze.guided_eps", &dehaze.guided_eps, "guided-filter epsilon");
-  options.AddDefault("Dehaze.t_min", &dehaze.t_min, "lower bound of the transmission");
-  options.AddDefault("Dehaze.gamma", &dehaze.gamma, "gamma enhancement J^gamma; 1 = off");
+  options.AddDefault("Dehaze.guided_eps", &dcp.guided_eps, "guided-filter epsilon");
+  options.AddDefault("Dehaze.t_min", &dcp.t_min, "lower bound of the transmission");
+  options.AddDefault("Dehaze.gamma", &dcp.gamma, "gamma enhancement J^gamma; 1 = off");
   options.AddDefault("Dehaze.write_transmission", &folder.write_transmission,
                      "also write OUT/transmission/<stem>.tiff (float32 t maps)");
   if (HandleHelp(options, argc, argv)) return 0;
-  dehaze.Check();
+  dcp.Check();
   folder.image_path = image_path;
   folder.output_path = output_path;
-  const DehazeFolderSummary summary = DehazeFolder(folder, dehaze);
+  const dehaze::DehazeFolderSummary summary = dehaze::DehazeFolder(folder, dcp);
   std::fprintf(stderr, "dehaze: %zu images from %s -> %s\n", summary.airlight.size(),
                summary.input_dir.string().c_str(), output_path.c_str());
   return 0;

@@ -16,7 +16,7 @@ namespace {
 int RunEvaluate(int argc, char** argv) {
   std::string pred_path, ref_path, scene_path, output_path;
   bool color_oracle = false;
-  EvalOptions o;
+  eval::EvalOptions o;
   OptionManager options("evaluate",
                         "Evaluate predicted views against clean references: PSNR on float and on 8-bit\n"
                         "images, SSIM (Gaussian 11x11 INRIA or uniform 7x7 scikit-image), LPIPS (AlexNet\n"
@@ -49,25 +49,25 @@ int RunEvaluate(int argc, char** argv) {
   }
   if (output_path.empty()) output_path = pred_path;
 
-  std::unique_ptr<LpipsModel> lpips;
-  if (!o.lpips_model.empty()) lpips = std::make_unique<LpipsModel>(o.lpips_model);
-  const EvalResult result = EvaluateFolders(pred_path, ref_path, o, lpips.get());
+  std::unique_ptr<eval::LpipsModel> lpips;
+  if (!o.lpips_model.empty()) lpips = std::make_unique<eval::LpipsModel>(o.lpips_model);
+  const eval::EvalResult result = eval::EvaluateFolders(pred_path, ref_path, o, lpips.get());
   for (const std::string& note : result.notes) std::cout << "note: " << note << "\n";
   if (!lpips) {
     std::cout
         << "note: LPIPS not computed (no --Eval.lpips_model; see scripts/export_lpips_onnx.py), reported as null\n";
   }
-  std::cout << "SSIM: " << result.ssim_description << "\n" << FormatEvalTable(result);
-  WriteEvalFiles(result, output_path);
+  std::cout << "SSIM: " << result.ssim_description << "\n" << eval::FormatEvalTable(result);
+  eval::WriteEvalFiles(result, output_path);
   std::cout << "wrote results.json, per_view.json, eval_test.json to " << output_path << "\n";
   if (color_oracle) {
     const auto to_reference_colours = [](const RgbImage& pred, const RgbImage& ref) {
-      return ReinhardTransfer(pred, ref);
+      return harmonize::ReinhardTransfer(pred, ref);
     };
-    EvalResult oracle = EvaluateFolders(pred_path, ref_path, o, lpips.get(), to_reference_colours);
+    eval::EvalResult oracle = eval::EvaluateFolders(pred_path, ref_path, o, lpips.get(), to_reference_colours);
     oracle.notes.push_back("DIAGNOSTIC, reads the references: predictions given each reference's LAB statistics");
     const std::filesystem::path dir = std::filesystem::path(output_path) / "color_oracle";
-    WriteEvalFiles(oracle, dir);
+    eval::WriteEvalFiles(oracle, dir);
     std::cout << "color_oracle (DIAGNOSTIC: reads the references, not a result): PSNR " << oracle.psnr << " SSIM "
               << oracle.ssim << " -> " << dir.string() << "\n";
   }

@@ -12,7 +12,7 @@ namespace {
 
 int RunHarmonize(int argc, char** argv) {
   std::string source_path, reference_paths, output_path;
-  HarmonizeOptions o;
+  harmonize::HarmonizeOptions o;
   bool allow_missing = false;
   OptionManager options("harmonize",
                         "Harmonize sharp source renders against donor renders of the same views:\n"
@@ -50,7 +50,8 @@ int RunHarmonize(int argc, char** argv) {
 
   std::vector<std::filesystem::path> donors;
   for (const std::string& p : SplitList(reference_paths)) donors.emplace_back(p);
-  const HarmonizeSummary summary = HarmonizeFolders(source_path, donors, output_path, o, allow_missing);
+  const harmonize::HarmonizeSummary summary =
+      harmonize::HarmonizeFolders(source_path, donors, output_path, o, allow_missing);
   for (const std::string& note : summary.notes) std::cout << "note: " << note << "\n";
   std::cout << "harmonized " << summary.views.size() << " view(s) against "
             << donors.size() + (o.include_source ? 1 : 0) << " render(s) each -> " << output_path << "\n";

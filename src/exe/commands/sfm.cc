@@ -13,7 +13,7 @@ namespace {
 
 int RunSfmCommand(int argc, char** argv) {
   std::string image_path, workspace_path;
-  colmap::SfmOptions sfm;
+  glue::SfmOptions sfm;
   OptionManager options("sfm",
                         "COLMAP Structure-from-Motion (CPU): feature_extractor, exhaustive or sequential "
                         "matcher, mapper; keeps the model with the most registered images as "
@@ -38,8 +38,8 @@ int RunSfmCommand(int argc, char** argv) {
                      "error when registered/total is below this (0: off)");
   options.AddDefault("SfM.num_threads", &sfm.num_threads, "COLMAP threads; -1: all cores");
   if (HandleHelp(options, argc, argv)) return 0;
-  const colmap::SfmSummary summary =
-      colmap::RunSfm(image_path, workspace_path, sfm, [](const std::string& line) { std::cerr << line << std::endl; });
+  const glue::SfmSummary summary =
+      glue::RunSfm(image_path, workspace_path, sfm, [](const std::string& line) { std::cerr << line << std::endl; });
   std::cerr << "sfm: model in " << workspace_path << "/sparse/0, images in " << summary.image_path.string()
             << ", summary " << workspace_path << "/sfm_summary.json\n";
   return 0;
