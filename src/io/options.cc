@@ -89,6 +89,12 @@ std::vector<std::string> SplitList(const std::string& text, char sep) {
   return items;
 }
 
+std::string JoinNames(const std::vector<std::string>& names, const std::string& separator) {
+  std::string out;
+  for (const std::string& n : names) out += (out.empty() ? "" : separator) + n;
+  return out;
+}
+
 OptionManager::OptionManager(std::string command, std::string description)
     : command_(std::move(command)), description_(std::move(description)) {}
 

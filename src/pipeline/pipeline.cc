@@ -8,6 +8,7 @@
 #include "smokegs/io/file_util.h"
 #include "smokegs/io/image.h"
 #include "smokegs/io/layout.h"
+#include "smokegs/io/options.h"
 #include "smokegs/io/scene.h"
 #include "smokegs/io/view_names.h"
 #include "smokegs/pipeline/report.h"
@@ -144,7 +145,7 @@ void PipelineOptions::Check() const {
   const std::vector<std::string> known = splat::DonorBranchNames();
   for (const std::string& d : donors) {
     if (std::find(known.begin(), known.end(), d) == known.end()) {
-      throw Error("--Pipeline.donors: unknown donor '" + d + "' (" + splat::JoinNames(known) + ")");
+      throw Error("--Pipeline.donors: unknown donor '" + d + "' (" + JoinNames(known) + ")");
     }
   }
   for (const std::string& b : baselines) {

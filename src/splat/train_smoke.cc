@@ -38,12 +38,6 @@ std::vector<std::string> DonorBranchNames() {
   return names;
 }
 
-std::string JoinNames(const std::vector<std::string>& names, const std::string& separator) {
-  std::string out;
-  for (const std::string& n : names) out += (out.empty() ? "" : separator) + n;
-  return out;
-}
-
 const EnumTable<TrainBranch>& TrainBranchTable() {
   static const EnumTable<TrainBranch> table = [] {
     EnumTable<TrainBranch> t;

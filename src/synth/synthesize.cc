@@ -65,13 +65,17 @@ double SmokeLevelDensity(const std::string& level) {
   throw Error("unknown smoke level '" + level + "' (use none, haze, light, medium, heavy or dense)");
 }
 
+const EnumTable<Look>& Looks() {
+  static const EnumTable<Look> table = {{Look::kRealistic, "realistic"}, {Look::kClassic, "classic"}};
+  return table;
+}
+
 void SynthOptions::Check() const {
   auto require = [](bool ok, const std::string& what) {
     if (!ok) throw Error("invalid synthesis option: " + what);
   };
   require(FindPreset(preset) != nullptr,
           "preset '" + preset + "' is unknown (use tiny, small, default, realx3d or bench)");
-  require(look == "realistic" || look == "classic", "look '" + look + "' is unknown (use realistic or classic)");
   require(!scene_name.empty() && scene_name.find('/') == std::string::npos && scene_name != "." && scene_name != "..",
           "scene_name must be a plain folder name");
   require(seed >= 0, "seed must be >= 0");
@@ -117,7 +121,7 @@ SynthOptions SynthOptions::Resolved() const {
 
 nlohmann::ordered_json SynthOptions::ToJson() const {
   return {{"preset", preset},
-          {"look", look},
+          {"look", EnumName(Looks(), look)},
           {"scene_name", scene_name},
           {"seed", seed},
           {"width", width},
@@ -198,7 +202,7 @@ std::vector<Capture> MakeCaptures(const SynthOptions& o, const RoomScene& scene)
 
 SceneLook MakeSceneLook(const SynthOptions& o) {
   SceneLook look;
-  if (o.look == "realistic") {
+  if (o.look == Look::kRealistic) {
     // Calibrated to real smoke photographs (RealX3D, two views of one room with clean
     // references): the smoky frame is brighter than the clean one, has about half its
     // contrast, a warm veil, and clipped windows and lamps that put the brightest-pixel

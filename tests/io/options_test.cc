@@ -103,6 +103,13 @@ TEST(Options, EnumOptionsParseShowAndRefuseByTheirNames) {
   EXPECT_EQ(EnumChoices(EnumTable<Look>{{Look::kClassic, "a"}, {Look::kFoggy, "b"}}), "a or b");
 }
 
+TEST(Options, JoinNamesIsSplitListsReverse) {
+  EXPECT_EQ(JoinNames({"a", "b"}, ","), "a,b");
+  EXPECT_EQ(JoinNames({"a", "b", "c"}), "a, b, c");
+  EXPECT_EQ(JoinNames({}), "");
+  EXPECT_EQ(SplitList(JoinNames({"x.jpg", "y.jpg"}, ",")), (std::vector<std::string>{"x.jpg", "y.jpg"}));
+}
+
 TEST(Options, SplitList) {
   EXPECT_EQ(SplitList(" a.jpg, b.jpg,,c "), (std::vector<std::string>{"a.jpg", "b.jpg", "c"}));
   EXPECT_TRUE(SplitList("").empty());

@@ -26,7 +26,7 @@ struct LookMeasurement {
 LookMeasurement MeasureLook(const std::string& look) {
   SynthOptions o;
   o.preset = "small";
-  o.look = look;
+  o.look = ParseEnum(Looks(), look, "look");
   o.num_train = 6;
   o.num_test = 0;
   const SceneSynthesizer synth(o);

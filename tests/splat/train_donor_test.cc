@@ -137,7 +137,6 @@ TEST(SmokeComposite, OneBranchTableDrivesTheTraits) {
   // The error lists every branch of the table.
   const std::string error = test::ErrorMessage([] { ParseTrainBranch("vggt"); });
   for (const TrainBranchTraits& t : TrainBranches()) EXPECT_NE(error.find(t.name), std::string::npos) << error;
-  EXPECT_EQ(JoinNames({"a", "b"}, ","), "a,b");
 }
 
 // ---- a tiny scene behind known smoke ----

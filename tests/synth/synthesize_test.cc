@@ -67,7 +67,8 @@ TEST(SynthOptions, PresetsResolveAndBadValuesThrow) {
   };
   throws([](SynthOptions& b) { b.preset = "huge"; });
   throws([](SynthOptions& b) { b.smoke = "fog"; });
-  throws([](SynthOptions& b) { b.look = "noir"; });
+  EXPECT_EQ(test::ErrorMessage([] { ParseEnum(Looks(), "noir", "--Synth.look"); }),
+            "--Synth.look must be realistic or classic, not 'noir'");
   throws([](SynthOptions& b) { b.density = -1; });
   throws([](SynthOptions& b) { b.width = 100; });  // height missing
   throws([](SynthOptions& b) { b.num_train = 1; });
@@ -360,7 +361,7 @@ TEST(SceneLook, BenchVariesWithTheSeedAndKeepsTheLayout) {
   a.preset = b.preset = "default";
   b.seed = 5;
   EXPECT_EQ(MakeSceneLook(a.Resolved()).ToJson().dump(), MakeSceneLook(b.Resolved()).ToJson().dump());
-  a.look = "classic";
+  a.look = Look::kClassic;
   const SceneLook classic = MakeSceneLook(a.Resolved());
   EXPECT_EQ(classic.lighting.window_radiance, 0.f);
   EXPECT_EQ(classic.airlight_a, SmokeParams().airlight_a);
@@ -369,7 +370,7 @@ TEST(SceneLook, BenchVariesWithTheSeedAndKeepsTheLayout) {
   o = Tiny(4);
   o.preset = "bench";
   const SceneSynthesizer bench(o);
-  o.look = "classic";
+  o.look = Look::kClassic;
   o.preset = "tiny";
   const SceneSynthesizer plain(o);
   std::vector<std::string> bench_names, plain_names;

@@ -88,5 +88,7 @@ void ParseColorOption(const std::string& option, const std::string& text, float 
 
 // Splits "a,b,c" at commas, dropping empty items and surrounding spaces.
 std::vector<std::string> SplitList(const std::string& text, char sep = ',');
+// The reverse: "a, b, c" (or with another separator).
+std::string JoinNames(const std::vector<std::string>& names, const std::string& separator = ", ");
 
 }  // namespace smokegs

@@ -46,7 +46,6 @@ struct TrainBranchTraits {
 const std::vector<TrainBranchTraits>& TrainBranches();  // source first, then the donors
 const TrainBranchTraits& Traits(TrainBranch branch);
 std::vector<std::string> DonorBranchNames();  // every smoke-aware branch, in table order
-std::string JoinNames(const std::vector<std::string>& names, const std::string& separator = ", ");
 
 const EnumTable<TrainBranch>& TrainBranchTable();       // the branches' names, from the table above
 TrainBranch ParseTrainBranch(const std::string& name);  // throws smokegs::Error

@@ -23,6 +23,7 @@
 #include <nlohmann/json.hpp>
 
 #include "smokegs/io/colmap_model.h"
+#include "smokegs/io/enum_table.h"
 #include "smokegs/io/image.h"
 #include "smokegs/io/view.h"
 #include "smokegs/synth/room_scene.h"
@@ -30,12 +31,15 @@
 
 namespace smokegs::synth {
 
+// realistic: warm tungsten light, a daylit window and bulbs that clip, a bright warm veil
+// (calibrated to real smoke photographs, see SceneLook); classic: the neutral look of
+// earlier versions (cool-grey airlight, no emitters).
+enum class Look { kRealistic, kClassic };
+const EnumTable<Look>& Looks();  // "realistic", "classic"
+
 struct SynthOptions {
   std::string preset = "small";  // tiny | small | default | realx3d | bench
-  // realistic: warm tungsten light, a daylit window and bulbs that clip, a bright warm
-  // veil (calibrated to real smoke photographs, see SceneLook); classic: the neutral look
-  // of earlier versions (cool-grey airlight, no emitters).
-  std::string look = "realistic";
+  Look look = Look::kRealistic;
   std::string scene_name = "SmokeRoom";
   int seed = 0;
   // 0 (num_test: -1) = the preset's value.

@@ -35,7 +35,7 @@ void LogLine(const std::string& line) { std::fprintf(stderr, "== %s\n", line.c_s
 
 int RunPipelineCommand(int argc, char** argv) {
   pipeline::PipelineOptions o;
-  std::string donors = splat::JoinNames(o.donors, ","), baselines;
+  std::string donors = JoinNames(o.donors, ","), baselines;
   bool quiet = false;
   OptionManager options(
       "pipeline",

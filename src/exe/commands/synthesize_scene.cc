@@ -23,7 +23,7 @@ int RunSynthesizeScene(int argc, char** argv) {
       "preset", &o.preset,
       "tiny (6+2 views, 96x64), small (16+4, 320x240), default (24+4, 640x480), realx3d (24+4, 1800x1200), bench "
       "(20+4, 320x240; smoke colour, density, heterogeneity and lighting vary with the seed)");
-  options.AddDefault("Synth.look", &o.look,
+  options.AddDefault("Synth.look", &o.look, synth::Looks(),
                      "realistic (warm light, clipping window and bulbs, bright warm veil, as real smoke photographs) "
                      "or classic (the neutral look of earlier versions: cool-grey veil, no emitters)");
   options.AddDefault("seed", &o.seed, "layout, textures, smoke, camera jitter and noise all follow from it");
@@ -56,8 +56,8 @@ int RunSynthesizeScene(int argc, char** argv) {
   const synth::SceneSynthesizer synthesizer(o);
   const synth::SynthOptions& r = synthesizer.options();
   std::printf("synthesize_scene: preset %s, look %s, seed %d, %dx%d, %d train + %d test, smoke %s x %.3g\n",
-              r.preset.c_str(), r.look.c_str(), r.seed, r.width, r.height, r.num_train, r.num_test, r.smoke.c_str(),
-              r.density);
+              r.preset.c_str(), EnumName(synth::Looks(), r.look).c_str(), r.seed, r.width, r.height, r.num_train,
+              r.num_test, r.smoke.c_str(), r.density);
   std::fflush(stdout);
   const synth::SynthesisResult result = synthesizer.Write(output_path, &std::cout);
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

@@ -145,7 +145,7 @@ void AddTrainOptions(OptionManager& options, TrainArgs& a) {
   options.AddDefault("Train.stop_at", &a.run.stop_at,
                      "> 0: stop after this step, writing only the checkpoint (an interruption, for --resume tests)");
   options.AddDefault("Train.branch", &a.branch_name,
-                     "source (plain 3DGS) or a smoke-aware donor: " + splat::JoinNames(splat::DonorBranchNames()) +
+                     "source (plain 3DGS) or a smoke-aware donor: " + JoinNames(splat::DonorBranchNames()) +
                          " (donors default to 1000 iterations; dual_depth to seed 1)");
   options.AddDefault(
       "Train.pseudo_clean_path", &a.pseudo_clean_path,
