@@ -89,7 +89,6 @@ void HarmonizeOptions::Check() const {
   }
   if (!(blur_sigma >= 0.0)) throw Error("--Harmonize.blur_sigma must be >= 0 (0 = off)");
   if (!(blur_truncate > 0.0)) throw Error("--Harmonize.blur_truncate must be > 0");
-  if (format != "jpg" && format != "png") throw Error("--Harmonize.format must be jpg or png, got '" + format + "'");
   if (jpeg_quality < 1 || jpeg_quality > 100) throw Error("--Harmonize.jpeg_quality must be 1..100");
   if (chroma_subsampling != 444 && chroma_subsampling != 422 && chroma_subsampling != 420) {
     throw Error("--Harmonize.chroma_subsampling must be 444, 422 or 420");
@@ -181,9 +180,14 @@ RgbImage HarmonizeView(const RgbImage& source, const std::vector<RgbImage>& dono
   return GaussianBlur(transferred, options.blur_sigma, options.blur_truncate);
 }
 
-std::string HarmonizedFileName(const std::string& source_name, const std::string& format) {
-  return StripImageExtensions(std::filesystem::path(source_name).filename().string()) +
-         (format == "png" ? ".png" : ".jpg");
+const EnumTable<OutputFormat>& OutputFormats() {
+  static const EnumTable<OutputFormat> table = {{OutputFormat::kJpg, "jpg"}, {OutputFormat::kPng, "png"}};
+  return table;
+}
+
+std::string HarmonizedFileName(const std::string& source_name, OutputFormat format) {
+  return StripImageExtensions(std::filesystem::path(source_name).filename().string()) + "." +
+         EnumName(OutputFormats(), format);
 }
 
 HarmonizeSummary HarmonizeFolders(const std::filesystem::path& source_dir,
@@ -248,7 +252,7 @@ HarmonizeSummary HarmonizeFolders(const std::filesystem::path& source_dir,
       }
     }
     const auto out_path = output_dir / view.name;
-    if (options.format == "png")
+    if (options.format == OutputFormat::kPng)
       WritePng(out_path, result, options.png_bit_depth);
     else
       WriteJpeg(out_path, result, options.Jpeg());

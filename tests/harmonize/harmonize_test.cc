@@ -266,7 +266,7 @@ TEST(HarmonizeFolders, PngIsLosslessAndDonorsMatter) {
   WriteTinyFolder(tmp / "d1", {"1.png"}, 40, 0.0f);
   WriteTinyFolder(tmp / "d2", {"test_0001.png"}, 50, 0.2f);
   HarmonizeOptions o;
-  o.format = "png";
+  o.format = OutputFormat::kPng;
   HarmonizeFolders(tmp / "src", {tmp / "d1", tmp / "d2"}, tmp / "out", o);
   const RgbImage src = ReadImage(tmp / "src" / "0001.png");
   const RgbImage expected =
@@ -295,8 +295,8 @@ TEST(HarmonizeFolders, Errors) {
   EXPECT_EQ(s.notes.size(), 1u);
   EXPECT_THROW(HarmonizeFolders(tmp / "src", {tmp / "d1"}, tmp / "src", o), Error);
   EXPECT_THROW(HarmonizeFolders(tmp / "src", {tmp / "d1"}, tmp / "d1" / "x", o), Error);
-  o.format = "tif";
-  EXPECT_THROW(o.Check(), Error);
+  EXPECT_EQ(test::ErrorMessage([] { ParseEnum(OutputFormats(), "tif", "--Harmonize.format"); }),
+            "--Harmonize.format must be jpg or png, not 'tif'");
   // Size mismatch names the file.
   WritePng(tmp / "d1" / "0002.png", RgbImage(5, 5, 0.5f));
   HarmonizeOptions ok;
@@ -385,7 +385,7 @@ TEST(DarkestLightness, TakesLFromTheDarkestRenderAndABFromTheReference) {
   const RgbImage bright_donor = CastImage(48, 36, 0.5f, 0.8f, 0.75f, 0.7f, 73);
   HarmonizeOptions o;
   o.blur_sigma = 0;
-  o.format = "png";
+  o.format = OutputFormat::kPng;
   o.darkest_lightness = true;
   const RgbImage got = HarmonizeView(source, {dark_donor, bright_donor}, o);
   const ChannelStats out = ComputeChannelStats(RgbToLab(got));

@@ -21,6 +21,7 @@
 #include <vector>
 
 #include "smokegs/harmonize/lab.h"
+#include "smokegs/io/enum_table.h"
 #include "smokegs/io/geometric_mean.h"  // GeometricMean, the reference
 #include "smokegs/io/image.h"
 
@@ -59,6 +60,9 @@ RgbImage GaussianBlur(const RgbImage& image, double sigma, double truncate = 4.0
 // The stage
 // ---------------------------------------------------------------------------
 
+enum class OutputFormat { kJpg, kPng };          // the harmonized views' files
+const EnumTable<OutputFormat>& OutputFormats();  // "jpg", "png"
+
 struct HarmonizeOptions {
   double epsilon = 1e-7;       // floor before the log of the geometric mean
   bool include_source = true;  // the source render is one of the K averaged renders
@@ -73,7 +77,7 @@ struct HarmonizeOptions {
   bool darkest_lightness = true;
   double blur_sigma = 0.35;  // 0 = off
   double blur_truncate = 4.0;
-  std::string format = "jpg";  // "jpg" or "png"
+  OutputFormat format = OutputFormat::kJpg;
   int jpeg_quality = 95;
   int chroma_subsampling = 420;
   bool progressive = false;
@@ -108,7 +112,7 @@ struct HarmonizeSummary {
 
 // Output file name of a source render: its name with every image extension removed
 // ("test_0031.JPG.png" -> "test_0031") plus ".jpg" / ".png".
-std::string HarmonizedFileName(const std::string& source_name, const std::string& format);
+std::string HarmonizedFileName(const std::string& source_name, OutputFormat format);
 
 // Harmonizes every image in `source_dir` against the same-named views (matched with
 // ViewKey, see smokegs/io/view_names.h) in each donor folder, writing to `output_dir`.

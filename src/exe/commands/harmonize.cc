@@ -38,7 +38,7 @@ int RunHarmonize(int argc, char** argv) {
                      "source channels flatter than this are only shifted, not scaled");
   options.AddDefault("Harmonize.blur_sigma", &o.blur_sigma, "Gaussian blur sigma in pixels (0 = off)");
   options.AddDefault("Harmonize.blur_truncate", &o.blur_truncate, "blur kernel radius = ceil(truncate * sigma)");
-  options.AddDefault("Harmonize.format", &o.format, "jpg or png");
+  options.AddDefault("Harmonize.format", &o.format, harmonize::OutputFormats(), "jpg or png");
   options.AddDefault("Harmonize.jpeg_quality", &o.jpeg_quality, "JPEG quality 1..100");
   options.AddDefault("Harmonize.chroma_subsampling", &o.chroma_subsampling, "JPEG chroma subsampling: 444, 422, 420");
   options.AddDefault("Harmonize.progressive", &o.progressive, "progressive JPEG (baseline by default)");
