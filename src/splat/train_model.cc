@@ -69,16 +69,6 @@ bool GaussianModel::AllFinite() const {
 
 namespace {
 template <typename T>
-void CompactArray(std::vector<T>& v, const std::vector<uint8_t>& keep, size_t width) {
-  size_t out = 0;
-  for (size_t i = 0; i < keep.size(); ++i) {
-    if (!keep[i]) continue;
-    if (out != i) std::copy_n(v.begin() + i * width, width, v.begin() + out * width);
-    ++out;
-  }
-  v.resize(out * width);
-}
-template <typename T>
 void AppendRow(std::vector<T>& dst, const std::vector<T>& src, size_t i, size_t width) {
   dst.insert(dst.end(), src.begin() + i * width, src.begin() + (i + 1) * width);
 }
@@ -86,11 +76,11 @@ void AppendRow(std::vector<T>& dst, const std::vector<T>& src, size_t i, size_t 
 
 void GaussianModel::Compact(const std::vector<uint8_t>& keep) {
   const size_t stride = size_t(sh_stride()) * 3;
-  CompactArray(means, keep, 3);
-  CompactArray(log_scales, keep, 3);
-  CompactArray(quats, keep, 4);
-  CompactArray(opacity_logits, keep, 1);
-  CompactArray(sh, keep, stride);
+  CompactRows(means, keep, 3);
+  CompactRows(log_scales, keep, 3);
+  CompactRows(quats, keep, 4);
+  CompactRows(opacity_logits, keep, 1);
+  CompactRows(sh, keep, stride);
 }
 
 void GaussianModel::AppendFrom(const GaussianModel& from, size_t src) {

@@ -392,15 +392,7 @@ void AppendZeros(std::vector<T>& v, size_t count) {
 }  // namespace
 
 void Trainer::CompactState(const std::vector<uint8_t>& keep) {
-  auto compact = [&keep](std::vector<float>& v, size_t width) {
-    size_t out = 0;
-    for (size_t i = 0; i < keep.size(); ++i) {
-      if (!keep[i]) continue;
-      if (out != i) std::copy_n(v.begin() + i * width, width, v.begin() + out * width);
-      ++out;
-    }
-    v.resize(out * width);
-  };
+  auto compact = [&keep](std::vector<float>& v, size_t width) { CompactRows(v, keep, width); };
   const size_t row = size_t(model_.sh_stride()) * 3;
   for (AdamState* s : {&adam_means_, &adam_scales_}) {
     compact(s->m, 3);

@@ -7,6 +7,7 @@
 
 #include <gtest/gtest.h>
 
+#include "known_gaussians.h"
 #include "smokegs/io/error.h"
 #include "test_util.h"
 
@@ -16,23 +17,7 @@ namespace {
 // 20 known Gaussians in front of a few 32x24 cameras looking down +z.
 GaussianModel GroundTruth() {
   std::mt19937_64 rng(11);
-  std::uniform_real_distribution<float> u(-1.f, 1.f);
-  GaussianModel m;
-  m.max_sh_degree = m.active_sh_degree = 0;
-  m.Resize(20);
-  for (size_t i = 0; i < 20; ++i) {
-    m.means[i * 3 + 0] = 0.9f * u(rng);
-    m.means[i * 3 + 1] = 0.7f * u(rng);
-    m.means[i * 3 + 2] = 0.3f * u(rng);
-    for (int c = 0; c < 3; ++c) m.log_scales[i * 3 + c] = std::log(0.12f + 0.08f * u(rng));
-    m.quats[i * 4 + 0] = 1.f;
-    m.quats[i * 4 + 1] = 0.3f * u(rng);
-    m.quats[i * 4 + 2] = 0.3f * u(rng);
-    m.quats[i * 4 + 3] = 0.3f * u(rng);
-    m.opacity_logits[i] = 2.f;
-    for (int c = 0; c < 3; ++c) m.sh[i * 3 + c] = 1.5f * u(rng);
-  }
-  return m;
+  return KnownGaussians(rng);
 }
 
 std::vector<TrainView> MakeViews(const GaussianModel& truth, const float background[3]) {

@@ -2,6 +2,7 @@
 // plus the SH degree bookkeeping, and its initialisation from SfM points or at random.
 #pragma once
 
+#include <algorithm>
 #include <cstddef>
 #include <cstdint>
 #include <vector>
@@ -9,6 +10,19 @@
 #include "smokegs/splat/rasterizer.h"
 
 namespace smokegs::splat {
+
+// Keeps, in order, the rows of `width` values whose `keep` flag is set: the model's arrays
+// and the trainer's per-Gaussian state (Adam moments) are pruned with it alike.
+template <typename T>
+void CompactRows(std::vector<T>& v, const std::vector<uint8_t>& keep, size_t width) {
+  size_t out = 0;
+  for (size_t i = 0; i < keep.size(); ++i) {
+    if (!keep[i]) continue;
+    if (out != i) std::copy_n(v.begin() + i * width, width, v.begin() + out * width);
+    ++out;
+  }
+  v.resize(out * width);
+}
 
 inline constexpr float kShC0 = 0.28209479177387814f;  // SH band-0 constant
 
