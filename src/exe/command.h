@@ -30,7 +30,9 @@ struct CommandRegistrar {
   static ::smokegs::CommandRegistrar SMOKEGS_CONCAT(smokegs_command_, __LINE__)(name, summary, fn)
 
 // Parses `options`; prints help and returns true when -h was given (caller returns 0).
-class OptionManager;
+inline namespace io {
+class OptionManager;  // io/options.h
+}  // namespace io
 bool HandleHelp(OptionManager& options, int argc, char** argv);
 
 }  // namespace smokegs

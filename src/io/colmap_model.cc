@@ -13,7 +13,7 @@
 #include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"
 
-namespace smokegs {
+namespace smokegs::inline io {
 namespace fs = std::filesystem;
 
 // ---------------------------------------------------------------------------
@@ -692,4 +692,4 @@ fs::path ResolveModelPath(const fs::path& path, std::string* note) {
   return best;
 }
 
-}  // namespace smokegs
+}  // namespace smokegs::inline io

@@ -16,7 +16,7 @@
 
 namespace fs = std::filesystem;
 
-namespace smokegs {
+namespace smokegs::inline io {
 namespace {
 
 fs::path TempPathFor(const fs::path& path) {
@@ -183,4 +183,4 @@ WorkspaceLock::~WorkspaceLock() {
   }
 }
 
-}  // namespace smokegs
+}  // namespace smokegs::inline io

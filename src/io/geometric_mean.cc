@@ -9,7 +9,7 @@
 
 #include "smokegs/io/error.h"
 
-namespace smokegs {
+namespace smokegs::inline io {
 
 RgbImage GeometricMean(const std::vector<const RgbImage*>& images, float epsilon) {
   if (images.empty()) throw Error("GeometricMean: no images");
@@ -35,4 +35,4 @@ RgbImage GeometricMean(const std::vector<const RgbImage*>& images, float epsilon
   return out;
 }
 
-}  // namespace smokegs
+}  // namespace smokegs::inline io

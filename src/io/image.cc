@@ -12,7 +12,7 @@
 #include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"
 
-namespace smokegs {
+namespace smokegs::inline io {
 namespace {
 
 struct JpegErrorManager {
@@ -251,4 +251,4 @@ FloatImage FloatFromMat(const cv::Mat& mat) {
   return image;
 }
 
-}  // namespace smokegs
+}  // namespace smokegs::inline io

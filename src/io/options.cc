@@ -9,7 +9,7 @@
 #include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"
 
-namespace smokegs {
+namespace smokegs::inline io {
 namespace {
 
 std::string TypeName(const OptionManager::Target& target) {
@@ -240,4 +240,4 @@ std::map<std::string, std::string> OptionManager::Values() const {
   return values;
 }
 
-}  // namespace smokegs
+}  // namespace smokegs::inline io

@@ -6,7 +6,7 @@
 
 #include "smokegs/io/error.h"
 
-namespace smokegs {
+namespace smokegs::inline io {
 
 bool ParsePlyType(const std::string& name, PlyType* type) {
   static const std::pair<const char*, PlyType> kTypes[] = {
@@ -119,4 +119,4 @@ PlyHeader ParsePlyHeader(std::string_view bytes, const std::filesystem::path& pa
   return header;
 }
 
-}  // namespace smokegs
+}  // namespace smokegs::inline io

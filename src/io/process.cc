@@ -13,7 +13,7 @@
 
 #include "smokegs/io/error.h"
 
-namespace smokegs {
+namespace smokegs::inline io {
 namespace {
 
 struct Child {
@@ -154,4 +154,4 @@ std::filesystem::path SelfExecutable() {
   return path;
 }
 
-}  // namespace smokegs
+}  // namespace smokegs::inline io

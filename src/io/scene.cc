@@ -7,7 +7,7 @@
 #include "smokegs/io/file_util.h"
 #include "smokegs/io/transforms.h"
 
-namespace smokegs {
+namespace smokegs::inline io {
 namespace fs = std::filesystem;
 
 namespace {
@@ -231,4 +231,4 @@ std::vector<View> LoadCameraSet(const fs::path& path, const std::string& split) 
   return ViewsFromReconstruction(model);
 }
 
-}  // namespace smokegs
+}  // namespace smokegs::inline io

@@ -10,7 +10,7 @@
 #include "smokegs/io/file_util.h"
 #include "smokegs/io/image.h"
 
-namespace smokegs {
+namespace smokegs::inline io {
 namespace fs = std::filesystem;
 using nlohmann::json;
 
@@ -295,4 +295,4 @@ std::vector<View> ViewsFromReconstruction(const Reconstruction& model, const fs:
   return views;
 }
 
-}  // namespace smokegs
+}  // namespace smokegs::inline io

@@ -6,7 +6,7 @@
 #include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"
 
-namespace smokegs {
+namespace smokegs::inline io {
 namespace fs = std::filesystem;
 
 namespace {
@@ -130,4 +130,4 @@ size_t UndistortWorkspace(const fs::path& image_dir, const fs::path& model_dir, 
   return written;
 }
 
-}  // namespace smokegs
+}  // namespace smokegs::inline io

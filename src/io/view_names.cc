@@ -8,7 +8,7 @@
 
 namespace fs = std::filesystem;
 
-namespace smokegs {
+namespace smokegs::inline io {
 
 std::string StripImageExtensions(std::string name) {
   while (true) {
@@ -50,4 +50,4 @@ std::map<std::string, std::filesystem::path> IndexImagesByViewKey(const std::fil
   return index;
 }
 
-}  // namespace smokegs
+}  // namespace smokegs::inline io

@@ -13,7 +13,7 @@
 
 #include "smokegs/io/error.h"
 
-namespace smokegs {
+namespace smokegs::inline io {
 
 // Bounds-checked little-endian reader over a whole file in memory.
 class BinaryReader {
@@ -111,4 +111,4 @@ class BinaryWriter {
   std::string out_;
 };
 
-}  // namespace smokegs
+}  // namespace smokegs::inline io

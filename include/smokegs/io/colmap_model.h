@@ -14,7 +14,7 @@
 
 #include "smokegs/io/view.h"
 
-namespace smokegs {
+namespace smokegs::inline io {
 
 // ---------------------------------------------------------------------------
 // Camera models (ids, names and parameter counts as in COLMAP's camera_models.h)
@@ -147,4 +147,4 @@ std::array<double, 4> ColmapCanonicalQuaternion(const std::array<double, 4>& q);
 Eigen::Matrix3d QuaternionToRotation(const std::array<double, 4>& q);
 std::array<double, 4> RotationToQuaternion(const Eigen::Matrix3d& R);
 
-}  // namespace smokegs
+}  // namespace smokegs::inline io

@@ -15,7 +15,7 @@
 
 #include "smokegs/io/error.h"
 
-namespace smokegs {
+namespace smokegs::inline io {
 
 template <typename E>
 using EnumTable = std::vector<std::pair<E, std::string>>;
@@ -47,4 +47,4 @@ const std::string& EnumName(const EnumTable<E>& table, E value) {
   throw Error("enum value missing from its name table");
 }
 
-}  // namespace smokegs
+}  // namespace smokegs::inline io

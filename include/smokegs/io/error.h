@@ -5,7 +5,7 @@
 #include <stdexcept>
 #include <string>
 
-namespace smokegs {
+namespace smokegs::inline io {
 
 // Any failure the user can act on: bad input, a missing file, an invalid option.
 // The message is one line and names the file and the problem.
@@ -19,4 +19,4 @@ inline Error FileError(const std::filesystem::path& path, const std::string& wha
   return Error(path.string() + ": " + what);
 }
 
-}  // namespace smokegs
+}  // namespace smokegs::inline io

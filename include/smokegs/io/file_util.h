@@ -9,7 +9,7 @@
 #include <string_view>
 #include <vector>
 
-namespace smokegs {
+namespace smokegs::inline io {
 
 // Reads a whole file; throws Error naming the file when it cannot be read.
 std::string ReadFileToString(const std::filesystem::path& path);
@@ -71,4 +71,4 @@ class WorkspaceLock {
   int fd_ = -1;
 };
 
-}  // namespace smokegs
+}  // namespace smokegs::inline io

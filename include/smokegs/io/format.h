@@ -5,7 +5,7 @@
 #include <cstdio>
 #include <string>
 
-namespace smokegs {
+namespace smokegs::inline io {
 
 // A duration as "12.3 s" (stage timings, SfM steps).
 inline std::string FormatSeconds(double seconds) {
@@ -22,4 +22,4 @@ inline std::string FormatClock(double seconds) {
   return buf;
 }
 
-}  // namespace smokegs
+}  // namespace smokegs::inline io

@@ -8,7 +8,7 @@
 
 #include "smokegs/io/image.h"
 
-namespace smokegs {
+namespace smokegs::inline io {
 
 // The floor applied before the log. It only matters for pixels at (or next to) exactly
 // 0; the method's harmonization floor, kept for both uses because a small floor keeps a
@@ -19,4 +19,4 @@ inline constexpr float kGeometricMeanFloor = 1e-7f;
 // is empty, epsilon is not > 0, or the sizes differ.
 RgbImage GeometricMean(const std::vector<const RgbImage*>& images, float epsilon = kGeometricMeanFloor);
 
-}  // namespace smokegs
+}  // namespace smokegs::inline io

@@ -13,7 +13,7 @@
 
 #include <opencv2/core.hpp>
 
-namespace smokegs {
+namespace smokegs::inline io {
 
 struct RgbImage {
   int width = 0;
@@ -94,4 +94,4 @@ inline double PsnrFromMse(double mse, double max_value = 1.0) {
   return 10.0 * std::log10(max_value * max_value / mse);
 }
 
-}  // namespace smokegs
+}  // namespace smokegs::inline io

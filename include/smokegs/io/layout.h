@@ -7,7 +7,7 @@
 #include <filesystem>
 #include <string>
 
-namespace smokegs::layout {
+namespace smokegs::inline io::layout {
 
 inline constexpr const char* kModel = "model";               // WS/<stage>/model/
 inline constexpr const char* kRender = "render";             // WS/<stage>/render/
@@ -27,4 +27,4 @@ inline std::filesystem::path SparseDepthFile(const std::filesystem::path& dir, c
 // A model stage's RGB renders: STAGE/render/rgb.
 inline std::filesystem::path RenderRgbDir(const std::filesystem::path& stage) { return stage / kRender / kRgb; }
 
-}  // namespace smokegs::layout
+}  // namespace smokegs::inline io::layout

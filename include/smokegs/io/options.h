@@ -16,7 +16,7 @@
 
 #include "smokegs/io/enum_table.h"
 
-namespace smokegs {
+namespace smokegs::inline io {
 
 class OptionManager {
  public:
@@ -91,4 +91,4 @@ std::vector<std::string> SplitList(const std::string& text, char sep = ',');
 // The reverse: "a, b, c" (or with another separator).
 std::string JoinNames(const std::vector<std::string>& names, const std::string& separator = ", ");
 
-}  // namespace smokegs
+}  // namespace smokegs::inline io

@@ -10,7 +10,7 @@
 #include <string_view>
 #include <vector>
 
-namespace smokegs {
+namespace smokegs::inline io {
 
 enum class PlyType { kInt8, kUint8, kInt16, kUint16, kInt32, kUint32, kFloat32, kFloat64 };
 
@@ -41,4 +41,4 @@ struct PlyHeader {
 // property line, an unknown type or format.
 PlyHeader ParsePlyHeader(std::string_view bytes, const std::filesystem::path& path);
 
-}  // namespace smokegs
+}  // namespace smokegs::inline io

@@ -12,7 +12,7 @@
 #include <string_view>
 #include <vector>
 
-namespace smokegs {
+namespace smokegs::inline io {
 
 struct ProcessStatus {
   int exit_code = -1;          // valid when signal == 0
@@ -42,4 +42,4 @@ std::string QuoteCommandLine(const std::vector<std::string>& argv);
 // The running executable (/proc/self/exe).
 std::filesystem::path SelfExecutable();
 
-}  // namespace smokegs
+}  // namespace smokegs::inline io

@@ -15,7 +15,7 @@
 #include "smokegs/io/colmap_model.h"
 #include "smokegs/io/view.h"
 
-namespace smokegs {
+namespace smokegs::inline io {
 
 struct SfmPoint {
   Eigen::Vector3d xyz;
@@ -66,4 +66,4 @@ std::vector<View> SelectViewsByName(const std::vector<View>& views, const std::v
 // Points of a reconstruction as SfmPoints.
 std::vector<SfmPoint> PointsOf(const Reconstruction& model);
 
-}  // namespace smokegs
+}  // namespace smokegs::inline io

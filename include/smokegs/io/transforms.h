@@ -13,7 +13,7 @@
 #include "smokegs/io/colmap_model.h"
 #include "smokegs/io/view.h"
 
-namespace smokegs {
+namespace smokegs::inline io {
 
 struct TransformsFrame {
   std::string file_path;  // as written in the JSON (may lack an extension)
@@ -57,4 +57,4 @@ Transforms TransformsFromViews(const std::vector<View>& views, const std::string
 Reconstruction ReconstructionFromViews(const std::vector<View>& views);
 std::vector<View> ViewsFromReconstruction(const Reconstruction& model, const std::filesystem::path& image_dir = {});
 
-}  // namespace smokegs
+}  // namespace smokegs::inline io

@@ -12,7 +12,7 @@
 #include "smokegs/io/colmap_model.h"
 #include "smokegs/io/image.h"
 
-namespace smokegs {
+namespace smokegs::inline io {
 
 // True when UndistortCamera accepts the model.
 bool CanUndistort(const Camera& camera);
@@ -40,4 +40,4 @@ class Undistorter {
 size_t UndistortWorkspace(const std::filesystem::path& image_dir, const std::filesystem::path& model_dir,
                           const std::filesystem::path& output_dir);
 
-}  // namespace smokegs
+}  // namespace smokegs::inline io

@@ -9,7 +9,7 @@
 
 #include <Eigen/Core>
 
-namespace smokegs {
+namespace smokegs::inline io {
 
 struct PinholeCamera {
   int width = 0;
@@ -36,4 +36,4 @@ inline std::string CameraSizeMismatch(const std::string& what, int width, int he
          std::to_string(camera_width) + "x" + std::to_string(camera_height);
 }
 
-}  // namespace smokegs
+}  // namespace smokegs::inline io

@@ -7,7 +7,7 @@
 #include <map>
 #include <string>
 
-namespace smokegs {
+namespace smokegs::inline io {
 
 // The file name with every trailing image extension removed, case kept:
 // "test_0031.JPG.png" -> "test_0031".
@@ -22,4 +22,4 @@ std::string ViewKey(const std::string& file_name);
 // two images share a key (e.g. "0031.png" and "0031.jpg").
 std::map<std::string, std::filesystem::path> IndexImagesByViewKey(const std::filesystem::path& dir);
 
-}  // namespace smokegs
+}  // namespace smokegs::inline io
