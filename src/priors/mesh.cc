@@ -14,6 +14,13 @@
 namespace smokegs::priors {
 namespace {
 
+template <typename T>
+double Decode(const unsigned char* bytes) {
+  T v;
+  std::memcpy(&v, bytes, sizeof(T));
+  return static_cast<double>(v);
+}
+
 // Reads one binary value, byte-swapping when the file's endianness differs from ours.
 class PlyValueReader {
  public:
@@ -30,46 +37,14 @@ class PlyValueReader {
       for (size_t i = 0; i < n / 2; ++i) std::swap(b[i], b[n - 1 - i]);
     }
     switch (t) {
-      case PlyType::kInt8: {
-        int8_t v;
-        std::memcpy(&v, b, 1);
-        return v;
-      }
-      case PlyType::kUint8: {
-        uint8_t v;
-        std::memcpy(&v, b, 1);
-        return v;
-      }
-      case PlyType::kInt16: {
-        int16_t v;
-        std::memcpy(&v, b, 2);
-        return v;
-      }
-      case PlyType::kUint16: {
-        uint16_t v;
-        std::memcpy(&v, b, 2);
-        return v;
-      }
-      case PlyType::kInt32: {
-        int32_t v;
-        std::memcpy(&v, b, 4);
-        return v;
-      }
-      case PlyType::kUint32: {
-        uint32_t v;
-        std::memcpy(&v, b, 4);
-        return v;
-      }
-      case PlyType::kFloat32: {
-        float v;
-        std::memcpy(&v, b, 4);
-        return v;
-      }
-      case PlyType::kFloat64: {
-        double v;
-        std::memcpy(&v, b, 8);
-        return v;
-      }
+      case PlyType::kInt8: return Decode<int8_t>(b);
+      case PlyType::kUint8: return Decode<uint8_t>(b);
+      case PlyType::kInt16: return Decode<int16_t>(b);
+      case PlyType::kUint16: return Decode<uint16_t>(b);
+      case PlyType::kInt32: return Decode<int32_t>(b);
+      case PlyType::kUint32: return Decode<uint32_t>(b);
+      case PlyType::kFloat32: return Decode<float>(b);
+      case PlyType::kFloat64: return Decode<double>(b);
     }
     return 0;
   }
