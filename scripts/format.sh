@@ -29,4 +29,7 @@ if [ "${1:-}" = "--check" ]; then
   echo "format.sh: ${#files[@]} files formatted"
   exit 0
 fi
-clang-format --style=file -i "${files[@]}"
+# Only the files that change are rewritten: untouched files keep their mtime (no rebuild).
+for f in "${files[@]}"; do
+  clang-format --style=file "$f" | cmp -s - "$f" || clang-format --style=file -i "$f"
+done
