@@ -22,13 +22,8 @@ class BinaryReader {
 
   template <typename T>
   T Read(const char* what) {
-    if (remaining() < sizeof(T)) {
-      throw FileError(path_, std::string("truncated: file ends at byte ") + std::to_string(data_.size()) +
-                                 " while reading " + what);
-    }
     T v;
-    std::memcpy(&v, data_.data() + pos_, sizeof(T));
-    pos_ += sizeof(T);
+    std::memcpy(&v, ReadBytes(sizeof(T), what).data(), sizeof(T));
     return v;
   }
 
