@@ -13,6 +13,7 @@ PACKAGES=(
   libjpeg62-turbo-dev libpng-dev libtiff-dev
   nlohmann-json3-dev
   clang libclang-rt-14-dev clang-format
+  slurmctld slurmd slurm-client munge  # the slurm_end_to_end test's one-node cluster
 )
 
 missing=()

@@ -90,3 +90,9 @@ add_test(NAME pipeline_kill_resume
   COMMAND ${PROJECT_SOURCE_DIR}/scripts/pipeline_kill_resume_test.sh $<TARGET_FILE:smokegs> 3
           ${CMAKE_BINARY_DIR}/pipeline_kill_resume_work)
 set_tests_properties(pipeline_kill_resume PROPERTIES TIMEOUT 900)
+# `smokegs batch --emit_slurm` submitted for real to a one-node Slurm started by the test
+# (skipped, exit 77, where slurmctld / slurmd / munge are not installed).
+add_test(NAME slurm_end_to_end
+  COMMAND ${PROJECT_SOURCE_DIR}/scripts/slurm_end_to_end_test.sh $<TARGET_FILE:smokegs>
+          ${CMAKE_BINARY_DIR}/slurm_end_to_end_work)
+set_tests_properties(slurm_end_to_end PROPERTIES TIMEOUT 900 SKIP_RETURN_CODE 77)

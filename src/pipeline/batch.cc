@@ -3,6 +3,7 @@
 #include <sys/wait.h>
 
 #include <algorithm>
+#include <cctype>
 #include <future>
 #include <mutex>
 #include <sstream>
@@ -64,6 +65,16 @@ fs::path SceneWorkspace(const fs::path& scenes_root, const fs::path& workspace_r
 void BatchOptions::Check() const {
   if (scenes_root.empty() || workspace_root.empty()) throw Error("--scenes_root and --workspace_root are required");
   if (jobs <= 0) throw Error("--jobs must be > 0");
+  if (slurm.cpus_per_task <= 0) throw Error("--Slurm.cpus_per_task must be > 0");
+  for (const std::string* value : {&slurm.mem, &slurm.time, &slurm.partition}) {
+    // These go into the script unquoted after '='; keep them to sbatch's own syntax.
+    for (char c : *value) {
+      if (!(std::isalnum(static_cast<unsigned char>(c)) || c == ':' || c == '-' || c == '_' || c == '.')) {
+        throw Error("--Slurm.mem / time / partition: '" + *value + "' has a character sbatch does not take");
+      }
+    }
+  }
+  if (slurm.mem.empty() || slurm.time.empty()) throw Error("--Slurm.mem and --Slurm.time must not be empty");
   if (fs::exists(scenes_root)) CheckOutputNotInsideInput(workspace_root, scenes_root);
 }
 
@@ -123,7 +134,9 @@ void SummarizeBatch(const BatchOptions& o) {
 std::string SlurmScript(const BatchOptions& o, const fs::path& smokegs, const std::vector<fs::path>& scenes) {
   std::ostringstream s;
   std::string extra;
-  for (const std::string& a : o.pipeline_args) extra += " " + ShellQuote(a);
+  for (const std::string& a : o.pipeline_args) extra.append(" ").append(ShellQuote(a));
+  std::string partition;
+  if (!o.slurm.partition.empty()) partition.append(" --partition=").append(o.slurm.partition);
   s << "#!/usr/bin/env bash\n"
        "# SmokeGS batch on Slurm: one scene per array task, then a summarise job.\n"
        "# Submit from a login node with:  bash THIS_FILE   (edit the #SBATCH resources first)\n"
@@ -145,9 +158,13 @@ std::string SlurmScript(const BatchOptions& o, const fs::path& smokegs, const st
        "if [ -z \"${SLURM_ARRAY_TASK_ID:-}\" ] && [ \"${1:-}\" != summarize ]; then\n"
        "  mkdir -p \"$WORKSPACE_ROOT/slurm\"\n"
        "  array=$(sbatch --parsable --job-name=smokegs --array=0-$(( ${#SCENES[@]} - 1 )) \\\n"
-       "    --cpus-per-task=8 --mem=24G --time=12:00:00 --output=\"$WORKSPACE_ROOT/slurm/%A_%a.log\" \"$0\")\n"
+       "    --cpus-per-task="
+    << o.slurm.cpus_per_task << " --mem=" << o.slurm.mem << " --time=" << o.slurm.time << partition
+    << " --output=\"$WORKSPACE_ROOT/slurm/%A_%a.log\" \"$0\")\n"
        "  sbatch --job-name=smokegs-summary --dependency=afterany:\"$array\" --cpus-per-task=1 --mem=2G \\\n"
-       "    --time=00:30:00 --output=\"$WORKSPACE_ROOT/slurm/summary_%j.log\" \"$0\" summarize\n"
+       "    --time=00:30:00"
+    << partition
+    << " --output=\"$WORKSPACE_ROOT/slurm/summary_%j.log\" \"$0\" summarize\n"
        "  echo \"submitted array $array (${#SCENES[@]} scenes) and its summary\"\n"
        "  exit 0\n"
        "fi\n"

@@ -255,6 +255,7 @@ nlohmann::json LogLine(const StepStats& s, const TrainStepReport& report, double
                          {"elapsed_s", elapsed},
                          {"eta_s", report.eta_s},
                          {"sh_degree", trainer.model().active_sh_degree}};
+  if (!o.resolution.stages.empty()) line["downscale"] = s.downscale;
   if (IsSmokeAware(o.branch)) {
     // The last step's smoke view: its parameters and loss terms.
     const SmokeViewParams& p = trainer.smoke_params()[s.view];
@@ -308,6 +309,8 @@ nlohmann::json RunSummary(const TrainRunOptions& r, const Trainer& trainer, cons
                                    {"lr_means", o.lr_means},
                                    {"lr_means_final", o.lr_means_final},
                                    {"smoke_warmup", o.smoke.warmup},
+                                   {"resolution_schedule", FormatResolutionStages(o.resolution.stages)},
+                                   {"coarse_min_side", o.resolution.min_side},
                                    {"text", DescribeSchedule(o)}};
   nlohmann::json summary = {{"options", opts},
                             {"schedule", schedule},

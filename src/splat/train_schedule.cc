@@ -41,6 +41,12 @@ TrainSchedule DeriveSchedule(int iterations, TrainBranch /*branch*/) {
   // Donors' smoke parameters wait for the model to fit (200 steps of 1,000; a fifth of a
   // shorter run).
   s.smoke_warmup = std::min(200, n / 5);
+  // Coarse to fine (issue 18): half the run at 1/4 of the size, up to 90 % at 1/2, the
+  // last tenth at full size. On the realx3d preset (1800x1200, 2,000 steps on the clean
+  // frames) it took 287 s against 824 s at full size throughout, at +0.26 dB test PSNR
+  // (4:0.4,2:0.75: 354 s, +0.57 dB). Stages apply only to images whose short side stays
+  // >= 256 px (ResolutionSchedule::min_side): 640x480 and smaller train as before.
+  s.resolution_stages = {{4, 0.5f}, {2, 0.9f}};
   return s;
 }
 
@@ -57,6 +63,7 @@ void ApplySchedule(const TrainSchedule& s, const std::function<bool(const std::s
   apply("Train.lr_means_final", o.lr_means_final, s.lr_means_final);
   apply("Train.densify_grad_threshold", o.densify_grad_threshold, s.densify_grad_threshold);
   apply("Smoke.warmup", o.smoke.warmup, s.smoke_warmup);
+  apply("Train.resolution_schedule", o.resolution.stages, s.resolution_stages);
 }
 
 std::string DescribeSchedule(const TrainOptions& o) {
@@ -70,6 +77,7 @@ std::string DescribeSchedule(const TrainOptions& o) {
                 o.iterations, grows ? "" : "off, would be ", o.densify_from, o.densify_until, o.densify_every,
                 o.densify_grad_threshold, reset, o.sh_increase_every, o.lr_means, o.lr_means_final);
   std::string out = buf;
+  if (!o.resolution.stages.empty()) out += ", resolution " + FormatResolutionStages(o.resolution.stages);
   if (IsSmokeAware(o.branch)) out += ", smoke warmup " + std::to_string(o.smoke.warmup);
   return out;
 }

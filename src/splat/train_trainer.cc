@@ -69,6 +69,7 @@ void TrainOptions::Check() const {
   }
   render.Check();
   smoke.Check();
+  resolution.Check();
 }
 
 float SceneExtent(const std::vector<Camera>& cameras) {
@@ -161,10 +162,24 @@ Trainer::Trainer(GaussianModel model, std::vector<TrainView> views, const TrainO
     adam_grid_.assign(nviews, AdamState{});
   }
   std::copy(std::begin(options_.background), std::end(options_.background), std::begin(options_.render.background));
+  coarse_views_.resize(views_.size());
+  for (size_t vi = 0; vi < views_.size(); ++vi) {
+    const Camera& c = views_[vi].camera;
+    for (int factor : UsedDownscaleFactors(options_.resolution, c.width, c.height)) {
+      coarse_views_[vi].push_back({factor, DownscaleTrainView(views_[vi], factor)});
+    }
+  }
   const size_t n = model_.size();
   grad_accum_.assign(n, 0.f);
   max_radii_.assign(n, 0.f);
   grad_count_.assign(n, 0);
+}
+
+const TrainView& Trainer::ViewAtScale(int vi, int factor) const {
+  for (const CoarseView& c : coarse_views_[vi]) {
+    if (c.factor == factor) return c.view;
+  }
+  return views_[vi];
 }
 
 float Trainer::MeansLearningRate() const {
@@ -180,7 +195,9 @@ StepStats Trainer::Step() {
     ++model_.active_sh_degree;
   }
   const int vi = static_cast<int>(rng_() % views_.size());
-  const TrainView& view = views_[vi];
+  const Camera& full = views_[vi].camera;
+  const int downscale = DownscaleFactorAt(options_.resolution, iteration, options_.iterations, full.width, full.height);
+  const TrainView& view = ViewAtScale(vi, downscale);
   RenderOptions ro = options_.render;
   ro.sh_degree = model_.active_sh_degree;
   const GaussianParams params = model_.Params();
@@ -189,9 +206,10 @@ StepStats Trainer::Step() {
   StepStats stats;
   stats.step = iteration;
   stats.view = vi;
+  stats.downscale = downscale;
   OutputGrads og;
   if (IsSmokeAware(options_.branch)) {
-    SmokeLoss(vi, stats);
+    SmokeLoss(vi, view, stats);
     og.rgb = d_rgb_.data();
     og.depth = d_depth_.data();
   } else {  // source: (1 - l) L1 + l (1 - SSIM) on the render
@@ -253,8 +271,7 @@ StepStats Trainer::Step() {
   return stats;
 }
 
-void Trainer::SmokeLoss(int vi, StepStats& stats) {
-  const TrainView& view = views_[vi];
+void Trainer::SmokeLoss(int vi, const TrainView& view, StepStats& stats) {
   const SmokeOptions& so = options_.smoke;
   SmokeViewParams& sp = smoke_[vi];
   const int width = view.camera.width, height = view.camera.height;

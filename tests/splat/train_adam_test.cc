@@ -1,7 +1,10 @@
+#include <algorithm>
 #include <cmath>
+#include <random>
 #include <vector>
 
 #include <gtest/gtest.h>
+#include <tbb/task_arena.h>
 
 #include "smokegs/splat/adam.h"
 
@@ -47,6 +50,48 @@ TEST(Adam, TwoRatesUseTheHeadRateForTheFirstValues) {
   EXPECT_NEAR(p[1], -0.01f, 1e-7);
   EXPECT_NEAR(p[3], -0.1f, 1e-6);
   EXPECT_NEAR(p[5], -0.01f, 1e-7);
+}
+
+// The threaded, vectorised update is the textbook one, element for element, for any thread
+// count (sizes span several of its blocks; rows of 48 with a head of 3, as SH).
+TEST(Adam, ThreadedUpdateIsTheScalarFormulaForAnyThreadCount) {
+  const size_t rows = 5000, width = 48, head = 3, n = rows * width;
+  std::mt19937 rng(3);
+  std::normal_distribution<float> normal;
+  std::vector<float> start(n), grads0(n), grads1(n);
+  for (size_t i = 0; i < n; ++i) {
+    start[i] = normal(rng);
+    grads0[i] = normal(rng);
+    grads1[i] = 0.1f * normal(rng);
+  }
+  const float lr_head = 0.01f, lr_tail = 0.0005f;
+  // Reference: two steps of the formula in double, rounded to float where Adam stores.
+  std::vector<float> ref = start, m(n, 0.f), v(n, 0.f);
+  for (int step = 1; step <= 2; ++step) {
+    const std::vector<float>& g = step == 1 ? grads0 : grads1;
+    for (size_t i = 0; i < n; ++i) {
+      m[i] = 0.9f * m[i] + 0.1f * g[i];
+      v[i] = 0.999f * v[i] + 0.001f * g[i] * g[i];
+      const double m_hat = m[i] / (1 - std::pow(0.9, step)), v_hat = v[i] / (1 - std::pow(0.999, step));
+      ref[i] -= float((i % width < head ? lr_head : lr_tail) * m_hat / (std::sqrt(v_hat) + 1e-15));
+    }
+  }
+  std::vector<std::vector<float>> results;
+  for (int threads : {1, 2, 3}) {
+    tbb::task_arena arena(threads);
+    std::vector<float> p = start;
+    AdamState s;
+    arena.execute([&] {
+      AdamStepTwoRates(p.data(), grads0.data(), rows, width, head, lr_head, lr_tail, s);
+      AdamStepTwoRates(p.data(), grads1.data(), rows, width, head, lr_head, lr_tail, s);
+    });
+    results.push_back(p);
+  }
+  EXPECT_EQ(results[0], results[1]);
+  EXPECT_EQ(results[0], results[2]);
+  double worst = 0;
+  for (size_t i = 0; i < n; ++i) worst = std::max(worst, double(std::abs(results[0][i] - ref[i])));
+  EXPECT_LT(worst, 1e-6) << "largest difference from the formula";
 }
 
 }  // namespace

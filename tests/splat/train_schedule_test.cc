@@ -91,6 +91,24 @@ TEST(TrainSchedule, ExplicitOptionsWin) {
   EXPECT_THROW(o.Check(), Error);
 }
 
+TEST(TrainSchedule, CoarseToFineByDefaultAndFullSizeOnRequest) {
+  const TrainSchedule s = DeriveSchedule(5000, TrainBranch::kSource);
+  EXPECT_EQ(FormatResolutionStages(s.resolution_stages), "4:0.5,2:0.9");
+  TrainOptions derived, full;
+  derived.iterations = full.iterations = 5000;
+  ApplySchedule(
+      s, [](const std::string&) { return false; }, derived);
+  EXPECT_EQ(DownscaleFactorAt(derived.resolution, 1, 5000, 1800, 1200), 4);
+  EXPECT_EQ(DownscaleFactorAt(derived.resolution, 4600, 5000, 1800, 1200), 1);
+  EXPECT_EQ(DownscaleFactorAt(derived.resolution, 1, 5000, 640, 480), 1);  // 240 px < 256
+  EXPECT_NE(DescribeSchedule(derived).find("resolution 4:0.5,2:0.9"), std::string::npos) << DescribeSchedule(derived);
+  // `--Train.resolution_schedule full` (set explicitly): the paper's full-size recipe.
+  ApplySchedule(
+      s, [](const std::string& name) { return name == "Train.resolution_schedule"; }, full);
+  EXPECT_TRUE(full.resolution.stages.empty());
+  EXPECT_EQ(DescribeSchedule(full).find("resolution"), std::string::npos);
+}
+
 TEST(TrainSchedule, DescriptionNamesEveryPart) {
   TrainOptions o;
   o.iterations = 500;

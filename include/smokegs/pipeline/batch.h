@@ -18,10 +18,20 @@ std::vector<std::filesystem::path> FindScenes(const std::filesystem::path& root)
 std::filesystem::path SceneWorkspace(const std::filesystem::path& scenes_root,
                                      const std::filesystem::path& workspace_root, const std::filesystem::path& scene);
 
+// What each array task of the Slurm script asks for (sbatch's --cpus-per-task, --mem,
+// --time, --partition; an empty partition: the cluster's default).
+struct SlurmResources {
+  int cpus_per_task = 8;
+  std::string mem = "24G";
+  std::string time = "12:00:00";
+  std::string partition;
+};
+
 struct BatchOptions {
   std::string scenes_root, workspace_root;
   int jobs = 1;
   std::vector<std::string> pipeline_args;  // passed to every `smokegs pipeline`
+  SlurmResources slurm;
   void Check() const;
 };
 

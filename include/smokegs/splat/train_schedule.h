@@ -11,7 +11,9 @@
 
 #include <functional>
 #include <string>
+#include <vector>
 
+#include "smokegs/splat/train_resolution.h"
 #include "smokegs/splat/train_smoke.h"
 
 namespace smokegs::splat {
@@ -26,7 +28,8 @@ struct TrainSchedule {
   int sh_increase_every = 1000;
   float lr_means_final = 1.6e-6f;  // reached at the last step (the decay spans the run)
   float densify_grad_threshold = 2e-4f;
-  int smoke_warmup = 200;  // donors: steps before the smoke parameters learn
+  int smoke_warmup = 200;                          // donors: steps before the smoke parameters learn
+  std::vector<ResolutionStage> resolution_stages;  // coarse-to-fine (train_resolution.h)
 };
 
 // The schedule for `iterations` steps of `branch` (the same rule for every branch: all

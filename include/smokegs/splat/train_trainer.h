@@ -20,6 +20,7 @@
 #include "smokegs/splat/rasterizer.h"
 #include "smokegs/splat/ssim.h"
 #include "smokegs/splat/train_model.h"
+#include "smokegs/splat/train_resolution.h"
 #include "smokegs/splat/train_smoke.h"
 
 namespace smokegs::splat {
@@ -55,7 +56,9 @@ struct TrainOptions {
   float prune_screen_size = 20.f;   // px, applied after the first opacity reset
   float prune_world_size = 0.1f;    // * extent, applied after the first opacity reset
   int64_t max_gaussians = 2000000;  // memory cap (see kBytesPerGaussian)
-  RenderOptions render;             // background overwritten from `background`
+  // Coarse-to-fine targets (train_resolution.h); no stages: full size throughout.
+  ResolutionSchedule resolution;
+  RenderOptions render;  // background overwritten from `background`
   // Donor recipe (train_smoke.h). source = the plain trainer above, unchanged; every other
   // branch trains on the smoky targets through the per-view smoke composite of the clean
   // render and needs TrainView::pseudo_clean (unless smoke.clean_prior_weight is 0) and,
@@ -88,6 +91,7 @@ struct StepStats {
   double loss = 0, l1 = 0, ssim = 0, psnr = 0;
   size_t num_gaussians = 0;
   int view = -1;
+  int downscale = 1;  // the target's size divisor at this step (train_resolution.h)
   // Donor branches: l1/ssim/psnr above are of the smoke composite vs the smoky target.
   double clean_prior = 0;      // mean confidence-weighted |clean - pseudo_clean| (unweighted by the option)
   double depth_prior_l1 = 0;   // mean |depth - prior| over valid pixels
@@ -129,10 +133,17 @@ class Trainer {
   float MeansLearningRate() const;
   // Donor loss: fills d_rgb_ / d_depth_ from the composite of ctx_ and steps the view's
   // smoke parameters.
-  void SmokeLoss(int vi, StepStats& stats);
+  void SmokeLoss(int vi, const TrainView& view, StepStats& stats);
+  // View vi at 1/factor of its size (factor 1: views_[vi]).
+  const TrainView& ViewAtScale(int vi, int factor) const;
 
   GaussianModel model_;
   std::vector<TrainView> views_;
+  struct CoarseView {
+    int factor = 1;
+    TrainView view;
+  };
+  std::vector<std::vector<CoarseView>> coarse_views_;  // [view][stage that fits its size]
   TrainOptions options_;
   float extent_ = 1.f;
   int step_ = 0;

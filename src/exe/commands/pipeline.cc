@@ -100,6 +100,10 @@ int RunBatchCommand(int argc, char** argv) {
   options.AddDefault("jobs", &o.jobs, "scenes run at once");
   options.AddDefault("emit_slurm", &emit_slurm, "write a Slurm job-array script to this file instead of running");
   options.AddDefault("summarize_only", &summarize_only, "only (re)write the summary of finished scenes");
+  options.AddDefault("Slurm.cpus_per_task", &o.slurm.cpus_per_task, "--emit_slurm: cores of each scene's task");
+  options.AddDefault("Slurm.mem", &o.slurm.mem, "--emit_slurm: memory of each scene's task (sbatch --mem)");
+  options.AddDefault("Slurm.time", &o.slurm.time, "--emit_slurm: time limit of each scene's task (sbatch --time)");
+  options.AddDefault("Slurm.partition", &o.slurm.partition, "--emit_slurm: partition (empty: the cluster's default)");
   std::vector<std::string> args(argv + 1, argv + argc), own;
   for (size_t i = 0; i < args.size(); ++i) {
     const bool forwarded = args[i].rfind("--Pipeline.", 0) == 0 || pipeline::IsPassThroughOption(args[i]);

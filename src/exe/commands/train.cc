@@ -72,6 +72,7 @@ class ProgressLine {
 struct TrainArgs {
   splat::TrainRunOptions run;
   std::string background = "white", exclude_images, branch_name = "source", pseudo_clean_path;
+  std::string resolution_schedule;  // parsed into run.train.resolution.stages
   int seed = 0, max_gaussians = 2000000;
 };
 
@@ -87,6 +88,16 @@ void PrescanSchedule(int argc, char** argv, TrainOptions& o) {
     o.branch = splat::TrainBranch::kSource;
   }
   ApplyDerivedSchedule(nullptr, o);
+}
+
+void AddResolutionOptions(OptionManager& options, TrainArgs& a) {
+  a.resolution_schedule = splat::FormatResolutionStages(a.run.train.resolution.stages);
+  options.AddDefault("Train.resolution_schedule", &a.resolution_schedule,
+                     "coarse-to-fine targets, factor:until (fraction of the run), coarsest first: '4:0.3,2:0.6' trains "
+                     "the first 30 % of the steps at 1/4 size, up to 60 % at 1/2, then full; 'full' = off (the paper's "
+                     "recipe); derived: 4:0.5,2:0.9");
+  options.AddDefault("Train.coarse_min_side", &a.run.train.resolution.min_side,
+                     "a coarse stage is used only where its image's short side keeps at least this many pixels");
 }
 
 void AddTrainOptions(OptionManager& options, TrainArgs& a) {
@@ -193,6 +204,9 @@ void FinishOptions(const OptionManager& options, TrainArgs& a) {
   if (!options.WasSet("Train.seed")) a.seed = static_cast<int>(splat::DefaultSeed(o.branch));
   o.seed = static_cast<uint64_t>(a.seed);
   o.max_gaussians = a.max_gaussians;
+  if (options.WasSet("Train.resolution_schedule")) {
+    o.resolution.stages = splat::ParseResolutionStages(a.resolution_schedule);
+  }
   ParseColorOption("Train.background", a.background, o.background);
   a.run.pseudo_clean_dirs = SplitList(a.pseudo_clean_path);
   if (a.run.sparse_depth_path.empty()) a.run.sparse_depth_path = a.run.depth_prior_path;
@@ -208,6 +222,7 @@ int RunTrain(int argc, char** argv) {
                         "Train a 3D Gaussian Splatting model (INRIA recipe on the CPU rasterizer). "
                         "Writes OUT/point_cloud.ply, cameras.json, options.json, train_log.jsonl.");
   AddTrainOptions(options, a);
+  AddResolutionOptions(options, a);
   AddSmokeOptions(options, a);
   if (HandleHelp(options, argc, argv)) return 0;
   FinishOptions(options, a);
