@@ -9,7 +9,8 @@
 #
 # Usage: scripts/bench_train.sh [--ref REV] [--steps N] [--preset P] [--scene DIR]
 #                               [-- extra smokegs train options for HEAD only]
-# Env:   BENCH_DIR (default: <repo>/build-bench/train), JOBS (build jobs, default nproc)
+# Env:   BENCH_DIR (default: <repo>/build-bench/train), JOBS (build jobs, default nproc),
+#        SMOKEGS (this tree's binary; default: a Release build in <repo>/build-bench/head)
 set -euo pipefail
 
 src_dir="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -34,11 +35,14 @@ bench_dir="${BENCH_DIR:-${src_dir}/build-bench/train}"
 jobs="${JOBS:-$(nproc)}"
 mkdir -p "${bench_dir}"
 
-# This tree, built as Release beside the sources.
-head_build="${src_dir}/build-bench/head"
-cmake -S "${src_dir}" -B "${head_build}" -DCMAKE_BUILD_TYPE=Release >/dev/null
-cmake --build "${head_build}" --target smokegs -j "${jobs}" >/dev/null
-head_bin="${head_build}/smokegs"
+# This tree, built as Release beside the sources (or the given binary).
+head_bin="${SMOKEGS:-}"
+if [[ -z "${head_bin}" ]]; then
+  head_build="${src_dir}/build-bench/head"
+  cmake -S "${src_dir}" -B "${head_build}" -DCMAKE_BUILD_TYPE=Release >/dev/null
+  cmake --build "${head_build}" --target smokegs -j "${jobs}" >/dev/null
+  head_bin="${head_build}/smokegs"
+fi
 
 # The reference commit, in a worktree of its own (kept: later runs reuse the build).
 ref_sha="$(git -C "${src_dir}" rev-parse --verify "${ref}^{commit}")"

@@ -13,7 +13,8 @@ SCENE="$WORK/scene/SmokeRoom"
 [ -d "$SCENE" ] || "$BIN" synthesize_scene --output_path "$WORK/scene" --preset tiny --seed 3 >/dev/null 2>&1
 TRAIN_ARGS=(--scene_path "$SCENE" --Train.iterations "$ITERS" --Train.checkpoint_every 7
             --Train.densify_from 50 --Train.densify_every 50 --Train.opacity_reset_every 200
-            --Train.eval_every 0 --Train.log_every 10)
+            --Train.eval_every 0 --Train.log_every 10
+            --Train.coarse_min_side 16)  # the 96x64 frames go through the 1/4 and 1/2 stages
 rm -rf "$WORK/reference" "$WORK/killed"
 "$BIN" train --output_path "$WORK/reference" "${TRAIN_ARGS[@]}" >/dev/null 2>&1
 # Duration of one uninterrupted run bounds the random kill delays.

@@ -187,9 +187,22 @@ TEST(Batch, SlurmScriptRunsOneScenePerTask) {
   EXPECT_NE(script.find("--dependency=afterany"), std::string::npos);
   EXPECT_NE(script.find("'--Pipeline.iterations' '100'"), std::string::npos);
   EXPECT_NE(script.find("--summarize_only 1"), std::string::npos);
+  EXPECT_NE(script.find("--cpus-per-task=8 --mem=24G --time=12:00:00 --output="), std::string::npos) << script;
   // The script is valid bash.
   WriteFileAtomic(dir / "run.sh", script);
   EXPECT_EQ(test::RunCommand("bash -n " + (dir / "run.sh").string()), 0);
+  // Resources per task (--Slurm.*); the real submission is the slurm_end_to_end test.
+  o.slurm = {2, "4G", "01:30:00", "short"};
+  EXPECT_NO_THROW(o.Check());
+  const std::string small = SlurmScript(o, "/opt/smokegs", {dir / "scenes/a"});
+  EXPECT_NE(small.find("--cpus-per-task=2 --mem=4G --time=01:30:00 --partition=short --output="), std::string::npos)
+      << small;
+  EXPECT_NE(small.find("--time=00:30:00 --partition=short --output="), std::string::npos) << small;
+  o.slurm.mem = "4G; rm -rf /";
+  EXPECT_ERROR_CONTAINS(o.Check(), "character sbatch does not take");
+  o.slurm = {};
+  o.slurm.cpus_per_task = 0;
+  EXPECT_ERROR_CONTAINS(o.Check(), "--Slurm.cpus_per_task");
 }
 
 // End to end on the tiny synthetic scene with few iterations: the restored views carry the
