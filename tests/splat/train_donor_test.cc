@@ -371,6 +371,28 @@ TEST(DonorTrainer, DepthPriorLowersTheDepthError) {
   EXPECT_LT(ea, 0.8 * eb);
 }
 
+// The donors train coarse to fine like the source: the smoke composite, the clean prior
+// and the depth prior all work on the downscaled view (block-mean pseudo-clean frame and
+// depth), and the clean model ends where a full-size run does.
+TEST(DonorTrainer, CoarseToFineDonorMatchesTheFullSizeRun) {
+  TrainOptions coarse = TinyOptions(TrainBranch::kDepthPrior, 300);
+  TrainOptions full = coarse;
+  coarse.resolution.stages = ParseResolutionStages("2:0.5");
+  coarse.resolution.min_side = 8;
+  const SmokyScene scene = MakeSmokyScene(coarse.background);
+  Trainer a(Initial(), scene.views, coarse, 1.f), b(Initial(), scene.views, full, 1.f);
+  int coarse_steps = 0;
+  for (int i = 0; i < coarse.iterations; ++i) {
+    coarse_steps += a.Step().downscale == 2;
+    b.Step();
+  }
+  const double pa = CleanPsnr(a, scene), pb = CleanPsnr(b, scene);
+  std::printf("donor clean PSNR after 300 steps: coarse to fine %.2f dB, full size %.2f dB\n", pa, pb);
+  EXPECT_EQ(coarse_steps, 150);
+  EXPECT_GT(pa, pb - 1.0);
+  EXPECT_LT(DepthError(a, scene), 1.25 * DepthError(b, scene));
+}
+
 TEST(DonorTrainer, SpatialDonorResumesBitIdentically) {
   TrainOptions o = TinyOptions(TrainBranch::kEnsembleSpatial, 60);
   o.densify = true;
