@@ -19,13 +19,8 @@ extra=("$@")
 bench_dir="${BENCH_DIR:-${src_dir}/build-bench/pipeline}"
 mkdir -p "${bench_dir}"
 
-bin="${SMOKEGS:-}"
-if [[ -z "${bin}" ]]; then
-  build="${src_dir}/build-bench/head"
-  cmake -S "${src_dir}" -B "${build}" -DCMAKE_BUILD_TYPE=Release >/dev/null
-  cmake --build "${build}" --target smokegs -j "${JOBS:-$(nproc)}" >/dev/null
-  bin="${build}/smokegs"
-fi
+source "${src_dir}/scripts/bench_common.sh"
+bin="$(this_tree_smokegs "${src_dir}")"
 
 scene="${bench_dir}/scenes/${preset}"
 if [[ ! -f "${scene}/scene.json" ]]; then

@@ -35,14 +35,9 @@ bench_dir="${BENCH_DIR:-${src_dir}/build-bench/train}"
 jobs="${JOBS:-$(nproc)}"
 mkdir -p "${bench_dir}"
 
-# This tree, built as Release beside the sources (or the given binary).
-head_bin="${SMOKEGS:-}"
-if [[ -z "${head_bin}" ]]; then
-  head_build="${src_dir}/build-bench/head"
-  cmake -S "${src_dir}" -B "${head_build}" -DCMAKE_BUILD_TYPE=Release >/dev/null
-  cmake --build "${head_build}" --target smokegs -j "${jobs}" >/dev/null
-  head_bin="${head_build}/smokegs"
-fi
+# This tree (built as Release beside the sources, or $SMOKEGS).
+source "${src_dir}/scripts/bench_common.sh"
+head_bin="$(this_tree_smokegs "${src_dir}")"
 
 # The reference commit, in a worktree of its own (kept: later runs reuse the build).
 ref_sha="$(git -C "${src_dir}" rev-parse --verify "${ref}^{commit}")"

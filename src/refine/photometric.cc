@@ -7,6 +7,7 @@
 
 #include "smokegs/io/error.h"
 #include "smokegs/io/view.h"
+#include "smokegs/splat/train_resolution.h"
 #include "third_party_glue/ceres/ceres_solvers.h"
 
 namespace smokegs::refine {
@@ -51,14 +52,8 @@ struct Level {
 // all four children are.
 Level Downsample(const Level& in) {
   Level out;
-  const int w = in.camera.width / 2, h = in.camera.height / 2;
-  out.camera = in.camera;
-  out.camera.width = w;
-  out.camera.height = h;
-  out.camera.fx = in.camera.fx / 2;
-  out.camera.fy = in.camera.fy / 2;
-  out.camera.cx = in.camera.cx / 2;
-  out.camera.cy = in.camera.cy / 2;
+  out.camera = splat::DownscaleCamera(in.camera, 2);
+  const int w = out.camera.width, h = out.camera.height;
   out.target.assign(size_t(w) * h * 3, 0.f);
   out.valid.assign(size_t(w) * h, 0);
   const int W = in.camera.width;
