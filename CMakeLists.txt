@@ -36,7 +36,9 @@ endif()
 # ---------------------------------------------------------------------------
 find_package(Threads REQUIRED)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
-find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs calib3d ximgproc dnn)
+# videoio: smokegs reads smoky videos and writes restored.mp4 (Debian's OpenCV 4.6 has the FFmpeg
+# backend; it writes MPEG-4 Part 2 ("mp4v"), its H.264 needs an encoder Debian's FFmpeg may lack).
+find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs calib3d ximgproc dnn videoio)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(JPEG REQUIRED)
 find_package(TBB REQUIRED)

@@ -10,6 +10,7 @@
 #include "smokegs/io/layout.h"
 #include "smokegs/io/options.h"
 #include "smokegs/io/scene.h"
+#include "smokegs/io/video.h"
 #include "smokegs/io/view_names.h"
 #include "smokegs/pipeline/report.h"
 #include "smokegs/splat/train_smoke.h"
@@ -86,7 +87,7 @@ void WriteDonorPool(const std::vector<fs::path>& render_dirs, const fs::path& di
 }  // namespace
 
 const std::vector<std::string>& PassThroughSections() {
-  static const std::vector<std::string> sections = {"Dehaze", "SfM",    "Train",     "Smoke", "DepthPrior",
+  static const std::vector<std::string> sections = {"Video",  "Dehaze", "SfM",       "Train", "Smoke", "DepthPrior",
                                                     "Refine", "Render", "Harmonize", "Eval",  "Align"};
   return sections;
 }
@@ -131,17 +132,35 @@ const EnumTable<RefineMode>& RefineModes() {
   return table;
 }
 
+InputKind PipelineOptions::Input() const {
+  if (HasScene()) return InputKind::kScene;
+  if (!video_path.empty()) return InputKind::kVideo;
+  return input_path.empty() ? InputKind::kFrames : InputKind::kColmapWorkspace;
+}
+
 void PipelineOptions::Check() const {
   if (workspace_path.empty()) throw Error("--workspace_path is required");
-  if (HasScene() == (!image_path.empty() || !input_path.empty())) {
-    throw Error("give either --scene_path (a RealX3D scene) or --image_path + --input_path (a COLMAP workspace)");
+  if (HasScene() + !image_path.empty() + !video_path.empty() != 1) {
+    throw Error(
+        "give one input: --scene_path (a RealX3D scene), --image_path (smoky frames; + --input_path for their "
+        "COLMAP model) or --video_path (a smoky video)");
   }
-  if (!HasScene() && (image_path.empty() || input_path.empty())) {
-    throw Error("a COLMAP workspace needs both --image_path and --input_path");
+  if (!input_path.empty() && image_path.empty()) {
+    throw Error("--input_path (a COLMAP model) needs --image_path (its smoky images)");
   }
   if (HasScene() && !IsRealX3DScene(scene_path)) {
     throw FileError(scene_path, "not a RealX3D-layout scene (needs train/ and transforms_*.json or sparse/0)");
   }
+  if (Input() == InputKind::kFrames && !fs::is_directory(image_path)) {
+    throw FileError(image_path, "no such folder of frames (with --input_path it is a COLMAP workspace's images)");
+  }
+  if (Input() == InputKind::kVideo && !fs::is_regular_file(video_path)) {
+    throw FileError(video_path, "no such video file");
+  }
+  if (PosesFromFrames() && poses == PoseSource::kSfm) {
+    throw Error("--Pipeline.poses sfm aligns SfM to given cameras; frames without cameras always get SfM poses");
+  }
+  if (!(output_fps >= 0)) throw Error("--Pipeline.output_fps must be >= 0");
   const std::vector<std::string> known = splat::DonorBranchNames();
   for (const std::string& d : donors) {
     if (std::find(known.begin(), known.end(), d) == known.end()) {
@@ -158,6 +177,8 @@ void PipelineOptions::Check() const {
   CheckOutputNotInsideInputFolders(ws, {scene_path, image_path, input_path});
 }
 
+fs::path SfmSummaryPath(const fs::path& workspace) { return workspace / "sfm" / "colmap" / "sfm_summary.json"; }
+
 namespace {
 
 // The scene's facts a pipeline needs, from a RealX3D scene or a COLMAP workspace.
@@ -169,7 +190,27 @@ struct SceneFacts {
   fs::path cameras;                            // the training cameras' model (or JSON), for refine and priors
   std::vector<fs::path> inputs, clean_inputs;  // hashed by content: the smoky frames + cameras; the clean frames
   std::string test_cameras;                    // what render's --input_path reads
+  bool frames_only = false;                    // no cameras given: SfM poses, every registered frame restored
 };
+
+// A folder of frames from one camera: at least three images, all of one size.
+void CheckFramesFolder(const fs::path& dir) {
+  const std::vector<fs::path> files = ListImageFiles(dir);
+  if (files.size() < 3) {
+    throw FileError(dir, "holds " + std::to_string(files.size()) + " image(s); SfM needs at least 3 frames");
+  }
+  int width0 = 0, height0 = 0;
+  ReadImageSize(files.front(), &width0, &height0);
+  for (const fs::path& f : files) {
+    int width = 0, height = 0;
+    ReadImageSize(f, &width, &height);
+    if (width != width0 || height != height0) {
+      throw FileError(f, "is " + std::to_string(width) + "x" + std::to_string(height) + " but " +
+                             files.front().filename().string() + " is " + std::to_string(width0) + "x" +
+                             std::to_string(height0) + ": the frames of one camera need one size");
+    }
+  }
+}
 
 SceneFacts ReadSceneFacts(const PipelineOptions& o) {
   SceneFacts f;
@@ -184,6 +225,17 @@ SceneFacts ReadSceneFacts(const PipelineOptions& o) {
     f.inputs = {scene / "train", scene / "transforms_train.json", scene / "transforms_test.json", scene / "sparse"};
     if (f.has_clean_train) f.clean_inputs = {scene / "val", scene / "transforms_val.json"};
     f.test_cameras = scene.string();
+  } else if (o.PosesFromFrames()) {
+    // The views to restore are the frames SfM registers, known once the sfm stage ran.
+    const fs::path ws(o.workspace_path);
+    f.frames_only = true;
+    if (o.Input() == InputKind::kFrames) CheckFramesFolder(o.image_path);
+    f.train_images = o.Input() == InputKind::kVideo ? ws / "frames" / "images" : fs::path(o.image_path);
+    f.cameras = ws / "sfm" / "colmap" / "sparse" / "0";
+    f.test_cameras = f.cameras.string();
+    f.inputs = {o.Input() == InputKind::kVideo ? o.video_path : o.image_path};
+    if (!o.reference_path.empty()) f.reference_dir = o.reference_path;
+    return f;
   } else {
     f.test_views = LoadCameraSet(o.input_path);
     if (!o.reference_path.empty()) f.reference_dir = o.reference_path;
@@ -194,6 +246,33 @@ SceneFacts ReadSceneFacts(const PipelineOptions& o) {
   }
   if (f.test_views.empty()) throw Error("the scene has no test cameras to restore");
   return f;
+}
+
+// restored.mp4's frame rate: the option, else the rate of the video's kept frames, else 10.
+double RestoredVideoFps(const PipelineOptions& o) {
+  if (o.output_fps > 0) return o.output_fps;
+  const fs::path frames_json = fs::path(o.workspace_path) / "frames" / "images" / "frames.json";
+  if (o.Input() == InputKind::kVideo && fs::exists(frames_json)) {
+    const double fps = nlohmann::json::parse(ReadFileToString(frames_json)).value("output_fps", 0.0);
+    if (fps > 0) return fps;
+  }
+  return 10;
+}
+
+// The report's title: the scene, the video's stem, or the frames' folder.
+std::string SceneName(const PipelineOptions& o) {
+  switch (o.Input()) {
+    case InputKind::kScene: return fs::path(o.scene_path).filename().string();
+    case InputKind::kVideo: return fs::path(o.video_path).stem().string();
+    case InputKind::kFrames: {
+      fs::path dir = fs::absolute(o.image_path).lexically_normal();
+      if (dir.filename().empty()) dir = dir.parent_path();
+      return dir.filename() == "images" || dir.filename() == "train" ? dir.parent_path().filename().string()
+                                                                     : dir.filename().string();
+    }
+    case InputKind::kColmapWorkspace: break;
+  }
+  return fs::path(o.image_path).parent_path().filename().string();
 }
 
 bool AnyDonor(const PipelineOptions& o, bool splat::TrainBranchTraits::*trait) {
@@ -208,12 +287,13 @@ class StagePlan {
       : o_(o), ws_(o.workspace_path), scene_(o.scene_path), facts_(std::move(facts)), cameras_(facts_.cameras) {}
 
   std::vector<Stage> Build() && {
+    if (o_.Input() == InputKind::kVideo) AddFrames();
     AddDehaze();
     if (AnyDonor(o_, &splat::TrainBranchTraits::ensemble_prior)) AddDehazeEnsemble();
-    if (o_.poses == PoseSource::kSfm) AddSfm();
+    if (sfm_poses_) AddSfm();
     AddTrainAndRender("source", SceneArgs(false), o_.iterations, {pose_stage_},
                       "clean-only 3DGS on the pseudo-clean frames");
-    if (o_.refine == RefineMode::kOn || (o_.refine == RefineMode::kAuto && o_.poses == PoseSource::kSfm)) AddRefine();
+    if (o_.refine == RefineMode::kOn || (o_.refine == RefineMode::kAuto && sfm_poses_)) AddRefine();
     if (AnyDonor(o_, &splat::TrainBranchTraits::depth_prior)) AddPriors();
     for (const std::string& branch : o_.donors) AddDonor(branch);
     if (!donor_renders_.empty()) AddDonorPool();
@@ -245,12 +325,25 @@ class StagePlan {
     return {"--image_path", smoky ? facts_.train_images.string() : pseudo_clean_, "--input_path", cameras_.string()};
   }
 
+  // 0. A video's frames: the sharpest of each window, in time order.
+  void AddFrames() {
+    Args a{"extract_frames", "--video_path", o_.video_path, "--output_path", facts_.train_images.string()};
+    Append(a, Section(o_, "Video"));
+    stages_.push_back({.name = "frames",
+                       .commands = {a},
+                       .inputs = facts_.inputs,
+                       .summary = "frames of the video, the sharpest of each window"});
+  }
+
   // 1. Pseudo-clean frames.
   void AddDehaze() {
     Args a{"dehaze", "--image_path", facts_.train_images.string(), "--output_path", pseudo_clean_};
     Append(a, Section(o_, "Dehaze"));
+    std::vector<std::string> deps;
+    if (o_.Input() == InputKind::kVideo) deps.push_back("frames");
     stages_.push_back({.name = "dehaze",
                        .commands = {a},
+                       .depends_on = deps,
                        .inputs = facts_.inputs,
                        .summary = "dark channel prior on the smoky frames"});
   }
@@ -270,10 +363,19 @@ class StagePlan {
     stages_.push_back(st);
   }
 
-  // 2. Poses: SfM on the pseudo-clean frames, aligned to the given cameras.
+  // 2. Poses: SfM on the pseudo-clean frames, aligned to the given cameras (if any).
   void AddSfm() {
     Args sfm{"sfm", "--image_path", pseudo_clean_, "--workspace_path", Path("sfm/colmap")};
     Append(sfm, Section(o_, "SfM"));
+    if (facts_.frames_only) {
+      stages_.push_back({.name = "sfm",
+                         .commands = {sfm},
+                         .depends_on = {"dehaze"},
+                         .summary = "COLMAP SfM on the pseudo-clean frames: the poses of every registered frame"});
+      cameras_ = facts_.cameras;
+      pose_stage_ = cameras_stage_ = "sfm";
+      return;
+    }
     Args align{"model_aligner",   "--input_path",  Path("sfm/colmap/sparse/0"), "--ref_path",
                cameras_.string(), "--output_path", Path("sfm/aligned")};
     Append(align, Section(o_, "Align"));
@@ -376,12 +478,17 @@ class StagePlan {
     Append(h, Section(o_, "Harmonize"));
     std::vector<std::string> deps = donor_stages_;
     deps.push_back("source");
-    stages_.push_back(
-        {.name = "final",
-         .commands = {h},
-         .in_process = [views = facts_.test_views](const fs::path& dir) { RenameToTestNames(dir, views); },
-         .depends_on = deps,
-         .summary = "LAB Reinhard harmonization against the donor ensemble"});
+    stages_.push_back({.name = "final",
+                       .commands = {h},
+                       .in_process =
+                           [views = facts_.test_views, frames_only = facts_.frames_only, cameras = facts_.test_cameras,
+                            o = o_](const fs::path& dir) {
+                             if (!frames_only) return RenameToTestNames(dir, views);
+                             RenameToTestNames(dir, LoadCameraSet(cameras));
+                             WriteVideo(ListImageFiles(dir), dir / "restored.mp4", RestoredVideoFps(o));
+                           },
+                       .depends_on = deps,
+                       .summary = "LAB Reinhard harmonization against the donor ensemble"});
   }
 
   // 7b. Diagnostic that READS THE REFERENCE (never a result): the source render
@@ -424,8 +531,7 @@ class StagePlan {
                              : Args{"--image_path", facts_.train_images.string(), "--input_path", cameras_.string()};
       if (b == "oracle") Append(a, {"--Train.clean_targets", "1"});
       // Baselines use the given cameras (or the SfM ones), not the pseudo-clean frames.
-      const std::vector<std::string> deps =
-          o_.poses == PoseSource::kSfm ? std::vector<std::string>{"sfm"} : std::vector<std::string>{};
+      const std::vector<std::string> deps = sfm_poses_ ? std::vector<std::string>{"sfm"} : std::vector<std::string>{};
       AddTrainAndRender(
           "baselines/" + b, a, o_.iterations, deps,
           b == "vanilla" ? "baseline: plain 3DGS on the smoky frames" : "oracle: 3DGS on the clean frames", {},
@@ -458,6 +564,8 @@ class StagePlan {
           "evaluate",           "--pred_path",       pred, "--ref_path", facts_.reference_dir.string(), "--output_path",
           Path("eval/" + name), "--Eval.scene_name", name};
       if (!o_.lpips_model.empty()) Append(e, {"--Eval.lpips_model", o_.lpips_model});
+      // Frames SfM left out have no restoration (they are reported by name instead).
+      if (facts_.frames_only && !HasPassThrough(o_, "--Eval.allow_missing")) Append(e, {"--Eval.allow_missing", "1"});
       Append(e, Section(o_, "Eval", {"--Eval.scene_name"}));
       st.commands.push_back(e);
       names.push_back(name);
@@ -468,8 +576,7 @@ class StagePlan {
 
   // 10. Report.
   void AddReport() {
-    const std::string scene_name =
-        o_.HasScene() ? scene_.filename().string() : fs::path(o_.image_path).parent_path().filename().string();
+    const std::string scene_name = SceneName(o_);
     std::vector<std::pair<std::string, fs::path>> panels;
     for (const auto& [name, pred] : Evaluated()) panels.push_back({name, pred});
     stages_.push_back({.name = "report",
@@ -484,6 +591,7 @@ class StagePlan {
   const PipelineOptions& o_;
   const fs::path ws_, scene_;
   const SceneFacts facts_;
+  const bool sfm_poses_ = o_.poses == PoseSource::kSfm || facts_.frames_only;
   const std::string pseudo_clean_ = Path("dehaze/frames");
   std::string ensemble_clean_ = pseudo_clean_;  // the clean prior of the depth_ensemble donor
   fs::path cameras_;                            // the cameras in use (given, SfM-aligned, refined)
@@ -512,6 +620,11 @@ PipelineResult RunPipeline(const PipelineOptions& options, const fs::path& smoke
   result.final_dir = ws / "final";
   result.report_path = ws / "report" / "report.html";
   if (fs::exists(ws / "eval" / "summary.json")) result.summary_path = ws / "eval" / "summary.json";
+  if (fs::exists(SfmSummaryPath(ws))) {
+    result.sfm_summary_path = SfmSummaryPath(ws);
+    const nlohmann::json sfm = nlohmann::json::parse(ReadFileToString(result.sfm_summary_path));
+    result.unregistered_frames = sfm.value("unregistered", std::vector<std::string>{});
+  }
   return result;
 }
 

@@ -117,6 +117,26 @@ StageRunner::StageRunner(fs::path workspace, fs::path smokegs, std::function<voi
                          std::function<void(std::string_view)> echo)
     : workspace_(std::move(workspace)), smokegs_(std::move(smokegs)), log_(std::move(log)), echo_(std::move(echo)) {}
 
+namespace {
+// The child's own error message ("smokegs <cmd>: error: ..." is how src/exe reports one),
+// else its last non-empty line; "" for no output.
+std::string LastErrorLine(const std::string& output) {
+  std::string last, last_error;
+  size_t start = 0;
+  while (start < output.size()) {
+    size_t end = output.find('\n', start);
+    if (end == std::string::npos) end = output.size();
+    const std::string line = output.substr(start, end - start);
+    if (!line.empty()) last = line;
+    if (line.find("error: ") != std::string::npos) last_error = line;
+    start = end + 1;
+  }
+  std::string chosen = last_error.empty() ? last : last_error.substr(last_error.find("error: ") + 7);
+  if (chosen.size() > 400) chosen = chosen.substr(0, 400) + "...";
+  return chosen;
+}
+}  // namespace
+
 nlohmann::json StageRunner::ReadManifest(const fs::path& stage_dir) {
   const fs::path path = stage_dir / "manifest.json";
   if (!fs::exists(path)) return nullptr;
@@ -177,12 +197,16 @@ std::vector<StageRecord> StageRunner::Run(const std::vector<Stage>& stages, cons
     for (const auto& command : stage.commands) {
       std::vector<std::string> argv = {smokegs_.string()};
       argv.insert(argv.end(), command.begin(), command.end());
+      const uintmax_t log_offset = fs::exists(log_path) ? fs::file_size(log_path) : 0;
       const ProcessStatus result = RunLogged(argv, log_path, echo_);
       record.seconds += result.seconds;
       record.peak_rss_bytes = std::max(record.peak_rss_bytes, result.peak_rss_bytes);
       if (!result.Succeeded()) {
-        throw Error("pipeline stage " + stage.name + ": `smokegs " + command.front() + "` failed (" +
-                    result.Describe() + "); its output is in " + log_path.string());
+        std::string what = result.Describe();
+        const std::string cause = LastErrorLine(ReadFileToString(log_path).substr(log_offset));
+        if (!cause.empty()) what.append(": ").append(cause);
+        throw Error("pipeline stage " + stage.name + ": `smokegs " + command.front() + "` failed (" + what +
+                    "); its output is in " + log_path.string());
       }
     }
     if (stage.in_process) {

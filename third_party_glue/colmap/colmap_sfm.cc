@@ -631,6 +631,10 @@ SfmSummary RunSfm(const fs::path& image_path_in, const fs::path& workspace, cons
   summary.images_registered = stats.num_images;
   summary.points3D = stats.num_points3D;
   summary.mean_reprojection_error = stats.mean_reprojection_error;
+  for (const fs::path& p : images) {
+    if (!final_reconstruction.FindImageByName(p.filename().string()))
+      summary.unregistered.push_back(p.filename().string());
+  }
   summary.undistorted = needs_undistortion;
   summary.image_path = needs_undistortion ? fs::absolute(workspace / "images") : image_path;
 
@@ -644,6 +648,11 @@ SfmSummary RunSfm(const fs::path& image_path_in, const fs::path& workspace, cons
                 summary.images_registered, summary.images_total, summary.points3D, summary.mean_reprojection_error,
                 summary.total_seconds);
   report(line);
+  if (!summary.unregistered.empty()) {
+    std::string names;
+    for (const std::string& n : summary.unregistered) names += (names.empty() ? "" : ", ") + n;
+    report("sfm: not registered, left out: " + names);
+  }
   return summary;
 }
 
@@ -652,6 +661,7 @@ std::string SummaryJson(const SfmSummary& s) {
   j["colmap_version"] = s.colmap_version;
   j["images_total"] = s.images_total;
   j["images_registered"] = s.images_registered;
+  j["unregistered"] = s.unregistered;
   j["points3D"] = s.points3D;
   j["mean_reprojection_error"] = s.mean_reprojection_error;
   j["model_index"] = s.model_index;

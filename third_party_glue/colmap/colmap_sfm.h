@@ -105,6 +105,7 @@ struct SfmSummary {
   std::string colmap_version;
   size_t images_total = 0;
   size_t images_registered = 0;
+  std::vector<std::string> unregistered;  // input frames the chosen model left out, by name
   size_t points3D = 0;
   double mean_reprojection_error = 0;
   int model_index = 0;

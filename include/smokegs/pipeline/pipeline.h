@@ -4,8 +4,15 @@
 //   -> donor_pool -> final (harmonized test views) -> [baselines/<name>] -> [eval] -> report
 //
 // Inputs: a RealX3D-layout scene (train/ smoky frames, test cameras, optional val/ and
-// test/ clean references, optional sparse/0), or a COLMAP workspace (smoky images +
-// model; the model's own views are restored). Options of the stage commands pass
+// test/ clean references, optional sparse/0), a COLMAP workspace (smoky images + model;
+// the model's own views are restored), or no cameras at all: a folder of smoky frames or
+// a smoky video (frames extracted, the sharpest of each window). Without cameras the
+// poses come from COLMAP SfM on the pseudo-clean frames (no Sim3: the SfM frame is the
+// scene's), every registered frame is restored (WS/final/<frame name> + restored.mp4)
+// and the frames SfM left out are reported by name:
+//
+//   [frames] -> dehaze -> sfm -> source -> refine -> priors -> donors -> ... -> final Options of the stage commands
+//   pass
 // through by section (--Train.*, --Dehaze.*, ...), see PassThroughSections().
 #pragma once
 
@@ -26,11 +33,15 @@ enum class RefineMode { kAuto, kOn, kOff };  // auto: on with SfM poses
 const EnumTable<PoseSource>& PoseSources();  // "given", "sfm"
 const EnumTable<RefineMode>& RefineModes();  // "auto", "on", "off"
 
+enum class InputKind { kScene, kColmapWorkspace, kFrames, kVideo };
+
 struct PipelineOptions {
   std::string scene_path;      // RealX3D scene, or:
-  std::string image_path;      // COLMAP workspace: smoky images
+  std::string image_path;      // smoky frames (alone: poses by SfM; with input_path: a COLMAP workspace)
   std::string input_path;      //   + model (folder) of those images
-  std::string reference_path;  // COLMAP workspace: optional clean references (file names as the images)
+  std::string video_path;      // or a smoky video (frames extracted, poses by SfM)
+  std::string reference_path;  // optional clean references (file names as the images / frames)
+  double output_fps = 0;       // restored.mp4 (no cameras given): 0 = the video's kept-frame rate, 10 for frames
   std::string workspace_path;
   PoseSource poses = PoseSource::kGiven;
   RefineMode refine = RefineMode::kAuto;
@@ -45,6 +56,8 @@ struct PipelineOptions {
   std::map<std::string, std::vector<std::string>> pass_through;
   void Check() const;
   bool HasScene() const { return !scene_path.empty(); }
+  InputKind Input() const;
+  bool PosesFromFrames() const { return Input() == InputKind::kFrames || Input() == InputKind::kVideo; }
 };
 
 // Sections a pipeline passes to its stage commands.
@@ -63,7 +76,12 @@ std::vector<Stage> BuildPipelineStages(const PipelineOptions& options);
 struct PipelineResult {
   std::vector<StageRecord> stages;
   std::filesystem::path final_dir, report_path, summary_path;  // summary: eval/summary.json, if evaluated
+  std::filesystem::path sfm_summary_path;                      // WS/sfm/colmap/sfm_summary.json, if SfM ran
+  std::vector<std::string> unregistered_frames;                // frames SfM left out (not restored)
 };
+
+// Where the SfM stage of a workspace writes its summary.
+std::filesystem::path SfmSummaryPath(const std::filesystem::path& workspace);
 
 // Runs (or resumes) the pipeline with `smokegs` as the stage binary.
 PipelineResult RunPipeline(const PipelineOptions& options, const std::filesystem::path& smokegs,

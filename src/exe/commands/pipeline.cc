@@ -41,13 +41,18 @@ int RunPipelineCommand(int argc, char** argv) {
       "pipeline",
       "The whole method on one scene: dehaze -> [sfm] -> source 3DGS -> [refine] -> depth priors -> donors ->\n"
       "donor pool -> harmonized final views (WS/final/) -> [baselines] -> evaluation -> WS/report/report.html.\n"
+      "Without cameras (--image_path alone, or --video_path) the poses come from COLMAP SfM on the dehazed\n"
+      "frames and every registered frame is restored: WS/final/<frame name> and WS/final/restored.mp4.\n"
       "Each stage has its folder in the workspace with a manifest; re-running skips finished stages and resumes\n"
       "an interrupted one. Stage options pass through: " +
           PassThroughHelp() + " (e.g. --Dehaze.gamma 0.5).");
   options.AddDefault("scene_path", &o.scene_path, "a RealX3D-layout scene (train/ smoky frames, test cameras)");
-  options.AddDefault("image_path", &o.image_path, "or a COLMAP workspace: folder of smoky images ...");
-  options.AddDefault("input_path", &o.input_path, "... and its model folder (its views are restored)");
-  options.AddDefault("reference_path", &o.reference_path, "COLMAP workspace: clean references to evaluate against");
+  options.AddDefault("image_path", &o.image_path,
+                     "or a folder of smoky frames (alone: SfM poses; with --input_path: a COLMAP workspace)");
+  options.AddDefault("input_path", &o.input_path, "... the images' COLMAP model folder (its views are restored)");
+  options.AddDefault("video_path", &o.video_path, "or a smoky video (--Video.every/fps/max_frames: which frames)");
+  options.AddDefault("reference_path", &o.reference_path,
+                     "clean references to evaluate against (file names as the restored views)");
   options.AddRequired("workspace_path", &o.workspace_path, "workspace folder (created; resumable)");
   options.AddDefault("Pipeline.poses", &o.poses, pipeline::PoseSources(),
                      "given, or sfm (COLMAP on the dehazed frames, Sim3 to the given cameras)");
@@ -62,6 +67,8 @@ int RunPipelineCommand(int argc, char** argv) {
                      "LPIPS AlexNet ONNX (scripts/export_lpips_onnx.py); empty: no LPIPS");
   options.AddDefault("Pipeline.from_stage", &o.from_stage, "rerun from this stage (e.g. donors/depth_prior, final)");
   options.AddDefault("Pipeline.checkpoint_every", &o.checkpoint_every, "trainers' checkpoint period (steps)");
+  options.AddDefault("Pipeline.output_fps", &o.output_fps,
+                     "frame rate of WS/final/restored.mp4 (0: the video's kept-frame rate; 10 for frames)");
   options.AddDefault("Pipeline.quiet", &quiet, "do not echo the stage commands' output (it is in WS/<stage>/log.txt)");
   std::vector<std::string> args(argv + 1, argv + argc);
   args = pipeline::ExtractPassThrough(args, &o);
@@ -78,6 +85,10 @@ int RunPipelineCommand(int argc, char** argv) {
   double seconds = 0;
   for (const auto& s : r.stages) seconds += s.skipped ? 0 : s.seconds;
   std::fprintf(stderr, "pipeline: finished (%.1f s this run); restored views in %s\n", seconds, r.final_dir.c_str());
+  if (!r.unregistered_frames.empty()) {
+    std::fprintf(stderr, "pipeline: %zu frame(s) SfM did not register, not restored: %s\n",
+                 r.unregistered_frames.size(), JoinNames(r.unregistered_frames, ", ").c_str());
+  }
   if (!r.summary_path.empty()) {
     std::cout << pipeline::FormatSummaryTable(nlohmann::json::parse(ReadFileToString(r.summary_path)));
   }
