@@ -102,8 +102,8 @@ ExtractedFrames ExtractVideoFrames(const fs::path& video, const fs::path& output
 }
 
 std::string ExtractedFramesJson(const ExtractedFrames& e) {
-  nlohmann::json j = {{"frames_read", e.frames_read}, {"width", e.width},           {"height", e.height},
-                      {"source_fps", e.source_fps},   {"window", e.window},         {"output_fps", e.output_fps},
+  nlohmann::json j = {{"frames_read", e.frames_read},     {"width", e.width},   {"height", e.height},
+                      {"source_fps", e.source_fps},       {"window", e.window}, {"output_fps", e.output_fps},
                       {"frames", nlohmann::json::array()}};
   for (const ExtractedFrame& f : e.frames) {
     j["frames"].push_back({{"name", f.name}, {"index", f.index}, {"sharpness", f.sharpness}});
@@ -151,7 +151,8 @@ std::string WriteVideoFrames(const fs::path& mp4, double fps, size_t count,
 }  // namespace
 
 std::string WriteVideo(const std::vector<cv::Mat>& frames, const fs::path& mp4, double fps) {
-  return WriteVideoFrames(mp4, fps, frames.size(), [&](size_t k) { return frames[k]; }, "frame");
+  return WriteVideoFrames(
+      mp4, fps, frames.size(), [&](size_t k) { return frames[k]; }, "frame");
 }
 
 std::string WriteVideo(const std::vector<fs::path>& images, const fs::path& mp4, double fps) {

@@ -107,8 +107,8 @@ TEST(Video, OddSizesAndMixedSizes) {
   EXPECT_EQ(info.height, 36);
   cv::imwrite((dir / "a.png").string(), odd);
   cv::imwrite((dir / "b.png").string(), cv::Mat(20, 20, CV_8UC3, cv::Scalar(0, 0, 0)));
-  EXPECT_ERROR_CONTAINS(WriteVideo(std::vector<fs::path>{dir / "a.png", dir / "b.png"}, dir / "ab.mp4", 5.0),
-                        "b.png", "a video needs one size");
+  EXPECT_ERROR_CONTAINS(WriteVideo(std::vector<fs::path>{dir / "a.png", dir / "b.png"}, dir / "ab.mp4", 5.0), "b.png",
+                        "a video needs one size");
   EXPECT_FALSE(fs::exists(dir / "ab.mp4"));
 }
 

@@ -54,8 +54,7 @@ std::string ExtractedFramesJson(const ExtractedFrames& extracted);
 
 // Writes the images (8-bit, all of one size; the first sets it) as an MP4 at `fps`,
 // atomically. Returns the codec used ("mp4v"). Throws Error naming the odd image.
-std::string WriteVideo(const std::vector<std::filesystem::path>& images, const std::filesystem::path& mp4,
-                       double fps);
+std::string WriteVideo(const std::vector<std::filesystem::path>& images, const std::filesystem::path& mp4, double fps);
 // Same, from frames in memory (8-bit BGR).
 std::string WriteVideo(const std::vector<cv::Mat>& frames, const std::filesystem::path& mp4, double fps);
 

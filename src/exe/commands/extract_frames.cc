@@ -34,9 +34,8 @@ int RunExtractFrames(int argc, char** argv) {
   const ExtractedFrames e = ExtractVideoFrames(video_path, output_path, video);
   if (int(e.frames.size()) < min_frames) {
     throw FileError(video_path, "gives only " + std::to_string(e.frames.size()) + " usable frames (" +
-                                    std::to_string(e.frames_read) + " read, one kept per " +
-                                    std::to_string(e.window) + "); SfM needs at least " + std::to_string(min_frames) +
-                                    " (--Video.min_frames)");
+                                    std::to_string(e.frames_read) + " read, one kept per " + std::to_string(e.window) +
+                                    "); SfM needs at least " + std::to_string(min_frames) + " (--Video.min_frames)");
   }
   WriteFileAtomic(std::filesystem::path(output_path) / "frames.json", ExtractedFramesJson(e));
   std::fprintf(stderr, "extract_frames: kept %zu of %d frames (%dx%d, window %d, %.3g -> %.3g fps) -> %s\n",
@@ -47,7 +46,6 @@ int RunExtractFrames(int argc, char** argv) {
 
 }  // namespace
 
-SMOKEGS_REGISTER_COMMAND("extract_frames", "frames of a video for SfM, the sharpest of each window",
-                         RunExtractFrames);
+SMOKEGS_REGISTER_COMMAND("extract_frames", "frames of a video for SfM, the sharpest of each window", RunExtractFrames);
 
 }  // namespace smokegs
