@@ -14,6 +14,7 @@ PACKAGES=(
   nlohmann-json3-dev
   clang libclang-rt-14-dev clang-format
   slurmctld slurmd slurm-client munge  # the slurm_end_to_end test's one-node cluster
+  chromium                             # ReportBrowserTest: the HTML report in headless Chromium
 )
 
 missing=()

@@ -88,7 +88,7 @@ void WriteDonorPool(const std::vector<fs::path>& render_dirs, const fs::path& di
 
 const std::vector<std::string>& PassThroughSections() {
   static const std::vector<std::string> sections = {"Video",  "Dehaze", "SfM",       "Train", "Smoke", "DepthPrior",
-                                                    "Refine", "Render", "Harmonize", "Eval",  "Align"};
+                                                    "Refine", "Render", "Harmonize", "Eval",  "Align", "Path"};
   return sections;
 }
 
@@ -298,6 +298,7 @@ class StagePlan {
     for (const std::string& branch : o_.donors) AddDonor(branch);
     if (!donor_renders_.empty()) AddDonorPool();
     AddFinal();
+    if (facts_.frames_only) AddFlythrough();
     if (!facts_.reference_dir.empty()) AddColorOracle();
     AddBaselines();
     if (!facts_.reference_dir.empty()) AddEval();
@@ -472,7 +473,10 @@ class StagePlan {
   // 7. Harmonization -> WS/final/ (names as the scene's test images).
   void AddFinal() {
     std::string refs;
-    for (const fs::path& d : donor_renders_) refs += (refs.empty() ? "" : ",") + d.string();
+    for (const fs::path& d : donor_renders_) {
+      if (!refs.empty()) refs += ',';
+      refs += d.string();
+    }
     Args h{"harmonize",     "--source_path", SourceRenders().string(), "--reference_paths", refs,
            "--output_path", Path("final")};
     Append(h, Section(o_, "Harmonize"));
@@ -489,6 +493,29 @@ class StagePlan {
                            },
                        .depends_on = deps,
                        .summary = "LAB Reinhard harmonization against the donor ensemble"});
+  }
+
+  // 7a. Frames without cameras: a fly-through along the capture, the smoky input beside it,
+  // in the restored frames' colours.
+  void AddFlythrough() {
+    Args r{"render_path",
+           "--model_path",
+           Path("source/model"),
+           "--input_path",
+           cameras_.string(),
+           "--output_path",
+           Path("flythrough"),
+           "--image_path",
+           facts_.train_images.string(),
+           "--Path.side_by_side",
+           "1",
+           "--Path.color_path",
+           Path("final")};
+    Append(r, Section(o_, "Path", {"--Path.side_by_side", "--Path.color_path"}));
+    stages_.push_back({.name = "flythrough",
+                       .commands = {r},
+                       .depends_on = {"final", cameras_stage_},
+                       .summary = "fly-through along the capture (spline through the poses), smoky input beside"});
   }
 
   // 7b. Diagnostic that READS THE REFERENCE (never a result): the source render
@@ -579,10 +606,13 @@ class StagePlan {
     const std::string scene_name = SceneName(o_);
     std::vector<std::pair<std::string, fs::path>> panels;
     for (const auto& [name, pred] : Evaluated()) panels.push_back({name, pred});
+    SceneReportMedia media;
+    if (facts_.frames_only) media = {facts_.train_images, ws_ / "flythrough", {}};
+    if (sfm_poses_) media.sfm_summary = SfmSummaryPath(ws_);
     stages_.push_back({.name = "report",
                        .in_process =
-                           [ws = ws_, scene_name, panels, refs = facts_.reference_dir](const fs::path& dir) {
-                             WriteSceneReport(ws, scene_name, panels, refs, dir / "report.html");
+                           [ws = ws_, scene_name, panels, refs = facts_.reference_dir, media](const fs::path& dir) {
+                             WriteSceneReport(ws, scene_name, panels, refs, dir / "report.html", media);
                            },
                        .depends_on = StageNames(),
                        .summary = "self-contained HTML report"});

@@ -29,21 +29,108 @@ std::string Number(const json& v, int decimals) {
 
 double NumberOr(const json& v, double fallback) { return v.is_number() ? v.get<double>() : fallback; }
 
+std::string JpegDataUri(const cv::Mat& bgr, int quality = 88) {
+  std::vector<uchar> bytes;
+  cv::imencode(".jpg", bgr, bytes, {cv::IMWRITE_JPEG_QUALITY, quality});
+  return "data:image/jpeg;base64," + Base64(std::string(bytes.begin(), bytes.end()));
+}
+
 std::string JpegDataUri(const RgbImage& image) {
   cv::Mat bgr;
   cv::Mat rgb8;
   ToMat(image).convertTo(rgb8, CV_8UC3, 255.0);
   cv::cvtColor(rgb8, bgr, cv::COLOR_RGB2BGR);
-  std::vector<uchar> bytes;
-  cv::imencode(".jpg", bgr, bytes, {cv::IMWRITE_JPEG_QUALITY, 88});
-  return "data:image/jpeg;base64," + Base64(std::string(bytes.begin(), bytes.end()));
+  return JpegDataUri(bgr);
+}
+
+// An image file read and shrunk to at most `max_width` (area filter), 8-bit BGR.
+cv::Mat ReadShrunk(const fs::path& path, int max_width) {
+  cv::Mat m = cv::imread(path.string(), cv::IMREAD_COLOR);
+  if (m.empty()) throw FileError(path, "cannot read the image for the report");
+  if (m.cols > max_width) {
+    cv::resize(m, m, cv::Size(max_width, std::max(1, m.rows * max_width / m.cols)), 0, 0, cv::INTER_AREA);
+  }
+  return m;
+}
+
+// Before/after sliders: the restored view over its smoky input, a range input moving the
+// split. Plain HTML + a few lines of JS; "#slider=P" in the URL sets the split to P %.
+const char* kSliderScript = R"JS(<script>
+function smokegsSlide(range){range.parentElement.querySelector('.ba-before').style.width=range.value+'%';}
+(function(){var m=/slider=(\d+)/.exec(location.hash);document.querySelectorAll('.ba-range').forEach(function(r){
+if(m)r.value=m[1];smokegsSlide(r);r.addEventListener('input',function(){smokegsSlide(r);});});})();
+</script>)JS";
+
+std::string SlidersHtml(const fs::path& final_dir, const fs::path& smoky_dir) {
+  const auto smoky = IndexImagesByViewKey(smoky_dir);
+  std::ostringstream h;
+  int shown = 0;
+  for (const auto& [key, restored] : IndexImagesByViewKey(final_dir)) {
+    const auto it = smoky.find(key);
+    if (it == smoky.end() || shown >= 4) continue;
+    const cv::Mat after = ReadShrunk(restored, 640);
+    cv::Mat before = ReadShrunk(it->second, 640);
+    if (before.size() != after.size()) cv::resize(before, before, after.size(), 0, 0, cv::INTER_AREA);
+    if (shown++ == 0)
+      h << "<h2>Before / after</h2><p class=\"note\">smoky input (left of the handle) and restored view; drag the "
+           "slider</p>";
+    h << "<h3>" << eval::XmlEscape(key) << "</h3><div class=\"ba\" style=\"width:" << after.cols
+      << "px\"><img alt=\"restored\" src=\"" << JpegDataUri(after)
+      << "\"><div class=\"ba-before\"><img alt=\"smoky\" style=\"width:" << after.cols << "px\" src=\""
+      << JpegDataUri(before)
+      << "\"></div><input class=\"ba-range\" type=\"range\" min=\"0\" max=\"100\" value=\"50\" "
+         "aria-label=\"before/after split\"></div>";
+  }
+  if (shown > 0) h << kSliderScript;
+  return h.str();
+}
+
+// The fly-through's frames (at most 48, evenly picked, at most 960 px wide) played by a
+// timer ("#still" in the URL keeps the first frame, for screenshots).
+std::string FlythroughHtml(const fs::path& dir) {
+  const std::vector<fs::path> frames = ListImageFiles(dir / "frames");
+  if (frames.empty()) return "";
+  const size_t shown = std::min<size_t>(48, frames.size());
+  std::ostringstream h;
+  h << "<h2>Fly-through</h2><p class=\"note\">" << frames.size()
+    << " frames along the capture (smoky input | restored); the full-resolution video is "
+    << eval::XmlEscape((dir / "path.mp4").string())
+    << "</p><img id=\"flythrough\" alt=\"fly-through\"><script>var smokegsFly=[";
+  for (size_t k = 0; k < shown; ++k) {
+    const size_t f = shown == 1 ? 0 : k * (frames.size() - 1) / (shown - 1);
+    h << (k ? "," : "") << "\"" << JpegDataUri(ReadShrunk(frames[f], 960), 80) << "\"";
+  }
+  h << "];(function(){var i=0,img=document.getElementById('flythrough');img.src=smokegsFly[0];"
+       "if(location.hash.indexOf('still')<0)setInterval(function(){i=(i+1)%smokegsFly.length;img.src=smokegsFly[i];},"
+       "125);})();</script>";
+  return h.str();
+}
+
+std::string SfmHtml(const fs::path& summary_path) {
+  const json s = json::parse(ReadFileToString(summary_path));
+  std::ostringstream h;
+  h << "<h2>Structure from motion</h2><table><tr><th>registered frames</th><th>points</th><th>mean reprojection "
+       "error (px)</th><th>camera model</th><th>matcher</th><th>COLMAP</th></tr><tr><td>"
+    << s.value("images_registered", 0) << " of " << s.value("images_total", 0) << "</td><td>" << s.value("points3D", 0)
+    << "</td><td>" << Number(s.value("mean_reprojection_error", json()), 3) << "</td><td>"
+    << eval::XmlEscape(s.value("camera_model", "")) << "</td><td>" << eval::XmlEscape(s.value("matcher", ""))
+    << "</td><td>" << eval::XmlEscape(s.value("colmap_version", "")) << "</td></tr></table>";
+  const std::vector<std::string> left_out = s.value("unregistered", std::vector<std::string>{});
+  if (!left_out.empty()) {
+    h << "<p>Not registered, so not restored: ";
+    for (size_t k = 0; k < left_out.size(); ++k) h << (k ? ", " : "") << eval::XmlEscape(left_out[k]);
+    h << "</p>";
+  }
+  return h.str();
 }
 
 const char* kStyle =
     "<style>body{font-family:sans-serif;margin:2em;max-width:1400px}table{border-collapse:collapse;margin:1em 0}"
     "td,th{border:1px solid #ccc;padding:4px 10px;text-align:right}th{background:#f0f0f0}"
     "td:first-child,th:first-child{text-align:left}tr.best td{font-weight:bold}img{max-width:100%}"
-    "h2{margin-top:1.6em}.note{color:#666}</style>";
+    "h2{margin-top:1.6em}.note{color:#666}.ba{position:relative;display:block}.ba img{display:block;max-width:none}"
+    ".ba-before{position:absolute;top:0;left:0;height:100%;overflow:hidden;border-right:2px solid #fff}"
+    ".ba-range{display:block;width:100%;margin:4px 0 0}</style>";
 
 std::string StageTableHtml(const json& stages) {
   std::ostringstream h;
@@ -169,7 +256,7 @@ json CollectStageManifests(const fs::path& workspace) {
 
 void WriteSceneReport(const fs::path& workspace, const std::string& scene_name,
                       const std::vector<std::pair<std::string, fs::path>>& panels, const fs::path& reference_dir,
-                      const fs::path& html_path) {
+                      const fs::path& html_path, const SceneReportMedia& media) {
   std::ostringstream h;
   h << "<!DOCTYPE html><html><head><meta charset=\"utf-8\"><title>SmokeGS report: " << eval::XmlEscape(scene_name)
     << "</title>" << kStyle << "</head><body><h1>SmokeGS: " << eval::XmlEscape(scene_name) << "</h1>";
@@ -224,6 +311,13 @@ void WriteSceneReport(const fs::path& workspace, const std::string& scene_name,
       h << "<h3>" << eval::XmlEscape(key) << "</h3><img src=\"" << JpegDataUri(eval::ComposeStrip(strip, so)) << "\">";
     }
   }
+  if (!media.sfm_summary.empty() && fs::exists(media.sfm_summary)) h << SfmHtml(media.sfm_summary);
+  const auto final_panel = std::find_if(panels.begin(), panels.end(), [](const auto& p) { return p.first == "final"; });
+  if (!media.smoky_dir.empty() && final_panel != panels.end() && fs::exists(final_panel->second) &&
+      fs::exists(media.smoky_dir)) {
+    h << SlidersHtml(final_panel->second, media.smoky_dir);
+  }
+  if (!media.flythrough_dir.empty() && fs::exists(media.flythrough_dir)) h << FlythroughHtml(media.flythrough_dir);
   h << "<h2>Stages</h2>" << StageTableHtml(CollectStageManifests(workspace));
   h << "</body></html>\n";
   WriteFileAtomic(html_path, h.str());

@@ -111,7 +111,23 @@ TEST_F(FramesPipelineTest, SmokyVideoToRestoredFramesAndVideo) {
   EXPECT_EQ(video_info.width, 480);
   EXPECT_EQ(video_info.height, 360);
   EXPECT_NEAR(video_info.fps, 5.0, 1e-3);
-  EXPECT_TRUE(fs::exists(ws / "report/report.html"));
+
+  // The fly-through: a spline through the registered poses, 4 frames per step, the smoky
+  // input beside each frame.
+  const VideoInfo path_info = ReadVideoInfo(ws / "flythrough/path.mp4");
+  EXPECT_EQ(path_info.frames, int(4 * (registered - 1) + 1));
+  EXPECT_EQ(path_info.width, 2 * 480);
+  EXPECT_EQ(path_info.height, 360);
+  EXPECT_EQ(ListImageFiles(ws / "flythrough/frames").size(), 4 * (registered - 1) + 1);
+
+  // The report: SfM summary, before/after sliders, the fly-through, nothing from disk.
+  const std::string html = ReadFileToString(ws / "report/report.html");
+  EXPECT_NE(html.find("Structure from motion"), std::string::npos);
+  EXPECT_NE(html.find(std::to_string(registered) + " of 8"), std::string::npos);
+  EXPECT_NE(html.find("class=\"ba-range\""), std::string::npos);
+  EXPECT_NE(html.find("smokegsFly"), std::string::npos);
+  EXPECT_EQ(html.find("src=\"/"), std::string::npos);
+  EXPECT_EQ(html.find("http"), std::string::npos);  // no network
 
   // A re-run skips every stage.
   ASSERT_EQ(test::RunCommand(Pipeline("--video_path " + video.string() + " --Video.every 2", ws), &out), 0) << out;

@@ -1,7 +1,8 @@
 // What a pipeline run leaves for people: eval/summary.json + summary.md (one row per
 // method), and a self-contained HTML report (metrics table, PSNR bar chart as inline SVG,
-// comparison strips as embedded JPEGs, stage timings and peak memory) per scene and per
-// batch.
+// comparison strips as embedded JPEGs, before/after sliders, the fly-through, the SfM
+// summary, stage timings and peak memory) per scene and per batch. No network, no files
+// linked from disk: everything is inside the one HTML file.
 #pragma once
 
 #include <filesystem>
@@ -33,10 +34,20 @@ nlohmann::json CollectStageManifests(const std::filesystem::path& workspace);
 // Base64 (for the report's embedded images; exposed for tests).
 std::string Base64(const std::string& bytes);
 
+// What a scene's report shows beyond its metrics (each part only when its folder exists).
+struct SceneReportMedia {
+  // Smoky inputs of the restored views (same names as final/): a before/after slider per
+  // view (plain HTML/JS; "#slider=P" in the URL sets every slider to P percent).
+  std::filesystem::path smoky_dir;
+  std::filesystem::path flythrough_dir;  // render_path output: its frames play ("#still": they do not)
+  std::filesystem::path sfm_summary;     // sfm_summary.json: registered frames, points, error
+};
+
 // `panels`: (method, folder of its test renders); the reference folder may be empty.
 void WriteSceneReport(const std::filesystem::path& workspace, const std::string& scene_name,
                       const std::vector<std::pair<std::string, std::filesystem::path>>& panels,
-                      const std::filesystem::path& reference_dir, const std::filesystem::path& html_path);
+                      const std::filesystem::path& reference_dir, const std::filesystem::path& html_path,
+                      const SceneReportMedia& media = {});
 
 // A batch: one row per scene (methods as columns) and the mean row, from each scene's
 // eval/summary.json; returns the table as JSON and writes summary.md, summary.csv,
