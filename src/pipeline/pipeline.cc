@@ -12,6 +12,7 @@
 #include "smokegs/io/scene.h"
 #include "smokegs/io/video.h"
 #include "smokegs/io/view_names.h"
+#include "smokegs/pipeline/holdout.h"
 #include "smokegs/pipeline/report.h"
 #include "smokegs/splat/train_smoke.h"
 
@@ -173,6 +174,10 @@ void PipelineOptions::Check() const {
   }
   if (iterations <= 0 || donor_iterations <= 0) throw Error("--Pipeline iteration counts must be > 0");
   if (checkpoint_every <= 0) throw Error("--Pipeline.checkpoint_every must be > 0");
+  if (holdout_every < 0 || holdout_every == 1) {
+    throw Error("--Pipeline.holdout_every must be 0 (off) or >= 2 (every N-th frame held out)");
+  }
+  if (holdout_every > 0 && donors.empty()) throw Error("--Pipeline.holdout_every needs a donor (--Pipeline.donors)");
   const fs::path ws(workspace_path);
   CheckOutputNotInsideInputFolders(ws, {scene_path, image_path, input_path});
 }
@@ -297,6 +302,7 @@ class StagePlan {
     if (AnyDonor(o_, &splat::TrainBranchTraits::depth_prior)) AddPriors();
     for (const std::string& branch : o_.donors) AddDonor(branch);
     if (!donor_renders_.empty()) AddDonorPool();
+    if (o_.holdout_every > 0) AddHoldout();
     AddFinal();
     if (facts_.frames_only) AddFlythrough();
     if (!facts_.reference_dir.empty()) AddColorOracle();
@@ -401,6 +407,7 @@ class StagePlan {
     if (!HasPassThrough(o_, "--Train.checkpoint_every")) {
       Append(train, {"--Train.checkpoint_every", std::to_string(o_.checkpoint_every)});
     }
+    if (o_.holdout_every > 0) Append(train, {"--Train.test_every", std::to_string(o_.holdout_every)});
     Args render{"render",
                 "--model_path",
                 Path(name + "/model"),
@@ -468,6 +475,28 @@ class StagePlan {
                        .in_process = [renders = donor_renders_](const fs::path& dir) { WriteDonorPool(renders, dir); },
                        .depends_on = donor_stages_,
                        .summary = "geometric mean of the donors' test renders"});
+  }
+
+  // 6b. Hold-out check: each donor renders the training cameras; its held-out frames are
+  // re-smoked with the nearest training frame's learned smoke and scored (no reference).
+  void AddHoldout() {
+    const bool json_cameras = cameras_ == scene_ / "transforms_train.json";
+    const fs::path cameras = json_cameras ? scene_ : cameras_;
+    const std::string split = json_cameras ? "train" : "test";
+    Stage st{.name = "holdout",
+             .depends_on = donor_stages_,
+             .summary = "held-out frames re-smoked from the donors vs the real smoky frames (smoky_psnr)"};
+    std::vector<HoldoutDonor> donors;
+    for (const std::string& b : o_.donors) {
+      const fs::path renders = ws_ / "holdout" / "renders" / b;
+      st.commands.push_back({"render", "--model_path", Path("donors/" + b + "/model"), "--input_path", cameras.string(),
+                             "--Render.split", split, "--output_path", renders.string()});
+      donors.push_back({b, ws_ / "donors" / b / "model", renders});
+    }
+    st.in_process = [donors, cameras, split, smoky = facts_.train_images](const fs::path& dir) {
+      EvaluateHoldout(donors, cameras, split, smoky, dir);
+    };
+    stages_.push_back(st);
   }
 
   // 7. Harmonization -> WS/final/ (names as the scene's test images).
@@ -650,6 +679,7 @@ PipelineResult RunPipeline(const PipelineOptions& options, const fs::path& smoke
   result.final_dir = ws / "final";
   result.report_path = ws / "report" / "report.html";
   if (fs::exists(ws / "eval" / "summary.json")) result.summary_path = ws / "eval" / "summary.json";
+  if (fs::exists(ws / "holdout" / "results.json")) result.holdout_path = ws / "holdout" / "results.json";
   if (fs::exists(SfmSummaryPath(ws))) {
     result.sfm_summary_path = SfmSummaryPath(ws);
     const nlohmann::json sfm = nlohmann::json::parse(ReadFileToString(result.sfm_summary_path));

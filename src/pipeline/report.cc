@@ -106,6 +106,20 @@ std::string FlythroughHtml(const fs::path& dir) {
   return h.str();
 }
 
+std::string HoldoutHtml(const fs::path& results_path) {
+  const json r = json::parse(ReadFileToString(results_path));
+  std::ostringstream h;
+  h << "<h2>Hold-out check (no reference)</h2><p class=\"note\">" << eval::XmlEscape(r.value("note", ""))
+    << "</p><table><tr><th>donor</th><th>smoky PSNR (dB)</th><th>held-out frames</th></tr>";
+  for (const json& d : r.value("donors", json::array())) {
+    h << "<tr><td>" << eval::XmlEscape(d.value("name", "")) << "</td><td>" << Number(d.value("smoky_psnr", json()), 2)
+      << "</td><td>" << d.value("views", json::array()).size() << "</td></tr>";
+  }
+  h << "<tr class=\"best\"><td>mean</td><td>" << Number(r.value("smoky_psnr", json()), 2)
+    << "</td><td></td></tr></table>";
+  return h.str();
+}
+
 std::string SfmHtml(const fs::path& summary_path) {
   const json s = json::parse(ReadFileToString(summary_path));
   std::ostringstream h;
@@ -213,6 +227,9 @@ json WriteEvalSummary(const fs::path& workspace, const std::vector<std::string>&
     if (m["name"] == "vanilla") vanilla = NumberOr(m["PSNR"], NAN);
   }
   if (std::isfinite(ours) && std::isfinite(vanilla)) summary["psnr_gain_over_vanilla"] = ours - vanilla;
+  // The no-reference hold-out check (--Pipeline.holdout_every), when it ran.
+  const fs::path holdout = workspace / "holdout" / "results.json";
+  if (fs::exists(holdout)) summary["smoky_psnr"] = json::parse(ReadFileToString(holdout)).value("smoky_psnr", json());
   WriteFileAtomic(workspace / "eval" / "summary.json", summary.dump(2) + "\n");
   WriteFileAtomic(workspace / "eval" / "summary.md", FormatSummaryTable(summary));
   return summary;
@@ -228,6 +245,10 @@ std::string FormatSummaryTable(const json& summary) {
   }
   if (summary.contains("psnr_gain_over_vanilla")) {
     s << "\nfinal - vanilla PSNR: " << Number(summary["psnr_gain_over_vanilla"], 2) << " dB\n";
+  }
+  if (summary.contains("smoky_psnr")) {
+    s << "\nhold-out smoky_psnr (re-smoked donor renders vs held-out smoky frames, no reference): "
+      << Number(summary["smoky_psnr"], 2) << " dB\n";
   }
   if (summary.contains("ssim_convention")) {
     s << "\nSSIM: " << summary["ssim_convention"].get<std::string>() << " convention ("
@@ -312,6 +333,7 @@ void WriteSceneReport(const fs::path& workspace, const std::string& scene_name,
     }
   }
   if (!media.sfm_summary.empty() && fs::exists(media.sfm_summary)) h << SfmHtml(media.sfm_summary);
+  if (fs::exists(workspace / "holdout" / "results.json")) h << HoldoutHtml(workspace / "holdout" / "results.json");
   const auto final_panel = std::find_if(panels.begin(), panels.end(), [](const auto& p) { return p.first == "final"; });
   if (!media.smoky_dir.empty() && final_panel != panels.end() && fs::exists(final_panel->second) &&
       fs::exists(media.smoky_dir)) {

@@ -79,7 +79,8 @@ TEST_F(FramesPipelineTest, SmokyVideoToRestoredFramesAndVideo) {
   WriteVideo(clip, video, 10.0);
   const fs::path ws = dir_->path() / "ws_video";
   std::string out;
-  ASSERT_EQ(test::RunCommand(Pipeline("--video_path " + video.string() + " --Video.every 2", ws), &out), 0) << out;
+  const std::string input = "--video_path " + video.string() + " --Video.every 2 --Pipeline.holdout_every 4";
+  ASSERT_EQ(test::RunCommand(Pipeline(input, ws), &out), 0) << out;
 
   // Frame selection: one per window, the sharp one, in time order.
   const auto frames = ReadJson(ws / "frames/images/frames.json");
@@ -129,8 +130,28 @@ TEST_F(FramesPipelineTest, SmokyVideoToRestoredFramesAndVideo) {
   EXPECT_EQ(html.find("src=\"/"), std::string::npos);
   EXPECT_EQ(html.find("http"), std::string::npos);  // no network
 
+  // The hold-out check: frames 0 and 4 of the registered ones were left out of training
+  // (the source model's test views), re-smoked from the donor and scored without a
+  // reference. (A 40-step donor has not separated the smoke yet: its re-smoked render is
+  // not closer to the smoky frame than its clean one, so only the plumbing is checked
+  // here; holdout_test checks the composite.)
+  const auto source = ReadJson(ws / "source/model/options.json");
+  EXPECT_EQ(source["test_view_names"].size(), 2u) << source["test_view_names"].dump();
+  const auto holdout = ReadJson(ws / "holdout/results.json");
+  ASSERT_EQ(holdout["donors"].size(), 1u);
+  EXPECT_EQ(holdout["donors"][0]["views"].size(), 2u);
+  for (const auto& v : holdout["donors"][0]["views"]) {
+    const std::string stem = fs::path(v["name"].get<std::string>()).stem().string();
+    EXPECT_TRUE(source["test_view_names"].dump().find(stem) != std::string::npos) << v.dump();
+    EXPECT_GT(v["smoky_psnr"].get<double>(), 8.0) << v.dump();
+    EXPECT_LT(v["smoky_psnr"].get<double>(), 60.0) << v.dump();
+    EXPECT_TRUE(fs::exists(ws / "holdout/ensemble_spatial" / (stem + ".png"))) << stem;
+  }
+  EXPECT_NE(out.find("hold-out check (no reference): smoky_psnr"), std::string::npos) << out;
+  EXPECT_NE(ReadFileToString(ws / "report/report.html").find("Hold-out check"), std::string::npos);
+
   // A re-run skips every stage.
-  ASSERT_EQ(test::RunCommand(Pipeline("--video_path " + video.string() + " --Video.every 2", ws), &out), 0) << out;
+  ASSERT_EQ(test::RunCommand(Pipeline(input, ws), &out), 0) << out;
   EXPECT_EQ(out.find(": running"), std::string::npos) << out;
 }
 

@@ -52,6 +52,7 @@ struct PipelineOptions {
   std::string lpips_model;                                      // ONNX for LPIPS in the evaluation (empty: LPIPS null)
   std::string from_stage;                                       // restart point (that stage and every later one rerun)
   int checkpoint_every = 250;                                   // trainers' checkpoint period (resume granularity)
+  int holdout_every = 0;  // > 0: every N-th training frame left out of training, re-smoked and scored (holdout.h)
   // Stage options by section ("Train" -> {"--Train.seed", "3", ...}).
   std::map<std::string, std::vector<std::string>> pass_through;
   void Check() const;
@@ -78,6 +79,7 @@ struct PipelineResult {
   std::filesystem::path final_dir, report_path, summary_path;  // summary: eval/summary.json, if evaluated
   std::filesystem::path sfm_summary_path;                      // WS/sfm/colmap/sfm_summary.json, if SfM ran
   std::vector<std::string> unregistered_frames;                // frames SfM left out (not restored)
+  std::filesystem::path holdout_path;                          // WS/holdout/results.json, if held out
 };
 
 // Where the SfM stage of a workspace writes its summary.

@@ -67,6 +67,9 @@ int RunPipelineCommand(int argc, char** argv) {
                      "LPIPS AlexNet ONNX (scripts/export_lpips_onnx.py); empty: no LPIPS");
   options.AddDefault("Pipeline.from_stage", &o.from_stage, "rerun from this stage (e.g. donors/depth_prior, final)");
   options.AddDefault("Pipeline.checkpoint_every", &o.checkpoint_every, "trainers' checkpoint period (steps)");
+  options.AddDefault("Pipeline.holdout_every", &o.holdout_every,
+                     "N >= 2: every N-th training frame left out of training; the donors' renders of it, re-smoked "
+                     "with the nearest frame's learned smoke, are scored against it (WS/holdout, smoky_psnr)");
   options.AddDefault("Pipeline.output_fps", &o.output_fps,
                      "frame rate of WS/final/restored.mp4 (0: the video's kept-frame rate; 10 for frames)");
   options.AddDefault("Pipeline.quiet", &quiet, "do not echo the stage commands' output (it is in WS/<stage>/log.txt)");
@@ -88,6 +91,11 @@ int RunPipelineCommand(int argc, char** argv) {
   if (!r.unregistered_frames.empty()) {
     std::fprintf(stderr, "pipeline: %zu frame(s) SfM did not register, not restored: %s\n",
                  r.unregistered_frames.size(), JoinNames(r.unregistered_frames, ", ").c_str());
+  }
+  if (!r.holdout_path.empty()) {
+    const auto holdout = nlohmann::json::parse(ReadFileToString(r.holdout_path));
+    std::fprintf(stderr, "pipeline: hold-out check (no reference): smoky_psnr %.2f dB over the donors, see %s\n",
+                 holdout["smoky_psnr"].get<double>(), r.holdout_path.c_str());
   }
   if (!r.summary_path.empty()) {
     std::cout << pipeline::FormatSummaryTable(nlohmann::json::parse(ReadFileToString(r.summary_path)));
