@@ -124,7 +124,10 @@ Eigen::Vector3d LookAtCentre(const std::vector<View>& keys) {
   mean_centre /= double(keys.size());
   const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(A);
   // Parallel axes leave A rank 2: no intersection to find.
-  if (eig.eigenvalues()[0] > 1e-3 * double(keys.size())) return A.ldlt().solve(b);
+  if (eig.eigenvalues()[0] > 1e-3 * double(keys.size())) {
+    const Eigen::Vector3d x = A.ldlt().solve(b);
+    if ((x - mean_centre).dot(mean_forward) > 0) return x;  // in front of the cameras, not behind
+  }
   double spread = 0;
   for (const View& v : keys) spread = std::max(spread, (v.Center() - mean_centre).norm());
   return mean_centre + mean_forward.normalized() * std::max(spread, 1.0);
@@ -153,7 +156,8 @@ std::vector<PathView> OrbitPath(const std::vector<View>& keys, int frames) {
     const double angle = 2 * M_PI * f / frames;
     const Eigen::Vector3d position = centre + height * up + radius * (std::cos(angle) * e1 + std::sin(angle) * e2);
     const Eigen::Vector3d z = (centre - position).normalized();
-    const Eigen::Vector3d y = (-up + up.dot(z) * z).normalized();  // image down, orthogonal to the view
+    Eigen::Vector3d y = -up + up.dot(z) * z;                    // image down, orthogonal to the view
+    y = y.norm() > 1e-9 ? y.normalized() : z.unitOrthogonal();  // looking straight down: any roll
     const Eigen::Vector3d x = y.cross(z);
     PathView pv;
     pv.view.name = PathName(f);

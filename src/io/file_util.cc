@@ -57,6 +57,14 @@ std::string ReadFileToString(const fs::path& path) {
   return std::move(ss).str();
 }
 
+nlohmann::json ReadJsonFile(const std::filesystem::path& path) {
+  try {
+    return nlohmann::json::parse(ReadFileToString(path));
+  } catch (const nlohmann::json::exception& e) {
+    throw FileError(path, std::string("not valid JSON: ") + e.what());
+  }
+}
+
 void WriteFileAtomic(const fs::path& path, std::string_view bytes) {
   WriteFileAtomicVia(path, [&](const fs::path& temp) {
     FILE* f = std::fopen(temp.c_str(), "wb");

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <map>
 
 #include <nlohmann/json.hpp>
@@ -79,7 +80,9 @@ FlythroughResult RenderFlythrough(const splat::GaussianModel& model, std::vector
   splat::RasterContext ctx;
   nlohmann::json cameras = nlohmann::json::array();
   std::vector<fs::path> frame_files;
-  std::map<size_t, cv::Mat> smoky_cache;
+  // The path visits the capture views in order: one decoded smoky frame at a time.
+  size_t cached_view = SIZE_MAX;
+  cv::Mat cached_smoky;
   FlythroughResult result;
   for (size_t f = 0; f < path.size(); ++f) {
     const PathView& pv = path[f];
@@ -94,13 +97,11 @@ FlythroughResult RenderFlythrough(const splat::GaussianModel& model, std::vector
     }
     cv::Mat frame = ToBgr8(rgb);
     if (o.side_by_side) {
-      auto it = smoky_cache.find(pv.nearest);
-      if (it == smoky_cache.end()) {
-        cv::Mat input = ToBgr8(ReadImage(smoky[pv.nearest])), sized;
-        cv::resize(input, sized, frame.size(), 0, 0, cv::INTER_AREA);
-        it = smoky_cache.emplace(pv.nearest, sized).first;
+      if (cached_view != pv.nearest) {
+        cv::resize(ToBgr8(ReadImage(smoky[pv.nearest])), cached_smoky, frame.size(), 0, 0, cv::INTER_AREA);
+        cached_view = pv.nearest;
       }
-      cv::hconcat(it->second, frame, frame);
+      cv::hconcat(cached_smoky, frame, frame);
     }
     const fs::path file = output_dir / "frames" / pv.view.name;
     WriteFileAtomicVia(file, [&](const fs::path& temp) {

@@ -28,7 +28,7 @@ fs::path Find(const std::map<std::string, fs::path>& index, const std::string& v
 json EvaluateDonor(const HoldoutDonor& donor, const std::map<std::string, View>& cameras,
                    const std::map<std::string, fs::path>& smoky, const fs::path& smoky_dir, const fs::path& out_dir) {
   const fs::path options_path = donor.model_dir / "options.json";
-  const json options = json::parse(ReadFileToString(options_path));
+  const json options = ReadJsonFile(options_path);
   if (!options.contains("smoke")) throw FileError(options_path, "has no learned smoke (not a smoke-aware donor)");
   // Held out: the trainer's test views that are training cameras (a scene's own test
   // views are test views too, but have no smoky frame).

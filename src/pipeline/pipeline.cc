@@ -1,6 +1,7 @@
 #include "smokegs/pipeline/pipeline.h"
 
 #include <algorithm>
+#include <map>
 #include <set>
 
 #include "smokegs/harmonize/harmonize.h"
@@ -162,6 +163,18 @@ void PipelineOptions::Check() const {
     throw Error("--Pipeline.poses sfm aligns SfM to given cameras; frames without cameras always get SfM poses");
   }
   if (!(output_fps >= 0)) throw Error("--Pipeline.output_fps must be >= 0");
+  if (PosesFromFrames()) {
+    // Distortion would send SfM's undistorted frames one way and the trainers' frames another.
+    const auto sfm = pass_through.find("SfM");
+    for (size_t i = 0; sfm != pass_through.end() && i + 1 < sfm->second.size(); i += 2) {
+      const std::string& model = sfm->second[i + 1];
+      if (sfm->second[i] == "--SfM.camera_model" && model != "PINHOLE" && model != "SIMPLE_PINHOLE") {
+        throw Error("--SfM.camera_model " + model +
+                    ": frames without cameras need a pinhole model (PINHOLE, SIMPLE_PINHOLE); undistort the "
+                    "frames first (smokegs undistort)");
+      }
+    }
+  }
   const std::vector<std::string> known = splat::DonorBranchNames();
   for (const std::string& d : donors) {
     if (std::find(known.begin(), known.end(), d) == known.end()) {
@@ -203,6 +216,11 @@ void CheckFramesFolder(const fs::path& dir) {
   const std::vector<fs::path> files = ListImageFiles(dir);
   if (files.size() < 3) {
     throw FileError(dir, "holds " + std::to_string(files.size()) + " image(s); SfM needs at least 3 frames");
+  }
+  std::map<std::string, fs::path> keys;
+  for (const fs::path& f : files) {
+    const auto [it, fresh] = keys.emplace(ViewKey(f.filename().string()), f);
+    if (!fresh) throw FileError(f, "has the same name stem as " + it->second.filename().string() + ": one view each");
   }
   int width0 = 0, height0 = 0;
   ReadImageSize(files.front(), &width0, &height0);
@@ -258,7 +276,7 @@ double RestoredVideoFps(const PipelineOptions& o) {
   if (o.output_fps > 0) return o.output_fps;
   const fs::path frames_json = fs::path(o.workspace_path) / "frames" / "images" / "frames.json";
   if (o.Input() == InputKind::kVideo && fs::exists(frames_json)) {
-    const double fps = nlohmann::json::parse(ReadFileToString(frames_json)).value("output_fps", 0.0);
+    const double fps = ReadJsonFile(frames_json).value("output_fps", 0.0);
     if (fps > 0) return fps;
   }
   return 10;
@@ -480,17 +498,21 @@ class StagePlan {
   // 6b. Hold-out check: each donor renders the training cameras; its held-out frames are
   // re-smoked with the nearest training frame's learned smoke and scored (no reference).
   void AddHoldout() {
-    const bool json_cameras = cameras_ == scene_ / "transforms_train.json";
-    const fs::path cameras = json_cameras ? scene_ : cameras_;
-    const std::string split = json_cameras ? "train" : "test";
+    // The cameras the donors trained with (a scene's trainers load the scene's train split).
+    const bool scene_cameras = o_.HasScene() && o_.poses == PoseSource::kGiven && cameras_ != ws_ / "refine" / "sparse";
+    const fs::path cameras = scene_cameras ? scene_ : cameras_;
+    const std::string split = scene_cameras ? "train" : "test";
     Stage st{.name = "holdout",
              .depends_on = donor_stages_,
              .summary = "held-out frames re-smoked from the donors vs the real smoky frames (smoky_psnr)"};
     std::vector<HoldoutDonor> donors;
     for (const std::string& b : o_.donors) {
       const fs::path renders = ws_ / "holdout" / "renders" / b;
-      st.commands.push_back({"render", "--model_path", Path("donors/" + b + "/model"), "--input_path", cameras.string(),
-                             "--Render.split", split, "--output_path", renders.string()});
+      Args render{"render",       "--model_path",   Path("donors/" + b + "/model"),
+                  "--input_path", cameras.string(), "--Render.split",
+                  split,          "--output_path",  renders.string()};
+      Append(render, Section(o_, "Render", {"--Render.split", "--Render.images"}));
+      st.commands.push_back(render);
       donors.push_back({b, ws_ / "donors" / b / "model", renders});
     }
     st.in_process = [donors, cameras, split, smoky = facts_.train_images](const fs::path& dir) {
@@ -521,6 +543,7 @@ class StagePlan {
                              WriteVideo(ListImageFiles(dir), dir / "restored.mp4", RestoredVideoFps(o));
                            },
                        .depends_on = deps,
+                       .key_extra = facts_.frames_only ? "output_fps " + std::to_string(o_.output_fps) : "",
                        .summary = "LAB Reinhard harmonization against the donor ensemble"});
   }
 
@@ -587,7 +610,11 @@ class StagePlan {
                              : Args{"--image_path", facts_.train_images.string(), "--input_path", cameras_.string()};
       if (b == "oracle") Append(a, {"--Train.clean_targets", "1"});
       // Baselines use the given cameras (or the SfM ones), not the pseudo-clean frames.
-      const std::vector<std::string> deps = sfm_poses_ ? std::vector<std::string>{"sfm"} : std::vector<std::string>{};
+      // ... which are refine's once it ran (a scene's trainers read the scene's own).
+      const bool own_cameras = o_.HasScene() && !sfm_poses_;
+      const std::vector<std::string> deps = own_cameras || cameras_stage_ == "dehaze"
+                                                ? std::vector<std::string>{}
+                                                : std::vector<std::string>{cameras_stage_};
       AddTrainAndRender(
           "baselines/" + b, a, o_.iterations, deps,
           b == "vanilla" ? "baseline: plain 3DGS on the smoky frames" : "oracle: 3DGS on the clean frames", {},
@@ -626,7 +653,9 @@ class StagePlan {
       st.commands.push_back(e);
       names.push_back(name);
     }
-    st.in_process = [names, ws = ws_](const fs::path&) { WriteEvalSummary(ws, names); };
+    st.in_process = [names, ws = ws_, holdout = o_.holdout_every > 0](const fs::path&) {
+      WriteEvalSummary(ws, names, holdout ? ws / "holdout" / "results.json" : fs::path());
+    };
     stages_.push_back(st);
   }
 
@@ -638,6 +667,7 @@ class StagePlan {
     SceneReportMedia media;
     if (facts_.frames_only) media = {facts_.train_images, ws_ / "flythrough", {}};
     if (sfm_poses_) media.sfm_summary = SfmSummaryPath(ws_);
+    if (o_.holdout_every > 0) media.holdout_results = ws_ / "holdout" / "results.json";
     stages_.push_back({.name = "report",
                        .in_process =
                            [ws = ws_, scene_name, panels, refs = facts_.reference_dir, media](const fs::path& dir) {
@@ -679,10 +709,13 @@ PipelineResult RunPipeline(const PipelineOptions& options, const fs::path& smoke
   result.final_dir = ws / "final";
   result.report_path = ws / "report" / "report.html";
   if (fs::exists(ws / "eval" / "summary.json")) result.summary_path = ws / "eval" / "summary.json";
-  if (fs::exists(ws / "holdout" / "results.json")) result.holdout_path = ws / "holdout" / "results.json";
-  if (fs::exists(SfmSummaryPath(ws))) {
+  // Only what this run's stages made (a workspace may hold files of an earlier configuration).
+  if (options.holdout_every > 0 && fs::exists(ws / "holdout" / "results.json")) {
+    result.holdout_path = ws / "holdout" / "results.json";
+  }
+  if ((options.PosesFromFrames() || options.poses == PoseSource::kSfm) && fs::exists(SfmSummaryPath(ws))) {
     result.sfm_summary_path = SfmSummaryPath(ws);
-    const nlohmann::json sfm = nlohmann::json::parse(ReadFileToString(result.sfm_summary_path));
+    const nlohmann::json sfm = ReadJsonFile(result.sfm_summary_path);
     result.unregistered_frames = sfm.value("unregistered", std::vector<std::string>{});
   }
   return result;

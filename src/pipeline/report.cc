@@ -75,10 +75,10 @@ std::string SlidersHtml(const fs::path& final_dir, const fs::path& smoky_dir) {
       h << "<h2>Before / after</h2><p class=\"note\">smoky input (left of the handle) and restored view; drag the "
            "slider</p>";
     h << "<h3>" << eval::XmlEscape(key) << "</h3><div class=\"ba\" style=\"width:" << after.cols
-      << "px\"><img alt=\"restored\" src=\"" << JpegDataUri(after)
+      << "px\"><div class=\"ba-pair\"><img alt=\"restored\" src=\"" << JpegDataUri(after)
       << "\"><div class=\"ba-before\"><img alt=\"smoky\" style=\"width:" << after.cols << "px\" src=\""
       << JpegDataUri(before)
-      << "\"></div><input class=\"ba-range\" type=\"range\" min=\"0\" max=\"100\" value=\"50\" "
+      << "\"></div></div><input class=\"ba-range\" type=\"range\" min=\"0\" max=\"100\" value=\"50\" "
          "aria-label=\"before/after split\"></div>";
   }
   if (shown > 0) h << kSliderScript;
@@ -107,7 +107,7 @@ std::string FlythroughHtml(const fs::path& dir) {
 }
 
 std::string HoldoutHtml(const fs::path& results_path) {
-  const json r = json::parse(ReadFileToString(results_path));
+  const json r = ReadJsonFile(results_path);
   std::ostringstream h;
   h << "<h2>Hold-out check (no reference)</h2><p class=\"note\">" << eval::XmlEscape(r.value("note", ""))
     << "</p><table><tr><th>donor</th><th>smoky PSNR (dB)</th><th>held-out frames</th></tr>";
@@ -121,7 +121,7 @@ std::string HoldoutHtml(const fs::path& results_path) {
 }
 
 std::string SfmHtml(const fs::path& summary_path) {
-  const json s = json::parse(ReadFileToString(summary_path));
+  const json s = ReadJsonFile(summary_path);
   std::ostringstream h;
   h << "<h2>Structure from motion</h2><table><tr><th>registered frames</th><th>points</th><th>mean reprojection "
        "error (px)</th><th>camera model</th><th>matcher</th><th>COLMAP</th></tr><tr><td>"
@@ -143,7 +143,8 @@ const char* kStyle =
     "td,th{border:1px solid #ccc;padding:4px 10px;text-align:right}th{background:#f0f0f0}"
     "td:first-child,th:first-child{text-align:left}tr.best td{font-weight:bold}img{max-width:100%}"
     "h2{margin-top:1.6em}.note{color:#666}.ba{position:relative;display:block}.ba img{display:block;max-width:none}"
-    ".ba-before{position:absolute;top:0;left:0;height:100%;overflow:hidden;border-right:2px solid #fff}"
+    ".ba-pair{position:relative}.ba-before{position:absolute;top:0;left:0;height:100%;overflow:hidden;border-right:2px "
+    "solid #fff;pointer-events:none}"
     ".ba-range{display:block;width:100%;margin:4px 0 0}</style>";
 
 std::string StageTableHtml(const json& stages) {
@@ -202,7 +203,8 @@ bool HasReferenceDiagnostic(const json& methods) {
 }
 }  // namespace
 
-json WriteEvalSummary(const fs::path& workspace, const std::vector<std::string>& methods) {
+json WriteEvalSummary(const fs::path& workspace, const std::vector<std::string>& methods,
+                      const fs::path& holdout_results) {
   json summary = {{"methods", json::array()}};
   for (const std::string& m : methods) {
     const fs::path file = workspace / "eval" / m / "results.json";
@@ -228,8 +230,7 @@ json WriteEvalSummary(const fs::path& workspace, const std::vector<std::string>&
   }
   if (std::isfinite(ours) && std::isfinite(vanilla)) summary["psnr_gain_over_vanilla"] = ours - vanilla;
   // The no-reference hold-out check (--Pipeline.holdout_every), when it ran.
-  const fs::path holdout = workspace / "holdout" / "results.json";
-  if (fs::exists(holdout)) summary["smoky_psnr"] = json::parse(ReadFileToString(holdout)).value("smoky_psnr", json());
+  if (!holdout_results.empty()) summary["smoky_psnr"] = ReadJsonFile(holdout_results).value("smoky_psnr", json());
   WriteFileAtomic(workspace / "eval" / "summary.json", summary.dump(2) + "\n");
   WriteFileAtomic(workspace / "eval" / "summary.md", FormatSummaryTable(summary));
   return summary;
@@ -333,7 +334,7 @@ void WriteSceneReport(const fs::path& workspace, const std::string& scene_name,
     }
   }
   if (!media.sfm_summary.empty() && fs::exists(media.sfm_summary)) h << SfmHtml(media.sfm_summary);
-  if (fs::exists(workspace / "holdout" / "results.json")) h << HoldoutHtml(workspace / "holdout" / "results.json");
+  if (!media.holdout_results.empty() && fs::exists(media.holdout_results)) h << HoldoutHtml(media.holdout_results);
   const auto final_panel = std::find_if(panels.begin(), panels.end(), [](const auto& p) { return p.first == "final"; });
   if (!media.smoky_dir.empty() && final_panel != panels.end() && fs::exists(final_panel->second) &&
       fs::exists(media.smoky_dir)) {

@@ -128,10 +128,10 @@ std::string LastErrorLine(const std::string& output) {
     if (end == std::string::npos) end = output.size();
     const std::string line = output.substr(start, end - start);
     if (!line.empty()) last = line;
-    if (line.find("error: ") != std::string::npos) last_error = line;
+    if (line.rfind("smokegs ", 0) == 0 && line.find(": error: ") != std::string::npos) last_error = line;
     start = end + 1;
   }
-  std::string chosen = last_error.empty() ? last : last_error.substr(last_error.find("error: ") + 7);
+  std::string chosen = last_error.empty() ? last : last_error.substr(last_error.find(": error: ") + 9);
   if (chosen.size() > 400) chosen = chosen.substr(0, 400) + "...";
   return chosen;
 }
@@ -163,6 +163,7 @@ std::vector<StageRecord> StageRunner::Run(const std::vector<Stage>& stages, cons
     const Stage& stage = stages[si];
     forcing = forcing || stage.name == force_from;
     nlohmann::json key_parts = {{"commands", stage.commands}, {"inputs", HashPaths(stage.inputs)}};
+    if (!stage.key_extra.empty()) key_parts["extra"] = stage.key_extra;
     for (const std::string& dep : stage.depends_on) {
       if (!keys.count(dep)) throw Error("pipeline stage " + stage.name + " depends on unknown stage " + dep);
       key_parts["deps"][dep] = keys[dep];

@@ -86,6 +86,9 @@ TEST(CameraPath, OrbitCirclesTheLookAtCentre) {
     parallel.push_back(LookAt("p" + std::to_string(k), {double(k), 0, 0}, {double(k), 0, 5}));
   }
   EXPECT_GT(LookAtCentre(parallel).z(), 0.5);
+  // Diverging axes meet behind the cameras: the centre is put in front of them instead.
+  const std::vector<View> diverging = {LookAt("l", {-1, 0, 0}, {-3, 0, 4}), LookAt("r", {1, 0, 0}, {3, 0, 4})};
+  EXPECT_GT(LookAtCentre(diverging).z(), 0.5);
 }
 
 }  // namespace

@@ -150,9 +150,13 @@ TEST_F(FramesPipelineTest, SmokyVideoToRestoredFramesAndVideo) {
   EXPECT_NE(out.find("hold-out check (no reference): smoky_psnr"), std::string::npos) << out;
   EXPECT_NE(ReadFileToString(ws / "report/report.html").find("Hold-out check"), std::string::npos);
 
-  // A re-run skips every stage.
+  // A re-run skips every stage; another output rate reruns only final and what follows.
   ASSERT_EQ(test::RunCommand(Pipeline(input, ws), &out), 0) << out;
   EXPECT_EQ(out.find(": running"), std::string::npos) << out;
+  ASSERT_EQ(test::RunCommand(Pipeline(input + " --Pipeline.output_fps 8", ws), &out), 0) << out;
+  EXPECT_NE(out.find("final: running"), std::string::npos) << out;
+  EXPECT_EQ(out.find("source: running"), std::string::npos) << out;
+  EXPECT_NEAR(ReadVideoInfo(ws / "final/restored.mp4").fps, 8.0, 1e-3);
 }
 
 TEST_F(FramesPipelineTest, BadFrameInputsAreClearErrorsAndLoseNothing) {
@@ -191,6 +195,14 @@ TEST_F(FramesPipelineTest, BadFrameInputsAreClearErrorsAndLoseNothing) {
   for (int k = 0; k < 2; ++k) cv::imwrite((two / ("f" + std::to_string(k) + ".png")).string(), frame);
   EXPECT_NE(test::RunCommand(Pipeline("--image_path " + two.string(), dir_->path() / "ws_two"), &out), 0);
   EXPECT_NE(out.find("SfM needs at least 3 frames"), std::string::npos) << out;
+  // Two frames of one name stem (which would be one view), and a distorting camera model.
+  const fs::path stems = dir_->path() / "stems";
+  EnsureDirectory(stems);
+  for (const char* name : {"a.png", "a.jpg", "b.png"}) cv::imwrite((stems / name).string(), frame);
+  EXPECT_NE(test::RunCommand(Pipeline("--image_path " + stems.string(), dir_->path() / "ws_stems"), &out), 0);
+  EXPECT_NE(out.find("has the same name stem as"), std::string::npos) << out;
+  EXPECT_NE(test::RunCommand(Pipeline("--image_path " + mixed.string() + " --SfM.camera_model OPENCV", ws), &out), 0);
+  EXPECT_NE(out.find("need a pinhole model"), std::string::npos) << out;
   // Two inputs at once.
   EXPECT_NE(test::RunCommand(Pipeline("--image_path " + two.string() + " --video_path x.mp4", ws), &out), 0);
   EXPECT_NE(out.find("give one input"), std::string::npos) << out;

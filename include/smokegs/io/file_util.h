@@ -9,10 +9,15 @@
 #include <string_view>
 #include <vector>
 
+#include <nlohmann/json.hpp>
+
 namespace smokegs::inline io {
 
 // Reads a whole file; throws Error naming the file when it cannot be read.
 std::string ReadFileToString(const std::filesystem::path& path);
+
+// Reads and parses a JSON file; throws Error naming the file when it cannot be read or parsed.
+nlohmann::json ReadJsonFile(const std::filesystem::path& path);
 
 // Writes `bytes` to `path` atomically: a temp file in the same folder is written,
 // flushed and renamed over `path`, so readers never see a half-written file.

@@ -16,7 +16,9 @@ namespace smokegs::pipeline {
 
 // Reads WS/eval/<method>/results.json for each method and writes WS/eval/summary.json
 // {"methods": [{"name", "PSNR", "SSIM", "LPIPS", "num_views"}...]} and summary.md.
-nlohmann::json WriteEvalSummary(const std::filesystem::path& workspace, const std::vector<std::string>& methods);
+// `holdout_results` (WS/holdout/results.json, or empty): its smoky_psnr joins the summary.
+nlohmann::json WriteEvalSummary(const std::filesystem::path& workspace, const std::vector<std::string>& methods,
+                                const std::filesystem::path& holdout_results = {});
 
 // Methods that read the clean references (color_oracle): diagnostics of where the error
 // is, never results. Tables and charts show them under MethodLabel (" (diagnostic)"
@@ -39,8 +41,9 @@ struct SceneReportMedia {
   // Smoky inputs of the restored views (same names as final/): a before/after slider per
   // view (plain HTML/JS; "#slider=P" in the URL sets every slider to P percent).
   std::filesystem::path smoky_dir;
-  std::filesystem::path flythrough_dir;  // render_path output: its frames play ("#still": they do not)
-  std::filesystem::path sfm_summary;     // sfm_summary.json: registered frames, points, error
+  std::filesystem::path flythrough_dir;   // render_path output: its frames play ("#still": they do not)
+  std::filesystem::path sfm_summary;      // sfm_summary.json: registered frames, points, error
+  std::filesystem::path holdout_results;  // holdout/results.json: the no-reference hold-out check
 };
 
 // `panels`: (method, folder of its test renders); the reference folder may be empty.

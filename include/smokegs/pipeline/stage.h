@@ -36,7 +36,8 @@ struct Stage {
   std::function<void(const std::filesystem::path& dir)> in_process;  // run after the commands
   std::vector<std::string> depends_on;                               // names of earlier stages
   std::vector<std::filesystem::path> inputs;                         // outside inputs, hashed by content
-  std::string summary;                                               // one line for progress and the report
+  std::string key_extra;  // what in_process reads besides its inputs (e.g. an option), part of the key
+  std::string summary;    // one line for progress and the report
 };
 
 struct StageRecord {

@@ -1,5 +1,6 @@
 // smokegs pipeline: the whole method on one scene, as resumable workspace stages, and
 // smokegs batch: many scenes, a summary table/chart/report, or a Slurm script.
+#include <cmath>
 #include <cstdio>
 #include <iostream>
 
@@ -93,9 +94,11 @@ int RunPipelineCommand(int argc, char** argv) {
                  r.unregistered_frames.size(), JoinNames(r.unregistered_frames, ", ").c_str());
   }
   if (!r.holdout_path.empty()) {
-    const auto holdout = nlohmann::json::parse(ReadFileToString(r.holdout_path));
-    std::fprintf(stderr, "pipeline: hold-out check (no reference): smoky_psnr %.2f dB over the donors, see %s\n",
-                 holdout["smoky_psnr"].get<double>(), r.holdout_path.c_str());
+    const auto holdout = ReadJsonFile(r.holdout_path);
+    const double psnr =
+        holdout.value("smoky_psnr", nlohmann::json()).is_number() ? holdout["smoky_psnr"].get<double>() : NAN;
+    std::fprintf(stderr, "pipeline: hold-out check (no reference): smoky_psnr %.2f dB over the donors, see %s\n", psnr,
+                 r.holdout_path.c_str());
   }
   if (!r.summary_path.empty()) {
     std::cout << pipeline::FormatSummaryTable(nlohmann::json::parse(ReadFileToString(r.summary_path)));
