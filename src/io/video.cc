@@ -19,6 +19,16 @@ void VideoFrameOptions::Check() const {
   if (!(fps >= 0) || !std::isfinite(fps)) throw Error("--Video.fps must be >= 0 (0: use --Video.every)");
   if (every < 1) throw Error("--Video.every must be >= 1");
   if (max_frames < 0) throw Error("--Video.max_frames must be >= 0 (0: all)");
+  if (max_side < 0 || (max_side > 0 && max_side < 16)) {
+    throw Error("--Video.max_side must be 0 (keep the size) or >= 16, got " + std::to_string(max_side));
+  }
+}
+
+cv::Size FrameOutputSize(int width, int height, int max_side) {
+  const int longest = std::max(width, height);
+  if (max_side <= 0 || longest <= max_side) return {width, height};
+  const double s = double(max_side) / longest;
+  return {std::max(1, int(std::lround(width * s))), std::max(1, int(std::lround(height * s)))};
 }
 
 double LaplacianVariance(const cv::Mat& image) {
@@ -73,6 +83,8 @@ ExtractedFrames ExtractVideoFrames(const fs::path& video, const fs::path& output
     char name[32];
     std::snprintf(name, sizeof(name), "frame_%06d.png", best_info.index);
     best_info.name = name;
+    const cv::Size size = FrameOutputSize(best.cols, best.rows, options.max_side);
+    if (size != best.size()) cv::resize(best, best, size, 0, 0, cv::INTER_AREA);
     WriteFramePng(output_dir / name, best);
     out.frames.push_back(best_info);
     best.release();
@@ -80,13 +92,16 @@ ExtractedFrames ExtractVideoFrames(const fs::path& video, const fs::path& output
   while (options.max_frames == 0 || int(out.frames.size()) < options.max_frames) {
     if (!capture.read(frame) || frame.empty()) break;
     const int index = out.frames_read++;
-    if (out.width == 0) {
-      out.width = frame.cols;
-      out.height = frame.rows;
-    } else if (frame.cols != out.width || frame.rows != out.height) {
+    if (out.source_width == 0) {
+      out.source_width = frame.cols;
+      out.source_height = frame.rows;
+      const cv::Size written = FrameOutputSize(frame.cols, frame.rows, options.max_side);
+      out.width = written.width;
+      out.height = written.height;
+    } else if (frame.cols != out.source_width || frame.rows != out.source_height) {
       throw FileError(video, "frame " + std::to_string(index) + " is " + std::to_string(frame.cols) + "x" +
-                                 std::to_string(frame.rows) + " but the first is " + std::to_string(out.width) + "x" +
-                                 std::to_string(out.height));
+                                 std::to_string(frame.rows) + " but the first is " + std::to_string(out.source_width) +
+                                 "x" + std::to_string(out.source_height));
     }
     const bool window_start = index % out.window == 0;
     if (window_start) flush();
@@ -102,8 +117,14 @@ ExtractedFrames ExtractVideoFrames(const fs::path& video, const fs::path& output
 }
 
 std::string ExtractedFramesJson(const ExtractedFrames& e) {
-  nlohmann::json j = {{"frames_read", e.frames_read},     {"width", e.width},   {"height", e.height},
-                      {"source_fps", e.source_fps},       {"window", e.window}, {"output_fps", e.output_fps},
+  nlohmann::json j = {{"frames_read", e.frames_read},
+                      {"width", e.width},
+                      {"height", e.height},
+                      {"source_width", e.source_width},
+                      {"source_height", e.source_height},
+                      {"source_fps", e.source_fps},
+                      {"window", e.window},
+                      {"output_fps", e.output_fps},
                       {"frames", nlohmann::json::array()}};
   for (const ExtractedFrame& f : e.frames) {
     j["frames"].push_back({{"name", f.name}, {"index", f.index}, {"sharpness", f.sharpness}});

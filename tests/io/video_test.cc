@@ -97,6 +97,37 @@ TEST(Video, KeepsTheSharpestFrameOfEachWindow) {
   EXPECT_EQ(j["window"], 2);
 }
 
+// Frames larger than --Video.max_side are written downscaled (aspect kept), after the
+// sharpness selection; frames.json keeps both sizes.
+TEST(Video, DownscalesFramesLargerThanMaxSide) {
+  EXPECT_EQ(FrameOutputSize(3840, 2160, 1920), cv::Size(1920, 1080));
+  EXPECT_EQ(FrameOutputSize(1080, 1920, 1920), cv::Size(1080, 1920));  // fits: kept
+  EXPECT_EQ(FrameOutputSize(1000, 333, 100), cv::Size(100, 33));
+  EXPECT_EQ(FrameOutputSize(4000, 3000, 0), cv::Size(4000, 3000));
+  VideoFrameOptions bad;
+  bad.max_side = 8;
+  EXPECT_ERROR_CONTAINS(bad.Check(), "--Video.max_side");
+
+  test::TempDir dir;
+  const cv::Mat sharp = Texture(7);
+  const fs::path clip = dir / "clip.mp4";
+  WriteVideo(std::vector<cv::Mat>{Blurred(sharp), sharp, Blurred(sharp), sharp}, clip, 4.0);
+  VideoFrameOptions o;
+  o.every = 2;
+  o.max_side = 64;
+  const ExtractedFrames e = ExtractVideoFrames(clip, dir / "frames", o);
+  ASSERT_EQ(e.frames.size(), 2u);
+  EXPECT_EQ(e.frames[0].index, 1);  // selected at the clip's size
+  EXPECT_EQ(cv::Size(e.width, e.height), cv::Size(64, 48));
+  EXPECT_EQ(cv::Size(e.source_width, e.source_height), cv::Size(128, 96));
+  for (const ExtractedFrame& f : e.frames) {
+    EXPECT_EQ(cv::imread((dir / "frames" / f.name).string()).size(), cv::Size(64, 48)) << f.name;
+  }
+  const auto j = nlohmann::json::parse(ExtractedFramesJson(e));
+  EXPECT_EQ(j["width"], 64);
+  EXPECT_EQ(j["source_width"], 128);
+}
+
 TEST(Video, OddSizesAndMixedSizes) {
   test::TempDir dir;
   cv::Mat odd(35, 47, CV_8UC3, cv::Scalar(10, 120, 200));

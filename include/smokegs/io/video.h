@@ -4,7 +4,9 @@
 // Frame extraction keeps one frame per window of `every` consecutive frames: the sharpest
 // one (variance of the Laplacian of its grey image), so motion-blurred frames are not used.
 // Frames are named frame_<index>.png by their index in the clip (zero-padded: name order is
-// time order, which COLMAP's sequential matcher relies on).
+// time order, which COLMAP's sequential matcher relies on). Frames larger than `max_side`
+// are downscaled (area filter) after the selection: a 4K phone clip would otherwise cost
+// SfM and every trainer ~4x the work of the RealX3D-size frames the method is tuned for.
 #pragma once
 
 #include <filesystem>
@@ -20,6 +22,7 @@ struct VideoFrameOptions {
   int every = 1;                // window length in frames: one frame kept per window
   int max_frames = 0;           // stop after this many kept frames (0: all)
   bool select_sharpest = true;  // the sharpest frame of each window (else its first)
+  int max_side = 1920;          // longest side of the written frames (0: keep the clip's size)
   void Check() const;           // throws Error naming the --Video.<option>
 };
 
@@ -32,14 +35,19 @@ struct ExtractedFrame {
 struct ExtractedFrames {
   std::vector<ExtractedFrame> frames;
   int frames_read = 0;
-  int width = 0, height = 0;
-  double source_fps = 0;  // as the container says (0 when unknown)
-  int window = 1;         // frames per window actually used
-  double output_fps = 0;  // source_fps / window: the kept frames' rate
+  int width = 0, height = 0;                // of the written frames
+  int source_width = 0, source_height = 0;  // of the clip
+  double source_fps = 0;                    // as the container says (0 when unknown)
+  int window = 1;                           // frames per window actually used
+  double output_fps = 0;                    // source_fps / window: the kept frames' rate
 };
 
 // Variance of the 3x3 Laplacian of an 8-bit BGR or grey image (higher: sharper).
 double LaplacianVariance(const cv::Mat& image);
+
+// The written size of a width x height frame under max_side (aspect kept, rounded; the
+// size itself when it fits or max_side is 0).
+cv::Size FrameOutputSize(int width, int height, int max_side);
 
 // Window length for the options and the clip's frame rate.
 int FrameWindow(const VideoFrameOptions& options, double source_fps);

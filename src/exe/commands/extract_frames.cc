@@ -28,6 +28,8 @@ int RunExtractFrames(int argc, char** argv) {
   options.AddDefault("Video.max_frames", &video.max_frames, "stop after this many kept frames (0: all)");
   options.AddDefault("Video.select_sharpest", &video.select_sharpest,
                      "1: the sharpest frame of each window; 0: its first");
+  options.AddDefault("Video.max_side", &video.max_side,
+                     "longest side of the written frames in px, downscaled with an area filter (0: the clip's size)");
   options.AddDefault("Video.min_frames", &min_frames, "error when fewer frames are kept (SfM needs several)");
   if (HandleHelp(options, argc, argv)) return 0;
   video.Check();
@@ -38,8 +40,11 @@ int RunExtractFrames(int argc, char** argv) {
                                     "); SfM needs at least " + std::to_string(min_frames) + " (--Video.min_frames)");
   }
   WriteFileAtomic(std::filesystem::path(output_path) / "frames.json", ExtractedFramesJson(e));
-  std::fprintf(stderr, "extract_frames: kept %zu of %d frames (%dx%d, window %d, %.3g -> %.3g fps) -> %s\n",
-               e.frames.size(), e.frames_read, e.width, e.height, e.window, e.source_fps, e.output_fps,
+  const std::string scaled = e.width == e.source_width
+                                 ? ""
+                                 : " from " + std::to_string(e.source_width) + "x" + std::to_string(e.source_height);
+  std::fprintf(stderr, "extract_frames: kept %zu of %d frames (%dx%d%s, window %d, %.3g -> %.3g fps) -> %s\n",
+               e.frames.size(), e.frames_read, e.width, e.height, scaled.c_str(), e.window, e.source_fps, e.output_fps,
                output_path.c_str());
   return 0;
 }

@@ -51,7 +51,8 @@ int RunPipelineCommand(int argc, char** argv) {
   options.AddDefault("image_path", &o.image_path,
                      "or a folder of smoky frames (alone: SfM poses; with --input_path: a COLMAP workspace)");
   options.AddDefault("input_path", &o.input_path, "... the images' COLMAP model folder (its views are restored)");
-  options.AddDefault("video_path", &o.video_path, "or a smoky video (--Video.every/fps/max_frames: which frames)");
+  options.AddDefault("video_path", &o.video_path,
+                     "or a smoky video (--Video.every/fps/max_frames: which frames; --Video.max_side: their size)");
   options.AddDefault("reference_path", &o.reference_path,
                      "clean references to evaluate against (file names as the restored views)");
   options.AddRequired("workspace_path", &o.workspace_path, "workspace folder (created; resumable)");
