@@ -83,8 +83,8 @@ ExtractedFrames ExtractVideoFrames(const fs::path& video, const fs::path& output
     char name[32];
     std::snprintf(name, sizeof(name), "frame_%06d.png", best_info.index);
     best_info.name = name;
-    const cv::Size size = FrameOutputSize(best.cols, best.rows, options.max_side);
-    if (size != best.size()) cv::resize(best, best, size, 0, 0, cv::INTER_AREA);
+    const cv::Size written(out.width, out.height);  // every frame has the first one's size
+    if (written != best.size()) cv::resize(best, best, written, 0, 0, cv::INTER_AREA);
     WriteFramePng(output_dir / name, best);
     out.frames.push_back(best_info);
     best.release();
