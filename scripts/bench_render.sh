@@ -54,7 +54,8 @@ def g(b, k, scale=1.0, f="{:.1f}"):
 for b in rows:
     name = b["name"].split("/")
     kv = dict(p.split(":") for p in name[1:] if ":" in p)
-    case = f"{kv['w']}x{kv['h']} {int(kv['n'])//1000}k {'f+b' if kv['bwd']=='1' else 'fwd'}"
+    case = (f"{kv['w']}x{kv['h']} {int(kv['n'])//1000}k {'f+b' if kv['bwd']=='1' else 'fwd'}"
+            f"{'' if kv.get('depth', '1') == '1' else ' no-depth'}")
     print(fmt.format(case, g(b, "fwd_ms"), g(b, "project_ms"), g(b, "bin_ms"), g(b, "blend_ms"),
                      g(b, "bwd_ms"), g(b, "bwd_fwd_ratio", f="{:.2f}"),
                      g(b, "blend_geval_per_s", 1e-9, "{:.3f}"),
@@ -62,7 +63,7 @@ for b in rows:
                      g(b, "peak_fraction", f="{:.3f}"), g(b, "fwd_cpu_ms_per_core"),
                      g(b, "blend_geval_per_s_cpu", 1e-9, "{:.3f}"),
                      g(b, "bwd_fwd_ratio_cpu", f="{:.2f}")))
-    if kv["w"] == "1800" and kv["n"] == "200000" and kv["bwd"] == "1":
+    if kv["w"] == "1800" and kv["n"] == "200000" and kv["bwd"] == "1" and kv.get("depth", "1") == "1":
         result = b
 fwd = next((b for b in rows if "w:1800/h:1200/n:200000/bwd:0" in b["name"]), result)
 peak = rows[0].get("peak_gflops", 0) if rows else 0

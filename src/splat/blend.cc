@@ -38,7 +38,9 @@ inline void RowRange(const Splat& s, int y0, int ny, int& r0, int& r1) {
   r1 = static_cast<int>(f1);
 }
 
-// One Gaussian over one 16-pixel tile row (no early-out inside: selects only).
+// One Gaussian over one 16-pixel tile row (no early-out inside: selects only). kDepth:
+// also the depth and weight-sum accumulators (off where no loss reads the depth map).
+template <bool kDepth>
 __attribute__((always_inline)) inline void BlendRow(const Splat& s, float pyc, const float* __restrict xc,
                                                     float* __restrict T, float* __restrict Cr, float* __restrict Cg,
                                                     float* __restrict Cb, float* __restrict Dz, float* __restrict Wsum,
@@ -62,8 +64,10 @@ __attribute__((always_inline)) inline void BlendRow(const Splat& s, float pyc, c
     Cr[x] += w * cr;
     Cg[x] += w * cg;
     Cb[x] += w * cb;
-    Dz[x] += w * z;
-    Wsum[x] += w;
+    if constexpr (kDepth) {
+      Dz[x] += w * z;
+      Wsum[x] += w;
+    }
     T[x] = apply ? Tn : Tx;
     last[x] = apply ? jj : last[x];
     act[x] = stop ? 0.0f : act[x];
@@ -86,6 +90,7 @@ inline bool UpdateActiveRows(const float* act, bool* row_active) {
 constexpr uint32_t kCheckEvery = 8;
 constexpr uint32_t kPrefetch = 8;
 
+template <bool kDepth>
 void BlendTile(RasterContext& ctx, int tile, const BlendConsts& k) {
   const Camera& cam = ctx.camera;
   const int tx = tile % ctx.tiles_x, ty = tile / ctx.tiles_x;
@@ -120,8 +125,8 @@ void BlendTile(RasterContext& ctx, int tile, const BlendConsts& k) {
     for (int r = r0; r <= r1; ++r) {
       if (!row_active[r]) continue;
       const int o = r * kT;
-      BlendRow(s, y0 + r + 0.5f, xc, T + o, Cr + o, Cg + o, Cb + o, Dz + o, Ws + o, act + o, last + o,
-               static_cast<int32_t>(j + 1), k);
+      BlendRow<kDepth>(s, y0 + r + 0.5f, xc, T + o, Cr + o, Cg + o, Cb + o, Dz + o, Ws + o, act + o, last + o,
+                       static_cast<int32_t>(j + 1), k);
       ++rows;
     }
     if ((j + 1) % kCheckEvery == 0 && !UpdateActiveRows(act, row_active)) {
@@ -143,8 +148,8 @@ void BlendTile(RasterContext& ctx, int tile, const BlendConsts& k) {
       const float A = 1.0f - Tf;
       ctx.alpha[pix] = A;
       // sum w_i = 1 - T_final, accumulated directly: accurate also where it is tiny.
-      ctx.weight_sum[pix] = Ws[p];
-      ctx.depth[pix] = Dz[p] / std::max(Ws[p], kDepthEps);
+      ctx.weight_sum[pix] = kDepth ? Ws[p] : A;
+      ctx.depth[pix] = kDepth ? Dz[p] / std::max(Ws[p], kDepthEps) : 0.0f;
       ctx.final_T[pix] = Tf;
       ctx.last_contrib[pix] = static_cast<uint32_t>(last[p]);
     }
@@ -164,6 +169,7 @@ struct alignas(64) LaneGrads {
   float v[kPairGrads][kT];
 };
 
+template <bool kDepth>
 __attribute__((always_inline)) inline void BackRow(const Splat& s, float pyc, const float* __restrict xc,
                                                    BackPixels& px, int o, int32_t j, const BlendConsts& k,
                                                    LaneGrads& __restrict G) {
@@ -193,8 +199,9 @@ __attribute__((always_inline)) inline void BackRow(const Splat& s, float pyc, co
     const float roma = 1.0f / oma;
     const float Ti = T[x] * roma;
     const float w = alpha * Ti;
-    const float dLda = Ti * ((cr - ar[x]) * gr[x] + (cg - ag[x]) * gg[x] + (cb - ab[x]) * gb[x] + (z - ad[x]) * gd[x]) +
-                       gfin[x] * roma;
+    float dLdc = (cr - ar[x]) * gr[x] + (cg - ag[x]) * gg[x] + (cb - ab[x]) * gb[x];
+    if constexpr (kDepth) dLdc += (z - ad[x]) * gd[x];
+    const float dLda = Ti * dLdc + gfin[x] * roma;
     const bool unclamped = ok & (raw < k.max_alpha);
     const float gpow = unclamped ? dLda * alpha : 0.0f;
     const float gop = unclamped ? dLda * e : 0.0f;
@@ -210,17 +217,18 @@ __attribute__((always_inline)) inline void BackRow(const Splat& s, float pyc, co
     G.v[6][x] += wv * gr[x];
     G.v[7][x] += wv * gg[x];
     G.v[8][x] += wv * gb[x];
-    G.v[9][x] += wv * gd[x];
+    if constexpr (kDepth) G.v[9][x] += wv * gd[x];
     G.v[10][x] += std::fabs(gmx);
     G.v[11][x] += std::fabs(gmy);
     ar[x] = ok ? alpha * cr + oma * ar[x] : ar[x];
     ag[x] = ok ? alpha * cg + oma * ag[x] : ag[x];
     ab[x] = ok ? alpha * cb + oma * ab[x] : ab[x];
-    ad[x] = ok ? alpha * z + oma * ad[x] : ad[x];
+    if constexpr (kDepth) ad[x] = ok ? alpha * z + oma * ad[x] : ad[x];
     T[x] = ok ? Ti : T[x];
   }
 }
 
+template <bool kDepth>
 void BackwardTile(RasterContext& ctx, int tile, const BlendConsts& k, const OutputGrads& og) {
   const Camera& cam = ctx.camera;
   const int tx = tile % ctx.tiles_x, ty = tile / ctx.tiles_x;
@@ -280,7 +288,7 @@ void BackwardTile(RasterContext& ctx, int tile, const BlendConsts& k, const Outp
     std::memset(&G, 0, sizeof(G));
     for (int r = r0; r <= r1; ++r) {
       if (j >= row_last[r]) continue;
-      BackRow(s, y0 + r + 0.5f, xc, px, r * kT, j, k, G);
+      BackRow<kDepth>(s, y0 + r + 0.5f, xc, px, r * kT, j, k, G);
     }
     float* out = pair_grads + size_t(j) * kPairGrads;
     for (int q = 0; q < kPairGrads; ++q) {
@@ -311,8 +319,11 @@ void BlendTiles(RasterContext& ctx) {
   ctx.tile_processed.resize(num_tiles);
   ctx.tile_row_evals.resize(num_tiles);
   const BlendConsts k = MakeConsts(ctx.options);
+  const bool depth = ctx.options.depth;
   tbb::parallel_for(tbb::blocked_range<int>(0, num_tiles, 1), [&](const auto& range) {
-    for (int t = range.begin(); t != range.end(); ++t) BlendTile(ctx, t, k);
+    for (int t = range.begin(); t != range.end(); ++t) {
+      depth ? BlendTile<true>(ctx, t, k) : BlendTile<false>(ctx, t, k);
+    }
   });
   uint64_t tile_evals = 0, row_evals = 0;
   for (int t = 0; t < num_tiles; ++t) {
@@ -329,8 +340,11 @@ void BackwardTiles(RasterContext& ctx, const OutputGrads& og) {
     ctx.pair_grads.resize(ctx.num_pairs * kPairGrads);
   }
   const BlendConsts k = MakeConsts(ctx.options);
+  const bool depth = ctx.options.depth;
   tbb::parallel_for(tbb::blocked_range<int>(0, num_tiles, 1), [&](const auto& range) {
-    for (int t = range.begin(); t != range.end(); ++t) BackwardTile(ctx, t, k, og);
+    for (int t = range.begin(); t != range.end(); ++t) {
+      depth ? BackwardTile<true>(ctx, t, k, og) : BackwardTile<false>(ctx, t, k, og);
+    }
   });
 }
 

@@ -184,6 +184,27 @@ bool ProjectOne(const GaussianParams& gp, size_t i, const Camera& cam, const Cam
   const float x = P.pc.x(), y = P.pc.y(), z = P.pc.z();
   if (!(z >= opt.near_plane) || !Finite(x) || !Finite(y) || !Finite(z)) return false;
 
+  const float rz = 1.0f / z;
+  const float ux = x * rz, vy = y * rz;
+  P.u = std::clamp(ux, -cd.lim_x_neg, cd.lim_x_pos);
+  P.v = std::clamp(vy, -cd.lim_y_neg, cd.lim_y_pos);
+  P.mx = cam.fx * ux + cam.cx;
+  P.my = cam.fy * vy + cam.cy;
+  for (int k = 0; k < 3; ++k) P.s(k) = std::exp(gp.log_scales[3 * i + k]);
+  // Most of a room's Gaussians lie outside any one view: cull those whose footprint cannot
+  // reach the image before the covariance and the SH colour. The 2D covariance's largest
+  // eigenvalue is at most |J|_F^2 max(s)^2 + low_pass, and the contributing ellipse reaches
+  // at most k <= sigma_cutoff (* 1.002 padding) standard deviations along any axis; 1 %
+  // and a pixel of slack keep the bound conservative under float rounding.
+  const float jx = cam.fx * rz, jy = cam.fy * rz;
+  const float smax = std::max({P.s(0), P.s(1), P.s(2)});
+  const float jj = jx * jx * (1.0f + P.u * P.u) + jy * jy * (1.0f + P.v * P.v);
+  const float reach = 1.01f * opt.sigma_cutoff * std::sqrt(jj * smax * smax + opt.low_pass) + 1.0f;
+  if (P.mx + reach < 0.0f || P.mx - reach > float(cam.width) || P.my + reach < 0.0f ||
+      P.my - reach > float(cam.height)) {
+    return false;
+  }
+
   const float* q = gp.quats + 4 * i;
   const float qn2 = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3];
   if (!(qn2 > 1e-24f) || !Finite(qn2)) return false;
@@ -193,15 +214,10 @@ bool ProjectOne(const GaussianParams& gp, size_t i, const Camera& cam, const Cam
   P.Rq << 1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - w * qz), 2 * (qx * qz + w * qy), 2 * (qx * qy + w * qz),
       1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - w * qx), 2 * (qx * qz - w * qy), 2 * (qy * qz + w * qx),
       1 - 2 * (qx * qx + qy * qy);
-  for (int k = 0; k < 3; ++k) P.s(k) = std::exp(gp.log_scales[3 * i + k]);
   P.M = P.Rq * P.s.asDiagonal();
   P.Sigma = P.M * P.M.transpose();
   P.SigmaC = cd.W * P.Sigma * cd.W.transpose();
 
-  const float rz = 1.0f / z;
-  const float ux = x * rz, vy = y * rz;
-  P.u = std::clamp(ux, -cd.lim_x_neg, cd.lim_x_pos);
-  P.v = std::clamp(vy, -cd.lim_y_neg, cd.lim_y_pos);
   P.u_free = P.u == ux;
   P.v_free = P.v == vy;
   P.J << cam.fx * rz, 0, -cam.fx * P.u * rz, 0, cam.fy * rz, -cam.fy * P.v * rz;
@@ -223,8 +239,6 @@ bool ProjectOne(const GaussianParams& gp, size_t i, const Camera& cam, const Cam
   P.conic << P.S2d(1, 1) * rdet, -P.S2d(0, 1) * rdet, -P.S2d(0, 1) * rdet, P.S2d(0, 0) * rdet;
   P.sig = 1.0f / (1.0f + std::exp(-gp.opacity_logits[i]));
   P.opacity = P.sig * P.comp;
-  P.mx = cam.fx * ux + cam.cx;
-  P.my = cam.fy * vy + cam.cy;
 
   // SH colour seen from the camera centre.
   const Vector3f dir = P.p - cd.C;
@@ -595,6 +609,8 @@ void Backward(const GaussianParams& gp, const Camera& cam, const RenderOptions& 
               const OutputGrads& og, GaussianGrads& grads, const BackwardOptions& bopt) {
   const size_t n = gp.count;
   if (n != ctx.count) throw Error("splat::Backward: Gaussian count differs from the forward");
+  if (og.depth && !ctx.options.depth)
+    throw Error("splat::Backward: a depth gradient, but the forward made no depth map");
   grads.means.assign(3 * n, 0);
   grads.log_scales.assign(3 * n, 0);
   grads.quats.assign(4 * n, 0);

@@ -10,6 +10,8 @@
 #include <numeric>
 #include <sstream>
 
+#include <tbb/parallel_for.h>
+
 #include "smokegs/io/binary_io.h"
 #include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"
@@ -26,17 +28,28 @@ struct PhotometricLossTerms {
 // d_pred is overwritten with the loss gradient.
 PhotometricLossTerms PhotometricLoss(const float* pred, const float* target, int width, int height, float lambda,
                                      SsimWorkspace& ssim_ws, std::vector<float>& d_pred) {
-  const size_t nv = size_t(width) * height * 3;
-  d_pred.assign(nv, 0.f);
+  const size_t nv = size_t(width) * height * 3, row = size_t(width) * 3;
+  d_pred.resize(nv);  // every element is written below
   const float l1_scale = (1.f - lambda) / float(nv);
+  // Per-row sums in eight double lanes, rows added in order: the same for any thread count.
+  std::vector<double> row_l1(height), row_se(height);
+  tbb::parallel_for(0, height, [&](int y) {
+    double l1[8] = {0, 0, 0, 0, 0, 0, 0, 0}, se[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+    for (size_t i = y * row, end = i + row; i < end; i += 8) {
+      for (size_t l = 0; l < 8 && i + l < end; ++l) {
+        const size_t k = i + l;
+        const float d = pred[k] - target[k];
+        l1[l] += std::abs(d);
+        const float rc = std::clamp(pred[k], 0.f, 1.f) - target[k];
+        se[l] += double(rc) * rc;
+        d_pred[k] = d > 0 ? l1_scale : (d < 0 ? -l1_scale : 0.f);
+      }
+    }
+    row_l1[y] = ((l1[0] + l1[4]) + (l1[2] + l1[6])) + ((l1[1] + l1[5]) + (l1[3] + l1[7]));
+    row_se[y] = ((se[0] + se[4]) + (se[2] + se[6])) + ((se[1] + se[5]) + (se[3] + se[7]));
+  });
   PhotometricLossTerms t;
-  for (size_t i = 0; i < nv; ++i) {
-    const float d = pred[i] - target[i];
-    t.l1 += std::abs(d);
-    const float rc = std::clamp(pred[i], 0.f, 1.f) - target[i];
-    t.se += double(rc) * rc;
-    d_pred[i] = d > 0 ? l1_scale : (d < 0 ? -l1_scale : 0.f);
-  }
+  for (int y = 0; y < height; ++y) t.l1 += row_l1[y], t.se += row_se[y];
   t.l1 /= double(nv);
   if (lambda > 0) t.ssim = Ssim(pred, target, width, height, ssim_ws, d_pred.data(), -lambda);
   t.loss = (1 - lambda) * t.l1 + lambda * (1 - t.ssim);
@@ -200,6 +213,7 @@ StepStats Trainer::Step() {
   const TrainView& view = ViewAtScale(vi, downscale);
   RenderOptions ro = options_.render;
   ro.sh_degree = model_.active_sh_degree;
+  ro.depth = IsSmokeAware(options_.branch);  // only the smoke composite reads the depth map
   const GaussianParams params = model_.Params();
   Render(params, view.camera, ro, ctx_);
 

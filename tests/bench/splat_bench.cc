@@ -1,5 +1,6 @@
 // Google Benchmark of the CPU rasterizer: forward (project + bin + blend) and
-// forward + backward at 1800x1200 and 640x480 with 200k and 1M Gaussians.
+// forward + backward at 1800x1200 and 640x480 with 200k and 1M Gaussians; and the
+// training loss's SSIM (forward + backward) at the coarse-to-fine stages' sizes.
 //
 // Scene: a synthetic furnished room (floor, walls, ceiling, boxes and spheres) with
 // Gaussians on the surfaces: flat along the normal, anisotropic log-normal tangent
@@ -34,6 +35,7 @@
 #endif
 
 #include "smokegs/splat/rasterizer.h"
+#include "smokegs/splat/ssim.h"
 #include "smokegs/splat/train_model.h"
 
 namespace {
@@ -238,11 +240,13 @@ void BM_Render(benchmark::State& state) {
   const int w = int(state.range(0)), h = int(state.range(1));
   const size_t n = size_t(state.range(2));
   const bool backward = state.range(3) != 0;
+  const bool depth = state.range(4) != 0;  // 0: the source trainer's render (no depth map)
   const Scene& scene = SceneOf(n);
   const GaussianParams params = scene.Params();
   const Camera cam = MakeCamera(w, h);
   RenderOptions opt;
   opt.sh_degree = 3;
+  opt.depth = depth;
   RasterContext ctx;
   GaussianGrads grads;
   std::vector<float> g_rgb(size_t(w) * h * 3), g_alpha(size_t(w) * h), g_depth(size_t(w) * h);
@@ -253,11 +257,10 @@ void BM_Render(benchmark::State& state) {
     for (float& v : g_alpha) v = 0.1f * U(rng);
     for (float& v : g_depth) v = 0.01f * U(rng);
   }
+  const float* d_depth = depth ? g_depth.data() : nullptr;
   // Warm-up (allocations, page faults) outside the timed loop.
   smokegs::splat::Render(params, cam, opt, ctx);
-  if (backward) {
-    smokegs::splat::Backward(params, cam, opt, ctx, {g_rgb.data(), g_alpha.data(), g_depth.data()}, grads);
-  }
+  if (backward) smokegs::splat::Backward(params, cam, opt, ctx, {g_rgb.data(), g_alpha.data(), d_depth}, grads);
   double project = 0, bin = 0, blend = 0, bwd = 0, blend_cpu = 0, fwd_cpu = 0, bwd_cpu = 0;
   for (auto _ : state) {
     const double c0 = ProcessCpuMs();
@@ -270,9 +273,7 @@ void BM_Render(benchmark::State& state) {
     smokegs::splat::Blend(ctx);
     const auto t3 = Clock::now();
     const double c3 = ProcessCpuMs();
-    if (backward) {
-      smokegs::splat::Backward(params, cam, opt, ctx, {g_rgb.data(), g_alpha.data(), g_depth.data()}, grads);
-    }
+    if (backward) smokegs::splat::Backward(params, cam, opt, ctx, {g_rgb.data(), g_alpha.data(), d_depth}, grads);
     const auto t4 = Clock::now();
     const double c4 = ProcessCpuMs();
     blend_cpu += c3 - c2, fwd_cpu += c3 - c0, bwd_cpu += c4 - c3;
@@ -310,12 +311,13 @@ void BM_Render(benchmark::State& state) {
 
 void Args(benchmark::internal::Benchmark* b) {
   for (int bwd : {0, 1}) {
-    b->Args({1800, 1200, 200000, bwd});
-    b->Args({640, 480, 200000, bwd});
-    b->Args({1800, 1200, 1000000, bwd});
-    b->Args({640, 480, 1000000, bwd});
+    b->Args({1800, 1200, 200000, bwd, 1});
+    b->Args({640, 480, 200000, bwd, 1});
+    b->Args({1800, 1200, 1000000, bwd, 1});
+    b->Args({640, 480, 1000000, bwd, 1});
+    b->Args({1800, 1200, 200000, bwd, 0});
   }
-  b->ArgNames({"w", "h", "n", "bwd"});
+  b->ArgNames({"w", "h", "n", "bwd", "depth"});
   b->Unit(benchmark::kMillisecond);
   b->UseRealTime();
   b->MinTime(1.0);
@@ -342,6 +344,34 @@ void BM_ModelAllFinite(benchmark::State& state) {
   state.SetBytesProcessed(int64_t(bytes) * state.iterations());
 }
 BENCHMARK(BM_ModelAllFinite)->Arg(200000)->Arg(1000000)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+// The training loss's SSIM (forward + analytic backward, as PhotometricLoss calls it) at
+// the sizes of the realx3d preset's resolution stages: full, 1/2 and 1/4 of 1800x1200.
+void BM_SsimForwardBackward(benchmark::State& state) {
+  const int w = int(state.range(0)), h = int(state.range(1));
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<float> u(0.f, 1.f);
+  std::vector<float> x(size_t(w) * h * 3), y(x.size()), grad(x.size());
+  for (size_t i = 0; i < x.size(); ++i) {
+    y[i] = u(rng);
+    x[i] = 0.8f * y[i] + 0.2f * u(rng);  // a prediction close to its target, as in training
+  }
+  smokegs::splat::SsimWorkspace ws;
+  smokegs::splat::Ssim(x.data(), y.data(), w, h, ws, grad.data(), -0.2f);  // first touch of the buffers
+  for (auto _ : state) {
+    benchmark::DoNotOptimize(smokegs::splat::Ssim(x.data(), y.data(), w, h, ws, grad.data(), -0.2f));
+    benchmark::ClobberMemory();
+  }
+  state.counters["Mpx_per_s"] = benchmark::Counter(double(w) * h * 1e-6, benchmark::Counter::kIsIterationInvariantRate);
+}
+BENCHMARK(BM_SsimForwardBackward)
+    ->Args({1800, 1200})
+    ->Args({900, 600})
+    ->Args({450, 300})
+    ->ArgNames({"w", "h"})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->MinTime(1.0);
 
 }  // namespace
 

@@ -100,6 +100,39 @@ INSTANTIATE_TEST_SUITE_P(Scenes, SplatForward,
                                            ForwardCase{50, 33, 1500, 1, false, 1, 5},    // opaque: terminations
                                            ForwardCase{16, 16, 100, 0, false, -6, 0}));  // faint: alpha cut-off
 
+// Gaussians centred outside the image whose footprints reach into it (the projection
+// culls off-screen Gaussians early, from a bound on the footprint): the image still
+// matches the reference, and some off-screen means do contribute.
+TEST(SplatForwardOffScreen, LargeFootprintsReachingInAreKept) {
+  const RefCamera cam = test::MakeCamera(48, 40, 45);
+  SceneSpec spec;
+  spec.n = 600;
+  spec.spread = 3.0;
+  spec.depth_min = 1.0, spec.depth_max = 4.0;
+  spec.log_scale_min = -2.0;
+  spec.log_scale_max = 0.3;
+  spec.logit_min = 0, spec.logit_max = 4;
+  RenderOptions opt;
+  opt.sh_degree = 1;
+  const RefScene scene = test::RandomScene(cam, spec, 31);
+  const FloatScene fs(scene);
+  RasterContext ctx;
+  Render(fs.Params(), cam.ToFloat(), opt, ctx);
+  const MaxErr e = Compare(ctx, RefRender(scene, cam, opt));
+  EXPECT_LT(e.rgb, 1e-5);
+  EXPECT_LT(e.alpha, 1e-5);
+  int off_screen_contributing = 0, off_screen_culled = 0;
+  for (size_t i = 0; i < scene.n; ++i) {
+    const float mx = ctx.means2d[2 * i], my = ctx.means2d[2 * i + 1];
+    const bool contributes = ctx.tile_count[i] > 0;
+    const bool outside = mx < 0 || my < 0 || mx > cam.width || my > cam.height;
+    off_screen_contributing += contributes && outside;
+    off_screen_culled += !contributes;
+  }
+  EXPECT_GT(off_screen_contributing, 10);
+  EXPECT_GT(off_screen_culled, 100);
+}
+
 // ----------------------------------------------------------------------------------
 // Gradients. The compositing rule has discontinuities (3-sigma cut, alpha >= 1/255, early
 // termination, the 0.99 clamp); the FD checks relax those thresholds so that the loss
@@ -389,6 +422,40 @@ TEST(SplatDeterminism, IdenticalForAnyThreadCount) {
   run(2, c1, g1);
   EXPECT_EQ(c1.rgb, c4.rgb);
   EXPECT_EQ(g1.means, g4.means);
+}
+
+// Without the depth map (the source trainer's renders) the image, alpha and every
+// gradient of an RGB + alpha loss are bit-identical to a render that made one.
+TEST(SplatNoDepth, SameImageAndGradientsAsWithDepth) {
+  const RefCamera cam = test::MakeCamera(96, 64, 90);
+  SceneSpec spec;
+  spec.n = 1500;
+  spec.spread = 1.1;
+  const FloatScene fs(test::RandomScene(cam, spec, 11));
+  const LossWeights w = MakeWeights(cam, 12);
+  auto run = [&](bool depth, RasterContext& ctx, GaussianGrads& g) {
+    RenderOptions opt;
+    opt.depth = depth;
+    Render(fs.Params(), cam.ToFloat(), opt, ctx);
+    Backward(fs.Params(), cam.ToFloat(), opt, ctx, {w.rgb.data(), w.alpha.data(), nullptr}, g);
+  };
+  RasterContext with, without;
+  GaussianGrads gw, go;
+  run(true, with, gw);
+  run(false, without, go);
+  EXPECT_EQ(with.rgb, without.rgb);
+  EXPECT_EQ(with.alpha, without.alpha);
+  EXPECT_EQ(gw.means, go.means);
+  EXPECT_EQ(gw.log_scales, go.log_scales);
+  EXPECT_EQ(gw.quats, go.quats);
+  EXPECT_EQ(gw.opacity_logits, go.opacity_logits);
+  EXPECT_EQ(gw.sh, go.sh);
+  EXPECT_EQ(gw.means2d, go.means2d);
+  for (float d : without.depth) ASSERT_EQ(d, 0.0f);
+  // A depth gradient needs the depth map.
+  RenderOptions opt;
+  opt.depth = false;
+  EXPECT_THROW(Backward(fs.Params(), cam.ToFloat(), opt, without, {w.rgb.data(), nullptr, w.depth.data()}, go), Error);
 }
 
 // ----------------------------------------------------------------------------------

@@ -55,6 +55,26 @@ double SsimReference(const std::vector<float>& x, const std::vector<float>& y, i
   return total / (3.0 * w * h);
 }
 
+// x correlated with y (x = mix * y + (1 - mix) * noise) so the SSIM is in a typical
+// training range.
+struct ImagePair {
+  std::vector<float> x, y;
+};
+ImagePair CorrelatedPair(int w, int h, uint32_t seed, float mix) {
+  ImagePair p{RandomImage(w, h, seed), RandomImage(w, h, seed + 1)};
+  for (size_t i = 0; i < p.x.size(); ++i) p.x[i] = mix * p.y[i] + (1 - mix) * p.x[i];
+  return p;
+}
+
+// Central difference of the direct definition w.r.t. element i of x.
+double FiniteDifference(const std::vector<float>& x, const std::vector<float>& y, int w, int h, size_t i) {
+  const double eps = 1e-3;
+  std::vector<float> xp = x, xm = x;
+  xp[i] += eps;
+  xm[i] -= eps;
+  return (SsimReference(xp, y, w, h) - SsimReference(xm, y, w, h)) / (2 * eps);
+}
+
 TEST(Ssim, MatchesDirectDefinition) {
   const int w = 14, h = 9;
   const auto x = RandomImage(w, h, 3), y = RandomImage(w, h, 4);
@@ -64,31 +84,41 @@ TEST(Ssim, MatchesDirectDefinition) {
 
 TEST(Ssim, BackwardMatchesFiniteDifferences) {
   const int w = 16, h = 12;
-  auto x = RandomImage(w, h, 5);
-  const auto y = RandomImage(w, h, 6);
-  // Make x correlated with y so the SSIM is in a typical training range.
-  for (size_t i = 0; i < x.size(); ++i) x[i] = 0.7f * y[i] + 0.3f * x[i];
+  const auto [x, y] = CorrelatedPair(w, h, 5, 0.7f);
   SsimWorkspace ws;
   std::vector<float> grad(x.size(), 0.f);
   const float scale = 2.5f;
   Ssim(x.data(), y.data(), w, h, ws, grad.data(), scale);
-  const double eps = 1e-3;
   std::mt19937 rng(7);
-  double max_rel = 0;
   for (int trial = 0; trial < 40; ++trial) {
     const size_t i = rng() % x.size();
-    std::vector<float> xp = x, xm = x;
-    xp[i] += eps;
-    xm[i] -= eps;
-    const double fd = scale * (SsimReference(xp, y, w, h) - SsimReference(xm, y, w, h)) / (2 * eps);
-    const double err = std::abs(fd - grad[i]);
-    max_rel = std::max(max_rel, err / (std::abs(fd) + 1e-4));
+    const double fd = scale * FiniteDifference(x, y, w, h, i);
     EXPECT_NEAR(grad[i], fd, 2e-3 * std::abs(fd) + 2e-6) << "element " << i;
   }
   // The gradient accumulates into d_x.
   std::vector<float> twice = grad;
   Ssim(x.data(), y.data(), w, h, ws, twice.data(), scale);
   for (size_t i = 0; i < x.size(); i += 37) EXPECT_NEAR(twice[i], 2 * grad[i], 1e-6 + 1e-5 * std::abs(grad[i]));
+}
+
+// Taller than one band of rows (the blur streams bands of 64 rows with a halo): the value
+// and the gradient near the band edges still match the direct definition.
+TEST(Ssim, BandEdgesMatchDirectDefinition) {
+  const int w = 21, h = 150;
+  const auto [x, y] = CorrelatedPair(w, h, 8, 0.6f);
+  SsimWorkspace ws;
+  std::vector<float> grad(x.size(), 0.f);
+  EXPECT_NEAR(Ssim(x.data(), y.data(), w, h, ws, grad.data(), 1.f), SsimReference(x, y, w, h), 2e-6);
+  for (int row : {0, 58, 63, 64, 69, 127, 128, 149}) {
+    for (int c : {0, 2}) {
+      const size_t i = (size_t(row) * w + 10) * 3 + c;
+      const double fd = FiniteDifference(x, y, w, h, i);
+      EXPECT_NEAR(grad[i], fd, 2e-3 * std::abs(fd) + 2e-7) << "row " << row << " channel " << c;
+    }
+  }
+  // The value alone (no backward) is the same.
+  SsimWorkspace fresh;
+  EXPECT_EQ(Ssim(x.data(), y.data(), w, h, fresh), Ssim(x.data(), y.data(), w, h, ws, grad.data(), 1.f));
 }
 
 }  // namespace

@@ -73,6 +73,9 @@ struct RenderOptions {
   float min_alpha = 1.0f / 255.0f;
   float max_alpha = 0.99f;
   float min_transmittance = 1e-4f;
+  // false: no depth map (ctx.depth is 0, ctx.weight_sum is 1 - T): the blend skips its
+  // depth and weight-sum accumulators, and Backward refuses a depth gradient.
+  bool depth = true;
   void Check() const;
 };
 
