@@ -1,4 +1,5 @@
-// Internal helpers of the rasterizer shared by the projection and the blend kernels.
+// Internal helpers of the splat module: the rasterizer's (projection and blend kernels) and
+// the losses' fixed-order sums.
 #pragma once
 
 #include <bit>
@@ -35,6 +36,12 @@ inline float ExpPoly(float x) {
   p = p * r + 5.0000001201e-1f;
   p = p * (r * r) + r + 1.0f;
   return std::bit_cast<float>(std::bit_cast<int32_t>(p) + static_cast<int32_t>(static_cast<uint32_t>(ki) << 23));
+}
+
+// Fixed-order pairwise sum of eight double lanes: reductions that must not depend on the
+// thread count or the vector width (the SSIM and L1 loss sums).
+inline double SumLanes(const double (&v)[8]) {
+  return ((v[0] + v[4]) + (v[2] + v[6])) + ((v[1] + v[5]) + (v[3] + v[7]));
 }
 
 // Blend kernels (blend.cc).

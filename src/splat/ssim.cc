@@ -7,6 +7,8 @@
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
+#include "src/splat/internal.h"
+
 namespace smokegs::splat {
 namespace {
 
@@ -132,7 +134,6 @@ class BandBlur {
 
   template <typename RowSource>
   void BlurRowHorizontally(int y, RowSource& row_source) {
-    const float* w = GetWindow().w;
     const size_t stride = size_t(width_) + 2 * kRadius;
     for (int q = 0; q < K; ++q) {
       float* p = padded_ + q * stride;
@@ -228,8 +229,7 @@ double Ssim(const float* x, const float* y, int width, int height, SsimWorkspace
         for (int l = 0; l < 8; ++l) lanes[l] += ssim_row[i + l];
       }
       for (; i < width; ++i) lanes[0] += ssim_row[i];
-      row_sums[size_t(c) * height + yy] =
-          ((lanes[0] + lanes[4]) + (lanes[2] + lanes[6])) + ((lanes[1] + lanes[5]) + (lanes[3] + lanes[7]));
+      row_sums[size_t(c) * height + yy] = internal::SumLanes(lanes);
     }
   });
   double total = 0;

@@ -16,6 +16,7 @@
 #include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"
 #include "smokegs/io/view.h"
+#include "src/splat/internal.h"
 
 namespace smokegs::splat {
 namespace {
@@ -45,8 +46,8 @@ PhotometricLossTerms PhotometricLoss(const float* pred, const float* target, int
         d_pred[k] = d > 0 ? l1_scale : (d < 0 ? -l1_scale : 0.f);
       }
     }
-    row_l1[y] = ((l1[0] + l1[4]) + (l1[2] + l1[6])) + ((l1[1] + l1[5]) + (l1[3] + l1[7]));
-    row_se[y] = ((se[0] + se[4]) + (se[2] + se[6])) + ((se[1] + se[5]) + (se[3] + se[7]));
+    row_l1[y] = internal::SumLanes(l1);
+    row_se[y] = internal::SumLanes(se);
   });
   PhotometricLossTerms t;
   for (int y = 0; y < height; ++y) t.l1 += row_l1[y], t.se += row_se[y];
