@@ -1,0 +1,144 @@
+// The 3D smoke medium of the `medium` branch (issue 17): one density field shared by every
+// view instead of a smoke model per image.
+//
+//   sigma_v(x) = trilinear over the nodes of  scale * softplus(raw + up(drift_v))
+//   T(pixel)   = exp(-OD),  OD = integral_0^{z} sigma_v(C + s d) |d| ds  along the pixel's ray
+//   smoky      = clean * T + A * exp(log_exposure_v) * (1 - T)
+//
+// raw is a G^3 grid over an axis-aligned box around the cameras and the scene; drift_v is a
+// coarse D^3 per-view correction (smoke that moves between captures), upsampled to the G^3
+// nodes; A is the scene's one airlight (RGB); z is the rasterizer's expected depth (camera
+// z; d has unit z component). Outside the box sigma is 0. Pixels where nothing was hit
+// have z = 0, so T = 1 there.
+//
+// This is the single-scattering model at the surface: the attenuation and the in-scattered
+// airlight are taken to the pixel's expected depth, not to each Gaussian's (the two agree
+// where a pixel sees one opaque surface, which the opacity of trained models approaches).
+//
+// Cost: the optical depth is marched once per ray of a coarse pixel lattice (every
+// `lattice_stride` pixels), as a cumulative table at `ray_samples` depths up to the box's
+// far side, and each pixel interpolates it bilinearly across the lattice and linearly in
+// depth. Forward and backward are exact for that discrete function (the tests check it
+// against finite differences) and bit-identical for any number of threads.
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "smokegs/splat/rasterizer.h"
+
+namespace smokegs::splat {
+
+// `--Medium.*` options.
+struct MediumOptions {
+  int grid_size = 32;               // G: nodes per side of the density grid
+  int drift_size = 4;               // D: nodes per side of each view's drift grid (0: no drift)
+  int ray_samples = 48;             // depth nodes of each lattice ray's optical-depth table
+  int lattice_stride = 4;           // pixels between marched rays
+  float init_optical_depth = 0.5f;  // initial optical depth to the median surface distance
+  float init_airlight = 0.85f;      // A, all channels
+  float box_padding = 0.05f;        // the box: cameras + scene points (1st-99th percentile) + this * its size
+  float lr_density = 2e-2f;         // Adam on raw (softplus domain: scale-free)
+  float lr_drift = 1e-2f;
+  float lr_airlight = 1e-2f;
+  float lr_exposure = 1e-2f;
+  float smoothness_weight = 1e-2f;  // * mean over grid edges of (raw_i - raw_j)^2
+  float drift_weight = 1e-2f;       // * mean of drift^2 (drift regularised toward zero)
+  void Check() const;               // throws smokegs::Error naming the option
+};
+
+// The scene's medium: density grid, its box and the airlight.
+struct MediumGrid {
+  int size = 0;                 // G
+  float origin[3] = {0, 0, 0};  // the box's minimum corner (world)
+  float extent[3] = {1, 1, 1};  // the box's size (world)
+  float scale = 1;              // sigma = scale * softplus(...), 1 / world units
+  float airlight[3] = {0.85f, 0.85f, 0.85f};
+  std::vector<float> raw;  // [G][G][G], z-major then y then x
+  size_t num_nodes() const { return size_t(size) * size * size; }
+  void Check() const;  // throws smokegs::Error on a malformed grid
+};
+
+// One view's part of the medium.
+struct MediumView {
+  float log_exposure = 0;    // airlight multiplier exp(log_exposure)
+  std::vector<float> drift;  // [D][D][D] raw offsets over the same box; empty: none
+  int drift_size = 0;
+  float mean_optical_depth = 0;  // bookkeeping: the mean OD of this view's last training step
+};
+
+struct MediumGrads {
+  std::vector<double> raw;    // same layout as MediumGrid::raw
+  std::vector<double> drift;  // same layout as MediumView::drift
+  double airlight[3] = {0, 0, 0};
+  double log_exposure = 0;
+};
+
+// A box around the camera centres and the points (per axis the 1st-99th percentile of the
+// points), padded by `padding` of its size on every side.
+void MediumBox(const std::vector<Camera>& cameras, const std::vector<float>& points_xyz, float padding, float origin[3],
+               float extent[3]);
+
+// The initial medium: raw = 0 and scale chosen so that sigma * median camera-to-point
+// distance = init_optical_depth (a homogeneous start).
+MediumGrid InitialMedium(const std::vector<Camera>& cameras, const std::vector<float>& points_xyz,
+                         const MediumOptions& options);
+MediumView InitialMediumView(const MediumOptions& options);
+
+// Node densities sigma_v = scale * softplus(raw + up(drift_v)) ([G][G][G]); `pre` (optional)
+// receives the softplus arguments.
+void MediumNodeDensities(const MediumGrid& grid, const MediumView& view, std::vector<float>& sigma,
+                         std::vector<float>* pre = nullptr);
+
+// Scratch of one view's composite, reused across steps (forward fills it, backward reads it).
+struct MediumWorkspace {
+  std::vector<float> sigma, pre;      // node densities and their softplus arguments
+  std::vector<float> table;           // [lattice rays][ray_samples + 1] cumulative optical depth
+  std::vector<float> d_table;         // backward: dL/d table
+  std::vector<double> d_sigma_bands;  // backward: per-band dL/d sigma nodes
+  std::vector<float> optical_depth;   // [H][W]
+};
+
+// clean: [H][W][3], depth: [H][W] camera z. Writes composite [H][W][3] and transmission [H][W].
+void MediumCompositeForward(const float* clean, const float* depth, const Camera& camera, const MediumGrid& grid,
+                            const MediumView& view, const MediumOptions& options, MediumWorkspace& ws, float* composite,
+                            float* transmission);
+
+// Backward of the last MediumCompositeForward on `ws` given dL/dcomposite (and optionally
+// dL/dT). d_clean / d_depth receive their gradients ADDED (may be null); grads is overwritten.
+void MediumCompositeBackward(const float* clean, const float* depth, const Camera& camera, const MediumGrid& grid,
+                             const MediumView& view, const MediumOptions& options, MediumWorkspace& ws,
+                             const float* transmission, const float* d_composite, const float* d_transmission,
+                             float* d_clean, float* d_depth, MediumGrads& grads);
+
+// smoothness_weight * mean over grid edges of (raw_i - raw_j)^2; adds its gradient to d_raw.
+double MediumSmoothness(const MediumGrid& grid, float weight, std::vector<double>& d_raw);
+// drift_weight * mean(drift^2); adds its gradient to d_drift.
+double MediumDriftPenalty(const MediumView& view, float weight, std::vector<double>& d_drift);
+
+// The fitted medium of a model folder (medium.bin): the grid and every training view's part,
+// by image name. Written atomically; the reader names the file and what is wrong.
+struct MediumFile {
+  MediumGrid grid;
+  std::vector<std::string> view_names;
+  std::vector<MediumView> views;
+  // The part of `name`, or a view with no drift and exposure 1 (a view the medium was not
+  // fitted to: a test camera).
+  MediumView ViewFor(const std::string& name) const;
+};
+inline constexpr const char* kMediumFileName = "medium.bin";
+void WriteMediumFile(const std::filesystem::path& path, const MediumFile& medium);
+MediumFile ReadMediumFile(const std::filesystem::path& path);
+MediumFile ParseMediumFile(std::string_view bytes, const std::filesystem::path& path);
+
+// Statistics of the node densities (1 / world units).
+struct MediumStats {
+  double mean_sigma = 0, min_sigma = 0, max_sigma = 0, p50_sigma = 0, p95_sigma = 0;
+  double box_optical_depth = 0;  // mean sigma * the box diagonal
+};
+MediumStats ComputeMediumStats(const MediumGrid& grid);
+
+}  // namespace smokegs::splat

@@ -1,0 +1,565 @@
+#include "smokegs/splat/medium.h"
+
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+
+#include "smokegs/io/binary_io.h"
+#include "smokegs/io/error.h"
+#include "smokegs/io/file_util.h"
+
+namespace smokegs::splat {
+namespace {
+
+constexpr char kMagic[8] = {'S', 'G', 'S', 'M', 'E', 'D', 'M', '1'};
+// Lattice rows per backward band: the d_sigma scatter runs in fixed bands (one G^3 buffer
+// each) reduced in order, so the sums do not depend on the thread count.
+constexpr int kBandLatticeRows = 4;
+
+float Softplus(float x) { return x > 20.f ? x : std::log1p(std::exp(x)); }
+float Sigmoid(float x) { return 1.f / (1.f + std::exp(-x)); }
+
+// The pixel lattice of marched rays: ray (a, b) passes through pixel (a s, b s)'s centre;
+// one more ray than needed per side, so every pixel has four around it.
+struct Lattice {
+  int stride = 1, nx = 0, ny = 0, samples = 1;
+  float z_far = 1, dz = 1;
+  size_t num_rays() const { return size_t(nx) * ny; }
+  int row() const { return samples + 1; }
+};
+
+struct Ray {
+  float origin[3];
+  float dir[3];  // world direction of unit camera z
+  float length;  // |dir|
+};
+
+void CameraCentre(const Camera& c, float out[3]) {
+  for (int i = 0; i < 3; ++i) out[i] = -(c.R[0 + i] * c.t[0] + c.R[3 + i] * c.t[1] + c.R[6 + i] * c.t[2]);
+}
+
+Ray PixelRay(const Camera& c, float u, float v) {
+  Ray r;
+  CameraCentre(c, r.origin);
+  const float dc[3] = {(u - c.cx) / c.fx, (v - c.cy) / c.fy, 1.f};
+  for (int i = 0; i < 3; ++i) r.dir[i] = c.R[0 + i] * dc[0] + c.R[3 + i] * dc[1] + c.R[6 + i] * dc[2];
+  r.length = std::sqrt(r.dir[0] * r.dir[0] + r.dir[1] * r.dir[1] + r.dir[2] * r.dir[2]);
+  return r;
+}
+
+Lattice MakeLattice(const Camera& c, const MediumGrid& g, const MediumOptions& o) {
+  Lattice l;
+  l.stride = o.lattice_stride;
+  l.nx = (c.width - 1) / l.stride + 2;
+  l.ny = (c.height - 1) / l.stride + 2;
+  l.samples = o.ray_samples;
+  // March to the box's far side in camera z (nothing beyond it is smoke).
+  float z_far = 0;
+  for (int corner = 0; corner < 8; ++corner) {
+    float x[3];
+    for (int i = 0; i < 3; ++i) x[i] = g.origin[i] + ((corner >> i) & 1 ? g.extent[i] : 0.f);
+    z_far = std::max(z_far, c.R[6] * x[0] + c.R[7] * x[1] + c.R[8] * x[2] + c.t[2]);
+  }
+  l.z_far = std::max(z_far, 1e-6f);
+  l.dz = l.z_far / l.samples;
+  return l;
+}
+
+// Trilinear lookup of the node field at world point x: corner indices and weights (all
+// weights 0 outside the box). Returns false outside.
+bool Corners(const MediumGrid& g, const float x[3], int idx[8], float w[8]) {
+  const int n = g.size;
+  int i0[3];
+  float f[3];
+  for (int a = 0; a < 3; ++a) {
+    const float p = (x[a] - g.origin[a]) / g.extent[a] * float(n - 1);
+    if (!(p >= 0.f && p <= float(n - 1))) return false;
+    i0[a] = std::min(int(p), n - 2);
+    f[a] = p - float(i0[a]);
+  }
+  const size_t base = (size_t(i0[2]) * n + i0[1]) * n + i0[0];
+  for (int k = 0; k < 8; ++k) {
+    const int dx = k & 1, dy = (k >> 1) & 1, dz = (k >> 2) & 1;
+    idx[k] = int(base + (size_t(dz) * n + dy) * n + dx);
+    w[k] = (dx ? f[0] : 1 - f[0]) * (dy ? f[1] : 1 - f[1]) * (dz ? f[2] : 1 - f[2]);
+  }
+  return true;
+}
+
+// Cumulative optical depth at z = k dz, k = 0..samples (midpoint rule).
+void MarchRay(const Ray& r, const Lattice& l, const MediumGrid& g, const float* sigma, float* table) {
+  double cum = 0;
+  table[0] = 0;
+  const float step = l.dz * r.length;
+  for (int k = 0; k < l.samples; ++k) {
+    const float s = (float(k) + 0.5f) * l.dz;
+    const float x[3] = {r.origin[0] + s * r.dir[0], r.origin[1] + s * r.dir[1], r.origin[2] + s * r.dir[2]};
+    int idx[8];
+    float w[8];
+    float value = 0;
+    if (Corners(g, x, idx, w)) {
+      for (int c = 0; c < 8; ++c) value += w[c] * sigma[idx[c]];
+    }
+    cum += double(value) * step;
+    table[k + 1] = float(cum);
+  }
+}
+
+Ray LatticeRay(const Camera& c, const Lattice& l, int a, int b) {
+  return PixelRay(c, float(a * l.stride) + 0.5f, float(b * l.stride) + 0.5f);
+}
+
+// A pixel's place in the lattice and the depth table.
+struct PixelLookup {
+  size_t rays[4];
+  float w[4];
+  int k = 0;
+  float f = 0;
+  bool inside = false;  // z < z_far: the optical depth still grows with z
+};
+
+PixelLookup Lookup(const Lattice& l, int x, int y, float z) {
+  PixelLookup p;
+  const int a = x / l.stride, b = y / l.stride;
+  const float fa = float(x - a * l.stride) / l.stride, fb = float(y - b * l.stride) / l.stride;
+  p.rays[0] = size_t(b) * l.nx + a;
+  p.rays[1] = p.rays[0] + 1;
+  p.rays[2] = p.rays[0] + l.nx;
+  p.rays[3] = p.rays[2] + 1;
+  p.w[0] = (1 - fa) * (1 - fb);
+  p.w[1] = fa * (1 - fb);
+  p.w[2] = (1 - fa) * fb;
+  p.w[3] = fa * fb;
+  p.inside = z < l.z_far;
+  const float q = std::min(z, l.z_far) / l.dz;
+  p.k = std::min(int(q), l.samples - 1);
+  p.f = q - float(p.k);
+  return p;
+}
+
+bool HitDepth(float z) { return z > 0 && std::isfinite(z); }
+
+// Per-axis upsampling of the drift grid (D nodes) to the density grid's G nodes.
+struct AxisMap {
+  std::vector<int> i0;
+  std::vector<float> f;
+};
+AxisMap UpsampleAxis(int g, int d) {
+  AxisMap m;
+  for (int i = 0; i < g; ++i) {
+    const float p = d > 1 ? float(i) * float(d - 1) / float(g - 1) : 0.f;
+    const int i0 = d > 1 ? std::min(int(p), d - 2) : 0;
+    m.i0.push_back(i0);
+    m.f.push_back(d > 1 ? p - float(i0) : 0.f);
+  }
+  return m;
+}
+
+// Calls visit(node, drift index, weight) for the (up to) 8 drift nodes of each density node.
+template <typename Visit>
+void ForEachDriftWeight(int g, int d, Visit&& visit) {
+  const AxisMap m = UpsampleAxis(g, d);
+  const int step = d > 1 ? 1 : 0;
+  for (int z = 0; z < g; ++z) {
+    for (int y = 0; y < g; ++y) {
+      for (int x = 0; x < g; ++x) {
+        const size_t node = (size_t(z) * g + y) * g + x;
+        for (int k = 0; k < 8; ++k) {
+          const int dx = k & 1, dy = (k >> 1) & 1, dz = (k >> 2) & 1;
+          const float w = (dx ? m.f[x] : 1 - m.f[x]) * (dy ? m.f[y] : 1 - m.f[y]) * (dz ? m.f[z] : 1 - m.f[z]);
+          if (w == 0.f) continue;
+          const size_t j = (size_t(m.i0[z] + dz * step) * d + (m.i0[y] + dy * step)) * d + (m.i0[x] + dx * step);
+          visit(node, j, w);
+        }
+      }
+    }
+  }
+}
+
+float Exposure(const MediumView& v) { return std::exp(v.log_exposure); }
+
+}  // namespace
+
+void MediumOptions::Check() const {
+  if (grid_size < 2 || grid_size > 256) throw Error("--Medium.grid_size must be in [2, 256]");
+  if (drift_size < 0 || drift_size > 32) throw Error("--Medium.drift_size must be in [0, 32]");
+  if (ray_samples < 1 || ray_samples > 4096) throw Error("--Medium.ray_samples must be in [1, 4096]");
+  if (lattice_stride < 1 || lattice_stride > 64) throw Error("--Medium.lattice_stride must be in [1, 64]");
+  if (!(init_optical_depth > 0 && init_optical_depth < 50))
+    throw Error("--Medium.init_optical_depth must be in (0, 50)");
+  if (!(init_airlight >= 0 && init_airlight <= 1)) throw Error("--Medium.init_airlight must be in [0, 1]");
+  if (!(box_padding >= 0 && box_padding <= 10)) throw Error("--Medium.box_padding must be in [0, 10]");
+  for (float lr : {lr_density, lr_drift, lr_airlight, lr_exposure}) {
+    if (!(lr >= 0 && std::isfinite(lr))) throw Error("--Medium.lr_* must be >= 0");
+  }
+  if (!(smoothness_weight >= 0) || !(drift_weight >= 0)) {
+    throw Error("--Medium.smoothness_weight / drift_weight must be >= 0");
+  }
+}
+
+void MediumGrid::Check() const {
+  if (size < 2 || raw.size() != num_nodes()) throw Error("medium grid: size and node count disagree");
+  for (int i = 0; i < 3; ++i) {
+    if (!(extent[i] > 0 && std::isfinite(extent[i]) && std::isfinite(origin[i]))) {
+      throw Error("medium grid: the box is not a finite, positive volume");
+    }
+    if (!(airlight[i] >= 0 && airlight[i] <= 1)) throw Error("medium grid: airlight outside [0, 1]");
+  }
+  if (!(scale > 0 && std::isfinite(scale))) throw Error("medium grid: density scale must be positive");
+  if (!std::all_of(raw.begin(), raw.end(), [](float x) { return std::isfinite(x); })) {
+    throw Error("medium grid: a density is not finite");
+  }
+}
+
+void MediumBox(const std::vector<Camera>& cameras, const std::vector<float>& points, float padding, float origin[3],
+               float extent[3]) {
+  const size_t n = points.size() / 3;
+  for (int a = 0; a < 3; ++a) {
+    float lo = INFINITY, hi = -INFINITY;
+    if (n > 0) {
+      std::vector<float> axis(n);
+      for (size_t i = 0; i < n; ++i) axis[i] = points[3 * i + a];
+      std::sort(axis.begin(), axis.end());
+      lo = axis[size_t(0.01 * double(n - 1))];
+      hi = axis[size_t(0.99 * double(n - 1))];
+    }
+    for (const Camera& c : cameras) {
+      float centre[3];
+      CameraCentre(c, centre);
+      lo = std::min(lo, centre[a]);
+      hi = std::max(hi, centre[a]);
+    }
+    if (!(hi > lo)) {  // one camera and no points: a unit box around it
+      lo -= 0.5f;
+      hi += 0.5f;
+    }
+    const float pad = padding * (hi - lo);
+    origin[a] = lo - pad;
+    extent[a] = hi - lo + 2 * pad;
+  }
+}
+
+MediumGrid InitialMedium(const std::vector<Camera>& cameras, const std::vector<float>& points, const MediumOptions& o) {
+  o.Check();
+  MediumGrid g;
+  g.size = o.grid_size;
+  MediumBox(cameras, points, o.box_padding, g.origin, g.extent);
+  g.raw.assign(g.num_nodes(), 0.f);
+  std::fill(std::begin(g.airlight), std::end(g.airlight), o.init_airlight);
+  // Median camera-to-point distance (subsampled): the depth the initial optical depth refers to.
+  std::vector<float> distances;
+  const size_t n = points.size() / 3, stride = std::max<size_t>(1, n * cameras.size() / 200000);
+  size_t counter = 0;
+  for (const Camera& c : cameras) {
+    float centre[3];
+    CameraCentre(c, centre);
+    for (size_t i = 0; i < n; ++i) {
+      if (counter++ % stride != 0) continue;
+      const float dx = points[3 * i] - centre[0], dy = points[3 * i + 1] - centre[1],
+                  dz = points[3 * i + 2] - centre[2];
+      distances.push_back(std::sqrt(dx * dx + dy * dy + dz * dz));
+    }
+  }
+  float median = 0;
+  if (!distances.empty()) {
+    std::nth_element(distances.begin(), distances.begin() + distances.size() / 2, distances.end());
+    median = distances[distances.size() / 2];
+  }
+  if (!(median > 0))
+    median = 0.5f * std::sqrt(g.extent[0] * g.extent[0] + g.extent[1] * g.extent[1] + g.extent[2] * g.extent[2]);
+  g.scale = o.init_optical_depth / (median * Softplus(0.f));
+  return g;
+}
+
+MediumView InitialMediumView(const MediumOptions& o) {
+  MediumView v;
+  if (o.drift_size > 0) {
+    v.drift_size = o.drift_size;
+    v.drift.assign(size_t(o.drift_size) * o.drift_size * o.drift_size, 0.f);
+  }
+  return v;
+}
+
+void MediumNodeDensities(const MediumGrid& g, const MediumView& v, std::vector<float>& sigma, std::vector<float>* pre) {
+  std::vector<float> u(g.raw);
+  if (!v.drift.empty()) {
+    ForEachDriftWeight(g.size, v.drift_size, [&](size_t node, size_t j, float w) { u[node] += w * v.drift[j]; });
+  }
+  sigma.resize(u.size());
+  for (size_t i = 0; i < u.size(); ++i) sigma[i] = g.scale * Softplus(u[i]);
+  if (pre) *pre = std::move(u);
+}
+
+void MediumCompositeForward(const float* clean, const float* depth, const Camera& camera, const MediumGrid& g,
+                            const MediumView& v, const MediumOptions& o, MediumWorkspace& ws, float* composite,
+                            float* transmission) {
+  const Lattice l = MakeLattice(camera, g, o);
+  MediumNodeDensities(g, v, ws.sigma, &ws.pre);
+  ws.table.resize(l.num_rays() * l.row());
+  tbb::parallel_for(0, l.ny, [&](int b) {
+    for (int a = 0; a < l.nx; ++a) {
+      MarchRay(LatticeRay(camera, l, a, b), l, g, ws.sigma.data(), &ws.table[(size_t(b) * l.nx + a) * l.row()]);
+    }
+  });
+  const int width = camera.width;
+  ws.optical_depth.resize(size_t(width) * camera.height);
+  const float e = Exposure(v);
+  const float air[3] = {g.airlight[0] * e, g.airlight[1] * e, g.airlight[2] * e};
+  tbb::parallel_for(0, camera.height, [&](int y) {
+    for (int x = 0; x < width; ++x) {
+      const size_t i = size_t(y) * width + x;
+      float od = 0;
+      if (HitDepth(depth[i])) {
+        const PixelLookup p = Lookup(l, x, y, depth[i]);
+        for (int r = 0; r < 4; ++r) {
+          const float* t = &ws.table[p.rays[r] * l.row()];
+          od += p.w[r] * (t[p.k] + p.f * (t[p.k + 1] - t[p.k]));
+        }
+      }
+      ws.optical_depth[i] = od;
+      const float t = std::exp(-od);
+      transmission[i] = t;
+      for (int c = 0; c < 3; ++c) composite[i * 3 + c] = clean[i * 3 + c] * t + air[c] * (1 - t);
+    }
+  });
+}
+
+void MediumCompositeBackward(const float* clean, const float* depth, const Camera& camera, const MediumGrid& g,
+                             const MediumView& v, const MediumOptions& o, MediumWorkspace& ws,
+                             const float* transmission, const float* d_composite, const float* d_transmission,
+                             float* d_clean, float* d_depth, MediumGrads& grads) {
+  const Lattice l = MakeLattice(camera, g, o);
+  const int width = camera.width, height = camera.height;
+  const size_t npix = size_t(width) * height;
+  const float e = Exposure(v);
+  const float air[3] = {g.airlight[0] * e, g.airlight[1] * e, g.airlight[2] * e};
+
+  // 1. Pixels: d clean, d airlight / exposure (row sums, reduced in row order), d OD, d z.
+  std::vector<double> row_sums(size_t(height) * 4, 0.0);
+  std::vector<float> d_od(npix, 0.f);
+  tbb::parallel_for(0, height, [&](int y) {
+    double* sums = &row_sums[size_t(y) * 4];
+    for (int x = 0; x < width; ++x) {
+      const size_t i = size_t(y) * width + x;
+      const float t = transmission[i];
+      double d_t = d_transmission ? d_transmission[i] : 0.0;
+      for (int c = 0; c < 3; ++c) {
+        const float dc = d_composite[i * 3 + c];
+        if (d_clean) d_clean[i * 3 + c] += dc * t;
+        sums[c] += double(dc) * e * (1 - t);
+        sums[3] += double(dc) * air[c] * (1 - t);
+        d_t += double(dc) * (clean[i * 3 + c] - air[c]);
+      }
+      if (!HitDepth(depth[i])) continue;
+      const float g_od = float(-d_t * t);
+      d_od[i] = g_od;
+      const PixelLookup p = Lookup(l, x, y, depth[i]);
+      if (!p.inside || !d_depth) continue;
+      float slope = 0;
+      for (int r = 0; r < 4; ++r) {
+        const float* tb = &ws.table[p.rays[r] * l.row()];
+        slope += p.w[r] * (tb[p.k + 1] - tb[p.k]);
+      }
+      d_depth[i] += g_od * slope / l.dz;
+    }
+  });
+  grads.airlight[0] = grads.airlight[1] = grads.airlight[2] = grads.log_exposure = 0;
+  for (int y = 0; y < height; ++y) {
+    for (int c = 0; c < 3; ++c) grads.airlight[c] += row_sums[size_t(y) * 4 + c];
+    grads.log_exposure += row_sums[size_t(y) * 4 + 3];
+  }
+
+  // 2. dL/d table: each lattice ray gathers from the pixels around it (fixed order).
+  ws.d_table.assign(l.num_rays() * l.row(), 0.f);
+  const int s = l.stride;
+  tbb::parallel_for(0, l.ny, [&](int b) {
+    for (int a = 0; a < l.nx; ++a) {
+      const size_t ray = size_t(b) * l.nx + a;
+      float* dt = &ws.d_table[ray * l.row()];
+      for (int y = std::max(0, (b - 1) * s + 1); y <= std::min(height - 1, (b + 1) * s - 1); ++y) {
+        for (int x = std::max(0, (a - 1) * s + 1); x <= std::min(width - 1, (a + 1) * s - 1); ++x) {
+          const size_t i = size_t(y) * width + x;
+          if (d_od[i] == 0.f) continue;
+          const PixelLookup p = Lookup(l, x, y, depth[i]);
+          for (int r = 0; r < 4; ++r) {
+            if (p.rays[r] != ray) continue;
+            const float g_r = d_od[i] * p.w[r];
+            dt[p.k] += g_r * (1 - p.f);
+            dt[p.k + 1] += g_r * p.f;
+          }
+        }
+      }
+    }
+  });
+
+  // 3. Through each ray's cumulative sum to its samples, then to the node densities, in
+  // fixed bands of lattice rows.
+  const size_t nodes = g.num_nodes();
+  const int bands = (l.ny + kBandLatticeRows - 1) / kBandLatticeRows;
+  ws.d_sigma_bands.assign(size_t(bands) * nodes, 0.0);
+  tbb::parallel_for(0, bands, [&](int band) {
+    double* d_sigma = &ws.d_sigma_bands[size_t(band) * nodes];
+    for (int b = band * kBandLatticeRows; b < std::min(l.ny, (band + 1) * kBandLatticeRows); ++b) {
+      for (int a = 0; a < l.nx; ++a) {
+        const float* dt = &ws.d_table[(size_t(b) * l.nx + a) * l.row()];
+        const Ray r = LatticeRay(camera, l, a, b);
+        const double step = double(l.dz) * r.length;
+        double tail = 0;  // sum of dt[k + 1 ..]: every later table entry includes sample k
+        for (int k = l.samples - 1; k >= 0; --k) {
+          tail += dt[k + 1];
+          if (tail == 0) continue;
+          const float sk = (float(k) + 0.5f) * l.dz;
+          const float x[3] = {r.origin[0] + sk * r.dir[0], r.origin[1] + sk * r.dir[1], r.origin[2] + sk * r.dir[2]};
+          int idx[8];
+          float w[8];
+          if (!Corners(g, x, idx, w)) continue;
+          const double d_sample = tail * step;
+          for (int c = 0; c < 8; ++c) d_sigma[idx[c]] += d_sample * w[c];
+        }
+      }
+    }
+  });
+
+  // 4. Node densities -> softplus arguments -> raw and drift.
+  grads.raw.assign(nodes, 0.0);
+  tbb::parallel_for(size_t(0), nodes, [&](size_t n) {
+    double sum = 0;
+    for (int band = 0; band < bands; ++band) sum += ws.d_sigma_bands[size_t(band) * nodes + n];
+    grads.raw[n] = sum * g.scale * Sigmoid(ws.pre[n]);
+  });
+  grads.drift.assign(v.drift.size(), 0.0);
+  if (!v.drift.empty()) {
+    ForEachDriftWeight(g.size, v.drift_size,
+                       [&](size_t node, size_t j, float w) { grads.drift[j] += grads.raw[node] * w; });
+  }
+}
+
+double MediumSmoothness(const MediumGrid& g, float weight, std::vector<double>& d_raw) {
+  if (weight <= 0) return 0;
+  const int n = g.size;
+  const double edges = 3.0 * n * n * (n - 1);
+  const double scale = weight / edges;
+  double sum = 0;
+  const size_t stride[3] = {1, size_t(n), size_t(n) * n};
+  for (int z = 0; z < n; ++z) {
+    for (int y = 0; y < n; ++y) {
+      for (int x = 0; x < n; ++x) {
+        const size_t i = (size_t(z) * n + y) * n + x;
+        const int coord[3] = {x, y, z};
+        for (int a = 0; a < 3; ++a) {
+          if (coord[a] + 1 >= n) continue;
+          const size_t j = i + stride[a];
+          const double d = double(g.raw[i]) - g.raw[j];
+          sum += d * d;
+          d_raw[i] += 2 * scale * d;
+          d_raw[j] -= 2 * scale * d;
+        }
+      }
+    }
+  }
+  return sum * scale;
+}
+
+double MediumDriftPenalty(const MediumView& v, float weight, std::vector<double>& d_drift) {
+  if (weight <= 0 || v.drift.empty()) return 0;
+  const double scale = weight / double(v.drift.size());
+  double sum = 0;
+  for (size_t i = 0; i < v.drift.size(); ++i) {
+    sum += double(v.drift[i]) * v.drift[i];
+    d_drift[i] += 2 * scale * v.drift[i];
+  }
+  return sum * scale;
+}
+
+MediumView MediumFile::ViewFor(const std::string& name) const {
+  for (size_t i = 0; i < view_names.size(); ++i) {
+    if (view_names[i] == name) return views[i];
+  }
+  return MediumView{};
+}
+
+void WriteMediumFile(const std::filesystem::path& path, const MediumFile& m) {
+  m.grid.Check();
+  BinaryWriter out;
+  for (char c : kMagic) out.Write<char>(c);
+  out.Write<int32_t>(m.grid.size);
+  for (float x : m.grid.origin) out.Write<float>(x);
+  for (float x : m.grid.extent) out.Write<float>(x);
+  out.Write<float>(m.grid.scale);
+  for (float x : m.grid.airlight) out.Write<float>(x);
+  out.WriteVector(m.grid.raw);
+  out.Write<uint64_t>(m.views.size());
+  for (size_t i = 0; i < m.views.size(); ++i) {
+    const MediumView& v = m.views[i];
+    out.WriteCString(m.view_names.at(i));
+    out.Write<float>(v.log_exposure);
+    out.Write<float>(v.mean_optical_depth);
+    out.Write<int32_t>(v.drift_size);
+    out.WriteVector(v.drift);
+  }
+  WriteFileAtomic(path, out.bytes());
+}
+
+MediumFile ReadMediumFile(const std::filesystem::path& path) { return ParseMediumFile(ReadFileToString(path), path); }
+
+MediumFile ParseMediumFile(std::string_view bytes, const std::filesystem::path& path) {
+  if (bytes.size() < 8 || std::memcmp(bytes.data(), kMagic, 8) != 0) {
+    throw FileError(path, "not a SmokeGS medium file (medium.bin of a --Train.branch medium model)");
+  }
+  BinaryReader in(bytes, path);
+  in.ReadBytes(8, "the magic");
+  MediumFile m;
+  m.grid.size = in.Read<int32_t>("the grid size");
+  for (float& x : m.grid.origin) x = in.Read<float>("the box origin");
+  for (float& x : m.grid.extent) x = in.Read<float>("the box extent");
+  m.grid.scale = in.Read<float>("the density scale");
+  for (float& x : m.grid.airlight) x = in.Read<float>("the airlight");
+  m.grid.raw = in.ReadVector<float>("the density grid");
+  try {
+    m.grid.Check();
+  } catch (const Error& e) {
+    throw FileError(path, e.what());
+  }
+  const uint64_t n = in.ReadCount(1 + 3 * 4 + 8, "the view count");
+  for (uint64_t i = 0; i < n; ++i) {
+    m.view_names.push_back(in.ReadCString("a view name"));
+    MediumView v;
+    v.log_exposure = in.Read<float>("a view exposure");
+    v.mean_optical_depth = in.Read<float>("a view's mean optical depth");
+    v.drift_size = in.Read<int32_t>("a drift grid size");
+    v.drift = in.ReadVector<float>("a drift grid");
+    const size_t d = size_t(std::max(v.drift_size, 0));
+    if (v.drift_size < 0 || v.drift_size > 32 || v.drift.size() != d * d * d) {
+      throw FileError(path, "drift grid of view " + m.view_names.back() + " is malformed");
+    }
+    const bool finite = std::isfinite(v.log_exposure) && std::isfinite(v.mean_optical_depth) &&
+                        std::all_of(v.drift.begin(), v.drift.end(), [](float x) { return std::isfinite(x); });
+    if (!finite) throw FileError(path, "medium of view " + m.view_names.back() + " is not finite");
+    m.views.push_back(std::move(v));
+  }
+  in.ExpectEnd();
+  return m;
+}
+
+MediumStats ComputeMediumStats(const MediumGrid& g) {
+  std::vector<float> sigma;
+  MediumNodeDensities(g, MediumView{}, sigma);
+  MediumStats s;
+  if (sigma.empty()) return s;
+  double sum = 0;
+  for (float x : sigma) sum += x;
+  s.mean_sigma = sum / double(sigma.size());
+  std::sort(sigma.begin(), sigma.end());
+  s.min_sigma = sigma.front();
+  s.max_sigma = sigma.back();
+  s.p50_sigma = sigma[sigma.size() / 2];
+  s.p95_sigma = sigma[size_t(0.95 * double(sigma.size() - 1))];
+  const double diag = std::sqrt(double(g.extent[0]) * g.extent[0] + double(g.extent[1]) * g.extent[1] +
+                                double(g.extent[2]) * g.extent[2]);
+  s.box_optical_depth = s.mean_sigma * diag;
+  return s;
+}
+
+}  // namespace smokegs::splat

@@ -1,0 +1,315 @@
+// The 3D smoke medium (issue 17): optical depth against closed forms, the composite's
+// analytic gradients against central differences, thread-count independence, and the
+// medium file's round trip and errors.
+#include <tbb/global_control.h>
+
+#include <cmath>
+#include <cstring>
+#include <functional>
+#include <random>
+#include <string>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "smokegs/io/error.h"
+#include "smokegs/io/file_util.h"
+#include "smokegs/splat/medium.h"
+#include "test_util.h"
+
+namespace smokegs::splat {
+namespace {
+
+Camera TestCamera(int w, int h) {
+  Camera c;
+  c.width = w;
+  c.height = h;
+  c.fx = c.fy = 0.9f * w;
+  c.cx = 0.5f * w;
+  c.cy = 0.5f * h;
+  // A slightly rotated camera at (0.1, -0.2, -1) looking down +z.
+  const float a = 0.1f, ca = std::cos(a), sa = std::sin(a);
+  const float R[9] = {ca, 0, -sa, 0, 1, 0, sa, 0, ca};
+  std::copy(std::begin(R), std::end(R), c.R);
+  const float centre[3] = {0.1f, -0.2f, -1.f};
+  for (int i = 0; i < 3; ++i) c.t[i] = -(R[3 * i] * centre[0] + R[3 * i + 1] * centre[1] + R[3 * i + 2] * centre[2]);
+  return c;
+}
+
+MediumGrid BoxGrid(int n, float raw_value) {
+  MediumGrid g;
+  g.size = n;
+  for (int i = 0; i < 3; ++i) {
+    g.origin[i] = -1.5f;
+    g.extent[i] = 3.f;
+  }
+  g.scale = 0.4f;
+  g.raw.assign(g.num_nodes(), raw_value);
+  return g;
+}
+
+struct Problem {
+  Camera camera = TestCamera(23, 17);
+  MediumGrid grid = BoxGrid(5, 0.f);
+  MediumView view;
+  MediumOptions options;
+  std::vector<float> clean, depth, r, s;  // r, s: random loss weights on composite / T
+  Problem() {
+    options.grid_size = 5;
+    options.drift_size = 3;
+    options.ray_samples = 12;
+    options.lattice_stride = 4;
+    std::mt19937_64 rng(11);
+    std::uniform_real_distribution<float> u(0.f, 1.f);
+    for (float& x : grid.raw) x = 2.f * u(rng) - 1.f;
+    grid.airlight[0] = 0.8f;
+    grid.airlight[1] = 0.7f;
+    grid.airlight[2] = 0.6f;
+    view = InitialMediumView(options);
+    for (float& x : view.drift) x = u(rng) - 0.5f;
+    view.log_exposure = 0.1f;
+    const size_t n = size_t(camera.width) * camera.height;
+    for (size_t i = 0; i < n * 3; ++i) {
+      clean.push_back(0.1f + 0.8f * u(rng));
+      r.push_back(u(rng) - 0.5f);
+    }
+    for (size_t i = 0; i < n; ++i) {
+      // Some pixels hit nothing (depth 0); a few lie beyond the box's far side.
+      depth.push_back(i % 17 == 3 ? 0.f : (i % 29 == 5 ? 9.f : 0.6f + 2.f * u(rng)));
+      s.push_back(u(rng) - 0.5f);
+    }
+  }
+  size_t pixels() const { return size_t(camera.width) * camera.height; }
+  double Loss() const {
+    MediumWorkspace ws;
+    std::vector<float> comp(pixels() * 3), t(pixels());
+    MediumCompositeForward(clean.data(), depth.data(), camera, grid, view, options, ws, comp.data(), t.data());
+    double l = 0;
+    for (size_t i = 0; i < comp.size(); ++i) l += double(r[i]) * comp[i];
+    for (size_t i = 0; i < t.size(); ++i) l += double(s[i]) * t[i];
+    return l;
+  }
+  void Gradients(std::vector<float>& d_clean, std::vector<float>& d_depth, MediumGrads& g) const {
+    MediumWorkspace ws;
+    std::vector<float> comp(pixels() * 3), t(pixels());
+    MediumCompositeForward(clean.data(), depth.data(), camera, grid, view, options, ws, comp.data(), t.data());
+    d_clean.assign(pixels() * 3, 0.f);
+    d_depth.assign(pixels(), 0.f);
+    MediumCompositeBackward(clean.data(), depth.data(), camera, grid, view, options, ws, t.data(), r.data(), s.data(),
+                            d_clean.data(), d_depth.data(), g);
+  }
+};
+
+double Central(const std::function<double()>& loss, float& x, float eps) {
+  const float keep = x;
+  x = keep + eps;
+  const double up = loss();
+  x = keep - eps;
+  const double down = loss();
+  x = keep;
+  return (up - down) / (2.0 * double(eps));
+}
+
+void ExpectGradNear(double analytic, double numeric, const std::string& what) {
+  EXPECT_NEAR(analytic, numeric, 3e-3 + 1e-2 * std::abs(numeric)) << what;
+}
+
+TEST(MediumOpticalDepth, HomogeneousMediumMatchesClosedForm) {
+  // Constant sigma inside a box that holds the whole ray: T = exp(-sigma z |d|) at every
+  // pixel, whatever the lattice stride (the table is exact for a constant field).
+  const Camera camera = TestCamera(20, 14);
+  MediumGrid grid = BoxGrid(4, 0.3f);
+  for (int i = 0; i < 3; ++i) {
+    grid.origin[i] = -10.f;
+    grid.extent[i] = 20.f;
+  }
+  const float sigma = grid.scale * std::log1p(std::exp(0.3f));
+  const size_t n = size_t(camera.width) * camera.height;
+  std::vector<float> clean(n * 3, 0.2f), depth(n), comp(n * 3), t(n);
+  for (size_t i = 0; i < n; ++i) depth[i] = 0.5f + 0.01f * float(i % 97);
+  // Stride 1 marches every pixel's own ray; stride 3 interpolates |d| bilinearly between
+  // lattice rays: a second-order error, < 1 % of the optical depth for this 20 px wide
+  // camera whose pixels span 3 degrees each (negligible at real focal lengths).
+  for (const auto& [stride, tolerance] : {std::pair{1, 1e-5f}, std::pair{3, 3e-3f}}) {
+    MediumOptions o;
+    o.grid_size = 4;
+    o.lattice_stride = stride;
+    o.ray_samples = 7;
+    MediumWorkspace ws;
+    MediumCompositeForward(clean.data(), depth.data(), camera, grid, MediumView{}, o, ws, comp.data(), t.data());
+    for (int y = 0; y < camera.height; ++y) {
+      for (int x = 0; x < camera.width; ++x) {
+        const size_t i = size_t(y) * camera.width + x;
+        const float dx = (x + 0.5f - camera.cx) / camera.fx, dy = (y + 0.5f - camera.cy) / camera.fy;
+        const float length = std::sqrt(dx * dx + dy * dy + 1.f);
+        EXPECT_NEAR(t[i], std::exp(-sigma * depth[i] * length), tolerance) << x << "," << y << " stride " << stride;
+        EXPECT_NEAR(comp[i * 3], 0.2f * t[i] + grid.airlight[0] * (1 - t[i]), 1e-6);
+      }
+    }
+  }
+}
+
+TEST(MediumOpticalDepth, NoSmokeOutsideTheBoxOrWhereNothingWasHit) {
+  const Camera camera = TestCamera(8, 8);
+  MediumGrid grid = BoxGrid(3, 1.f);  // the box is [-1.5, 1.5]^3; the camera sits at z = -1
+  MediumOptions o;
+  o.grid_size = 3;
+  o.lattice_stride = 1;
+  o.ray_samples = 400;
+  const size_t n = 64;
+  std::vector<float> clean(n * 3, 0.5f), near(n, 2.f), far(n, 40.f), none(n, 0.f), comp(n * 3), t_near(n), t_far(n),
+      t_none(n);
+  MediumWorkspace ws;
+  MediumCompositeForward(clean.data(), near.data(), camera, grid, MediumView{}, o, ws, comp.data(), t_near.data());
+  MediumCompositeForward(clean.data(), far.data(), camera, grid, MediumView{}, o, ws, comp.data(), t_far.data());
+  MediumCompositeForward(clean.data(), none.data(), camera, grid, MediumView{}, o, ws, comp.data(), t_none.data());
+  const float sigma = grid.scale * std::log1p(std::exp(1.f));
+  // The central pixels' rays leave the box after about 2.5 units of z: a surface at z = 40
+  // is seen through only that much smoke, and a pixel that hit nothing through none.
+  const size_t centre = 4 * 8 + 4;
+  EXPECT_NEAR(t_far[centre], std::exp(-sigma * 2.5f * 1.005f), 0.02f);
+  EXPECT_LT(t_far[centre], t_near[centre]);
+  for (float t : t_none) EXPECT_EQ(t, 1.f);
+}
+
+TEST(MediumCompositeGradients, MatchCentralDifferences) {
+  Problem p;
+  std::vector<float> d_clean, d_depth;
+  MediumGrads g;
+  p.Gradients(d_clean, d_depth, g);
+  const auto loss = [&] { return p.Loss(); };
+  ASSERT_EQ(g.raw.size(), p.grid.raw.size());
+  for (size_t i = 0; i < p.grid.raw.size(); ++i) {
+    ExpectGradNear(g.raw[i], Central(loss, p.grid.raw[i], 1e-2f), "raw node " + std::to_string(i));
+  }
+  ASSERT_EQ(g.drift.size(), p.view.drift.size());
+  for (size_t i = 0; i < p.view.drift.size(); ++i) {
+    ExpectGradNear(g.drift[i], Central(loss, p.view.drift[i], 1e-2f), "drift node " + std::to_string(i));
+  }
+  for (int c = 0; c < 3; ++c) {
+    ExpectGradNear(g.airlight[c], Central(loss, p.grid.airlight[c], 1e-2f), "airlight " + std::to_string(c));
+  }
+  ExpectGradNear(g.log_exposure, Central(loss, p.view.log_exposure, 1e-2f), "log exposure");
+  for (size_t i = 0; i < p.pixels(); i += 7) {
+    ExpectGradNear(d_clean[i * 3 + 1], Central(loss, p.clean[i * 3 + 1], 1e-2f), "clean " + std::to_string(i));
+  }
+  // Depth: the table is piecewise linear in z; differences stay inside one segment.
+  int checked = 0, nonzero = 0;
+  for (size_t i = 0; i < p.pixels(); i += 3) {
+    if (p.depth[i] == 0.f) {
+      EXPECT_EQ(d_depth[i], 0.f);
+      continue;
+    }
+    const double numeric = Central(loss, p.depth[i], 1e-4f);
+    const double coarse = Central(loss, p.depth[i], 3e-4f);
+    if (std::abs(numeric - coarse) > 1e-2 * std::abs(numeric) + 1e-4) continue;  // a segment boundary
+    ExpectGradNear(d_depth[i], numeric, "depth " + std::to_string(i));
+    ++checked;
+    nonzero += std::abs(d_depth[i]) > 1e-4f;
+  }
+  EXPECT_GT(checked, 50);
+  EXPECT_GT(nonzero, 30);
+}
+
+TEST(MediumCompositeGradients, IdenticalForAnyThreadCount) {
+  Problem p;
+  std::vector<float> clean1, depth1, clean2, depth2;
+  MediumGrads g1, g2;
+  {
+    tbb::global_control one(tbb::global_control::max_allowed_parallelism, 1);
+    p.Gradients(clean1, depth1, g1);
+  }
+  {
+    tbb::global_control two(tbb::global_control::max_allowed_parallelism, 2);
+    p.Gradients(clean2, depth2, g2);
+  }
+  EXPECT_EQ(clean1, clean2);
+  EXPECT_EQ(depth1, depth2);
+  EXPECT_EQ(g1.raw, g2.raw);
+  EXPECT_EQ(g1.drift, g2.drift);
+  EXPECT_EQ(g1.log_exposure, g2.log_exposure);
+}
+
+TEST(MediumRegularisers, GradientsMatchCentralDifferences) {
+  Problem p;
+  std::vector<double> d_raw(p.grid.raw.size(), 0.0), d_drift(p.view.drift.size(), 0.0), unused;
+  MediumSmoothness(p.grid, 0.3f, d_raw);
+  MediumDriftPenalty(p.view, 0.2f, d_drift);
+  const auto smooth = [&] {
+    std::vector<double> scratch(p.grid.raw.size(), 0.0);
+    return MediumSmoothness(p.grid, 0.3f, scratch);
+  };
+  const auto drift = [&] {
+    std::vector<double> scratch(p.view.drift.size(), 0.0);
+    return MediumDriftPenalty(p.view, 0.2f, scratch);
+  };
+  for (size_t i = 0; i < d_raw.size(); i += 5) {
+    EXPECT_NEAR(d_raw[i], Central(smooth, p.grid.raw[i], 1e-2f), 1e-5) << i;
+  }
+  for (size_t i = 0; i < d_drift.size(); ++i) {
+    EXPECT_NEAR(d_drift[i], Central(drift, p.view.drift[i], 1e-2f), 1e-5) << i;
+  }
+  MediumGrid flat = BoxGrid(4, 0.7f);
+  std::vector<double> d_flat(flat.raw.size(), 0.0);
+  EXPECT_EQ(MediumSmoothness(flat, 1.f, d_flat), 0.0);
+}
+
+TEST(MediumInitial, BoxHoldsCamerasAndPointsAndStartsAtTheRequestedOpticalDepth) {
+  const std::vector<Camera> cameras = {TestCamera(10, 10)};
+  std::vector<float> points;
+  for (int i = 0; i < 200; ++i) {
+    points.insert(points.end(), {0.01f * float(i % 20), 0.5f, 3.f + 0.001f * float(i)});
+  }
+  MediumOptions o;
+  o.grid_size = 8;
+  o.init_optical_depth = 0.5f;
+  const MediumGrid g = InitialMedium(cameras, points, o);
+  EXPECT_LE(g.origin[2], -1.f);                // the camera centre's z
+  EXPECT_GE(g.origin[2] + g.extent[2], 3.1f);  // the points' far end
+  const MediumStats s = ComputeMediumStats(g);
+  const float median_distance = std::sqrt(0.1f * 0.1f + 0.7f * 0.7f + 4.1f * 4.1f);
+  EXPECT_NEAR(s.mean_sigma * median_distance, 0.5, 0.05);
+  EXPECT_EQ(s.min_sigma, s.max_sigma);  // homogeneous start
+}
+
+TEST(MediumFileFormat, RoundTripsAndNamesTheFileOnBadInput) {
+  test::TempDir dir("smokegs_medium");
+  Problem p;
+  MediumFile m;
+  m.grid = p.grid;
+  m.view_names = {"a.png", "b.png"};
+  m.views = {p.view, InitialMediumView(p.options)};
+  m.views[0].mean_optical_depth = 0.7f;
+  WriteMediumFile(dir / "medium.bin", m);
+  const MediumFile back = ReadMediumFile(dir / "medium.bin");
+  EXPECT_EQ(back.grid.raw, m.grid.raw);
+  EXPECT_EQ(back.grid.scale, m.grid.scale);
+  EXPECT_EQ(back.view_names, m.view_names);
+  EXPECT_EQ(back.views[0].drift, m.views[0].drift);
+  EXPECT_EQ(back.views[0].log_exposure, m.views[0].log_exposure);
+  EXPECT_EQ(back.views[0].mean_optical_depth, 0.7f);
+  EXPECT_EQ(back.ViewFor("b.png").drift, m.views[1].drift);
+  EXPECT_TRUE(back.ViewFor("test.png").drift.empty());
+
+  const std::string bytes = ReadFileToString(dir / "medium.bin");
+  for (size_t cut : {size_t(4), size_t(30), bytes.size() / 2, bytes.size() - 1}) {
+    EXPECT_ERROR_CONTAINS(ParseMediumFile(std::string_view(bytes).substr(0, cut), dir / "medium.bin"), "medium.bin");
+  }
+  std::string nan_raw = bytes;
+  const float nan = std::nanf("");
+  std::memcpy(&nan_raw[8 + 4 + 4 * 10 + 8], &nan, 4);  // the first density node
+  EXPECT_ERROR_CONTAINS(ParseMediumFile(nan_raw, dir / "medium.bin"), "medium.bin", "not finite");
+  EXPECT_ERROR_CONTAINS(ParseMediumFile(bytes + "x", dir / "medium.bin"), "medium.bin", "trailing");
+}
+
+TEST(MediumOptionsCheck, NamesTheOption) {
+  MediumOptions o;
+  o.grid_size = 1;
+  EXPECT_ERROR_CONTAINS(o.Check(), "--Medium.grid_size");
+  o = MediumOptions{};
+  o.lattice_stride = 0;
+  EXPECT_ERROR_CONTAINS(o.Check(), "--Medium.lattice_stride");
+}
+
+}  // namespace
+}  // namespace smokegs::splat
