@@ -194,8 +194,8 @@ void MediumOptions::Check() const {
   for (float lr : {lr_density, lr_drift, lr_airlight, lr_exposure}) {
     if (!(lr >= 0 && std::isfinite(lr))) throw Error("--Medium.lr_* must be >= 0");
   }
-  if (!(smoothness_weight >= 0) || !(drift_weight >= 0)) {
-    throw Error("--Medium.smoothness_weight / drift_weight must be >= 0");
+  if (!(smoothness_weight >= 0) || !(drift_weight >= 0) || !(exposure_weight >= 0)) {
+    throw Error("--Medium.smoothness_weight / drift_weight / exposure_weight must be >= 0");
   }
 }
 

@@ -256,7 +256,17 @@ nlohmann::json LogLine(const StepStats& s, const TrainStepReport& report, double
                          {"eta_s", report.eta_s},
                          {"sh_degree", trainer.model().active_sh_degree}};
   if (!o.resolution.stages.empty()) line["downscale"] = s.downscale;
-  if (IsSmokeAware(o.branch)) {
+  if (UsesMedium(o.branch)) {
+    // The shared medium and the last step's view.
+    const MediumGrid& g = trainer.medium();
+    const MediumView& v = trainer.medium_views()[s.view];
+    line["medium"] = {{"view", s.view},
+                      {"airlight", {g.airlight[0], g.airlight[1], g.airlight[2]}},
+                      {"exposure", std::exp(v.log_exposure)},
+                      {"mean_optical_depth", v.mean_optical_depth},
+                      {"mean_transmission", s.mean_transmission},
+                      {"clean_prior", s.clean_prior}};
+  } else if (IsSmokeAware(o.branch)) {
     // The last step's smoke view: its parameters and loss terms.
     const SmokeViewParams& p = trainer.smoke_params()[s.view];
     line["smoke"] = {{"view", s.view},
@@ -322,7 +332,26 @@ nlohmann::json RunSummary(const TrainRunOptions& r, const Trainer& trainer, cons
   nlohmann::json test_names = nlohmann::json::array();
   for (const View& v : split.test) test_names.push_back(v.name);
   summary["test_view_names"] = test_names;
-  if (IsSmokeAware(o.branch)) {
+  if (UsesMedium(o.branch)) {
+    const MediumGrid& g = trainer.medium();
+    const MediumStats st = ComputeMediumStats(g);
+    nlohmann::json views = nlohmann::json::array();
+    for (size_t i = 0; i < split.train.size(); ++i) {
+      const MediumView& v = trainer.medium_views()[i];
+      views.push_back({{"name", split.train[i].name},
+                       {"exposure", std::exp(v.log_exposure)},
+                       {"mean_optical_depth", v.mean_optical_depth}});
+    }
+    summary["medium"] = {{"file", kMediumFileName},
+                         {"grid_size", g.size},
+                         {"box_origin", {g.origin[0], g.origin[1], g.origin[2]}},
+                         {"box_extent", {g.extent[0], g.extent[1], g.extent[2]}},
+                         {"airlight", {g.airlight[0], g.airlight[1], g.airlight[2]}},
+                         {"mean_sigma", st.mean_sigma},
+                         {"max_sigma", st.max_sigma},
+                         {"views", views}};
+    summary["branch"] = TrainBranchName(o.branch);
+  } else if (IsSmokeAware(o.branch)) {
     // Learned smoke per training view (the test renders are the clean model only).
     nlohmann::json smoke = nlohmann::json::array();
     for (size_t i = 0; i < split.train.size(); ++i) {
@@ -464,6 +493,11 @@ TrainRunResult RunTraining(const TrainRunOptions& r, const TrainProgress& progre
   }
 
   WritePly(out / "point_cloud.ply", trainer.model());
+  if (UsesMedium(o.branch)) {
+    MediumFile medium{trainer.medium(), {}, trainer.medium_views()};
+    for (const View& v : split.train) medium.view_names.push_back(v.name);
+    WriteMediumFile(out / kMediumFileName, medium);
+  }
   WriteFileAtomic(out / "cameras.json", CamerasJson(split.train).dump(1));
   nlohmann::json summary = RunSummary(r, trainer, split, extent, initial_gaussians, report.test_psnr);
   log.close();

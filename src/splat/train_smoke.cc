@@ -19,6 +19,9 @@ const std::vector<TrainBranchTraits>& TrainBranches() {
        "smoke-aware, ray-cast and sparse COLMAP depth"},
       {TrainBranch::kDepthEnsemble, "depth_ensemble", true, false, true, false, true, 0,
        "smoke-aware, depth prior, clean prior from a DCP ensemble"},
+      // Not a default donor: measured, not yet better than the per-view donors (README).
+      {TrainBranch::kMedium, "medium", true, false, false, false, false, 0,
+       "smoke-aware, one 3D smoke medium shared by all views", true, false},
   };
   return kTable;
 }
@@ -34,6 +37,14 @@ std::vector<std::string> DonorBranchNames() {
   std::vector<std::string> names;
   for (const TrainBranchTraits& t : TrainBranches()) {
     if (t.smoke_aware) names.push_back(t.name);
+  }
+  return names;
+}
+
+std::vector<std::string> DefaultDonorBranchNames() {
+  std::vector<std::string> names;
+  for (const TrainBranchTraits& t : TrainBranches()) {
+    if (t.smoke_aware && t.default_donor) names.push_back(t.name);
   }
   return names;
 }
@@ -55,6 +66,7 @@ bool UsesSpatialGrid(TrainBranch b) { return Traits(b).spatial_grid; }
 bool UsesDepthPrior(TrainBranch b) { return Traits(b).depth_prior; }
 bool UsesSparseDepth(TrainBranch b) { return Traits(b).sparse_depth; }
 bool UsesEnsemblePrior(TrainBranch b) { return Traits(b).ensemble_prior; }
+bool UsesMedium(TrainBranch b) { return Traits(b).medium; }
 int DefaultIterations(TrainBranch b) { return IsSmokeAware(b) ? 1000 : 30000; }
 uint64_t DefaultSeed(TrainBranch b) { return Traits(b).default_seed; }
 

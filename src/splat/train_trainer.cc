@@ -83,6 +83,7 @@ void TrainOptions::Check() const {
   }
   render.Check();
   smoke.Check();
+  if (UsesMedium(branch)) medium.Check();
   resolution.Check();
 }
 
@@ -174,6 +175,14 @@ Trainer::Trainer(GaussianModel model, std::vector<TrainView> views, const TrainO
     adam_offset_.assign(nviews, AdamState{});
     adam_airlight_.assign(nviews, AdamState{});
     adam_grid_.assign(nviews, AdamState{});
+  }
+  if (UsesMedium(options_.branch)) {
+    std::vector<Camera> cameras;
+    for (const TrainView& v : views_) cameras.push_back(v.camera);
+    medium_ = InitialMedium(cameras, model_.means, options_.medium);
+    medium_views_.assign(views_.size(), InitialMediumView(options_.medium));
+    adam_exposure_.assign(views_.size(), AdamState{});
+    adam_drift_.assign(views_.size(), AdamState{});
   }
   std::copy(std::begin(options_.background), std::end(options_.background), std::begin(options_.render.background));
   coarse_views_.resize(views_.size());
@@ -286,17 +295,42 @@ StepStats Trainer::Step() {
   return stats;
 }
 
+void Trainer::CompositeForward(int vi, const TrainView& view) {
+  const int width = view.camera.width, height = view.camera.height;
+  composite_.resize(size_t(width) * height * 3);
+  transmission_.resize(size_t(width) * height);
+  if (UsesMedium(options_.branch)) {
+    MediumCompositeForward(ctx_.rgb.data(), ctx_.depth.data(), view.camera, medium_, medium_views_[vi], options_.medium,
+                           medium_ws_, composite_.data(), transmission_.data());
+  } else {
+    SmokeCompositeForward(ctx_.rgb.data(), ctx_.depth.data(), width, height, smoke_[vi],
+                          options_.smoke.min_transmission, composite_.data(), transmission_.data());
+  }
+}
+
+void Trainer::CompositeBackward(int vi, const TrainView& view) {
+  const float* clean = ctx_.rgb.data();
+  const float* depth = ctx_.depth.data();
+  if (UsesMedium(options_.branch)) {
+    MediumCompositeBackward(clean, depth, view.camera, medium_, medium_views_[vi], options_.medium, medium_ws_,
+                            transmission_.data(), d_composite_.data(), d_transmission_.data(), d_rgb_.data(),
+                            d_depth_.data(), medium_grads_);
+    return;
+  }
+  const SmokeViewParams& sp = smoke_[vi];
+  SmokeCompositeBackward(clean, depth, view.camera.width, view.camera.height, sp, options_.smoke.min_transmission,
+                         d_composite_.data(), d_transmission_.data(), d_rgb_.data(), d_depth_.data(), smoke_grads_);
+  for (int c = 0; c < 3; ++c) smoke_grads_.airlight[c] += 2.0 * options_.smoke.airlight_reg * (sp.airlight[c] - 1);
+}
+
 void Trainer::SmokeLoss(int vi, const TrainView& view, StepStats& stats) {
   const SmokeOptions& so = options_.smoke;
-  SmokeViewParams& sp = smoke_[vi];
   const int width = view.camera.width, height = view.camera.height;
   const size_t npix = size_t(width) * height, nv = npix * 3;
   const float* clean = ctx_.rgb.data();
   const float* depth = ctx_.depth.data();
   const float* target = view.image.data.data();
-  composite_.resize(nv);
-  transmission_.resize(npix);
-  SmokeCompositeForward(clean, depth, width, height, sp, so.min_transmission, composite_.data(), transmission_.data());
+  CompositeForward(vi, view);
 
   // Photometric loss on the composite vs the smoky frame.
   const PhotometricLossTerms photometric =
@@ -329,7 +363,10 @@ void Trainer::SmokeLoss(int vi, const TrainView& view, StepStats& stats) {
   mean_t /= double(npix);
   stats.mean_transmission = mean_t;
   loss += so.transmission_reg * (1 - mean_t);
-  for (int c = 0; c < 3; ++c) loss += so.airlight_reg * double(sp.airlight[c] - 1) * (sp.airlight[c] - 1);
+  if (!UsesMedium(options_.branch)) {  // the medium's airlight has no pull toward white
+    const float* airlight = smoke_[vi].airlight;
+    for (int c = 0; c < 3; ++c) loss += so.airlight_reg * double(airlight[c] - 1) * (airlight[c] - 1);
+  }
 
   // Depth terms: L1 to metric depth maps on their valid pixels.
   d_depth_.assign(npix, 0.f);
@@ -361,17 +398,34 @@ void Trainer::SmokeLoss(int vi, const TrainView& view, StepStats& stats) {
   }
 
   // Through the composite to the clean render, the depth and the smoke parameters.
-  SmokeCompositeBackward(clean, depth, width, height, sp, so.min_transmission, d_composite_.data(),
-                         d_transmission_.data(), d_rgb_.data(), d_depth_.data(), smoke_grads_);
-  for (int c = 0; c < 3; ++c) smoke_grads_.airlight[c] += 2.0 * so.airlight_reg * (sp.airlight[c] - 1);
-
-  if (step_ < so.warmup) {  // step_ is the 0-based index of this step
-    stats.l1 = l1;
-    stats.ssim = ssim;
-    stats.loss = loss;
-    stats.psnr = PsnrFromMse(se / double(nv));
-    return;
+  CompositeBackward(vi, view);
+  if (UsesMedium(options_.branch)) {
+    const MediumOptions& mo = options_.medium;
+    loss += MediumSmoothness(medium_, mo.smoothness_weight, medium_grads_.raw);
+    loss += MediumDriftPenalty(medium_views_[vi], mo.drift_weight, medium_grads_.drift);
+    const float log_exposure = medium_views_[vi].log_exposure;
+    loss += mo.exposure_weight * double(log_exposure) * log_exposure;
+    medium_grads_.log_exposure += 2.0 * mo.exposure_weight * log_exposure;
+    double mean_od = 0;
+    for (float od : medium_ws_.optical_depth) mean_od += od;
+    medium_views_[vi].mean_optical_depth = float(mean_od / double(std::max<size_t>(npix, 1)));
   }
+
+  stats.l1 = l1;
+  stats.ssim = ssim;
+  stats.loss = loss;
+  stats.psnr = PsnrFromMse(se / double(nv));
+  if (step_ < so.warmup) return;  // step_ is the 0-based index of this step
+  if (UsesMedium(options_.branch)) {
+    StepMediumParameters(vi);
+  } else {
+    StepSmokeParameters(vi);
+  }
+}
+
+void Trainer::StepSmokeParameters(int vi) {
+  const SmokeOptions& so = options_.smoke;
+  SmokeViewParams& sp = smoke_[vi];
   AdamConfig cfg;
   cfg.eps = 1e-8f;  // these are O(1) scalars with O(1e-3) gradients: a torch-default eps
   float g_beta = float(smoke_grads_.beta), g_offset = float(smoke_grads_.offset);
@@ -387,11 +441,27 @@ void Trainer::SmokeLoss(int vi, const TrainView& view, StepStats& stats) {
     AdamStep(sp.grid.data(), grid_grad_.data(), grid_grad_.size(), so.lr_grid, adam_grid_[vi], cfg);
     for (float& m : sp.grid) m = std::clamp(m, 0.f, 2.f);
   }
+}
 
-  stats.l1 = l1;
-  stats.ssim = ssim;
-  stats.loss = loss;
-  stats.psnr = PsnrFromMse(se / double(nv));
+void Trainer::StepMediumParameters(int vi) {
+  const MediumOptions& mo = options_.medium;
+  MediumView& mv = medium_views_[vi];
+  AdamConfig cfg;
+  cfg.eps = 1e-8f;
+  // The shared grid sees one view per step: Adam's moments average its gradient over views.
+  medium_grad_.assign(medium_grads_.raw.begin(), medium_grads_.raw.end());
+  AdamStep(medium_.raw.data(), medium_grad_.data(), medium_grad_.size(), mo.lr_density, adam_density_, cfg);
+  float g_air[3];
+  for (int c = 0; c < 3; ++c) g_air[c] = float(medium_grads_.airlight[c]);
+  AdamStep(medium_.airlight, g_air, 3, mo.lr_airlight, adam_medium_airlight_, cfg);
+  for (float& a : medium_.airlight) a = std::clamp(a, 0.f, 1.f);
+  float g_exposure = float(medium_grads_.log_exposure);
+  AdamStep(&mv.log_exposure, &g_exposure, 1, mo.lr_exposure, adam_exposure_[vi], cfg);
+  mv.log_exposure = std::clamp(mv.log_exposure, -1.f, 1.f);
+  if (!mv.drift.empty()) {
+    medium_grad_.assign(medium_grads_.drift.begin(), medium_grads_.drift.end());
+    AdamStep(mv.drift.data(), medium_grad_.data(), medium_grad_.size(), mo.lr_drift, adam_drift_[vi], cfg);
+  }
 }
 
 namespace {
@@ -615,6 +685,77 @@ SmokeCheckpoint ParseSmokeCheckpoint(BinaryReader& in, TrainBranch run_branch, s
   }
   return s;
 }
+// Branch medium: the grid, the per-view parts and their Adam states (after the smoke).
+struct MediumCheckpoint {
+  MediumGrid grid;
+  std::vector<MediumView> views;
+  AdamState density, airlight;
+  std::vector<AdamState> exposure, drift;
+};
+
+void PutMedium(BinaryWriter& out, const MediumGrid& g, const std::vector<MediumView>& views, const AdamState& density,
+               const AdamState& airlight, const std::vector<AdamState>& exposure, const std::vector<AdamState>& drift) {
+  out.Write<int32_t>(g.size);
+  for (float x : g.origin) out.Write<float>(x);
+  for (float x : g.extent) out.Write<float>(x);
+  out.Write<float>(g.scale);
+  for (float x : g.airlight) out.Write<float>(x);
+  out.WriteVector(g.raw);
+  PutAdam(out, density);
+  PutAdam(out, airlight);
+  for (size_t v = 0; v < views.size(); ++v) {
+    out.Write<float>(views[v].log_exposure);
+    out.Write<float>(views[v].mean_optical_depth);
+    out.Write<int32_t>(views[v].drift_size);
+    out.WriteVector(views[v].drift);
+    PutAdam(out, exposure[v]);
+    PutAdam(out, drift[v]);
+  }
+}
+
+MediumCheckpoint ParseMediumCheckpoint(BinaryReader& in, const MediumOptions& options, size_t num_views) {
+  const std::filesystem::path& path = in.path();
+  MediumCheckpoint m;
+  MediumGrid& g = m.grid;
+  g.size = in.Read<int32_t>("the medium grid size");
+  for (float& x : g.origin) x = in.Read<float>("the medium box");
+  for (float& x : g.extent) x = in.Read<float>("the medium box");
+  g.scale = in.Read<float>("the medium density scale");
+  for (float& x : g.airlight) x = in.Read<float>("the medium airlight");
+  g.raw = in.ReadVector<float>("the medium grid");
+  try {
+    g.Check();
+  } catch (const Error& e) {
+    throw FileError(path, std::string("checkpoint ") + e.what());
+  }
+  if (g.size != options.grid_size) {
+    throw FileError(path, "checkpoint medium grid is " + std::to_string(g.size) + "^3, this run --Medium.grid_size " +
+                              std::to_string(options.grid_size));
+  }
+  GetAdam(in, m.density, g.raw.size(), "the medium grid");
+  GetAdam(in, m.airlight, 3, "the medium airlight");
+  m.views.resize(num_views);
+  m.exposure.resize(num_views);
+  m.drift.resize(num_views);
+  for (size_t v = 0; v < num_views; ++v) {
+    MediumView& mv = m.views[v];
+    mv.log_exposure = in.Read<float>("a medium exposure");
+    mv.mean_optical_depth = in.Read<float>("a medium optical depth");
+    mv.drift_size = in.Read<int32_t>("a medium drift size");
+    mv.drift = in.ReadVector<float>("a medium drift grid");
+    const size_t d = size_t(std::max(options.drift_size, 0));
+    if (mv.drift_size != options.drift_size || mv.drift.size() != d * d * d) {
+      throw FileError(path, "checkpoint medium drift of view " + std::to_string(v) +
+                                " disagrees with --Medium.drift_size " + std::to_string(options.drift_size));
+    }
+    if (!std::isfinite(mv.log_exposure) || !std::isfinite(mv.mean_optical_depth) || !AllFinite(mv.drift)) {
+      throw FileError(path, "checkpoint medium of view " + std::to_string(v) + " is not finite");
+    }
+    GetAdam(in, m.exposure[v], 1, "the exposure of view " + std::to_string(v));
+    GetAdam(in, m.drift[v], mv.drift.size(), "the medium drift of view " + std::to_string(v));
+  }
+  return m;
+}
 }  // namespace
 
 void Trainer::SaveCheckpoint(const std::filesystem::path& path) const {
@@ -653,6 +794,9 @@ void Trainer::SaveCheckpoint(const std::filesystem::path& path) const {
       for (const AdamState* s : {&adam_beta_[v], &adam_offset_[v], &adam_airlight_[v], &adam_grid_[v]})
         PutAdam(out, *s);
     }
+  }
+  if (UsesMedium(options_.branch)) {
+    PutMedium(out, medium_, medium_views_, adam_density_, adam_medium_airlight_, adam_exposure_, adam_drift_);
   }
   WriteFileAtomic(path, out.bytes());
 }
@@ -725,6 +869,8 @@ void Trainer::ParseCheckpoint(std::string_view bytes, const std::filesystem::pat
   }
   SmokeCheckpoint smoke;
   if (IsSmokeAware(options_.branch)) smoke = ParseSmokeCheckpoint(in, options_.branch, smoke_.size());
+  MediumCheckpoint medium;
+  if (UsesMedium(options_.branch)) medium = ParseMediumCheckpoint(in, options_.medium, views_.size());
   if (in.remaining() != 0) {
     throw FileError(path,
                     "checkpoint has trailing data (smoke parameters of a donor branch?); "
@@ -745,6 +891,14 @@ void Trainer::ParseCheckpoint(std::string_view bytes, const std::filesystem::pat
     adam_offset_ = std::move(smoke.offset);
     adam_airlight_ = std::move(smoke.airlight);
     adam_grid_ = std::move(smoke.grid);
+  }
+  if (UsesMedium(options_.branch)) {
+    medium_ = std::move(medium.grid);
+    medium_views_ = std::move(medium.views);
+    adam_density_ = std::move(medium.density);
+    adam_medium_airlight_ = std::move(medium.airlight);
+    adam_exposure_ = std::move(medium.exposure);
+    adam_drift_ = std::move(medium.drift);
   }
 }
 

@@ -111,7 +111,7 @@ TEST(SmokeComposite, AnalyticGradientsMatchFiniteDifferences) {
 }
 
 TEST(SmokeComposite, BranchNames) {
-  for (const char* name : {"source", "ensemble_spatial", "depth_prior", "dual_depth", "depth_ensemble"}) {
+  for (const char* name : {"source", "ensemble_spatial", "depth_prior", "dual_depth", "depth_ensemble", "medium"}) {
     EXPECT_EQ(TrainBranchName(ParseTrainBranch(name)), name);
   }
   EXPECT_THROW(ParseTrainBranch("vggt"), Error);
@@ -121,7 +121,10 @@ TEST(SmokeComposite, BranchNames) {
 
 TEST(SmokeComposite, OneBranchTableDrivesTheTraits) {
   const std::vector<std::string> donors = DonorBranchNames();
-  EXPECT_EQ(donors, (std::vector<std::string>{"ensemble_spatial", "depth_prior", "dual_depth", "depth_ensemble"}));
+  EXPECT_EQ(donors,
+            (std::vector<std::string>{"ensemble_spatial", "depth_prior", "dual_depth", "depth_ensemble", "medium"}));
+  EXPECT_EQ(DefaultDonorBranchNames(),
+            (std::vector<std::string>{"ensemble_spatial", "depth_prior", "dual_depth", "depth_ensemble"}));
   std::set<std::string> names;
   for (const TrainBranchTraits& t : TrainBranches()) {
     EXPECT_TRUE(names.insert(t.name).second) << t.name;  // unique
@@ -129,6 +132,8 @@ TEST(SmokeComposite, OneBranchTableDrivesTheTraits) {
     EXPECT_EQ(UsesDepthPrior(t.branch), t.depth_prior);
     EXPECT_EQ(UsesSparseDepth(t.branch), t.sparse_depth);
     EXPECT_EQ(UsesEnsemblePrior(t.branch), t.ensemble_prior);
+    EXPECT_EQ(UsesMedium(t.branch), t.medium);
+    EXPECT_TRUE(!t.medium || t.smoke_aware) << t.name;
     EXPECT_FALSE(std::string(t.summary).empty());
     if (t.sparse_depth) EXPECT_TRUE(t.depth_prior) << t.name;  // dual_depth adds to the ray-cast prior
   }

@@ -45,13 +45,13 @@ struct PipelineOptions {
   std::string workspace_path;
   PoseSource poses = PoseSource::kGiven;
   RefineMode refine = RefineMode::kAuto;
-  std::vector<std::string> donors = splat::DonorBranchNames();  // every donor of the branch table
-  std::vector<std::string> baselines;                           // vanilla (+ oracle when clean frames exist), oracle
-  int iterations = 5000;                                        // source model and baselines (the method's 5,000)
-  int donor_iterations = 1000;                                  // each donor (the authors' donor recipe)
-  std::string lpips_model;                                      // ONNX for LPIPS in the evaluation (empty: LPIPS null)
-  std::string from_stage;                                       // restart point (that stage and every later one rerun)
-  int checkpoint_every = 250;                                   // trainers' checkpoint period (resume granularity)
+  std::vector<std::string> donors = splat::DefaultDonorBranchNames();  // the branch table's default donors
+  std::vector<std::string> baselines;  // vanilla (+ oracle when clean frames exist), oracle
+  int iterations = 5000;               // source model and baselines (the method's 5,000)
+  int donor_iterations = 1000;         // each donor (the authors' donor recipe)
+  std::string lpips_model;             // ONNX for LPIPS in the evaluation (empty: LPIPS null)
+  std::string from_stage;              // restart point (that stage and every later one rerun)
+  int checkpoint_every = 250;          // trainers' checkpoint period (resume granularity)
   int holdout_every = 0;  // > 0: every N-th training frame left out of training, re-smoked and scored (holdout.h)
   // Stage options by section ("Train" -> {"--Train.seed", "3", ...}).
   std::map<std::string, std::vector<std::string>> pass_through;

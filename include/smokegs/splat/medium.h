@@ -47,7 +47,10 @@ struct MediumOptions {
   float lr_exposure = 1e-2f;
   float smoothness_weight = 1e-2f;  // * mean over grid edges of (raw_i - raw_j)^2
   float drift_weight = 1e-2f;       // * mean of drift^2 (drift regularised toward zero)
-  void Check() const;               // throws smokegs::Error naming the option
+  // * log_exposure^2: A and the exposures only appear as products, this fixes the gauge
+  // (exposures near 1, A the scene's airlight).
+  float exposure_weight = 1e-2f;
+  void Check() const;  // throws smokegs::Error naming the option
 };
 
 // The scene's medium: density grid, its box and the airlight.

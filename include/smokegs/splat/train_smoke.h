@@ -29,23 +29,27 @@ enum class TrainBranch {
   kDepthPrior,       // smoke-aware + L1 to a ray-cast depth prior
   kDualDepth,        // smoke-aware + ray-cast and sparse (COLMAP) depth
   kDepthEnsemble,    // smoke-aware + depth prior, clean prior from a DCP ensemble
+  kMedium,           // one 3D smoke medium shared by all views (medium.h), not a per-view model
 };
 // The one table of branches and their traits: the trainer, the pipeline and the help
 // texts all read it, so a new donor is one row here (plus its loss terms).
 struct TrainBranchTraits {
   TrainBranch branch;
   const char* name;
-  bool smoke_aware;       // trains on the smoky frames through a learned smoke composite
-  bool spatial_grid;      // per-view transmission grid
-  bool depth_prior;       // L1 to the ray-cast depth prior (the pipeline's priors stage)
-  bool sparse_depth;      // L1 to sparse COLMAP depth
-  bool ensemble_prior;    // clean prior: geometric mean of DCP variants (patch 7 / 15 / 31)
-  uint64_t default_seed;  // a second seed keeps dual_depth from repeating depth_prior
-  const char* summary;    // for help texts and the report
+  bool smoke_aware;           // trains on the smoky frames through a learned smoke composite
+  bool spatial_grid;          // per-view transmission grid
+  bool depth_prior;           // L1 to the ray-cast depth prior (the pipeline's priors stage)
+  bool sparse_depth;          // L1 to sparse COLMAP depth
+  bool ensemble_prior;        // clean prior: geometric mean of DCP variants (patch 7 / 15 / 31)
+  uint64_t default_seed;      // a second seed keeps dual_depth from repeating depth_prior
+  const char* summary;        // for help texts and the report
+  bool medium = false;        // the smoke composite is the 3D medium's (medium.h)
+  bool default_donor = true;  // in the pipeline's default donor list
 };
 const std::vector<TrainBranchTraits>& TrainBranches();  // source first, then the donors
 const TrainBranchTraits& Traits(TrainBranch branch);
-std::vector<std::string> DonorBranchNames();  // every smoke-aware branch, in table order
+std::vector<std::string> DonorBranchNames();         // every smoke-aware branch, in table order
+std::vector<std::string> DefaultDonorBranchNames();  // those of them the pipeline trains by default
 
 const EnumTable<TrainBranch>& TrainBranchTable();       // the branches' names, from the table above
 TrainBranch ParseTrainBranch(const std::string& name);  // throws smokegs::Error
@@ -57,6 +61,7 @@ bool UsesSparseDepth(TrainBranch branch);    // dual_depth
 int DefaultIterations(TrainBranch branch);   // 30000 source, 1000 donors
 uint64_t DefaultSeed(TrainBranch branch);    // 0, except dual_depth: 1 (a second seed)
 bool UsesEnsemblePrior(TrainBranch branch);  // depth_ensemble
+bool UsesMedium(TrainBranch branch);         // medium
 
 // `--Smoke.*` options (weights are of mean-per-element terms).
 struct SmokeOptions {

@@ -17,6 +17,7 @@
 
 #include "smokegs/io/image.h"
 #include "smokegs/splat/adam.h"
+#include "smokegs/splat/medium.h"
 #include "smokegs/splat/rasterizer.h"
 #include "smokegs/splat/ssim.h"
 #include "smokegs/splat/train_model.h"
@@ -64,7 +65,8 @@ struct TrainOptions {
   // render and needs TrainView::pseudo_clean (unless smoke.clean_prior_weight is 0) and,
   // for the depth branches, TrainView::depth_prior / sparse_depth.
   TrainBranch branch = TrainBranch::kSource;
-  SmokeOptions smoke;
+  SmokeOptions smoke;    // the per-view smoke (and, for medium, the clean prior, warmup and airlight_reg)
+  MediumOptions medium;  // branch medium: the shared 3D medium (medium.h)
   void Check() const;
 };
 
@@ -114,6 +116,9 @@ class Trainer {
   float scene_extent() const { return extent_; }
   // Learned per-view smoke parameters (donor branches; empty for source).
   const std::vector<SmokeViewParams>& smoke_params() const { return smoke_; }
+  // Branch medium: the scene's medium and each training view's part (empty otherwise).
+  const MediumGrid& medium() const { return medium_; }
+  const std::vector<MediumView>& medium_views() const { return medium_views_; }
   // Everything needed for an exact resume; written atomically. Throws smokegs::Error
   // (writing nothing) when a parameter is no longer finite: a diverged run must not
   // replace the last good checkpoint.
@@ -134,6 +139,12 @@ class Trainer {
   // Donor loss: fills d_rgb_ / d_depth_ from the composite of ctx_ and steps the view's
   // smoke parameters.
   void SmokeLoss(int vi, const TrainView& view, StepStats& stats);
+  // The smoke composite of the per-view model or of the medium: fills composite_ and
+  // transmission_ (Forward), then d_rgb_ / d_depth_ and the smoke gradients (Backward).
+  void CompositeForward(int vi, const TrainView& view);
+  void CompositeBackward(int vi, const TrainView& view);
+  void StepSmokeParameters(int vi);
+  void StepMediumParameters(int vi);
   // View vi at 1/factor of its size (factor 1: views_[vi]).
   const TrainView& ViewAtScale(int vi, int factor) const;
 
@@ -167,6 +178,14 @@ class Trainer {
   std::vector<AdamState> adam_beta_, adam_offset_, adam_airlight_, adam_grid_;
   std::vector<float> composite_, transmission_, d_composite_, d_transmission_, d_depth_, grid_grad_;
   SmokeViewGrads smoke_grads_;
+  // medium state: the grid, per-view parts and their Adam moments
+  MediumGrid medium_;
+  std::vector<MediumView> medium_views_;
+  AdamState adam_density_, adam_medium_airlight_;
+  std::vector<AdamState> adam_exposure_, adam_drift_;
+  MediumWorkspace medium_ws_;
+  MediumGrads medium_grads_;
+  std::vector<float> medium_grad_;  // float copy for Adam
 };
 
 // Renders `model` (at its active SH degree) for one camera.

@@ -7,6 +7,8 @@
 // smoke-aware donors train on the raw smoky frames through a learned per-view smoke
 // composite, with a clean prior from --Train.pseudo_clean_path and depth priors from
 // --Train.depth_prior_path / --Train.sparse_depth_path (the `depth_prior` command's output).
+// --Train.branch medium fits one 3D smoke medium for all views instead (--Medium.*,
+// include/smokegs/splat/medium.h) and writes it beside the model as OUT/medium.bin.
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -194,6 +196,30 @@ void AddSmokeOptions(OptionManager& options, TrainArgs& a) {
                      "dual_depth: weight of L1(depth, sparse depth)");
 }
 
+void AddMediumOptions(OptionManager& options, TrainArgs& a) {
+  splat::MediumOptions& m = a.run.train.medium;
+  options.AddDefault("Medium.grid_size", &m.grid_size, "branch medium: nodes per side of the 3D density grid");
+  options.AddDefault("Medium.drift_size", &m.drift_size,
+                     "nodes per side of each view's drift correction of the density (0: no drift)");
+  options.AddDefault("Medium.ray_samples", &m.ray_samples, "depth samples of each marched ray");
+  options.AddDefault("Medium.lattice_stride", &m.lattice_stride,
+                     "pixels between marched rays (each pixel interpolates the four around it)");
+  options.AddDefault("Medium.init_optical_depth", &m.init_optical_depth,
+                     "initial optical depth at the median camera-to-point distance (homogeneous start)");
+  options.AddDefault("Medium.init_airlight", &m.init_airlight, "initial airlight A of the scene, all channels");
+  options.AddDefault("Medium.box_padding", &m.box_padding,
+                     "the medium's box: cameras + points (1st-99th percentile), padded by this fraction");
+  options.AddDefault("Medium.lr_density", &m.lr_density, "");
+  options.AddDefault("Medium.lr_drift", &m.lr_drift, "");
+  options.AddDefault("Medium.lr_airlight", &m.lr_airlight, "");
+  options.AddDefault("Medium.lr_exposure", &m.lr_exposure, "per-view airlight exposure (log)");
+  options.AddDefault("Medium.smoothness_weight", &m.smoothness_weight,
+                     "weight of the mean squared difference of neighbouring density nodes");
+  options.AddDefault("Medium.drift_weight", &m.drift_weight, "weight of the mean squared drift");
+  options.AddDefault("Medium.exposure_weight", &m.exposure_weight,
+                     "weight of log(exposure)^2 (fixes the airlight / exposure gauge)");
+}
+
 // The parsed values -> the run's options (branch defaults, derived schedule, lists).
 void FinishOptions(const OptionManager& options, TrainArgs& a) {
   TrainOptions& o = a.run.train;
@@ -224,6 +250,7 @@ int RunTrain(int argc, char** argv) {
   AddTrainOptions(options, a);
   AddResolutionOptions(options, a);
   AddSmokeOptions(options, a);
+  AddMediumOptions(options, a);
   if (HandleHelp(options, argc, argv)) return 0;
   FinishOptions(options, a);
 

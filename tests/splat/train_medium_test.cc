@@ -1,0 +1,224 @@
+// The trainer's medium branch (issue 17): a tiny scene behind a known 3D medium (thicker
+// on one side), trained through the medium composite; exact resume; checkpoint errors.
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <random>
+#include <string>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "known_gaussians.h"
+#include "smokegs/io/error.h"
+#include "smokegs/splat/medium.h"
+#include "smokegs/splat/train_trainer.h"
+#include "test_util.h"
+
+namespace smokegs::splat {
+namespace {
+
+// Coloured Gaussians in front of an opaque backdrop at z = 1 (every pixel has a depth).
+GaussianModel Truth() {
+  std::mt19937_64 rng(11);
+  GaussianModel m = KnownGaussians(rng);
+  std::uniform_real_distribution<float> u(-1.f, 1.f);
+  for (int gy = 0; gy < 11; ++gy) {
+    for (int gx = 0; gx < 14; ++gx) {
+      const size_t i = m.size();
+      m.Resize(i + 1);
+      m.means[i * 3 + 0] = -2.6f + 0.4f * gx;
+      m.means[i * 3 + 1] = -2.0f + 0.4f * gy;
+      m.means[i * 3 + 2] = 1.0f;
+      m.log_scales[i * 3 + 0] = m.log_scales[i * 3 + 1] = std::log(0.3f);
+      m.log_scales[i * 3 + 2] = std::log(0.02f);
+      m.quats[i * 4 + 0] = 1.f;
+      m.quats[i * 4 + 1] = m.quats[i * 4 + 2] = m.quats[i * 4 + 3] = 0.f;
+      m.opacity_logits[i] = 4.f;
+      for (int c = 0; c < 3; ++c) m.sh[i * 3 + c] = 0.6f * u(rng);
+    }
+  }
+  return m;
+}
+
+GaussianModel Initial() {
+  const float lo[3] = {-2.6f, -2.f, -0.3f}, hi[3] = {2.6f, 2.f, 1.f};
+  return RandomModel(200, lo, hi, 1, 5);
+}
+
+struct MediumScene {
+  std::vector<TrainView> views;
+  std::vector<RgbImage> clean;
+  MediumGrid truth;
+};
+
+Camera ViewCamera(int k) {
+  Camera c;
+  c.width = 32;
+  c.height = 24;
+  c.fx = c.fy = 30.f;
+  c.cx = 16.f;
+  c.cy = 12.f;
+  c.t[0] = 0.12f * (k % 3) - 0.12f;
+  c.t[1] = 0.1f * (k / 3) - 0.05f;
+  c.t[2] = 3.f + 0.4f * (k % 2);
+  return c;
+}
+
+// The true medium: over the cameras and the scene, thicker towards +x (optical depth to
+// the backdrop from about 0.3 on the left to 1.2 on the right), warm airlight.
+MediumGrid TrueMedium() {
+  MediumGrid g;
+  g.size = 8;
+  const float origin[3] = {-3.f, -2.5f, -4.f}, extent[3] = {6.f, 5.f, 5.5f};
+  std::copy(origin, origin + 3, g.origin);
+  std::copy(extent, extent + 3, g.extent);
+  g.scale = 0.2f;
+  const float air[3] = {0.85f, 0.78f, 0.7f};
+  std::copy(air, air + 3, g.airlight);
+  for (int z = 0; z < 8; ++z)
+    for (int y = 0; y < 8; ++y)
+      for (int x = 0; x < 8; ++x) g.raw.push_back(-1.f + 0.4f * x);
+  return g;
+}
+
+MediumScene MakeMediumScene(const float background[3]) {
+  const GaussianModel truth = Truth();
+  MediumScene scene;
+  scene.truth = TrueMedium();
+  RasterContext ctx;
+  RenderOptions ro;
+  std::copy(background, background + 3, ro.background);
+  MediumOptions mo;
+  mo.grid_size = 8;
+  mo.drift_size = 0;
+  mo.lattice_stride = 1;
+  mo.ray_samples = 64;
+  MediumWorkspace ws;
+  std::mt19937_64 rng(3);
+  std::normal_distribution<float> noise;
+  for (int k = 0; k < 6; ++k) {
+    TrainView v;
+    v.name = std::string(1, char('a' + k));
+    v.camera = ViewCamera(k);
+    RenderModel(truth, v.camera, ro, ctx);
+    RgbImage clean(32, 24);
+    clean.data = ctx.rgb;
+    v.image = RgbImage(32, 24);
+    std::vector<float> t(32 * 24);
+    MediumCompositeForward(ctx.rgb.data(), ctx.depth.data(), v.camera, scene.truth, MediumView{}, mo, ws,
+                           v.image.data.data(), t.data());
+    v.pseudo_clean = RgbImage(32, 24);
+    for (size_t i = 0; i < clean.data.size(); ++i) {
+      v.pseudo_clean.data[i] = std::clamp(0.9f * clean.data[i] + 0.05f + 0.05f * noise(rng), 0.f, 1.f);
+    }
+    scene.clean.push_back(std::move(clean));
+    scene.views.push_back(std::move(v));
+  }
+  return scene;
+}
+
+TrainOptions MediumTinyOptions(TrainBranch branch, int iterations) {
+  TrainOptions o;
+  o.branch = branch;
+  o.iterations = iterations;
+  o.densify = false;
+  o.lr_means = 1.6e-3f;
+  o.lr_means_final = 1.6e-5f;
+  o.sh_increase_every = 100;
+  o.medium.grid_size = 8;
+  o.medium.drift_size = 2;
+  o.medium.lattice_stride = 2;
+  o.medium.ray_samples = 32;
+  o.medium.lr_density = 0.05f;
+  o.medium.lr_airlight = 0.02f;
+  return o;
+}
+
+double CleanPsnr(const Trainer& t, const MediumScene& scene) {
+  RasterContext ctx;
+  double sum = 0;
+  for (size_t k = 0; k < scene.views.size(); ++k) {
+    RenderModel(t.model(), scene.views[k].camera, t.options().render, ctx);
+    sum += Psnr(ctx.rgb.data(), scene.clean[k]);
+  }
+  return sum / scene.views.size();
+}
+
+TEST(MediumTrainer, LearnsTheMediumAndBeatsTheSourceOnSmokyFrames) {
+  const int iterations = 600;
+  TrainOptions o = MediumTinyOptions(TrainBranch::kMedium, iterations);
+  const MediumScene scene = MakeMediumScene(o.background);
+  Trainer medium(Initial(), scene.views, o, 1.f);
+  StepStats last;
+  for (int i = 0; i < iterations; ++i) last = medium.Step();
+  Trainer source(Initial(), scene.views, MediumTinyOptions(TrainBranch::kSource, iterations), 1.f);
+  for (int i = 0; i < iterations; ++i) source.Step();
+  const double medium_psnr = CleanPsnr(medium, scene), source_psnr = CleanPsnr(source, scene);
+
+  // The learned density should rise towards +x like the truth's: compare the mean node
+  // density of the box's right and left halves (the learned box differs from the truth's,
+  // so compare within the learned grid).
+  const MediumGrid& g = medium.medium();
+  std::vector<float> sigma;
+  MediumNodeDensities(g, MediumView{}, sigma);
+  double left = 0, right = 0;
+  for (int z = 0; z < g.size; ++z)
+    for (int y = 0; y < g.size; ++y)
+      for (int x = 0; x < g.size; ++x) (x < g.size / 2 ? left : right) += sigma[(size_t(z) * g.size + y) * g.size + x];
+  std::printf("medium: clean PSNR %.2f dB (source on smoky frames %.2f), composite PSNR %.2f, A %.3f %.3f %.3f "
+              "(true 0.85 0.78 0.70), density right/left %.2f\n",
+              medium_psnr, source_psnr, last.psnr, g.airlight[0], g.airlight[1], g.airlight[2], right / left);
+  EXPECT_GT(medium_psnr, source_psnr + 5.0);
+  EXPECT_GT(last.psnr, 28.0);
+  EXPECT_GT(right, 1.2 * left);
+  // The airlight the frames show is A * exposure (their gauge is fixed by the exposure prior).
+  double exposure = 0;
+  for (const MediumView& v : medium.medium_views()) exposure += std::exp(v.log_exposure) / scene.views.size();
+  std::printf("medium: mean exposure %.3f, effective airlight %.3f %.3f %.3f\n", exposure, g.airlight[0] * exposure,
+              g.airlight[1] * exposure, g.airlight[2] * exposure);
+  // Measured: about 0.15 too bright in every channel, with a thinner medium to match (a
+  // brighter veil of lower opacity looks alike; the biased pseudo-clean prior tips it).
+  EXPECT_NEAR(g.airlight[0] * exposure, 0.85, 0.2);
+  EXPECT_NEAR(g.airlight[2] * exposure, 0.70, 0.2);
+  EXPECT_GT(g.airlight[0], g.airlight[2] + 0.05f);  // warm
+  for (const MediumView& v : medium.medium_views()) EXPECT_GT(v.mean_optical_depth, 0.f);
+}
+
+TEST(MediumTrainer, ResumesBitIdenticallyAndRefusesOtherCheckpoints) {
+  TrainOptions o = MediumTinyOptions(TrainBranch::kMedium, 50);
+  o.smoke.warmup = 15;  // the medium learns before and after the checkpoint
+  const MediumScene scene = MakeMediumScene(o.background);
+  Trainer straight(Initial(), scene.views, o, 1.f);
+  for (int i = 0; i < o.iterations; ++i) straight.Step();
+  test::TempDir dir;
+  {
+    Trainer first(Initial(), scene.views, o, 1.f);
+    for (int i = 0; i < 30; ++i) first.Step();
+    first.SaveCheckpoint(dir / "ckpt.bin");
+  }
+  Trainer resumed(Initial(), scene.views, o, 1.f);
+  resumed.LoadCheckpoint(dir / "ckpt.bin");
+  while (resumed.step() < o.iterations) resumed.Step();
+  EXPECT_EQ(straight.model().means, resumed.model().means);
+  EXPECT_EQ(straight.model().sh, resumed.model().sh);
+  EXPECT_EQ(straight.medium().raw, resumed.medium().raw);
+  EXPECT_NE(straight.medium().raw, std::vector<float>(straight.medium().raw.size(), 0.f)) << "the grid did not learn";
+  for (int c = 0; c < 3; ++c) EXPECT_EQ(straight.medium().airlight[c], resumed.medium().airlight[c]);
+  for (size_t k = 0; k < scene.views.size(); ++k) {
+    EXPECT_EQ(straight.medium_views()[k].drift, resumed.medium_views()[k].drift);
+    EXPECT_EQ(straight.medium_views()[k].log_exposure, resumed.medium_views()[k].log_exposure);
+  }
+
+  TrainOptions other = o;
+  other.branch = TrainBranch::kEnsembleSpatial;
+  Trainer spatial(Initial(), scene.views, other, 1.f);
+  EXPECT_ERROR_CONTAINS(spatial.LoadCheckpoint(dir / "ckpt.bin"), "ckpt.bin", "medium");
+  TrainOptions bigger = o;
+  bigger.medium.grid_size = 12;
+  Trainer wrong_grid(Initial(), scene.views, bigger, 1.f);
+  EXPECT_ERROR_CONTAINS(wrong_grid.LoadCheckpoint(dir / "ckpt.bin"), "ckpt.bin", "--Medium.grid_size");
+}
+
+}  // namespace
+}  // namespace smokegs::splat
