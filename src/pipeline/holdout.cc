@@ -11,6 +11,7 @@
 #include "smokegs/io/layout.h"
 #include "smokegs/io/scene.h"
 #include "smokegs/io/view_names.h"
+#include "smokegs/splat/medium.h"
 #include "smokegs/splat/train_smoke.h"
 
 namespace smokegs::pipeline {
@@ -29,7 +30,12 @@ json EvaluateDonor(const HoldoutDonor& donor, const std::map<std::string, View>&
                    const std::map<std::string, fs::path>& smoky, const fs::path& smoky_dir, const fs::path& out_dir) {
   const fs::path options_path = donor.model_dir / "options.json";
   const json options = ReadJsonFile(options_path);
-  if (!options.contains("smoke")) throw FileError(options_path, "has no learned smoke (not a smoke-aware donor)");
+  // A medium model predicts the held-out frame's smoke itself: its render of the frame's
+  // camera (smoky/) is the re-smoked frame (the 3D medium, no drift, exposure 1).
+  const bool medium = fs::exists(donor.model_dir / splat::kMediumFileName);
+  if (!medium && !options.contains("smoke")) {
+    throw FileError(options_path, "has no learned smoke (not a smoke-aware donor)");
+  }
   // Held out: the trainer's test views that are training cameras (a scene's own test
   // views are test views too, but have no smoky frame).
   std::vector<std::string> held_out;
@@ -43,6 +49,20 @@ json EvaluateDonor(const HoldoutDonor& donor, const std::map<std::string, View>&
   json views = json::array();
   double sum = 0;
   for (const std::string& name : held_out) {
+    if (medium) {
+      const fs::path file = layout::SmokyFile(donor.render_dir, fs::path(name).stem().string());
+      if (!fs::exists(file)) throw FileError(file, "missing: the medium model's re-smoked render of " + name);
+      const RgbImage resmoked = ReadImage(file);
+      const RgbImage real = ReadImage(Find(smoky, name, smoky_dir));
+      if (real.width != resmoked.width || real.height != resmoked.height) {
+        throw FileError(file, "does not match the smoky frame's size");
+      }
+      WritePng(out_dir / (fs::path(name).stem().string() + ".png"), resmoked);
+      const double psnr = eval::Psnr(resmoked, real);
+      sum += psnr;
+      views.push_back({{"name", name}, {"nearest_train_view", "(3D medium)"}, {"smoky_psnr", psnr}});
+      continue;
+    }
     const Eigen::Vector3d centre = cameras.at(name).Center();
     const json* nearest = nullptr;
     double best = std::numeric_limits<double>::infinity();

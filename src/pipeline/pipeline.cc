@@ -89,7 +89,7 @@ void WriteDonorPool(const std::vector<fs::path>& render_dirs, const fs::path& di
 }  // namespace
 
 const std::vector<std::string>& PassThroughSections() {
-  static const std::vector<std::string> sections = {"Video",  "Dehaze", "SfM",       "Train", "Smoke", "DepthPrior",
+  static const std::vector<std::string> sections = {"Video",  "Dehaze", "SfM",       "Train", "Smoke", "Medium", "DepthPrior",
                                                     "Refine", "Render", "Harmonize", "Eval",  "Align", "Path"};
   return sections;
 }
@@ -174,6 +174,9 @@ void PipelineOptions::Check() const {
                     "frames first (smokegs undistort)");
       }
     }
+  }
+  if (source != "source" && source != "medium") {
+    throw Error("--Pipeline.source must be source (the method) or medium, not " + source);
   }
   const std::vector<std::string> known = splat::DonorBranchNames();
   for (const std::string& d : donors) {
@@ -314,8 +317,7 @@ class StagePlan {
     AddDehaze();
     if (AnyDonor(o_, &splat::TrainBranchTraits::ensemble_prior)) AddDehazeEnsemble();
     if (sfm_poses_) AddSfm();
-    AddTrainAndRender("source", SceneArgs(false), o_.iterations, {pose_stage_},
-                      "clean-only 3DGS on the pseudo-clean frames");
+    AddSource();
     if (o_.refine == RefineMode::kOn || (o_.refine == RefineMode::kAuto && sfm_poses_)) AddRefine();
     if (AnyDonor(o_, &splat::TrainBranchTraits::depth_prior)) AddPriors();
     for (const std::string& branch : o_.donors) AddDonor(branch);
@@ -358,6 +360,22 @@ class StagePlan {
                        .commands = {a},
                        .inputs = facts_.inputs,
                        .summary = "frames of the video, the sharpest of each window"});
+  }
+
+  // 3. The source model: clean-only 3DGS on the pseudo-clean frames (the method), or the
+  // medium branch on the smoky frames with the pseudo-clean frames as its prior.
+  void AddSource() {
+    if (o_.source == "source") {
+      AddTrainAndRender("source", SceneArgs(false), o_.iterations, {pose_stage_},
+                        "clean-only 3DGS on the pseudo-clean frames");
+      return;
+    }
+    Args a = SceneArgs(true);
+    Append(a, {"--Train.branch", o_.source, "--Train.pseudo_clean_path", pseudo_clean_});
+    Append(a, Section(o_, "Smoke"));
+    Append(a, Section(o_, "Medium"));
+    AddTrainAndRender("source", a, o_.iterations, {pose_stage_},
+                      o_.source + " model on the smoky frames (clean render = the source)", {"--Train.branch"});
   }
 
   // 1. Pseudo-clean frames.
@@ -482,6 +500,7 @@ class StagePlan {
     }
     if (traits.ensemble_prior) deps.push_back("dehaze_ensemble");
     Append(a, Section(o_, "Smoke"));
+    if (traits.medium) Append(a, Section(o_, "Medium"));
     AddTrainAndRender("donors/" + branch, a, o_.donor_iterations, deps, "donor " + branch + " (smoke-aware)",
                       {"--Train.iterations", "--Train.seed", "--Train.branch"});
     donor_renders_.push_back(layout::RenderRgbDir(ws_ / "donors" / branch));

@@ -278,6 +278,60 @@ TEST(PipelineCli, TinySceneEndToEndAndRerunSkips) {
   EXPECT_NE(out.find("pid"), std::string::npos) << out;
 }
 
+// The 3D medium (issue 17) as the source and as a donor, with the hold-out check: the
+// medium's renders of the held-out training cameras are its re-smoked prediction.
+TEST(PipelineCli, MediumAsSourceAndDonorWithHoldout) {
+  TempDir dir;
+  const std::string bin = test::SmokegsBinary();
+  ASSERT_EQ(test::RunCommand(bin + " synthesize_scene --output_path " + (dir / "scene").string() +
+                             " --preset tiny --seed 2 > /dev/null 2>&1"),
+            0);
+  const std::string cmd = bin + " pipeline --scene_path " + (dir / "scene/SmokeRoom").string() + " --workspace_path " +
+                          (dir / "ws").string() +
+                          " --Pipeline.source medium --Pipeline.iterations 120 --Pipeline.donor_iterations 60 "
+                          "--Pipeline.donors ensemble_spatial,medium --Pipeline.holdout_every 3 --Pipeline.quiet 1 "
+                          "--Train.eval_every 0 --Medium.grid_size 12";
+  std::string out;
+  ASSERT_EQ(test::RunCommand(cmd, &out), 0) << out;
+  for (const char* model : {"source/model", "donors/medium/model"}) {
+    const auto options = nlohmann::json::parse(ReadFileToString(dir / "ws" / model / "options.json"));
+    EXPECT_EQ(options["branch"], "medium") << model;
+    EXPECT_EQ(options["medium"]["grid_size"], 12) << model;  // --Medium.* reached the trainer
+    EXPECT_TRUE(fs::exists(dir / "ws" / model / "medium.bin")) << model;
+  }
+  EXPECT_FALSE(fs::exists(dir / "ws/donors/ensemble_spatial/model/medium.bin"));
+  // render writes the re-smoked views and their transmission for a model with a medium.
+  size_t smoky = 0;
+  for (const auto& entry : fs::directory_iterator(dir / "ws/donors/medium/render/rgb")) {
+    const std::string stem = entry.path().stem().string();
+    EXPECT_TRUE(fs::exists(dir / "ws/donors/medium/render/smoky" / (stem + ".png"))) << stem;
+    EXPECT_TRUE(fs::exists(dir / "ws/donors/medium/render/transmission" / (stem + ".tiff"))) << stem;
+    ++smoky;
+  }
+  EXPECT_GT(smoky, 0u);
+  const auto holdout = nlohmann::json::parse(ReadFileToString(dir / "ws/holdout/results.json"));
+  ASSERT_EQ(holdout["donors"].size(), 2u);
+  for (const auto& d : holdout["donors"]) {
+    EXPECT_GT(d["smoky_psnr"].get<double>(), 10.0) << d.dump();
+    if (d["name"] == "medium") EXPECT_EQ(d["views"][0]["nearest_train_view"], "(3D medium)");
+  }
+  const auto summary = nlohmann::json::parse(ReadFileToString(dir / "ws/eval/summary.json"));
+  std::set<std::string> names;
+  for (const auto& m : summary["methods"]) names.insert(m["name"].get<std::string>());
+  EXPECT_TRUE(names.count("donor_medium"));
+  EXPECT_TRUE(names.count("final"));
+  ASSERT_EQ(test::RunCommand(bin + " medium_info --model_path " + (dir / "ws/source/model").string(), &out), 0)
+      << out;
+  EXPECT_NE(out.find("Airlight:"), std::string::npos) << out;
+  EXPECT_NE(out.find("Mean optical depth:"), std::string::npos) << out;
+  EXPECT_NE(test::RunCommand(bin + " medium_info --model_path " + (dir / "ws/donors/ensemble_spatial/model").string(),
+                             &out),
+            0);
+  EXPECT_NE(out.find("medium.bin"), std::string::npos) << out;
+  EXPECT_NE(test::RunCommand(cmd + " --Pipeline.source vggt", &out), 0);
+  EXPECT_NE(out.find("--Pipeline.source"), std::string::npos) << out;
+}
+
 TEST(PipelineCli, BadInputsAreClearErrors) {
   TempDir dir;
   const std::string bin = test::SmokegsBinary();

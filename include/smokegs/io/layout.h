@@ -14,6 +14,8 @@ inline constexpr const char* kRender = "render";             // WS/<stage>/rende
 inline constexpr const char* kRgb = "rgb";                   // <render>/rgb/<stem>.png
 inline constexpr const char* kDepth = "depth";               // <dir>/depth/<stem>.tiff
 inline constexpr const char* kSparseDepth = "sparse_depth";  // <dir>/sparse_depth/<stem>.tiff
+inline constexpr const char* kSmoky = "smoky";                // <render>/smoky/<stem>.png (a model with a medium)
+inline constexpr const char* kTransmission = "transmission";  // <render>/transmission/<stem>.tiff (same)
 
 inline std::filesystem::path RgbFile(const std::filesystem::path& dir, const std::string& stem) {
   return dir / kRgb / (stem + ".png");
@@ -23,6 +25,12 @@ inline std::filesystem::path DepthFile(const std::filesystem::path& dir, const s
 }
 inline std::filesystem::path SparseDepthFile(const std::filesystem::path& dir, const std::string& stem) {
   return dir / kSparseDepth / (stem + ".tiff");
+}
+inline std::filesystem::path SmokyFile(const std::filesystem::path& dir, const std::string& stem) {
+  return dir / kSmoky / (stem + ".png");
+}
+inline std::filesystem::path TransmissionFile(const std::filesystem::path& dir, const std::string& stem) {
+  return dir / kTransmission / (stem + ".tiff");
 }
 // A model stage's RGB renders: STAGE/render/rgb.
 inline std::filesystem::path RenderRgbDir(const std::filesystem::path& stage) { return stage / kRender / kRgb; }

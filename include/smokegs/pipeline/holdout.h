@@ -6,7 +6,9 @@
 //   smoky' = clean * T + A * (1 - T),   T = clamp(exp(-beta * (depth + b)), t_min, 1)
 //
 // (splat/train_smoke.h, without the spatial grid, which belongs to its own view), and
-// compared with the real smoky frame: smoky_psnr. No clean reference is read.
+// compared with the real smoky frame: smoky_psnr. A medium donor (--Train.branch medium)
+// needs no nearest frame: its render of the held-out camera re-smokes it with the scene's
+// 3D medium (render's smoky/). No clean reference is read.
 #pragma once
 
 #include <filesystem>

@@ -61,6 +61,9 @@ int RunPipelineCommand(int argc, char** argv) {
   options.AddDefault("Pipeline.refine", &o.refine, pipeline::RefineModes(),
                      "camera refinement: auto (with sfm poses), on, off");
   options.AddDefault("Pipeline.donors", &donors, "donor branches, comma separated (empty: none):\n" + DonorHelp());
+  options.AddDefault("Pipeline.source", &o.source,
+                     "source model: source (clean-only 3DGS on the pseudo-clean frames, the method) or medium "
+                     "(one 3D smoke medium fitted on the smoky frames; its clean render is the source)");
   options.AddDefault("Pipeline.baselines", &baselines,
                      "vanilla (plain 3DGS on the smoky frames, + the clean oracle when val/ exists), oracle");
   options.AddDefault("Pipeline.iterations", &o.iterations, "source model and baselines (--Train.iterations overrides)");

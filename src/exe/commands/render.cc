@@ -1,6 +1,10 @@
 // smokegs render: RGB (PNG) and depth (float32 TIFF, camera-space z, 0 where empty) of a
-// trained model for any camera set, as OUT/rgb/<stem>.png and OUT/depth/<stem>.tiff.
+// trained model for any camera set, as OUT/rgb/<stem>.png and OUT/depth/<stem>.tiff. A
+// model folder with a medium (medium.bin, --Train.branch medium) also gets the re-smoked
+// view OUT/smoky/<stem>.png and its transmission OUT/transmission/<stem>.tiff (a camera
+// the medium was not fitted to gets no drift and exposure 1).
 #include <chrono>
+#include <optional>
 #include <cstdio>
 #include <set>
 #include <string>
@@ -12,6 +16,7 @@
 #include "smokegs/io/layout.h"
 #include "smokegs/io/options.h"
 #include "smokegs/io/scene.h"
+#include "smokegs/splat/medium.h"
 #include "smokegs/splat/ply.h"
 #include "smokegs/splat/train_trainer.h"
 
@@ -23,7 +28,8 @@ int RunRender(int argc, char** argv) {
   OptionManager options("render",
                         "Render a trained model (point_cloud.ply) for a camera set (COLMAP model, "
                         "transforms JSON or RealX3D scene): OUT/rgb/<stem>.png, OUT/depth/<stem>.tiff.");
-  options.AddRequired("model_path", &model_path, "model folder (point_cloud.ply) or a .ply file");
+  options.AddRequired("model_path", &model_path,
+                      "model folder (point_cloud.ply; with medium.bin also OUT/smoky/ and OUT/transmission/) or a .ply");
   options.AddRequired("input_path", &input_path, "cameras: COLMAP model, transforms .json or RealX3D scene");
   options.AddRequired("output_path", &output_path, "output folder");
   options.AddDefault("Render.images", &images, "a.jpg,b.jpg: only these views of the camera set");
@@ -41,6 +47,15 @@ int RunRender(int argc, char** argv) {
       SelectViewsByName(LoadCameraSet(input_path, split), SplitList(images), "Render.images", input_path);
   EnsureDirectory(out / layout::kRgb);
   EnsureDirectory(out / layout::kDepth);
+  // The medium of a --Train.branch medium model folder, when there is one.
+  std::optional<splat::MediumFile> medium;
+  const std::filesystem::path medium_path = std::filesystem::path(model_path) / splat::kMediumFileName;
+  if (std::filesystem::is_directory(model_path) && std::filesystem::exists(medium_path)) {
+    medium = splat::ReadMediumFile(medium_path);
+    EnsureDirectory(out / layout::kSmoky);
+    EnsureDirectory(out / layout::kTransmission);
+  }
+  splat::MediumWorkspace medium_ws;
   splat::RasterContext ctx;
   for (size_t k = 0; k < views.size(); ++k) {
     const View& v = views[k];
@@ -54,6 +69,14 @@ int RunRender(int argc, char** argv) {
     const std::string stem = std::filesystem::path(v.name).stem().string();
     WritePng(layout::RgbFile(out, stem), rgb);
     WriteFloatTiff(layout::DepthFile(out, stem), depth);
+    if (medium) {
+      RgbImage smoky(camera.width, camera.height);
+      FloatImage transmission(camera.width, camera.height);
+      splat::MediumCompositeForward(rgb.data.data(), depth.data.data(), camera, medium->grid, medium->ViewFor(v.name),
+                                    splat::MediumOptions{}, medium_ws, smoky.data.data(), transmission.data.data());
+      WritePng(layout::SmokyFile(out, stem), smoky);
+      WriteFloatTiff(layout::TransmissionFile(out, stem), transmission);
+    }
     std::fprintf(stderr, "render [%zu/%zu] %s  %dx%d  %.2f s\n", k + 1, views.size(), v.name.c_str(), camera.width,
                  camera.height, std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
   }
