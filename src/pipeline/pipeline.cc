@@ -89,8 +89,9 @@ void WriteDonorPool(const std::vector<fs::path>& render_dirs, const fs::path& di
 }  // namespace
 
 const std::vector<std::string>& PassThroughSections() {
-  static const std::vector<std::string> sections = {"Video",  "Dehaze", "SfM",       "Train", "Smoke", "Medium", "DepthPrior",
-                                                    "Refine", "Render", "Harmonize", "Eval",  "Align", "Path"};
+  static const std::vector<std::string> sections = {"Video",  "Dehaze",     "SfM",    "Train",  "Smoke",
+                                                    "Medium", "DepthPrior", "Refine", "Render", "Harmonize",
+                                                    "Eval",   "Align",      "Path"};
   return sections;
 }
 

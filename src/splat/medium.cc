@@ -9,6 +9,7 @@
 #include "smokegs/io/binary_io.h"
 #include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"
+#include "smokegs/io/image.h"
 
 namespace smokegs::splat {
 namespace {
@@ -560,6 +561,49 @@ MediumStats ComputeMediumStats(const MediumGrid& g) {
                                 double(g.extent[2]) * g.extent[2]);
   s.box_optical_depth = s.mean_sigma * diag;
   return s;
+}
+
+TransmissionAgreement CompareTransmissionMaps(const std::filesystem::path& fitted_dir,
+                                              const std::filesystem::path& reference_dir) {
+  namespace fs = std::filesystem;
+  if (!fs::is_directory(fitted_dir)) throw FileError(fitted_dir, "not a folder of transmission maps");
+  if (!fs::is_directory(reference_dir)) throw FileError(reference_dir, "not a folder of transmission maps");
+  std::vector<fs::path> files;
+  for (const auto& entry : fs::directory_iterator(fitted_dir)) {
+    if (entry.path().extension() == ".tiff") files.push_back(entry.path());
+  }
+  std::sort(files.begin(), files.end());
+  TransmissionAgreement a;
+  double sx = 0, sy = 0, sxx = 0, syy = 0, sxy = 0, sad = 0;
+  for (const fs::path& file : files) {
+    const fs::path reference = reference_dir / file.filename();
+    if (!fs::exists(reference)) continue;
+    const FloatImage fitted = ReadFloatTiff(file), truth = ReadFloatTiff(reference);
+    if (fitted.width != truth.width || fitted.height != truth.height) {
+      throw FileError(reference, "is " + std::to_string(truth.width) + "x" + std::to_string(truth.height) + ", " +
+                                     file.string() + " is " + std::to_string(fitted.width) + "x" +
+                                     std::to_string(fitted.height));
+    }
+    for (size_t i = 0; i < fitted.data.size(); ++i) {
+      const double x = fitted.data[i], y = truth.data[i];
+      sx += x;
+      sy += y;
+      sxx += x * x;
+      syy += y * y;
+      sxy += x * y;
+      sad += std::abs(x - y);
+    }
+    a.pixels += fitted.data.size();
+    ++a.views;
+  }
+  if (a.views == 0) throw FileError(reference_dir, "has no transmission map with a stem of " + fitted_dir.string());
+  const double n = double(a.pixels);
+  a.mean_fitted = sx / n;
+  a.mean_reference = sy / n;
+  a.mean_abs_error = sad / n;
+  const double vx = sxx / n - a.mean_fitted * a.mean_fitted, vy = syy / n - a.mean_reference * a.mean_reference;
+  a.correlation = vx > 0 && vy > 0 ? (sxy / n - a.mean_fitted * a.mean_reference) / std::sqrt(vx * vy) : 0.0;
+  return a;
 }
 
 }  // namespace smokegs::splat

@@ -34,6 +34,7 @@
 #include <immintrin.h>
 #endif
 
+#include "smokegs/splat/medium.h"
 #include "smokegs/splat/rasterizer.h"
 #include "smokegs/splat/ssim.h"
 #include "smokegs/splat/train_model.h"
@@ -365,6 +366,55 @@ void BM_SsimForwardBackward(benchmark::State& state) {
   state.counters["Mpx_per_s"] = benchmark::Counter(double(w) * h * 1e-6, benchmark::Counter::kIsIterationInvariantRate);
 }
 BENCHMARK(BM_SsimForwardBackward)
+    ->Args({1800, 1200})
+    ->Args({900, 600})
+    ->Args({450, 300})
+    ->ArgNames({"w", "h"})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->MinTime(1.0);
+
+// The medium branch's composite (forward + backward, as the trainer calls it per step):
+// a 32^3 grid with a 4^3 drift, 48 depth samples per lattice ray, every 4th pixel, at the
+// realx3d preset's resolution stages. Compare with BM_SsimForwardBackward at the same size.
+void BM_MediumCompositeForwardBackward(benchmark::State& state) {
+  const int w = int(state.range(0)), h = int(state.range(1));
+  namespace sp = smokegs::splat;
+  sp::Camera camera;
+  camera.width = w;
+  camera.height = h;
+  camera.fx = camera.fy = 1.1f * w;
+  camera.cx = 0.5f * w;
+  camera.cy = 0.5f * h;
+  camera.t[2] = 2.f;
+  sp::MediumOptions o;
+  std::vector<float> points;
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<float> u(0.f, 1.f);
+  for (int i = 0; i < 1000; ++i) points.insert(points.end(), {4 * u(rng) - 2, 3 * u(rng) - 1.5f, 2 * u(rng) + 0.5f});
+  sp::MediumGrid grid = sp::InitialMedium({camera}, points, o);
+  for (float& r : grid.raw) r = u(rng) - 0.5f;
+  sp::MediumView view = sp::InitialMediumView(o);
+  const size_t n = size_t(w) * h;
+  std::vector<float> clean(n * 3), depth(n), composite(n * 3), transmission(n), d_composite(n * 3), d_t(n, 0.f),
+      d_clean(n * 3), d_depth(n);
+  for (size_t i = 0; i < n * 3; ++i) {
+    clean[i] = u(rng);
+    d_composite[i] = u(rng) - 0.5f;
+  }
+  for (float& z : depth) z = 2.5f + u(rng);
+  sp::MediumWorkspace ws;
+  sp::MediumGrads grads;
+  for (auto _ : state) {
+    sp::MediumCompositeForward(clean.data(), depth.data(), camera, grid, view, o, ws, composite.data(),
+                               transmission.data());
+    sp::MediumCompositeBackward(clean.data(), depth.data(), camera, grid, view, o, ws, transmission.data(),
+                                d_composite.data(), d_t.data(), d_clean.data(), d_depth.data(), grads);
+    benchmark::ClobberMemory();
+  }
+  state.counters["Mpx_per_s"] = benchmark::Counter(double(w) * h * 1e-6, benchmark::Counter::kIsIterationInvariantRate);
+}
+BENCHMARK(BM_MediumCompositeForwardBackward)
     ->Args({1800, 1200})
     ->Args({900, 600})
     ->Args({450, 300})

@@ -320,13 +320,12 @@ TEST(PipelineCli, MediumAsSourceAndDonorWithHoldout) {
   for (const auto& m : summary["methods"]) names.insert(m["name"].get<std::string>());
   EXPECT_TRUE(names.count("donor_medium"));
   EXPECT_TRUE(names.count("final"));
-  ASSERT_EQ(test::RunCommand(bin + " medium_info --model_path " + (dir / "ws/source/model").string(), &out), 0)
-      << out;
+  ASSERT_EQ(test::RunCommand(bin + " medium_info --model_path " + (dir / "ws/source/model").string(), &out), 0) << out;
   EXPECT_NE(out.find("Airlight:"), std::string::npos) << out;
   EXPECT_NE(out.find("Mean optical depth:"), std::string::npos) << out;
-  EXPECT_NE(test::RunCommand(bin + " medium_info --model_path " + (dir / "ws/donors/ensemble_spatial/model").string(),
-                             &out),
-            0);
+  EXPECT_NE(
+      test::RunCommand(bin + " medium_info --model_path " + (dir / "ws/donors/ensemble_spatial/model").string(), &out),
+      0);
   EXPECT_NE(out.find("medium.bin"), std::string::npos) << out;
   EXPECT_NE(test::RunCommand(cmd + " --Pipeline.source vggt", &out), 0);
   EXPECT_NE(out.find("--Pipeline.source"), std::string::npos) << out;

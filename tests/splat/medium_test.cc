@@ -14,6 +14,7 @@
 
 #include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"
+#include "smokegs/io/image.h"
 #include "smokegs/splat/medium.h"
 #include "test_util.h"
 
@@ -300,6 +301,31 @@ TEST(MediumFileFormat, RoundTripsAndNamesTheFileOnBadInput) {
   std::memcpy(&nan_raw[8 + 4 + 4 * 10 + 8], &nan, 4);  // the first density node
   EXPECT_ERROR_CONTAINS(ParseMediumFile(nan_raw, dir / "medium.bin"), "medium.bin", "not finite");
   EXPECT_ERROR_CONTAINS(ParseMediumFile(bytes + "x", dir / "medium.bin"), "medium.bin", "trailing");
+}
+
+TEST(MediumTransmissionAgreement, CorrelatesMapsByStemAndNamesBadFolders) {
+  test::TempDir dir("smokegs_medium_t");
+  std::filesystem::create_directories(dir / "fit" / "transmission");
+  std::filesystem::create_directories(dir / "ref");
+  FloatImage a(4, 3), b(4, 3);
+  for (size_t i = 0; i < a.data.size(); ++i) {
+    a.data[i] = 0.2f + 0.05f * float(i);
+    b.data[i] = 0.1f + 0.1f * float(i);  // a linear function of a: correlation 1
+  }
+  WriteFloatTiff(dir / "fit" / "transmission" / "v1.tiff", a);
+  WriteFloatTiff(dir / "ref" / "v1.tiff", b);
+  WriteFloatTiff(dir / "fit" / "transmission" / "extra.tiff", a);  // no reference: skipped
+  const TransmissionAgreement t = CompareTransmissionMaps(dir / "fit" / "transmission", dir / "ref");
+  EXPECT_EQ(t.views, 1u);
+  EXPECT_EQ(t.pixels, 12u);
+  EXPECT_NEAR(t.correlation, 1.0, 1e-9);
+  double mae = 0;
+  for (size_t i = 0; i < a.data.size(); ++i) mae += std::abs(double(a.data[i]) - b.data[i]) / 12.0;
+  EXPECT_NEAR(t.mean_abs_error, mae, 1e-7);
+  WriteFloatTiff(dir / "ref" / "extra.tiff", FloatImage(5, 3));
+  EXPECT_ERROR_CONTAINS(CompareTransmissionMaps(dir / "fit" / "transmission", dir / "ref"), "extra.tiff", "5x3");
+  EXPECT_ERROR_CONTAINS(CompareTransmissionMaps(dir / "fit" / "transmission", dir / "none"), "none");
+  EXPECT_ERROR_CONTAINS(CompareTransmissionMaps(dir / "ref", dir / "fit"), "no transmission map");
 }
 
 TEST(MediumOptionsCheck, NamesTheOption) {

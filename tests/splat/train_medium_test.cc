@@ -166,9 +166,10 @@ TEST(MediumTrainer, LearnsTheMediumAndBeatsTheSourceOnSmokyFrames) {
   for (int z = 0; z < g.size; ++z)
     for (int y = 0; y < g.size; ++y)
       for (int x = 0; x < g.size; ++x) (x < g.size / 2 ? left : right) += sigma[(size_t(z) * g.size + y) * g.size + x];
-  std::printf("medium: clean PSNR %.2f dB (source on smoky frames %.2f), composite PSNR %.2f, A %.3f %.3f %.3f "
-              "(true 0.85 0.78 0.70), density right/left %.2f\n",
-              medium_psnr, source_psnr, last.psnr, g.airlight[0], g.airlight[1], g.airlight[2], right / left);
+  std::printf(
+      "medium: clean PSNR %.2f dB (source on smoky frames %.2f), composite PSNR %.2f, A %.3f %.3f %.3f "
+      "(true 0.85 0.78 0.70), density right/left %.2f\n",
+      medium_psnr, source_psnr, last.psnr, g.airlight[0], g.airlight[1], g.airlight[2], right / left);
   EXPECT_GT(medium_psnr, source_psnr + 5.0);
   EXPECT_GT(last.psnr, 28.0);
   EXPECT_GT(right, 1.2 * left);

@@ -9,11 +9,11 @@
 
 namespace smokegs::inline io::layout {
 
-inline constexpr const char* kModel = "model";               // WS/<stage>/model/
-inline constexpr const char* kRender = "render";             // WS/<stage>/render/
-inline constexpr const char* kRgb = "rgb";                   // <render>/rgb/<stem>.png
-inline constexpr const char* kDepth = "depth";               // <dir>/depth/<stem>.tiff
-inline constexpr const char* kSparseDepth = "sparse_depth";  // <dir>/sparse_depth/<stem>.tiff
+inline constexpr const char* kModel = "model";                // WS/<stage>/model/
+inline constexpr const char* kRender = "render";              // WS/<stage>/render/
+inline constexpr const char* kRgb = "rgb";                    // <render>/rgb/<stem>.png
+inline constexpr const char* kDepth = "depth";                // <dir>/depth/<stem>.tiff
+inline constexpr const char* kSparseDepth = "sparse_depth";   // <dir>/sparse_depth/<stem>.tiff
 inline constexpr const char* kSmoky = "smoky";                // <render>/smoky/<stem>.png (a model with a medium)
 inline constexpr const char* kTransmission = "transmission";  // <render>/transmission/<stem>.tiff (same)
 

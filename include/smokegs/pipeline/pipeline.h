@@ -46,7 +46,7 @@ struct PipelineOptions {
   PoseSource poses = PoseSource::kGiven;
   RefineMode refine = RefineMode::kAuto;
   std::vector<std::string> donors = splat::DefaultDonorBranchNames();  // the branch table's default donors
-  std::string source = "source";  // the source model's branch: source (the method) or medium
+  std::string source = "source";       // the source model's branch: source (the method) or medium
   std::vector<std::string> baselines;  // vanilla (+ oracle when clean frames exist), oracle
   int iterations = 5000;               // source model and baselines (the method's 5,000)
   int donor_iterations = 1000;         // each donor (the authors' donor recipe)

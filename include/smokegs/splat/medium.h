@@ -144,4 +144,15 @@ struct MediumStats {
 };
 MediumStats ComputeMediumStats(const MediumGrid& grid);
 
+// Agreement of fitted transmission maps (render's transmission/<stem>.tiff) with reference
+// ones of the same stems (e.g. a synthetic scene's ground truth, transmission/train/):
+// Pearson correlation over all pixels, mean |T - T_ref|, and the means. Throws
+// smokegs::Error naming the folder when no stem matches or sizes differ.
+struct TransmissionAgreement {
+  size_t views = 0, pixels = 0;
+  double correlation = 0, mean_abs_error = 0, mean_fitted = 0, mean_reference = 0;
+};
+TransmissionAgreement CompareTransmissionMaps(const std::filesystem::path& fitted_dir,
+                                              const std::filesystem::path& reference_dir);
+
 }  // namespace smokegs::splat

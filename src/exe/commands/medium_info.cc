@@ -6,6 +6,8 @@
 #include <filesystem>
 
 #include "../command.h"
+#include "smokegs/io/error.h"
+#include "smokegs/io/layout.h"
 #include "smokegs/io/options.h"
 #include "smokegs/splat/medium.h"
 
@@ -20,6 +22,12 @@ int RunMediumInfo(int argc, char** argv) {
                         "1 / scene units) statistics, the box, and the views' exposure and mean optical depth.");
   options.AddRequired("model_path", &model_path, "model folder with medium.bin, or the medium.bin file");
   options.AddDefault("MediumInfo.per_view", &per_view, "print every training view's line");
+  std::string render_path, reference_path;
+  options.AddDefault("MediumInfo.render_path", &render_path,
+                     "with reference_path: a `render` output of this model (its transmission/ maps) ...");
+  options.AddDefault("MediumInfo.reference_path", &reference_path,
+                     "... compared with these transmission maps (same stems; e.g. SCENE/transmission/train of a "
+                     "synthetic scene)");
   if (HandleHelp(options, argc, argv)) return 0;
 
   std::filesystem::path path(model_path);
@@ -57,6 +65,17 @@ int RunMediumInfo(int argc, char** argv) {
                   std::exp(v.log_exposure), v.mean_optical_depth,
                   v.drift.empty() ? 0.0 : std::sqrt(drift / double(v.drift.size())));
     }
+  }
+  if (!render_path.empty() || !reference_path.empty()) {
+    if (render_path.empty() || reference_path.empty()) {
+      throw Error("--MediumInfo.render_path and --MediumInfo.reference_path go together");
+    }
+    const splat::TransmissionAgreement t =
+        splat::CompareTransmissionMaps(std::filesystem::path(render_path) / layout::kTransmission, reference_path);
+    std::printf(
+        "Transmission vs reference: %zu views, correlation %.4f, mean |T - T_ref| %.4f (mean T %.4f, "
+        "reference %.4f)\n",
+        t.views, t.correlation, t.mean_abs_error, t.mean_fitted, t.mean_reference);
   }
   return 0;
 }

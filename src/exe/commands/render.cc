@@ -4,8 +4,8 @@
 // view OUT/smoky/<stem>.png and its transmission OUT/transmission/<stem>.tiff (a camera
 // the medium was not fitted to gets no drift and exposure 1).
 #include <chrono>
-#include <optional>
 #include <cstdio>
+#include <optional>
 #include <set>
 #include <string>
 
@@ -28,8 +28,9 @@ int RunRender(int argc, char** argv) {
   OptionManager options("render",
                         "Render a trained model (point_cloud.ply) for a camera set (COLMAP model, "
                         "transforms JSON or RealX3D scene): OUT/rgb/<stem>.png, OUT/depth/<stem>.tiff.");
-  options.AddRequired("model_path", &model_path,
-                      "model folder (point_cloud.ply; with medium.bin also OUT/smoky/ and OUT/transmission/) or a .ply");
+  options.AddRequired(
+      "model_path", &model_path,
+      "model folder (point_cloud.ply; with medium.bin also OUT/smoky/ and OUT/transmission/) or a .ply");
   options.AddRequired("input_path", &input_path, "cameras: COLMAP model, transforms .json or RealX3D scene");
   options.AddRequired("output_path", &output_path, "output folder");
   options.AddDefault("Render.images", &images, "a.jpg,b.jpg: only these views of the camera set");
