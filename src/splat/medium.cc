@@ -15,9 +15,10 @@ namespace smokegs::splat {
 namespace {
 
 constexpr char kMagic[8] = {'S', 'G', 'S', 'M', 'E', 'D', 'M', '1'};
-// Lattice rows per backward band: the d_sigma scatter runs in fixed bands (one G^3 buffer
-// each) reduced in order, so the sums do not depend on the thread count.
-constexpr int kBandLatticeRows = 4;
+// The backward's d_sigma scatter runs in at most this many bands of lattice rows (one G^3
+// buffer each, reduced in order): the split depends on the image size only, so the sums do
+// not depend on the thread count, and the buffers stay few at any resolution.
+constexpr int kMaxBands = 16;
 
 float Softplus(float x) { return x > 20.f ? x : std::log1p(std::exp(x)); }
 float Sigmoid(float x) { return 1.f / (1.f + std::exp(-x)); }
@@ -195,8 +196,9 @@ void MediumOptions::Check() const {
   for (float lr : {lr_density, lr_drift, lr_airlight, lr_exposure}) {
     if (!(lr >= 0 && std::isfinite(lr))) throw Error("--Medium.lr_* must be >= 0");
   }
-  if (!(smoothness_weight >= 0) || !(drift_weight >= 0) || !(exposure_weight >= 0)) {
-    throw Error("--Medium.smoothness_weight / drift_weight / exposure_weight must be >= 0");
+  if (dark_channel_tile < 1 || dark_channel_tile > 256) throw Error("--Medium.dark_channel_tile must be in [1, 256]");
+  if (!(smoothness_weight >= 0) || !(drift_weight >= 0) || !(exposure_weight >= 0) || !(dark_channel_weight >= 0)) {
+    throw Error("--Medium.smoothness_weight / drift_weight / exposure_weight / dark_channel_weight must be >= 0");
   }
 }
 
@@ -339,7 +341,8 @@ void MediumCompositeBackward(const float* clean, const float* depth, const Camer
 
   // 1. Pixels: d clean, d airlight / exposure (row sums, reduced in row order), d OD, d z.
   std::vector<double> row_sums(size_t(height) * 4, 0.0);
-  std::vector<float> d_od(npix, 0.f);
+  std::vector<float>& d_od = ws.d_optical_depth;
+  d_od.assign(npix, 0.f);
   tbb::parallel_for(0, height, [&](int y) {
     double* sums = &row_sums[size_t(y) * 4];
     for (int x = 0; x < width; ++x) {
@@ -398,11 +401,12 @@ void MediumCompositeBackward(const float* clean, const float* depth, const Camer
   // 3. Through each ray's cumulative sum to its samples, then to the node densities, in
   // fixed bands of lattice rows.
   const size_t nodes = g.num_nodes();
-  const int bands = (l.ny + kBandLatticeRows - 1) / kBandLatticeRows;
+  const int bands = std::min(kMaxBands, l.ny);
+  const int band_rows = (l.ny + bands - 1) / bands;
   ws.d_sigma_bands.assign(size_t(bands) * nodes, 0.0);
   tbb::parallel_for(0, bands, [&](int band) {
     double* d_sigma = &ws.d_sigma_bands[size_t(band) * nodes];
-    for (int b = band * kBandLatticeRows; b < std::min(l.ny, (band + 1) * kBandLatticeRows); ++b) {
+    for (int b = band * band_rows; b < std::min(l.ny, (band + 1) * band_rows); ++b) {
       for (int a = 0; a < l.nx; ++a) {
         const float* dt = &ws.d_table[(size_t(b) * l.nx + a) * l.row()];
         const Ray r = LatticeRay(camera, l, a, b);
@@ -435,6 +439,30 @@ void MediumCompositeBackward(const float* clean, const float* depth, const Camer
     ForEachDriftWeight(g.size, v.drift_size,
                        [&](size_t node, size_t j, float w) { grads.drift[j] += grads.raw[node] * w; });
   }
+}
+
+double DarkChannelLoss(const float* rgb, int width, int height, int tile, float weight, float* d_rgb) {
+  if (weight <= 0) return 0;
+  const int bx = (width + tile - 1) / tile, by = (height + tile - 1) / tile;
+  const float g = weight / float(bx * by);
+  double sum = 0;
+  for (int b = 0; b < by; ++b) {
+    for (int a = 0; a < bx; ++a) {
+      size_t best = 0;
+      float value = INFINITY;
+      for (int y = b * tile; y < std::min(height, (b + 1) * tile); ++y) {
+        for (int x = a * tile; x < std::min(width, (a + 1) * tile); ++x) {
+          for (int c = 0; c < 3; ++c) {
+            const size_t i = (size_t(y) * width + x) * 3 + c;
+            if (rgb[i] < value) value = rgb[i], best = i;
+          }
+        }
+      }
+      sum += value;
+      d_rgb[best] += g;
+    }
+  }
+  return weight * sum / double(bx * by);
 }
 
 double MediumSmoothness(const MediumGrid& g, float weight, std::vector<double>& d_raw) {

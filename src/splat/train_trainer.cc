@@ -403,6 +403,7 @@ void Trainer::SmokeLoss(int vi, const TrainView& view, StepStats& stats) {
     const MediumOptions& mo = options_.medium;
     loss += MediumSmoothness(medium_, mo.smoothness_weight, medium_grads_.raw);
     loss += MediumDriftPenalty(medium_views_[vi], mo.drift_weight, medium_grads_.drift);
+    loss += DarkChannelLoss(clean, width, height, mo.dark_channel_tile, mo.dark_channel_weight, d_rgb_.data());
     const float log_exposure = medium_views_[vi].log_exposure;
     loss += mo.exposure_weight * double(log_exposure) * log_exposure;
     medium_grads_.log_exposure += 2.0 * mo.exposure_weight * log_exposure;

@@ -328,6 +328,33 @@ TEST(MediumTransmissionAgreement, CorrelatesMapsByStemAndNamesBadFolders) {
   EXPECT_ERROR_CONTAINS(CompareTransmissionMaps(dir / "ref", dir / "fit"), "no transmission map");
 }
 
+TEST(MediumDarkChannel, MeanOfBlockMinimaWithItsSubgradient) {
+  // 5x3 image, tile 2: blocks of 2x2 (the last column and row clipped): 3 x 2 blocks.
+  const int w = 5, h = 3;
+  std::vector<float> rgb(size_t(w) * h * 3);
+  for (size_t i = 0; i < rgb.size(); ++i) rgb[i] = 0.3f + 0.01f * float((i * 7) % 23);
+  rgb[(size_t(1) * w + 1) * 3 + 2] = 0.05f;  // block (0, 0)'s darkest: pixel (1, 1), blue
+  std::vector<float> grad(rgb.size(), 0.f);
+  const double value = DarkChannelLoss(rgb.data(), w, h, 2, 0.6f, grad.data());
+  double expected = 0;
+  for (int by = 0; by < 2; ++by) {
+    for (int bx = 0; bx < 3; ++bx) {
+      float m = INFINITY;
+      for (int y = 2 * by; y < std::min(h, 2 * by + 2); ++y)
+        for (int x = 2 * bx; x < std::min(w, 2 * bx + 2); ++x)
+          for (int c = 0; c < 3; ++c) m = std::min(m, rgb[(size_t(y) * w + x) * 3 + c]);
+      expected += m / 6.0;
+    }
+  }
+  EXPECT_NEAR(value, 0.6 * expected, 1e-7);
+  EXPECT_FLOAT_EQ(grad[(size_t(1) * w + 1) * 3 + 2], 0.1f);  // weight / blocks at the argmin
+  int nonzero = 0;
+  for (float g : grad) nonzero += g != 0.f;
+  EXPECT_EQ(nonzero, 6);  // one element per block
+  std::vector<float> none(rgb.size(), 0.f);
+  EXPECT_EQ(DarkChannelLoss(rgb.data(), w, h, 2, 0.f, none.data()), 0.0);
+}
+
 TEST(MediumOptionsCheck, NamesTheOption) {
   MediumOptions o;
   o.grid_size = 1;

@@ -50,6 +50,11 @@ struct MediumOptions {
   // * log_exposure^2: A and the exposures only appear as products, this fixes the gauge
   // (exposures near 1, A the scene's airlight).
   float exposure_weight = 1e-2f;
+  // The dark channel prior on the clean render, jointly with the medium: weight * mean over
+  // tile x tile blocks of the block's darkest channel value (clean scenes have a dark pixel
+  // in most blocks; a veil left in the clean render lifts it). 0: off.
+  float dark_channel_weight = 0.f;
+  int dark_channel_tile = 8;
   void Check() const;  // throws smokegs::Error naming the option
 };
 
@@ -98,11 +103,12 @@ void MediumNodeDensities(const MediumGrid& grid, const MediumView& view, std::ve
 
 // Scratch of one view's composite, reused across steps (forward fills it, backward reads it).
 struct MediumWorkspace {
-  std::vector<float> sigma, pre;      // node densities and their softplus arguments
-  std::vector<float> table;           // [lattice rays][ray_samples + 1] cumulative optical depth
-  std::vector<float> d_table;         // backward: dL/d table
-  std::vector<double> d_sigma_bands;  // backward: per-band dL/d sigma nodes
-  std::vector<float> optical_depth;   // [H][W]
+  std::vector<float> sigma, pre;       // node densities and their softplus arguments
+  std::vector<float> table;            // [lattice rays][ray_samples + 1] cumulative optical depth
+  std::vector<float> d_table;          // backward: dL/d table
+  std::vector<double> d_sigma_bands;   // backward: per-band dL/d sigma nodes
+  std::vector<float> optical_depth;    // [H][W]
+  std::vector<float> d_optical_depth;  // backward: [H][W]
 };
 
 // clean: [H][W][3], depth: [H][W] camera z. Writes composite [H][W][3] and transmission [H][W].
@@ -116,6 +122,11 @@ void MediumCompositeBackward(const float* clean, const float* depth, const Camer
                              const MediumView& view, const MediumOptions& options, MediumWorkspace& ws,
                              const float* transmission, const float* d_composite, const float* d_transmission,
                              float* d_clean, float* d_depth, MediumGrads& grads);
+
+// weight * mean over tile x tile blocks (the last ones clipped) of min over the block's
+// pixels and channels of rgb ([H][W][3]); adds its (sub)gradient to d_rgb (the block's
+// argmin element, first in row-major order on ties). Returns the weighted value.
+double DarkChannelLoss(const float* rgb, int width, int height, int tile, float weight, float* d_rgb);
 
 // smoothness_weight * mean over grid edges of (raw_i - raw_j)^2; adds its gradient to d_raw.
 double MediumSmoothness(const MediumGrid& grid, float weight, std::vector<double>& d_raw);

@@ -218,6 +218,9 @@ void AddMediumOptions(OptionManager& options, TrainArgs& a) {
   options.AddDefault("Medium.drift_weight", &m.drift_weight, "weight of the mean squared drift");
   options.AddDefault("Medium.exposure_weight", &m.exposure_weight,
                      "weight of log(exposure)^2 (fixes the airlight / exposure gauge)");
+  options.AddDefault("Medium.dark_channel_weight", &m.dark_channel_weight,
+                     "weight of the mean darkest channel of the clean render over tile x tile blocks (0: off)");
+  options.AddDefault("Medium.dark_channel_tile", &m.dark_channel_tile, "block size of the dark channel term (px)");
 }
 
 // The parsed values -> the run's options (branch defaults, derived schedule, lists).
