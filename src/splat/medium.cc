@@ -196,6 +196,7 @@ void MediumOptions::Check() const {
   for (float lr : {lr_density, lr_drift, lr_airlight, lr_exposure}) {
     if (!(lr >= 0 && std::isfinite(lr))) throw Error("--Medium.lr_* must be >= 0");
   }
+  if (!(opacity_entropy_weight >= 0)) throw Error("--Medium.opacity_entropy_weight must be >= 0");
   if (dark_channel_tile < 1 || dark_channel_tile > 256) throw Error("--Medium.dark_channel_tile must be in [1, 256]");
   if (!(smoothness_weight >= 0) || !(drift_weight >= 0) || !(exposure_weight >= 0) || !(dark_channel_weight >= 0)) {
     throw Error("--Medium.smoothness_weight / drift_weight / exposure_weight / dark_channel_weight must be >= 0");
@@ -463,6 +464,19 @@ double DarkChannelLoss(const float* rgb, int width, int height, int tile, float 
     }
   }
   return weight * sum / double(bx * by);
+}
+
+double OpacityEntropy(const std::vector<float>& logits, float weight, std::vector<float>& d_logits) {
+  if (weight <= 0 || logits.empty()) return 0;
+  const double scale = weight / double(logits.size());
+  double sum = 0;
+  for (size_t i = 0; i < logits.size(); ++i) {
+    const double o = std::clamp(1.0 / (1.0 + std::exp(-double(logits[i]))), 1e-7, 1 - 1e-7);
+    sum += -o * std::log(o) - (1 - o) * std::log(1 - o);
+    // dH/dlogit = dH/do * o (1 - o) = ln((1 - o) / o) * o (1 - o)
+    d_logits[i] += float(scale * std::log((1 - o) / o) * o * (1 - o));
+  }
+  return scale * sum;
 }
 
 double MediumSmoothness(const MediumGrid& g, float weight, std::vector<double>& d_raw) {

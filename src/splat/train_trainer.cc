@@ -255,6 +255,9 @@ StepStats Trainer::Step() {
   BackwardOptions bo;
   bo.camera_grad = false;
   Backward(params, view.camera, ro, ctx_, og, grads_, bo);
+  if (UsesMedium(options_.branch) && options_.medium.opacity_entropy_weight > 0) {
+    stats.loss += OpacityEntropy(model_.opacity_logits, options_.medium.opacity_entropy_weight, grads_.opacity_logits);
+  }
 
   // Densification statistics (view-space gradient in NDC units, as INRIA's threshold).
   const size_t n = model_.size();

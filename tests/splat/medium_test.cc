@@ -355,6 +355,22 @@ TEST(MediumDarkChannel, MeanOfBlockMinimaWithItsSubgradient) {
   EXPECT_EQ(DarkChannelLoss(rgb.data(), w, h, 2, 0.f, none.data()), 0.0);
 }
 
+TEST(MediumOpacityEntropy, GradientMatchesCentralDifferences) {
+  std::vector<float> logits = {-3.f, -0.5f, 0.f, 0.7f, 4.f};
+  std::vector<float> grad(logits.size(), 0.f);
+  const double value = OpacityEntropy(logits, 0.4f, grad);
+  EXPECT_GT(value, 0.0);
+  for (size_t i = 0; i < logits.size(); ++i) {
+    const auto f = [&] {
+      std::vector<float> scratch(logits.size(), 0.f);
+      return OpacityEntropy(logits, 0.4f, scratch);
+    };
+    EXPECT_NEAR(grad[i], Central(f, logits[i], 1e-3f), 1e-4) << i;
+  }
+  EXPECT_EQ(grad[2], 0.f);  // o = 1/2: the entropy's maximum
+  EXPECT_LT(grad[3], 0.f);  // above 1/2: pushed toward opaque
+}
+
 TEST(MediumOptionsCheck, NamesTheOption) {
   MediumOptions o;
   o.grid_size = 1;

@@ -55,6 +55,9 @@ struct MediumOptions {
   // in most blocks; a veil left in the clean render lifts it). 0: off.
   float dark_channel_weight = 0.f;
   int dark_channel_tile = 8;
+  // weight * mean binary entropy of the Gaussians' opacities: surfaces opaque, so that
+  // semi-transparent Gaussians do not stand in for the smoke. 0: off.
+  float opacity_entropy_weight = 0.f;
   void Check() const;  // throws smokegs::Error naming the option
 };
 
@@ -127,6 +130,10 @@ void MediumCompositeBackward(const float* clean, const float* depth, const Camer
 // pixels and channels of rgb ([H][W][3]); adds its (sub)gradient to d_rgb (the block's
 // argmin element, first in row-major order on ties). Returns the weighted value.
 double DarkChannelLoss(const float* rgb, int width, int height, int tile, float weight, float* d_rgb);
+
+// weight * mean over Gaussians of H(sigmoid(logit)), H(o) = -o ln o - (1 - o) ln(1 - o);
+// adds its gradient to d_logits. Returns the weighted value.
+double OpacityEntropy(const std::vector<float>& logits, float weight, std::vector<float>& d_logits);
 
 // smoothness_weight * mean over grid edges of (raw_i - raw_j)^2; adds its gradient to d_raw.
 double MediumSmoothness(const MediumGrid& grid, float weight, std::vector<double>& d_raw);

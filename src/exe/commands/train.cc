@@ -221,6 +221,8 @@ void AddMediumOptions(OptionManager& options, TrainArgs& a) {
   options.AddDefault("Medium.dark_channel_weight", &m.dark_channel_weight,
                      "weight of the mean darkest channel of the clean render over tile x tile blocks (0: off)");
   options.AddDefault("Medium.dark_channel_tile", &m.dark_channel_tile, "block size of the dark channel term (px)");
+  options.AddDefault("Medium.opacity_entropy_weight", &m.opacity_entropy_weight,
+                     "weight of the Gaussians' mean opacity entropy (surfaces opaque; 0: off)");
 }
 
 // The parsed values -> the run's options (branch defaults, derived schedule, lists).
