@@ -91,11 +91,14 @@ bool Corners(const MediumGrid& g, const float x[3], int idx[8], float w[8]) {
 }
 
 // Cumulative optical depth at z = k dz, k = 0..samples (midpoint rule).
-void MarchRay(const Ray& r, const Lattice& l, const MediumGrid& g, const float* sigma, float* table) {
+// Cumulative optical depth at z = k dz for k = 0..samples (midpoint rule), marched for the
+// first `needed` samples only; the entries past them repeat the last (no pixel reads them
+// with a nonzero weight).
+void MarchRay(const Ray& r, const Lattice& l, const MediumGrid& g, const float* sigma, int needed, float* table) {
   double cum = 0;
   table[0] = 0;
   const float step = l.dz * r.length;
-  for (int k = 0; k < l.samples; ++k) {
+  for (int k = 0; k < needed; ++k) {
     const float s = (float(k) + 0.5f) * l.dz;
     const float x[3] = {r.origin[0] + s * r.dir[0], r.origin[1] + s * r.dir[1], r.origin[2] + s * r.dir[2]};
     int idx[8];
@@ -107,6 +110,7 @@ void MarchRay(const Ray& r, const Lattice& l, const MediumGrid& g, const float* 
     cum += double(value) * step;
     table[k + 1] = float(cum);
   }
+  for (int k = needed; k < l.samples; ++k) table[k + 1] = table[needed];
 }
 
 Ray LatticeRay(const Camera& c, const Lattice& l, int a, int b) {
@@ -142,6 +146,20 @@ PixelLookup Lookup(const Lattice& l, int x, int y, float z) {
 }
 
 bool HitDepth(float z) { return z > 0 && std::isfinite(z); }
+
+// Samples ray (a, b)'s table needs: up to the deepest pixel that reads it with a nonzero
+// weight (most rays end at a surface well before the box's far side).
+int SamplesNeeded(const Lattice& l, const float* depth, int width, int height, int a, int b) {
+  const int s = l.stride;
+  int needed = 0;
+  for (int y = std::max(0, (b - 1) * s + 1); y <= std::min(height - 1, (b + 1) * s - 1); ++y) {
+    for (int x = std::max(0, (a - 1) * s + 1); x <= std::min(width - 1, (a + 1) * s - 1); ++x) {
+      const float z = depth[size_t(y) * width + x];
+      if (HitDepth(z)) needed = std::max(needed, Lookup(l, x, y, z).k + 1);
+    }
+  }
+  return needed;
+}
 
 // Per-axis upsampling of the drift grid (D nodes) to the density grid's G nodes.
 struct AxisMap {
@@ -304,7 +322,8 @@ void MediumCompositeForward(const float* clean, const float* depth, const Camera
   ws.table.resize(l.num_rays() * l.row());
   tbb::parallel_for(0, l.ny, [&](int b) {
     for (int a = 0; a < l.nx; ++a) {
-      MarchRay(LatticeRay(camera, l, a, b), l, g, ws.sigma.data(), &ws.table[(size_t(b) * l.nx + a) * l.row()]);
+      const int needed = SamplesNeeded(l, depth, camera.width, camera.height, a, b);
+      MarchRay(LatticeRay(camera, l, a, b), l, g, ws.sigma.data(), needed, &ws.table[(size_t(b) * l.nx + a) * l.row()]);
     }
   });
   const int width = camera.width;
