@@ -363,22 +363,6 @@ class StagePlan {
                        .summary = "frames of the video, the sharpest of each window"});
   }
 
-  // 3. The source model: clean-only 3DGS on the pseudo-clean frames (the method), or the
-  // medium branch on the smoky frames with the pseudo-clean frames as its prior.
-  void AddSource() {
-    if (o_.source == "source") {
-      AddTrainAndRender("source", SceneArgs(false), o_.iterations, {pose_stage_},
-                        "clean-only 3DGS on the pseudo-clean frames");
-      return;
-    }
-    Args a = SceneArgs(true);
-    Append(a, {"--Train.branch", o_.source, "--Train.pseudo_clean_path", pseudo_clean_});
-    Append(a, Section(o_, "Smoke"));
-    Append(a, Section(o_, "Medium"));
-    AddTrainAndRender("source", a, o_.iterations, {pose_stage_},
-                      o_.source + " model on the smoky frames (clean render = the source)", {"--Train.branch"});
-  }
-
   // 1. Pseudo-clean frames.
   void AddDehaze() {
     Args a{"dehaze", "--image_path", facts_.train_images.string(), "--output_path", pseudo_clean_};
@@ -455,6 +439,22 @@ class StagePlan {
     Append(render, Section(o_, "Render"));
     stages_.push_back(
         {.name = name, .commands = {train, render}, .depends_on = deps, .inputs = stage_inputs, .summary = summary});
+  }
+
+  // 3a. The source model: clean-only 3DGS on the pseudo-clean frames (the method), or the
+  // medium branch on the smoky frames with the pseudo-clean frames as its prior.
+  void AddSource() {
+    if (o_.source == "source") {
+      AddTrainAndRender("source", SceneArgs(false), o_.iterations, {pose_stage_},
+                        "clean-only 3DGS on the pseudo-clean frames");
+      return;
+    }
+    Args a = SceneArgs(true);
+    Append(a, {"--Train.branch", o_.source, "--Train.pseudo_clean_path", pseudo_clean_});
+    Append(a, Section(o_, "Smoke"));
+    Append(a, Section(o_, "Medium"));
+    AddTrainAndRender("source", a, o_.iterations, {pose_stage_},
+                      o_.source + " model on the smoky frames (clean render = the source)", {"--Train.branch"});
   }
 
   // 4. Camera refinement against the source model (Ceres).
