@@ -19,7 +19,8 @@ const std::vector<TrainBranchTraits>& TrainBranches() {
        "smoke-aware, ray-cast and sparse COLMAP depth"},
       {TrainBranch::kDepthEnsemble, "depth_ensemble", true, false, true, false, true, 0,
        "smoke-aware, depth prior, clean prior from a DCP ensemble"},
-      // Not a default donor: measured, not yet better than the per-view donors (README).
+      // Not a default donor yet: in the pool it moved the final +0.10 ± 0.09 dB over four bench
+      // scenes at reduced source counts (README, "The 3D smoke medium"); opt in by name.
       {TrainBranch::kMedium, "medium", true, false, false, false, false, 0,
        "smoke-aware, one 3D smoke medium shared by all views", true, false},
   };
