@@ -65,7 +65,7 @@ struct TrainOptions {
   // render and needs TrainView::pseudo_clean (unless smoke.clean_prior_weight is 0) and,
   // for the depth branches, TrainView::depth_prior / sparse_depth.
   TrainBranch branch = TrainBranch::kSource;
-  SmokeOptions smoke;    // the per-view smoke (and, for medium, the clean prior, warmup and airlight_reg)
+  SmokeOptions smoke;    // the per-view smoke (for medium: its clean prior, confidence, warmup and transmission_reg)
   MediumOptions medium;  // branch medium: the shared 3D medium (medium.h)
   void Check() const;
 };
