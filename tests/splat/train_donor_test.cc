@@ -146,30 +146,6 @@ TEST(SmokeComposite, OneBranchTableDrivesTheTraits) {
 }
 
 // ---- a tiny scene behind known smoke ----
-GaussianModel GroundTruth() {
-  std::mt19937_64 rng(11);
-  GaussianModel m = KnownGaussians(rng);
-  std::uniform_real_distribution<float> u(-1.f, 1.f);
-  // An opaque backdrop one unit behind them, so that every pixel has a depth (smoke in
-  // front of an empty background has no depth to attenuate with).
-  for (int gy = 0; gy < 11; ++gy) {
-    for (int gx = 0; gx < 14; ++gx) {
-      const size_t i = m.size();
-      m.Resize(i + 1);
-      m.means[i * 3 + 0] = -2.6f + 0.4f * gx;
-      m.means[i * 3 + 1] = -2.0f + 0.4f * gy;
-      m.means[i * 3 + 2] = 1.0f;
-      m.log_scales[i * 3 + 0] = m.log_scales[i * 3 + 1] = std::log(0.3f);
-      m.log_scales[i * 3 + 2] = std::log(0.02f);
-      m.quats[i * 4 + 0] = 1.f;
-      m.quats[i * 4 + 1] = m.quats[i * 4 + 2] = m.quats[i * 4 + 3] = 0.f;
-      m.opacity_logits[i] = 4.f;
-      for (int c = 0; c < 3; ++c) m.sh[i * 3 + c] = 0.6f * u(rng);
-    }
-  }
-  return m;
-}
-
 GaussianModel Initial() {
   const float lo[3] = {-2.6f, -2.f, -0.3f}, hi[3] = {2.6f, 2.f, 1.f};
   return RandomModel(200, lo, hi, 1, 5);
@@ -187,7 +163,7 @@ struct SmokyScene {
 // spatial: the true transmission is also multiplied by a left-to-right ramp 0.6 -> 1.4
 // (smoke thicker on the left), which only the spatial grid can represent.
 SmokyScene MakeSmokyScene(const float background[3], bool spatial = false) {
-  const GaussianModel truth = GroundTruth();
+  const GaussianModel truth = KnownGaussiansWithBackdrop();
   SmokyScene scene;
   RasterContext ctx;
   RenderOptions ro;
