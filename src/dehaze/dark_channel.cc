@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "smokegs/io/error.h"
+#include "smokegs/io/options.h"
 
 namespace smokegs::dehaze {
 
@@ -50,6 +51,18 @@ const EnumTable<AirlightScope>& AirlightScopes() {
   return table;
 }
 
+std::optional<Airlight> ParseAirlight(const std::string& text, const std::string& option) {
+  if (text.empty()) return std::nullopt;
+  float rgb[3];
+  ParseColorOption(option, text, rgb);
+  for (float v : rgb) {
+    if (!(v > 0.f && v <= 2.f)) {
+      throw Error("--" + option + " must be three numbers R,G,B in (0, 2], got '" + text + "'");
+    }
+  }
+  return Airlight{rgb[0], rgb[1], rgb[2]};
+}
+
 void DehazeOptions::Check() const {
   auto fail = [](const std::string& name, const std::string& what) { throw Error("Dehaze." + name + " " + what); };
   if (patch_size < 1 || patch_size > 4001) {
@@ -73,6 +86,11 @@ void DehazeOptions::Check() const {
   }
   if (!(t_min > 0.0 && t_min <= 1.0)) fail("t_min", "must be in (0, 1], got " + Text(t_min));
   if (!(gamma > 0.0) || !std::isfinite(gamma)) fail("gamma", "must be > 0, got " + Text(gamma));
+  if (airlight) {
+    for (float v : *airlight) {
+      if (!(v > 0.f && v <= 2.f)) fail("airlight", "channels must be in (0, 2], got " + Text(v));
+    }
+  }
 }
 
 namespace {

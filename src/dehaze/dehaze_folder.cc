@@ -63,17 +63,20 @@ void WriteLikeInput(const fs::path& path, const RgbImage& J, int input_bit_depth
 }
 
 nlohmann::json OptionsJson(const DehazeOptions& o) {
-  return nlohmann::json{{"Dehaze.patch_size", o.patch_size},
-                        {"Dehaze.omega", o.omega},
-                        {"Dehaze.airlight_fraction", o.airlight_fraction},
-                        {"Dehaze.airlight_method", EnumName(AirlightMethods(), o.airlight_method)},
-                        {"Dehaze.airlight_clip", o.airlight_clip},
-                        {"Dehaze.airlight_scope", EnumName(AirlightScopes(), o.airlight_scope)},
-                        {"Dehaze.guided_radius", o.guided_radius},
-                        {"Dehaze.guided_window", o.guided_window},
-                        {"Dehaze.guided_eps", o.guided_eps},
-                        {"Dehaze.t_min", o.t_min},
-                        {"Dehaze.gamma", o.gamma}};
+  return nlohmann::json{
+      {"Dehaze.patch_size", o.patch_size},
+      {"Dehaze.omega", o.omega},
+      {"Dehaze.airlight_fraction", o.airlight_fraction},
+      {"Dehaze.airlight_method", EnumName(AirlightMethods(), o.airlight_method)},
+      {"Dehaze.airlight_clip", o.airlight_clip},
+      {"Dehaze.airlight_scope", EnumName(AirlightScopes(), o.airlight_scope)},
+      {"Dehaze.guided_radius", o.guided_radius},
+      {"Dehaze.guided_window", o.guided_window},
+      {"Dehaze.guided_eps", o.guided_eps},
+      {"Dehaze.t_min", o.t_min},
+      {"Dehaze.gamma", o.gamma},
+      {"Dehaze.airlight",
+       o.airlight ? nlohmann::json{(*o.airlight)[0], (*o.airlight)[1], (*o.airlight)[2]} : nlohmann::json("")}};
 }
 
 }  // namespace
@@ -151,7 +154,9 @@ void WriteAirlightJson(const fs::path& out_dir, const DehazeFolderSummary& summa
                         {"input_path", summary.input_dir.string()},
                         {"options", OptionsJson(options)},
                         {"images", images}};
-  if (scene_airlight) {
+  if (options.airlight) {
+    doc["given_airlight"] = AirlightTriple(*options.airlight);
+  } else if (scene_airlight) {
     // "images" holds the A used (the scene's); the frames' own estimates beside it.
     doc["scene_airlight"] = AirlightTriple(*scene_airlight);
     nlohmann::json frames = nlohmann::json::object();
@@ -196,7 +201,9 @@ DehazeFolderSummary DehazeFolder(const DehazeFolderOptions& folder_options, cons
 
   std::optional<Airlight> scene_airlight;
   std::vector<Airlight> frame_airlight;
-  if (options.airlight_scope == AirlightScope::kScene) {
+  if (options.airlight) {
+    scene_airlight = options.airlight;
+  } else if (options.airlight_scope == AirlightScope::kScene) {
     scene_airlight = EstimateSceneAirlight(files, options, arena, folder_options.progress, frame_airlight, errors);
   }
 

@@ -213,6 +213,51 @@ TEST(DehazeFolderLibrary, SceneScopeUsesOneAirlightForEveryFrame) {
   EXPECT_NE(ReadFileToString(tmp / "frame" / "f0.png"), ReadFileToString(tmp / "scene" / "f0.png"));
 }
 
+TEST(DehazeCli, GivenAirlightIsUsedForEveryFrameAndRecorded) {
+  REQUIRE_BINARY();
+  test::TempDir tmp("dehaze_given_airlight");
+  const fs::path in = tmp / "in";
+  fs::create_directories(in);
+  const auto haze = test::MakeSyntheticHaze(90, 60, {0.84f, 0.76f, 0.70f});
+  WritePng(in / "f0.png", haze.hazy);
+  WritePng(in / "f1.png", test::MakeSyntheticHaze(90, 60, {0.8f, 0.8f, 0.8f}).hazy);
+  int status = -1;
+  std::string log = RunDehazeCli("--image_path " + Quote(in) + " --output_path " + Quote(tmp / "out") +
+                                     " --Dehaze.airlight 0.84,0.76,0.7 --Dehaze.gamma 1",
+                                 &status);
+  ASSERT_EQ(status, 0) << log;
+  const auto doc = nlohmann::json::parse(ReadFileToString(tmp / "out" / "airlight.json"));
+  for (const char* name : {"f0.png", "f1.png"}) {
+    EXPECT_FLOAT_EQ(doc["images"][name][0].get<float>(), 0.84f) << name;
+    EXPECT_FLOAT_EQ(doc["images"][name][2].get<float>(), 0.70f) << name;
+  }
+  EXPECT_FLOAT_EQ(doc["given_airlight"][1].get<float>(), 0.76f);
+  EXPECT_FLOAT_EQ(doc["options"]["Dehaze.airlight"][1].get<float>(), 0.76f);
+  // The frame is the library's recovery with that airlight (no estimate), not the default one.
+  DehazeOptions o;
+  o.gamma = 1;
+  o.airlight = Airlight{0.84f, 0.76f, 0.70f};
+  DehazeResult given;
+  DehazeWorkspace ws;
+  const RgbImage hazy = ReadImage(in / "f0.png");
+  DehazeInto(hazy, o, &given, &ws, &*o.airlight);
+  const RgbImage written = ReadImage(tmp / "out" / "f0.png");
+  ASSERT_EQ(written.data.size(), given.J.data.size());
+  double max_diff = 0;
+  for (size_t i = 0; i < written.data.size(); ++i) {
+    max_diff = std::max(max_diff, double(std::abs(written.data[i] - given.J.data[i])));
+  }
+  EXPECT_LE(max_diff, 1.0 / 255 + 1e-6);  // 8-bit PNG quantisation only
+
+  for (const char* bad : {"1,2", "0.8,0,0.8", "0.8,x,0.8", "3,1,1"}) {
+    log = RunDehazeCli(
+        "--image_path " + Quote(in) + " --output_path " + Quote(tmp / "bad") + " --Dehaze.airlight " + bad, &status);
+    EXPECT_EQ(status, 1) << bad;
+    EXPECT_NE(log.find("Dehaze.airlight"), std::string::npos) << log;
+  }
+  EXPECT_FALSE(fs::exists(tmp / "bad" / "airlight.json"));
+}
+
 TEST(DehazeFolderLibrary, GreyAndTinyImagesInAFolder) {
   // Library-level (no binary needed): a grey-scale PNG and a 1-pixel PNG go through.
   test::TempDir tmp("dehaze_folder_lib");

@@ -56,6 +56,7 @@
 #pragma once
 
 #include <array>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -70,6 +71,8 @@ enum class AirlightScope { kFrame, kScene };         // an A per image | one A f
 const EnumTable<AirlightMethod>& AirlightMethods();  // "brightest", "mean"
 const EnumTable<AirlightScope>& AirlightScopes();    // "frame", "scene"
 
+using Airlight = std::array<float, 3>;  // RGB
+
 struct DehazeOptions {
   int patch_size = 15;                                          // dark-channel patch (pixels, square)
   double omega = 0.95;                                          // fraction of haze removed, (0, 1]
@@ -83,6 +86,9 @@ struct DehazeOptions {
   // "frame": A per image (the method). "scene": one smoke, one A for a folder: the per-channel
   // median of the frames' own estimates (DehazeFolder; a single image is its own scene).
   AirlightScope airlight_scope = AirlightScope::kFrame;
+  // A given airlight (RGB, the frames' encoding) used for every frame instead of any
+  // estimate: the user's own measurement of the smoke, or another estimator's output.
+  std::optional<Airlight> airlight;
   int guided_radius = 61;    // guided-filter radius r: window 2r+1
   int guided_window = 0;     // > 0: explicit OpenCV-anchored box width (reference: 60)
   double guided_eps = 1e-3;  // guided-filter regulariser (guide in [0,1])
@@ -97,7 +103,9 @@ struct DehazeOptions {
   }
 };
 
-using Airlight = std::array<float, 3>;  // RGB
+// "R,G,B" -> Airlight; "" -> none. Throws Error naming `option` unless three finite
+// numbers in (0, 2] (an encoded veil can exceed 1 where it clips).
+std::optional<Airlight> ParseAirlight(const std::string& text, const std::string& option = "Dehaze.airlight");
 
 struct DehazeResult {
   RgbImage J;    // recovered (and gamma-enhanced) image, [0,1]

@@ -34,6 +34,10 @@ int RunDehaze(int argc, char** argv) {
                      "not airlight candidates; 1 = keep all");
   options.AddDefault("Dehaze.airlight_scope", &dcp.airlight_scope, dehaze::AirlightScopes(),
                      "frame (A per image, the method) or scene (one A: the median of the frames' estimates)");
+  std::string given_airlight;
+  options.AddDefault("Dehaze.airlight", &given_airlight,
+                     "R,G,B: this airlight for every frame (in the frames' encoding), no estimate; "
+                     "empty: estimate it");
   options.AddDefault("Dehaze.guided_radius", &dcp.guided_radius, "guided-filter radius r (window 2r+1)");
   options.AddDefault("Dehaze.guided_window", &dcp.guided_window,
                      "> 0: explicit guided-filter box width with OpenCV's anchor (the He-Zhang "
@@ -44,6 +48,7 @@ int RunDehaze(int argc, char** argv) {
   options.AddDefault("Dehaze.write_transmission", &folder.write_transmission,
                      "also write OUT/transmission/<stem>.tiff (float32 t maps)");
   if (HandleHelp(options, argc, argv)) return 0;
+  dcp.airlight = dehaze::ParseAirlight(given_airlight);
   dcp.Check();
   folder.image_path = image_path;
   folder.output_path = output_path;
