@@ -86,6 +86,9 @@ void DehazeOptions::Check() const {
   }
   if (!(t_min > 0.0 && t_min <= 1.0)) fail("t_min", "must be in (0, 1], got " + Text(t_min));
   if (!(gamma > 0.0) || !std::isfinite(gamma)) fail("gamma", "must be > 0, got " + Text(gamma));
+  if (!(linearize >= 1.0 && linearize <= 4.0)) {
+    fail("linearize", "must be in [1, 4] (1: encoded values as they are, 2.2: sRGB-like), got " + Text(linearize));
+  }
   if (airlight) {
     for (float v : *airlight) {
       if (!(v > 0.f && v <= 2.f)) fail("airlight", "channels must be in (0, 2], got " + Text(v));
@@ -357,17 +360,38 @@ void DehazeInto(const RgbImage& image, const DehazeOptions& options, DehazeResul
   for (float v : image.data) {
     if (!std::isfinite(v)) throw Error("Dehaze: input image contains NaN or Inf values");
   }
+  const bool linear = options.linearize != 1.0;
+  const float decode = float(options.linearize);
+  const RgbImage& in = linear ? ws->linear : image;
+  if (linear) {
+    ws->linear.width = image.width;
+    ws->linear.height = image.height;
+    ws->linear.data.resize(image.data.size());
+    for (size_t i = 0; i < image.data.size(); ++i) ws->linear.data[i] = std::pow(std::max(image.data[i], 0.f), decode);
+  }
+  Airlight airlight;
+  if (given_airlight) {
+    airlight = *given_airlight;
+    if (linear) {
+      for (float& a : airlight) a = std::pow(a, decode);
+    }
+  } else {
+    DarkChannelInto(in, options.patch_size, &ws->dark);
+    airlight = EstimateAirlight(in, ws->dark, options);
+  }
+  EstimateTransmissionInto(in, airlight, options, &ws->raw_transmission);
+  GreyInto(in, &ws->grey);
+  GuidedFilterInto(ws->grey, ws->raw_transmission, options.GuidedWindow(), options.guided_eps, &result->t, &ws->a,
+                   &ws->b);
+  RecoverRadianceInto(in, &result->t, airlight, options.t_min, options.gamma / options.linearize, &result->J);
   if (given_airlight) {
     result->A = *given_airlight;
   } else {
-    DarkChannelInto(image, options.patch_size, &ws->dark);
-    result->A = EstimateAirlight(image, ws->dark, options);
+    result->A = airlight;
+    if (linear) {
+      for (float& a : result->A) a = std::pow(a, 1.f / decode);
+    }
   }
-  EstimateTransmissionInto(image, result->A, options, &ws->raw_transmission);
-  GreyInto(image, &ws->grey);
-  GuidedFilterInto(ws->grey, ws->raw_transmission, options.GuidedWindow(), options.guided_eps, &result->t, &ws->a,
-                   &ws->b);
-  RecoverRadianceInto(image, &result->t, result->A, options.t_min, options.gamma, &result->J);
 }
 
 }  // namespace smokegs::dehaze

@@ -249,6 +249,57 @@ TEST(Dehaze, GammaIsAppliedAfterRecovery) {
   }
 }
 
+TEST(Dehaze, LinearizeRunsThePhysicsOnDecodedValues) {
+  // Haze composited in radiance, then encoded like a camera (x^(1/2.2)): linearize 2.2
+  // undoes the encoding, so it recovers the clean frame as well as the DCP does on linear
+  // data; the same frames dehazed in their encoded values (the method) are far off
+  // (measured in radiance: 34.4 vs 19.5 dB).
+  const auto s = MakeSyntheticHaze(480, 360, {0.8f, 0.85f, 0.9f});
+  auto encode = [](RgbImage image) {
+    for (float& v : image.data) v = std::pow(v, 1.f / 2.2f);
+    return image;
+  };
+  const RgbImage hazy = encode(s.hazy), clean = encode(s.clean);
+  DehazeOptions o;
+  o.gamma = 1;
+  o.omega = 1;           // as ScoreSynthetic: remove all of the haze
+  o.guided_radius = 16;  // the method's 61 at 1800x1200, scaled to this frame
+  o.linearize = 2.2;
+  const DehazeResult lin = Dehaze(hazy, o);
+  // The same as decoding, dehazing the linear frame and encoding its result.
+  DehazeOptions plain = o;
+  plain.linearize = 1;
+  const DehazeResult on_linear = Dehaze(s.hazy, plain);
+  ASSERT_EQ(lin.J.data.size(), on_linear.J.data.size());
+  for (size_t i = 0; i < lin.J.data.size(); ++i) {
+    ASSERT_NEAR(lin.J.data[i], std::pow(on_linear.J.data[i], 1.f / 2.2f), 2e-4) << i;
+  }
+  for (int c = 0; c < 3; ++c) EXPECT_NEAR(lin.A[c], std::pow(on_linear.A[c], 1.f / 2.2f), 1e-4);
+  std::vector<uint8_t> seen(s.t.data.size());  // where the scene shows through (t >= 0.3)
+  for (size_t i = 0; i < seen.size(); ++i) seen[i] = s.t.data[i] >= 0.3f;
+  // Scored in radiance (decoded): this clean scene has a channel at 0 in every pixel, where
+  // the encoding's infinite slope would let a 1e-4 radiance error dominate an encoded PSNR.
+  auto decode = [](RgbImage image) {
+    for (float& v : image.data) v = std::pow(v, 2.2f);
+    return image;
+  };
+  const double psnr_linearized = Psnr(decode(lin.J), s.clean, &seen);
+  const double psnr_encoded = Psnr(decode(Dehaze(hazy, plain).J), s.clean, &seen);
+  std::printf("encoded haze, radiance PSNR: linearize 2.2 %.2f dB, encoded values %.2f dB, hazy %.2f dB\n",
+              psnr_linearized, psnr_encoded, Psnr(s.hazy, s.clean, &seen));
+  EXPECT_GE(psnr_linearized, 28.0);
+  EXPECT_GE(psnr_linearized, psnr_encoded + 3.0);
+  // A given airlight is in the frames' encoding and is reported as given.
+  DehazeResult given;
+  DehazeWorkspace ws;
+  const Airlight encoded_a = lin.A;
+  DehazeInto(hazy, o, &given, &ws, &encoded_a);
+  EXPECT_EQ(given.A, encoded_a);
+  for (size_t i = 0; i < given.J.data.size(); ++i) ASSERT_NEAR(given.J.data[i], lin.J.data[i], 1e-5);
+  o.linearize = 0.5;
+  EXPECT_NE(test::ErrorMessage([&] { o.Check(); }).find("Dehaze.linearize"), std::string::npos);
+}
+
 TEST(Dehaze, DehazeIntoReusesBuffersAndMatchesDehaze) {
   DehazeResult result;
   DehazeWorkspace workspace;

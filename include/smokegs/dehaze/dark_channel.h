@@ -94,6 +94,11 @@ struct DehazeOptions {
   double guided_eps = 1e-3;  // guided-filter regulariser (guide in [0,1])
   double t_min = 0.1;        // lower bound of t in the recovery
   double gamma = 0.5;        // J^gamma after recovery; 1 = off
+  // The frames' encoding exponent: I = I_encoded^linearize before the airlight, the dark
+  // channel and the recovery (smoke adds light linearly in radiance, not in encoded values),
+  // and J is encoded back (J^(1/linearize)) before the gamma. 1 = the encoded values as they
+  // are (the method); 2.2 = an sRGB-like camera encoding.
+  double linearize = 1.0;
 
   // Throws Error naming the option ("Dehaze.omega ...") when a value is out of range.
   void Check() const;
@@ -146,12 +151,14 @@ DehazeResult Dehaze(const RgbImage& image, const DehazeOptions& options = {});
 struct DehazeWorkspace {
   FloatImage dark, raw_transmission, grey;
   std::vector<float> a, b;  // guided-filter coefficients
+  RgbImage linear;          // the linearised frame (linearize != 1)
 };
 
 // Dehaze() writing into *result and reusing its buffers and the workspace's: on a run of
 // same-size frames nothing is allocated after the first (fresh pages are expensive:
 // see tests/bench/dehaze_bench.cc). Same output as Dehaze().
-// With `given_airlight`, A is not estimated (result->A = *given_airlight).
+// With `given_airlight`, A is not estimated (result->A = *given_airlight). A (given and
+// returned) is in the frames' encoding whatever `linearize` is.
 void DehazeInto(const RgbImage& image, const DehazeOptions& options, DehazeResult* result, DehazeWorkspace* workspace,
                 const Airlight* given_airlight = nullptr);
 
