@@ -200,6 +200,13 @@ void ForEachDriftWeight(int g, int d, Visit&& visit) {
 
 float Exposure(const MediumView& v) { return std::exp(v.log_exposure); }
 
+// The composite in radiance (MediumOptions::linearize = g): the clean render's values are
+// decoded (x^g, 0 below 0), the smoke added, and the sum encoded back (^(1/g)); below
+// kMinRadiance the encoding is held flat (its slope is infinite at 0).
+constexpr float kMinRadiance = 1e-6f;
+float Decode(float encoded, float g) { return encoded > 0.f ? std::pow(encoded, g) : 0.f; }
+float DecodeSlope(float encoded, float g) { return encoded > 0.f ? g * std::pow(encoded, g - 1.f) : 0.f; }
+
 }  // namespace
 
 void MediumOptions::Check() const {
@@ -210,6 +217,9 @@ void MediumOptions::Check() const {
   if (!(init_optical_depth > 0 && init_optical_depth < 50))
     throw Error("--Medium.init_optical_depth must be in (0, 50)");
   if (!(init_airlight >= 0 && init_airlight <= 1)) throw Error("--Medium.init_airlight must be in [0, 1]");
+  if (!(linearize >= 1 && linearize <= 4)) {
+    throw Error("--Medium.linearize must be in [1, 4] (1: composite the encoded values, 2.2: sRGB-like)");
+  }
   if (!(box_padding >= 0 && box_padding <= 10)) throw Error("--Medium.box_padding must be in [0, 10]");
   for (float lr : {lr_density, lr_drift, lr_airlight, lr_exposure}) {
     if (!(lr >= 0 && std::isfinite(lr))) throw Error("--Medium.lr_* must be >= 0");
@@ -269,7 +279,8 @@ MediumGrid InitialMedium(const std::vector<Camera>& cameras, const std::vector<f
   g.size = o.grid_size;
   MediumBox(cameras, points, o.box_padding, g.origin, g.extent);
   g.raw.assign(g.num_nodes(), 0.f);
-  std::fill(std::begin(g.airlight), std::end(g.airlight), o.init_airlight);
+  // init_airlight is in the frames' encoding; with linearize the airlight is a radiance.
+  std::fill(std::begin(g.airlight), std::end(g.airlight), std::pow(o.init_airlight, o.linearize));
   // Median camera-to-point distance (subsampled): the depth the initial optical depth refers to.
   std::vector<float> distances;
   const size_t n = points.size() / 3, stride = std::max<size_t>(1, n * cameras.size() / 200000);
@@ -328,6 +339,7 @@ void MediumCompositeForward(const float* clean, const float* depth, const Camera
   });
   const int width = camera.width;
   ws.optical_depth.resize(size_t(width) * camera.height);
+  const bool linear = o.linearize != 1.f;
   const float e = Exposure(v);
   const float air[3] = {g.airlight[0] * e, g.airlight[1] * e, g.airlight[2] * e};
   tbb::parallel_for(0, camera.height, [&](int y) {
@@ -344,7 +356,14 @@ void MediumCompositeForward(const float* clean, const float* depth, const Camera
       ws.optical_depth[i] = od;
       const float t = std::exp(-od);
       transmission[i] = t;
-      for (int c = 0; c < 3; ++c) composite[i * 3 + c] = clean[i * 3 + c] * t + air[c] * (1 - t);
+      if (linear) {
+        for (int c = 0; c < 3; ++c) {
+          const float radiance = Decode(clean[i * 3 + c], o.linearize) * t + air[c] * (1 - t);
+          composite[i * 3 + c] = std::pow(std::max(radiance, kMinRadiance), 1.f / o.linearize);
+        }
+      } else {
+        for (int c = 0; c < 3; ++c) composite[i * 3 + c] = clean[i * 3 + c] * t + air[c] * (1 - t);
+      }
     }
   });
 }
@@ -356,6 +375,7 @@ void MediumCompositeBackward(const float* clean, const float* depth, const Camer
   const Lattice l = MakeLattice(camera, g, o);
   const int width = camera.width, height = camera.height;
   const size_t npix = size_t(width) * height;
+  const bool linear = o.linearize != 1.f;
   const float e = Exposure(v);
   const float air[3] = {g.airlight[0] * e, g.airlight[1] * e, g.airlight[2] * e};
 
@@ -370,11 +390,19 @@ void MediumCompositeBackward(const float* clean, const float* depth, const Camer
       const float t = transmission[i];
       double d_t = d_transmission ? d_transmission[i] : 0.0;
       for (int c = 0; c < 3; ++c) {
-        const float dc = d_composite[i * 3 + c];
-        if (d_clean) d_clean[i * 3 + c] += dc * t;
+        float dc = d_composite[i * 3 + c];
+        float value = clean[i * 3 + c], d_value = 1.f;  // the clean value in the composite's space, its slope
+        if (linear) {
+          // composite = radiance^(1/g), radiance = Decode(clean) T + A e (1 - T)
+          value = Decode(clean[i * 3 + c], o.linearize);
+          d_value = DecodeSlope(clean[i * 3 + c], o.linearize);
+          const float radiance = value * t + air[c] * (1 - t);
+          dc = radiance > kMinRadiance ? dc * std::pow(radiance, 1.f / o.linearize - 1.f) / o.linearize : 0.f;
+        }
+        if (d_clean) d_clean[i * 3 + c] += dc * t * d_value;
         sums[c] += double(dc) * e * (1 - t);
         sums[3] += double(dc) * air[c] * (1 - t);
-        d_t += double(dc) * (clean[i * 3 + c] - air[c]);
+        d_t += double(dc) * (value - air[c]);
       }
       if (!HitDepth(depth[i])) continue;
       const float g_od = float(-d_t * t);

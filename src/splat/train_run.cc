@@ -344,6 +344,9 @@ nlohmann::json RunSummary(const TrainRunOptions& r, const Trainer& trainer, cons
     }
     summary["medium"] = {{"file", kMediumFileName},
                          {"grid_size", g.size},
+                         {"ray_samples", o.medium.ray_samples},
+                         {"lattice_stride", o.medium.lattice_stride},
+                         {"linearize", o.medium.linearize},
                          {"box_origin", {g.origin[0], g.origin[1], g.origin[2]}},
                          {"box_extent", {g.extent[0], g.extent[1], g.extent[2]}},
                          {"airlight", {g.airlight[0], g.airlight[1], g.airlight[2]}},
@@ -513,6 +516,28 @@ TrainRunResult RunTraining(const TrainRunOptions& r, const TrainProgress& progre
   result.test_psnr = report.test_psnr;
   result.ply_path = (out / "point_cloud.ply").string();
   return result;
+}
+
+MediumOptions MediumCompositeOptions(const std::filesystem::path& model_dir) {
+  const std::filesystem::path path = model_dir / "options.json";
+  MediumOptions options;
+  nlohmann::json doc;
+  try {
+    doc = nlohmann::json::parse(ReadFileToString(path));
+  } catch (const nlohmann::json::exception& e) {
+    throw FileError(path, std::string("not valid JSON: ") + e.what());
+  }
+  if (!doc.contains("medium") || !doc["medium"].is_object()) return options;
+  const nlohmann::json& m = doc["medium"];
+  try {
+    options.ray_samples = m.value("ray_samples", options.ray_samples);
+    options.lattice_stride = m.value("lattice_stride", options.lattice_stride);
+    options.linearize = m.value("linearize", options.linearize);
+    options.Check();
+  } catch (const std::exception& e) {
+    throw FileError(path, std::string("bad \"medium\" block: ") + e.what());
+  }
+  return options;
 }
 
 }  // namespace smokegs::splat

@@ -173,8 +173,12 @@ TEST(MediumOpticalDepth, NoSmokeOutsideTheBoxOrWhereNothingWasHit) {
   for (float t : t_none) EXPECT_EQ(t, 1.f);
 }
 
-TEST(MediumCompositeGradients, MatchCentralDifferences) {
+class MediumCompositeGradients : public ::testing::TestWithParam<float> {};
+
+// linearize 1 (the composite in encoded values) and 2.2 (in radiance).
+TEST_P(MediumCompositeGradients, MatchCentralDifferences) {
   Problem p;
+  p.options.linearize = GetParam();
   std::vector<float> d_clean, d_depth;
   MediumGrads g;
   p.Gradients(d_clean, d_depth, g);
@@ -212,8 +216,9 @@ TEST(MediumCompositeGradients, MatchCentralDifferences) {
   EXPECT_GT(nonzero, 30);
 }
 
-TEST(MediumCompositeGradients, IdenticalForAnyThreadCount) {
+TEST_P(MediumCompositeGradients, IdenticalForAnyThreadCount) {
   Problem p;
+  p.options.linearize = GetParam();
   std::vector<float> clean1, depth1, clean2, depth2;
   MediumGrads g1, g2;
   {
@@ -229,6 +234,33 @@ TEST(MediumCompositeGradients, IdenticalForAnyThreadCount) {
   EXPECT_EQ(g1.raw, g2.raw);
   EXPECT_EQ(g1.drift, g2.drift);
   EXPECT_EQ(g1.log_exposure, g2.log_exposure);
+}
+
+INSTANTIATE_TEST_SUITE_P(Encodings, MediumCompositeGradients, ::testing::Values(1.f, 2.2f));
+
+TEST(MediumComposite, LinearizeAddsTheSmokeInRadiance) {
+  Problem p;
+  p.options.linearize = 2.2f;
+  MediumWorkspace ws;
+  std::vector<float> comp(p.pixels() * 3), t(p.pixels());
+  MediumCompositeForward(p.clean.data(), p.depth.data(), p.camera, p.grid, p.view, p.options, ws, comp.data(),
+                         t.data());
+  const float e = std::exp(p.view.log_exposure);
+  int smoky = 0;
+  for (size_t i = 0; i < p.pixels(); ++i) {
+    smoky += t[i] < 0.9f;
+    for (int c = 0; c < 3; ++c) {
+      const float radiance = std::pow(p.clean[i * 3 + c], 2.2f) * t[i] + p.grid.airlight[c] * e * (1 - t[i]);
+      ASSERT_NEAR(comp[i * 3 + c], std::pow(radiance, 1 / 2.2f), 1e-5f) << i;
+    }
+  }
+  EXPECT_GT(smoky, 100);
+  // The initial airlight is given in the frames' encoding.
+  MediumOptions o;
+  o.linearize = 2.2f;
+  o.init_airlight = 0.8f;
+  const MediumGrid g = InitialMedium({p.camera}, {0.f, 0.f, 1.f, 0.5f, 0.2f, 1.5f}, o);
+  EXPECT_NEAR(g.airlight[1], std::pow(0.8f, 2.2f), 1e-6f);
 }
 
 TEST(MediumRegularisers, GradientsMatchCentralDifferences) {
@@ -378,6 +410,9 @@ TEST(MediumOptionsCheck, NamesTheOption) {
   o = MediumOptions{};
   o.lattice_stride = 0;
   EXPECT_ERROR_CONTAINS(o.Check(), "--Medium.lattice_stride");
+  o = MediumOptions{};
+  o.linearize = 0.5f;
+  EXPECT_ERROR_CONTAINS(o.Check(), "--Medium.linearize");
 }
 
 }  // namespace

@@ -11,7 +11,9 @@
 
 #include "known_gaussians.h"
 #include "smokegs/io/error.h"
+#include "smokegs/io/file_util.h"
 #include "smokegs/splat/medium.h"
+#include "smokegs/splat/train_run.h"
 #include "smokegs/splat/train_trainer.h"
 #include "test_util.h"
 
@@ -196,6 +198,25 @@ TEST(MediumTrainer, ResumesBitIdenticallyAndRefusesOtherCheckpoints) {
   bigger.medium.grid_size = 12;
   Trainer wrong_grid(Initial(), scene.views, bigger, 1.f);
   EXPECT_ERROR_CONTAINS(wrong_grid.LoadCheckpoint(dir / "ckpt.bin"), "ckpt.bin", "--Medium.grid_size");
+}
+
+TEST(MediumCompositeOptions, ReadFromTheModelsOptionsJson) {
+  // render re-smokes a model with the composite options it was trained with.
+  test::TempDir dir;
+  WriteFileAtomic(dir / "options.json", R"({"medium": {"ray_samples": 20, "lattice_stride": 2, "linearize": 2.2}})");
+  MediumOptions o = MediumCompositeOptions(dir.path());
+  EXPECT_EQ(o.ray_samples, 20);
+  EXPECT_EQ(o.lattice_stride, 2);
+  EXPECT_FLOAT_EQ(o.linearize, 2.2f);
+  // A model written before these were recorded: the defaults.
+  WriteFileAtomic(dir / "options.json", R"({"medium": {"file": "medium.bin"}})");
+  o = MediumCompositeOptions(dir.path());
+  EXPECT_EQ(o.ray_samples, MediumOptions{}.ray_samples);
+  EXPECT_FLOAT_EQ(o.linearize, 1.f);
+  WriteFileAtomic(dir / "options.json", R"({"medium": {"lattice_stride": 0}})");
+  EXPECT_ERROR_CONTAINS(MediumCompositeOptions(dir.path()), "options.json");
+  WriteFileAtomic(dir / "options.json", "{not json");
+  EXPECT_ERROR_CONTAINS(MediumCompositeOptions(dir.path()), "options.json");
 }
 
 }  // namespace

@@ -4,6 +4,7 @@
 //   sigma_v(x) = trilinear over the nodes of  scale * softplus(raw + up(drift_v))
 //   T(pixel)   = exp(-OD),  OD = integral_0^{z} sigma_v(C + s d) |d| ds  along the pixel's ray
 //   smoky      = clean * T + A * exp(log_exposure_v) * (1 - T)
+//                (with linearize = g: (clean^g T + A e_v (1 - T))^(1/g), the sum in radiance)
 //
 // raw is a G^3 grid over an axis-aligned box around the cameras and the scene; drift_v is a
 // coarse D^3 per-view correction (smoke that moves between captures), upsampled to the G^3
@@ -39,7 +40,7 @@ struct MediumOptions {
   int ray_samples = 48;             // depth nodes of each lattice ray's optical-depth table
   int lattice_stride = 4;           // pixels between marched rays
   float init_optical_depth = 0.5f;  // initial optical depth to the median surface distance
-  float init_airlight = 0.85f;      // A, all channels
+  float init_airlight = 0.85f;      // A, all channels, in the frames' encoding
   float box_padding = 0.05f;        // the box: cameras + scene points (1st-99th percentile) + this * its size
   float lr_density = 2e-2f;         // Adam on raw (softplus domain: scale-free)
   float lr_drift = 1e-2f;
@@ -58,6 +59,9 @@ struct MediumOptions {
   // weight * mean binary entropy of the Gaussians' opacities: surfaces opaque, so that
   // semi-transparent Gaussians do not stand in for the smoke. 0: off.
   float opacity_entropy_weight = 0.f;
+  // The frames' encoding exponent g: the smoke is added to the clean render in radiance,
+  // smoky = (clean^g T + A e (1 - T))^(1/g), A then a radiance. 1 = in the encoded values.
+  float linearize = 1.f;
   void Check() const;  // throws smokegs::Error naming the option
 };
 

@@ -71,4 +71,10 @@ struct TrainRunResult {
 // point_cloud.ply is written and the last checkpoint is kept).
 TrainRunResult RunTraining(const TrainRunOptions& options, const TrainProgress& progress = {});
 
+// The composite options a model folder's medium was fitted with (ray_samples,
+// lattice_stride, linearize from OUT/options.json's "medium" block; the defaults for a
+// model written before they were recorded), so that `render` re-smokes it the same way.
+// Throws Error naming the file when options.json is unreadable.
+MediumOptions MediumCompositeOptions(const std::filesystem::path& model_dir);
+
 }  // namespace smokegs::splat

@@ -18,6 +18,7 @@
 #include "smokegs/io/scene.h"
 #include "smokegs/splat/medium.h"
 #include "smokegs/splat/ply.h"
+#include "smokegs/splat/train_run.h"
 #include "smokegs/splat/train_trainer.h"
 
 namespace smokegs {
@@ -50,9 +51,11 @@ int RunRender(int argc, char** argv) {
   EnsureDirectory(out / layout::kDepth);
   // The medium of a --Train.branch medium model folder, when there is one.
   std::optional<splat::MediumFile> medium;
+  splat::MediumOptions medium_options;  // the composite's, as trained
   const std::filesystem::path medium_path = std::filesystem::path(model_path) / splat::kMediumFileName;
   if (std::filesystem::is_directory(model_path) && std::filesystem::exists(medium_path)) {
     medium = splat::ReadMediumFile(medium_path);
+    medium_options = splat::MediumCompositeOptions(model_path);
     EnsureDirectory(out / layout::kSmoky);
     EnsureDirectory(out / layout::kTransmission);
   }
@@ -74,7 +77,7 @@ int RunRender(int argc, char** argv) {
       RgbImage smoky(camera.width, camera.height);
       FloatImage transmission(camera.width, camera.height);
       splat::MediumCompositeForward(rgb.data.data(), depth.data.data(), camera, medium->grid, medium->ViewFor(v.name),
-                                    splat::MediumOptions{}, medium_ws, smoky.data.data(), transmission.data.data());
+                                    medium_options, medium_ws, smoky.data.data(), transmission.data.data());
       WritePng(layout::SmokyFile(out, stem), smoky);
       WriteFloatTiff(layout::TransmissionFile(out, stem), transmission);
     }

@@ -223,6 +223,9 @@ void AddMediumOptions(OptionManager& options, TrainArgs& a) {
   options.AddDefault("Medium.dark_channel_tile", &m.dark_channel_tile, "block size of the dark channel term (px)");
   options.AddDefault("Medium.opacity_entropy_weight", &m.opacity_entropy_weight,
                      "weight of the Gaussians' mean opacity entropy (surfaces opaque; 0: off)");
+  options.AddDefault("Medium.linearize", &m.linearize,
+                     "the frames' encoding exponent g: the smoke is added in radiance, (clean^g T + A (1 - T))^(1/g); "
+                     "1 = in the encoded values");
 }
 
 // The parsed values -> the run's options (branch defaults, derived schedule, lists).
