@@ -8,7 +8,8 @@
 #
 #   scripts/bench_medium_donor.sh LABEL [--Medium.x v --Smoke.y w ...]
 # Environment: BENCH_ROOT (the bench_medium root, default build/bench_medium), STEPS
-# (default 1000), SMOKEGS_BIN.
+# (default 1000), BRANCH (default medium; medium_depth also reads the bench's depth priors),
+# SMOKEGS_BIN.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 LABEL="$1"
@@ -22,8 +23,11 @@ for ws in "$OUT"/ws/*/; do
   [ -f "$OUT/results/$name.with_medium.json" ] || continue
   model="$OUT/variants/$LABEL/$name"
   mkdir -p "$OUT/variants/$LABEL"
+  depth_args=()
+  [ "${BRANCH:-medium}" = medium_depth ] && depth_args=(--Train.depth_prior_path "$ws/priors")
   if [ ! -f "$model/options.json" ]; then
-    "$BIN" train --output_path "$model" --scene_path "$OUT/scenes/$name" --Train.branch medium \
+    "$BIN" train --output_path "$model" --scene_path "$OUT/scenes/$name" --Train.branch "${BRANCH:-medium}" \
+      "${depth_args[@]}" \
       --Train.pseudo_clean_path "$ws/dehaze/frames" --Train.iterations "${STEPS:-1000}" --Train.checkpoint_every 0 \
       --Train.eval_every 0 "$@" >"$model.log" 2>&1 || { tail -3 "$model.log" >&2; exit 1; }
   fi

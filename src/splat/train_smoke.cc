@@ -23,6 +23,11 @@ const std::vector<TrainBranchTraits>& TrainBranches() {
       // scenes at reduced source counts (README, "The 3D smoke medium"); opt in by name.
       {TrainBranch::kMedium, "medium", true, false, false, false, false, 0,
        "smoke-aware, one 3D smoke medium shared by all views", true, false},
+      // The medium with the depth donors' priors (the source's ray-cast depth and COLMAP's
+      // sparse depth): the transmission is read at the rendered depth, so a right depth is
+      // what ties each pixel's optical depth to the 3D field.
+      {TrainBranch::kMediumDepth, "medium_depth", true, false, true, true, false, 0,
+       "smoke-aware, 3D smoke medium, ray-cast and sparse COLMAP depth", true, false},
   };
   return kTable;
 }

@@ -111,7 +111,8 @@ TEST(SmokeComposite, AnalyticGradientsMatchFiniteDifferences) {
 }
 
 TEST(SmokeComposite, BranchNames) {
-  for (const char* name : {"source", "ensemble_spatial", "depth_prior", "dual_depth", "depth_ensemble", "medium"}) {
+  for (const char* name :
+       {"source", "ensemble_spatial", "depth_prior", "dual_depth", "depth_ensemble", "medium", "medium_depth"}) {
     EXPECT_EQ(TrainBranchName(ParseTrainBranch(name)), name);
   }
   EXPECT_THROW(ParseTrainBranch("vggt"), Error);
@@ -121,8 +122,8 @@ TEST(SmokeComposite, BranchNames) {
 
 TEST(SmokeComposite, OneBranchTableDrivesTheTraits) {
   const std::vector<std::string> donors = DonorBranchNames();
-  EXPECT_EQ(donors,
-            (std::vector<std::string>{"ensemble_spatial", "depth_prior", "dual_depth", "depth_ensemble", "medium"}));
+  EXPECT_EQ(donors, (std::vector<std::string>{"ensemble_spatial", "depth_prior", "dual_depth", "depth_ensemble",
+                                              "medium", "medium_depth"}));
   EXPECT_EQ(DefaultDonorBranchNames(),
             (std::vector<std::string>{"ensemble_spatial", "depth_prior", "dual_depth", "depth_ensemble"}));
   std::set<std::string> names;

@@ -28,6 +28,7 @@ GaussianModel Initial() {
 struct MediumScene {
   std::vector<TrainView> views;
   std::vector<RgbImage> clean;
+  std::vector<FloatImage> depth;  // the true camera z (0: nothing hit)
   MediumGrid truth;
 };
 
@@ -91,6 +92,9 @@ MediumScene MakeMediumScene(const float background[3]) {
     for (size_t i = 0; i < clean.data.size(); ++i) {
       v.pseudo_clean.data[i] = std::clamp(0.9f * clean.data[i] + 0.05f + 0.05f * noise(rng), 0.f, 1.f);
     }
+    FloatImage depth(32, 24);
+    depth.data = ctx.depth;
+    scene.depth.push_back(std::move(depth));
     scene.clean.push_back(std::move(clean));
     scene.views.push_back(std::move(v));
   }
@@ -163,6 +167,55 @@ TEST(MediumTrainer, LearnsTheMediumAndBeatsTheSourceOnSmokyFrames) {
   EXPECT_NEAR(g.airlight[2] * exposure, 0.70, 0.2);
   EXPECT_GT(g.airlight[0], g.airlight[2] + 0.05f);  // warm
   for (const MediumView& v : medium.medium_views()) EXPECT_GT(v.mean_optical_depth, 0.f);
+}
+
+// Mean |rendered depth - true depth| over the pixels that hit the scene.
+double DepthError(const Trainer& t, const MediumScene& scene) {
+  RasterContext ctx;
+  double sum = 0;
+  size_t n = 0;
+  for (size_t k = 0; k < scene.views.size(); ++k) {
+    RenderModel(t.model(), scene.views[k].camera, t.options().render, ctx);
+    for (size_t i = 0; i < ctx.depth.size(); ++i) {
+      if (scene.depth[k].data[i] <= 0) continue;
+      sum += std::abs(ctx.depth[i] - scene.depth[k].data[i]);
+      ++n;
+    }
+  }
+  return sum / double(n);
+}
+
+TEST(MediumTrainer, MediumDepthFollowsTheDepthPriors) {
+  // medium_depth: the medium with the depth donors' ray-cast and sparse depth terms. Given
+  // the true depth as both priors (sparse: every 7th pixel), its depth is closer to the
+  // truth than the plain medium's (measured 0.08 vs 0.70) and its clean render stays close
+  // (26.7 vs 27.7 dB: the depth terms compete with the photometric fit in 400 steps).
+  const int iterations = 400;
+  TrainOptions o = MediumTinyOptions(TrainBranch::kMediumDepth, iterations);
+  o.smoke.depth_prior_weight = o.smoke.sparse_depth_weight = 0.2f;
+  MediumScene scene = MakeMediumScene(o.background);
+  for (size_t k = 0; k < scene.views.size(); ++k) {
+    scene.views[k].depth_prior = scene.depth[k];
+    scene.views[k].sparse_depth = FloatImage(32, 24);
+    for (size_t i = 0; i < scene.depth[k].data.size(); i += 7) {
+      scene.views[k].sparse_depth.data[i] = scene.depth[k].data[i];
+    }
+  }
+  Trainer with_depth(Initial(), scene.views, o, 1.f);
+  StepStats last;
+  for (int i = 0; i < iterations; ++i) last = with_depth.Step();
+  Trainer plain(Initial(), scene.views, MediumTinyOptions(TrainBranch::kMedium, iterations), 1.f);
+  for (int i = 0; i < iterations; ++i) plain.Step();
+  const double err_depth = DepthError(with_depth, scene), err_plain = DepthError(plain, scene);
+  const double psnr_depth = CleanPsnr(with_depth, scene), psnr_plain = CleanPsnr(plain, scene);
+  std::printf("medium_depth: depth error %.3f (medium %.3f), clean PSNR %.2f (medium %.2f), depth L1 %.3f\n", err_depth,
+              err_plain, psnr_depth, psnr_plain, last.depth_prior_l1);
+  EXPECT_GT(last.depth_prior_l1, 0.0);  // the term is on
+  EXPECT_LT(err_depth, 0.8 * err_plain);
+  EXPECT_GT(psnr_depth, psnr_plain - 1.5);
+  // Without its priors the branch refuses to start, naming the option.
+  scene.views[0].depth_prior = FloatImage();
+  EXPECT_ERROR_CONTAINS(Trainer(Initial(), scene.views, o, 1.f), "depth_prior_path");
 }
 
 TEST(MediumTrainer, ResumesBitIdenticallyAndRefusesOtherCheckpoints) {

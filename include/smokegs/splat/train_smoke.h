@@ -30,6 +30,7 @@ enum class TrainBranch {
   kDualDepth,        // smoke-aware + ray-cast and sparse (COLMAP) depth
   kDepthEnsemble,    // smoke-aware + depth prior, clean prior from a DCP ensemble
   kMedium,           // one 3D smoke medium shared by all views (medium.h), not a per-view model
+  kMediumDepth,      // the medium + ray-cast and sparse (COLMAP) depth
 };
 // The one table of branches and their traits: the trainer, the pipeline and the help
 // texts all read it, so a new donor is one row here (plus its loss terms).
@@ -56,12 +57,12 @@ TrainBranch ParseTrainBranch(const std::string& name);  // throws smokegs::Error
 std::string TrainBranchName(TrainBranch branch);
 bool IsSmokeAware(TrainBranch branch);       // every branch but source
 bool UsesSpatialGrid(TrainBranch branch);    // ensemble_spatial
-bool UsesDepthPrior(TrainBranch branch);     // depth_prior, dual_depth, depth_ensemble
-bool UsesSparseDepth(TrainBranch branch);    // dual_depth
+bool UsesDepthPrior(TrainBranch branch);     // depth_prior, dual_depth, depth_ensemble, medium_depth
+bool UsesSparseDepth(TrainBranch branch);    // dual_depth, medium_depth
 int DefaultIterations(TrainBranch branch);   // 30000 source, 1000 donors
 uint64_t DefaultSeed(TrainBranch branch);    // 0, except dual_depth: 1 (a second seed)
 bool UsesEnsemblePrior(TrainBranch branch);  // depth_ensemble
-bool UsesMedium(TrainBranch branch);         // medium
+bool UsesMedium(TrainBranch branch);         // medium, medium_depth
 
 // `--Smoke.*` options (weights are of mean-per-element terms).
 struct SmokeOptions {
