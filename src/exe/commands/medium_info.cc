@@ -10,6 +10,7 @@
 #include "smokegs/io/layout.h"
 #include "smokegs/io/options.h"
 #include "smokegs/splat/medium.h"
+#include "smokegs/splat/train_run.h"
 
 namespace smokegs {
 namespace {
@@ -40,6 +41,16 @@ int RunMediumInfo(int argc, char** argv) {
   std::printf("Box:                origin (%.4f, %.4f, %.4f), size (%.4f, %.4f, %.4f)\n", g.origin[0], g.origin[1],
               g.origin[2], g.extent[0], g.extent[1], g.extent[2]);
   std::printf("Airlight:           %.4f %.4f %.4f\n", g.airlight[0], g.airlight[1], g.airlight[2]);
+  // A model fitted in radiance (--Medium.linearize g) has a radiance airlight; show it encoded too.
+  const std::filesystem::path model_dir = path.parent_path();
+  if (std::filesystem::exists(model_dir / "options.json")) {
+    const float g_lin = splat::MediumCompositeOptions(model_dir).linearize;
+    if (g_lin != 1.f) {
+      std::printf("Airlight (encoded): %.4f %.4f %.4f (the fit is in radiance, linearize %.2f)\n",
+                  std::pow(g.airlight[0], 1 / g_lin), std::pow(g.airlight[1], 1 / g_lin),
+                  std::pow(g.airlight[2], 1 / g_lin), g_lin);
+    }
+  }
   std::printf("Sigma:              mean %.5f, median %.5f, p95 %.5f, min %.5f, max %.5f\n", s.mean_sigma, s.p50_sigma,
               s.p95_sigma, s.min_sigma, s.max_sigma);
   std::printf("Box optical depth:  %.4f (mean sigma x the box diagonal)\n", s.box_optical_depth);
