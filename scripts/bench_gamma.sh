@@ -9,7 +9,9 @@
 #
 #   scripts/bench_gamma.sh [N]     (default 4 bench seeds)
 # Environment: GAMMA_ROOT (default build/bench_gamma; scenes are reused), GAMMAS
-# (default "0.5 0.6 0.7 0.8 0.9 1"), SMOKEGS_BIN (a given binary instead of building).
+# (default "0.5 0.6 0.7 0.8 0.9 1 radiance": a number is the paper's DCP on the encoded
+# values at that gamma, `radiance` the defaults, the DCP on decoded values with gamma 1),
+# SMOKEGS_BIN (a given binary instead of building).
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 N="${1:-4}"
@@ -20,7 +22,7 @@ else
   BIN="${BUILD_DIR:-$ROOT/build}/smokegs"
 fi
 OUT="${GAMMA_ROOT:-$ROOT/build/bench_gamma}"
-GAMMAS="${GAMMAS:-0.5 0.6 0.7 0.8 0.9 1}"
+GAMMAS="${GAMMAS:-0.5 0.6 0.7 0.8 0.9 1 radiance}"
 mkdir -p "$OUT/scenes"
 
 synthesize() {  # name, synthesize_scene options...
@@ -54,7 +56,9 @@ for entry in "${datasets[@]}"; do
     if [ ! -f "$d.eval/eval_test.json" ]; then
       rm -rf "$d" "$d.eval"
       mkdir -p "$(dirname "$d")"
-      if ! "$BIN" dehaze --image_path "$hazy" --output_path "$d" --Dehaze.gamma "$g" >"$d.log" 2>&1 ||
+      # A number: the method's DCP on the encoded values at that gamma; "radiance": the defaults.
+      if [ "$g" = radiance ]; then dcp=(--Dehaze.linearize 2.2 --Dehaze.gamma 1); else dcp=(--Dehaze.linearize 1 --Dehaze.gamma "$g"); fi
+      if ! "$BIN" dehaze --image_path "$hazy" --output_path "$d" "${dcp[@]}" >"$d.log" 2>&1 ||
          ! "$BIN" evaluate --pred_path "$d" --ref_path "$clean" --output_path "$d.eval" >>"$d.log" 2>&1; then
         echo "bench_gamma: $name at gamma $g failed:" >&2
         tail -5 "$d.log" >&2
@@ -72,7 +76,7 @@ psnr = {}
 for line in open(rows):
     name, g, path = line.rstrip("\n").split("\t")
     psnr.setdefault(name, {})[g] = json.load(open(path))["PSNR"]
-print("| scene | " + " | ".join(f"γ {g}" for g in gammas) + " | best γ |")
+print("| scene | " + " | ".join(g if g == "radiance" else f"γ {g}" for g in gammas) + " | best |")
 print("|---|" + "---:|" * (len(gammas) + 1))
 for name, p in psnr.items():
     best = max(gammas, key=lambda g: p[g])

@@ -7,9 +7,9 @@
 # Environment: WORKSPACE (default build/demo), DEMO_PRESET (default), DEMO_ITERS (source
 # and baselines; default 1500, fewer than the method's 5,000 so the demo stays within
 # 20 minutes on 2 cores), DEMO_DONOR_ITERS (default 300, the recipe's 1,000 cut down),
-# DEMO_GAMMA (default: the method's 0.5; the realistic default scene, like real smoke
-# photographs, wants it: its pseudo-clean frames are 18.7 dB from the clean ones at 0.5 and
-# 14.4 at 1. The classic look, `synthesize_scene --Synth.look classic`, wanted 1).
+# DEMO_GAMMA (default: none, i.e. the pipeline's defaults: the dark channel prior in
+# radiance, --Dehaze.linearize 2.2 --Dehaze.gamma 1; the paper's recipe is
+# `--Dehaze.linearize 1 --Dehaze.gamma 0.5`, see README "The two commands").
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 "$ROOT/scripts/install_deps.sh"

@@ -31,7 +31,9 @@ bool AllFinite(const DehazeResult& r) {
   return true;
 }
 
-TEST(DehazeOptions, DefaultsAreTheMethods) {
+TEST(DehazeOptions, DefaultsAreTheMethodsInRadiance) {
+  // The method's DCP parameters, run on decoded values without the enhancement gamma (the
+  // paper's recipe is linearize 1, gamma 0.5; datasets/README.md says why).
   const DehazeOptions o;
   EXPECT_EQ(o.patch_size, 15);
   EXPECT_DOUBLE_EQ(o.omega, 0.95);
@@ -39,7 +41,8 @@ TEST(DehazeOptions, DefaultsAreTheMethods) {
   EXPECT_EQ(o.guided_radius, 61);
   EXPECT_DOUBLE_EQ(o.guided_eps, 1e-3);
   EXPECT_DOUBLE_EQ(o.t_min, 0.1);
-  EXPECT_DOUBLE_EQ(o.gamma, 0.5);
+  EXPECT_DOUBLE_EQ(o.gamma, 1.0);
+  EXPECT_DOUBLE_EQ(o.linearize, 2.2);
   EXPECT_NO_THROW(o.Check());
   EXPECT_EQ(o.GuidedWindow().size(), 123);
 }
@@ -184,6 +187,7 @@ SyntheticScore ScoreSynthetic(test::HazeLayout layout, const char* name) {
   DehazeOptions o;
   o.omega = 1.0;
   o.gamma = 1.0;
+  o.linearize = 1.0;  // this haze is composited in the values themselves
   const DehazeResult r = Dehaze(s.hazy, o);
   EXPECT_TRUE(AllFinite(r));
   SyntheticScore score;
@@ -352,10 +356,19 @@ TEST(DehazeBadInput, OnePixelImageIsProcessed) {
   ASSERT_TRUE(AllFinite(r));
   ASSERT_EQ(r.J.width, 1);
   ASSERT_EQ(r.J.height, 1);
-  // The only pixel is the airlight; J = A, then gamma 0.5.
+  // The only pixel is the airlight; J = A (decoded and encoded back), no enhancement gamma;
+  // the method's gamma 0.5 on the encoded values gives sqrt(A).
   for (int c = 0; c < 3; ++c) {
-    EXPECT_FLOAT_EQ(r.A[c], image.data[c]);
-    EXPECT_NEAR(r.J.data[c], std::sqrt(image.data[c]), 1e-6);
+    EXPECT_NEAR(r.A[c], image.data[c], 1e-6);
+    EXPECT_NEAR(r.J.data[c], image.data[c], 1e-6);
+  }
+  DehazeOptions paper;
+  paper.linearize = 1;
+  paper.gamma = 0.5;
+  const DehazeResult p = Dehaze(image, paper);
+  for (int c = 0; c < 3; ++c) {
+    EXPECT_FLOAT_EQ(p.A[c], image.data[c]);
+    EXPECT_NEAR(p.J.data[c], std::sqrt(image.data[c]), 1e-6);
   }
 }
 
@@ -372,7 +385,8 @@ TEST(DehazeBadInput, AllBlackFrameGivesBlackOutput) {
   const RgbImage black(50, 40, 0.f);
   const DehazeResult r = Dehaze(black);
   ASSERT_TRUE(AllFinite(r));
-  for (float a : r.A) EXPECT_FLOAT_EQ(a, 1.f / 1024.f);  // the documented clamp
+  // The documented clamp, in radiance: reported in the frames' encoding.
+  for (float a : r.A) EXPECT_FLOAT_EQ(a, std::pow(1.f / 1024.f, 1.f / 2.2f));
   for (float v : r.J.data) ASSERT_EQ(v, 0.f);
   for (float v : r.t.data) ASSERT_NEAR(v, 1.f, 1e-6);
 }

@@ -1,6 +1,8 @@
 // Real hazy/clear pairs: ../shared/datasets/sots_indoor (RESIDE SOTS-indoor, 30 pairs).
-//  * quality: gamma = 1, otherwise the method's defaults, mean PSNR vs gt/ >= 19.5 dB
-//    (the He-Zhang reference scores 19.38 dB there, the hazy inputs 11.49 dB);
+//  * quality: the method's DCP on the encoded values (linearize 1) with gamma = 1, mean
+//    PSNR vs gt/ >= 19.5 dB (the He-Zhang reference scores 19.38 dB there, the hazy inputs
+//    11.49 dB) -- SOTS was hazed in encoded values, so this is its matching model;
+//  * the defaults (the DCP in radiance): >= 17.5 dB and well above the method's gamma 0.5;
 //  * agreement: at the reference's parameters, PSNR vs reference_he_zhang/ >= 33 dB and
 //    airlight within 0.03 of its airlight.json (BGR order) with the same estimator.
 #include <cmath>
@@ -33,6 +35,7 @@ TEST(Sots, DefaultsWithGammaOneBeatTheReferenceScore) {
   ASSERT_EQ(files.size(), 30u);
   DehazeOptions o;
   o.gamma = 1.0;
+  o.linearize = 1.0;
   double sum = 0.0, sum_hazy = 0.0, worst = 1e9;
   for (const fs::path& f : files) {
     const RgbImage hazy = ReadImage(f);
@@ -44,9 +47,31 @@ TEST(Sots, DefaultsWithGammaOneBeatTheReferenceScore) {
     worst = std::min(worst, psnr);
   }
   const double mean = sum / double(files.size());
-  std::printf("SOTS-indoor, defaults with gamma 1: mean PSNR %.2f dB (worst %.2f), hazy %.2f dB\n", mean, worst,
+  std::printf("SOTS-indoor, encoded values with gamma 1: mean PSNR %.2f dB (worst %.2f), hazy %.2f dB\n", mean, worst,
               sum_hazy / double(files.size()));
   EXPECT_GE(mean, 19.5);
+}
+
+double MeanPsnr(const std::vector<fs::path>& files, const DehazeOptions& o) {
+  double sum = 0.0;
+  for (const fs::path& f : files) {
+    sum += Psnr(Quantized(Dehaze(ReadImage(f), o).J), ReadImage(SotsDir() / "gt" / f.filename()));
+  }
+  return sum / double(files.size());
+}
+
+TEST(Sots, DefaultsInRadianceBeatTheMethodsGammaHalf) {
+  SMOKEGS_REQUIRE_SHARED("datasets/sots_indoor");
+  const auto files = HazyFiles();
+  ASSERT_EQ(files.size(), 30u);
+  DehazeOptions paper;
+  paper.linearize = 1.0;
+  paper.gamma = 0.5;
+  const double defaults = MeanPsnr(files, DehazeOptions()), method = MeanPsnr(files, paper);
+  // Measured 18.05 vs 14.71 dB.
+  std::printf("SOTS-indoor: defaults (radiance) %.2f dB, the method's recipe (gamma 0.5) %.2f dB\n", defaults, method);
+  EXPECT_GE(defaults, 17.5);
+  EXPECT_GE(defaults, method + 2.0);
 }
 
 TEST(Sots, AgreesWithTheHeZhangReferenceAtItsParameters) {
@@ -60,6 +85,7 @@ TEST(Sots, AgreesWithTheHeZhangReferenceAtItsParameters) {
   o.guided_window = 60;
   o.guided_eps = 1e-4;
   o.gamma = 1.0;
+  o.linearize = 1.0;
   double sum = 0.0, worst = 1e9, worst_airlight = 0.0;
   for (const fs::path& f : files) {
     const std::string stem = f.stem().string();

@@ -46,6 +46,7 @@ LookMeasurement MeasureLook(const std::string& look) {
     }
     pixels += double(r.clean.num_pixels());
     dehaze::DehazeOptions dcp;
+    dcp.linearize = 1.0;  // the real photographs' relations are of the DCP on encoded values
     dcp.gamma = 1.0;
     const dehaze::DehazeResult one = Dehaze(r.smoky, dcp);
     dcp.gamma = 0.5;

@@ -93,12 +93,12 @@ struct DehazeOptions {
   int guided_window = 0;     // > 0: explicit OpenCV-anchored box width (reference: 60)
   double guided_eps = 1e-3;  // guided-filter regulariser (guide in [0,1])
   double t_min = 0.1;        // lower bound of t in the recovery
-  double gamma = 0.5;        // J^gamma after recovery; 1 = off
+  double gamma = 1.0;        // J^gamma after recovery; 1 = off (the method: 0.5)
   // The frames' encoding exponent: I = I_encoded^linearize before the airlight, the dark
   // channel and the recovery (smoke adds light linearly in radiance, not in encoded values),
   // and J is encoded back (J^(1/linearize)) before the gamma. 1 = the encoded values as they
-  // are (the method); 2.2 = an sRGB-like camera encoding.
-  double linearize = 1.0;
+  // are (the method); 2.2 = an sRGB-like camera encoding (the default).
+  double linearize = 2.2;
 
   // Throws Error naming the option ("Dehaze.omega ...") when a value is out of range.
   void Check() const;

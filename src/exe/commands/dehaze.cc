@@ -44,10 +44,11 @@ int RunDehaze(int argc, char** argv) {
                      "reference uses 60); 0: use guided_radius");
   options.AddDefault("Dehaze.guided_eps", &dcp.guided_eps, "guided-filter epsilon");
   options.AddDefault("Dehaze.t_min", &dcp.t_min, "lower bound of the transmission");
-  options.AddDefault("Dehaze.gamma", &dcp.gamma, "gamma enhancement J^gamma; 1 = off");
+  options.AddDefault("Dehaze.gamma", &dcp.gamma,
+                     "gamma enhancement J^gamma; 1 = off (the method's recipe: 0.5 with --Dehaze.linearize 1)");
   options.AddDefault("Dehaze.linearize", &dcp.linearize,
                      "decode the frames (I^x) before the dark channel prior and encode the result back; 1 = work "
-                     "on the encoded values (the method), 2.2 = an sRGB-like camera encoding");
+                     "on the encoded values (the method's recipe), 2.2 = an sRGB-like camera encoding");
   options.AddDefault("Dehaze.write_transmission", &folder.write_transmission,
                      "also write OUT/transmission/<stem>.tiff (float32 t maps)");
   if (HandleHelp(options, argc, argv)) return 0;
