@@ -75,6 +75,7 @@ nlohmann::json OptionsJson(const DehazeOptions& o) {
       {"Dehaze.guided_eps", o.guided_eps},
       {"Dehaze.t_min", o.t_min},
       {"Dehaze.gamma", o.gamma},
+      {"Dehaze.linearize", o.linearize},
       {"Dehaze.airlight",
        o.airlight ? nlohmann::json{(*o.airlight)[0], (*o.airlight)[1], (*o.airlight)[2]} : nlohmann::json("")}};
 }

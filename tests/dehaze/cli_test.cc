@@ -94,6 +94,7 @@ TEST(DehazeCli, WritesSameNamesFormatsAirlightAndTransmission) {
   const auto doc = nlohmann::json::parse(ReadFileToString(out / "airlight.json"));
   EXPECT_EQ(doc.at("airlight_order"), "RGB");
   EXPECT_DOUBLE_EQ(doc.at("options").at("Dehaze.gamma").get<double>(), 0.7);
+  EXPECT_DOUBLE_EQ(doc.at("options").at("Dehaze.linearize").get<double>(), 2.2);
   ASSERT_EQ(doc.at("images").size(), 3u);
   for (const fs::path& f : inputs) {
     const auto A = doc.at("images").at(f.filename().string()).get<std::vector<double>>();
