@@ -90,7 +90,6 @@ bool Corners(const MediumGrid& g, const float x[3], int idx[8], float w[8]) {
   return true;
 }
 
-// Cumulative optical depth at z = k dz, k = 0..samples (midpoint rule).
 // Cumulative optical depth at z = k dz for k = 0..samples (midpoint rule), marched for the
 // first `needed` samples only; the entries past them repeat the last (no pixel reads them
 // with a nonzero weight).

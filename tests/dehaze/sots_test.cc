@@ -5,6 +5,7 @@
 //  * the defaults (the DCP in radiance): >= 17.5 dB and well above the method's gamma 0.5;
 //  * agreement: at the reference's parameters, PSNR vs reference_he_zhang/ >= 33 dB and
 //    airlight within 0.03 of its airlight.json (BGR order) with the same estimator.
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <string>
@@ -29,6 +30,23 @@ fs::path SotsDir() { return test::SharedDir() / "datasets/sots_indoor"; }
 
 std::vector<fs::path> HazyFiles() { return ListImageFiles(SotsDir() / "hazy"); }
 
+// PSNR of the dehazed (8-bit) frames against gt/: mean and worst, and the hazy inputs' mean.
+struct SotsScore {
+  double mean = 0, worst = 1e9, hazy = 0;
+};
+SotsScore Score(const std::vector<fs::path>& files, const DehazeOptions& o) {
+  SotsScore score;
+  for (const fs::path& f : files) {
+    const RgbImage hazy = ReadImage(f);
+    const RgbImage gt = ReadImage(SotsDir() / "gt" / f.filename());
+    const double psnr = Psnr(Quantized(Dehaze(hazy, o).J), gt);
+    score.mean += psnr / double(files.size());
+    score.hazy += Psnr(hazy, gt) / double(files.size());
+    score.worst = std::min(score.worst, psnr);
+  }
+  return score;
+}
+
 TEST(Sots, DefaultsWithGammaOneBeatTheReferenceScore) {
   SMOKEGS_REQUIRE_SHARED("datasets/sots_indoor");
   const auto files = HazyFiles();
@@ -36,28 +54,10 @@ TEST(Sots, DefaultsWithGammaOneBeatTheReferenceScore) {
   DehazeOptions o;
   o.gamma = 1.0;
   o.linearize = 1.0;
-  double sum = 0.0, sum_hazy = 0.0, worst = 1e9;
-  for (const fs::path& f : files) {
-    const RgbImage hazy = ReadImage(f);
-    const RgbImage gt = ReadImage(SotsDir() / "gt" / f.filename());
-    const DehazeResult r = Dehaze(hazy, o);
-    const double psnr = Psnr(Quantized(r.J), gt);
-    sum += psnr;
-    sum_hazy += Psnr(hazy, gt);
-    worst = std::min(worst, psnr);
-  }
-  const double mean = sum / double(files.size());
-  std::printf("SOTS-indoor, encoded values with gamma 1: mean PSNR %.2f dB (worst %.2f), hazy %.2f dB\n", mean, worst,
-              sum_hazy / double(files.size()));
-  EXPECT_GE(mean, 19.5);
-}
-
-double MeanPsnr(const std::vector<fs::path>& files, const DehazeOptions& o) {
-  double sum = 0.0;
-  for (const fs::path& f : files) {
-    sum += Psnr(Quantized(Dehaze(ReadImage(f), o).J), ReadImage(SotsDir() / "gt" / f.filename()));
-  }
-  return sum / double(files.size());
+  const SotsScore score = Score(files, o);
+  std::printf("SOTS-indoor, encoded values with gamma 1: mean PSNR %.2f dB (worst %.2f), hazy %.2f dB\n", score.mean,
+              score.worst, score.hazy);
+  EXPECT_GE(score.mean, 19.5);
 }
 
 TEST(Sots, DefaultsInRadianceBeatTheMethodsGammaHalf) {
@@ -67,7 +67,7 @@ TEST(Sots, DefaultsInRadianceBeatTheMethodsGammaHalf) {
   DehazeOptions paper;
   paper.linearize = 1.0;
   paper.gamma = 0.5;
-  const double defaults = MeanPsnr(files, DehazeOptions()), method = MeanPsnr(files, paper);
+  const double defaults = Score(files, DehazeOptions()).mean, method = Score(files, paper).mean;
   // Measured 18.05 vs 14.71 dB.
   std::printf("SOTS-indoor: defaults (radiance) %.2f dB, the method's recipe (gamma 0.5) %.2f dB\n", defaults, method);
   EXPECT_GE(defaults, 17.5);

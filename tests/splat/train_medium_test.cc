@@ -118,6 +118,13 @@ TrainOptions MediumTinyOptions(TrainBranch branch, int iterations) {
   return o;
 }
 
+// Runs `iterations` steps; the last step's statistics.
+StepStats Train(Trainer& t, int iterations) {
+  StepStats last;
+  for (int i = 0; i < iterations; ++i) last = t.Step();
+  return last;
+}
+
 double CleanPsnr(const Trainer& t, const MediumScene& scene) {
   RasterContext ctx;
   double sum = 0;
@@ -133,10 +140,9 @@ TEST(MediumTrainer, LearnsTheMediumAndBeatsTheSourceOnSmokyFrames) {
   TrainOptions o = MediumTinyOptions(TrainBranch::kMedium, iterations);
   const MediumScene scene = MakeMediumScene(o.background);
   Trainer medium(Initial(), scene.views, o, 1.f);
-  StepStats last;
-  for (int i = 0; i < iterations; ++i) last = medium.Step();
+  const StepStats last = Train(medium, iterations);
   Trainer source(Initial(), scene.views, MediumTinyOptions(TrainBranch::kSource, iterations), 1.f);
-  for (int i = 0; i < iterations; ++i) source.Step();
+  Train(source, iterations);
   const double medium_psnr = CleanPsnr(medium, scene), source_psnr = CleanPsnr(source, scene);
 
   // The learned density should rise towards +x like the truth's: compare the mean node
@@ -202,10 +208,9 @@ TEST(MediumTrainer, MediumDepthFollowsTheDepthPriors) {
     }
   }
   Trainer with_depth(Initial(), scene.views, o, 1.f);
-  StepStats last;
-  for (int i = 0; i < iterations; ++i) last = with_depth.Step();
+  const StepStats last = Train(with_depth, iterations);
   Trainer plain(Initial(), scene.views, MediumTinyOptions(TrainBranch::kMedium, iterations), 1.f);
-  for (int i = 0; i < iterations; ++i) plain.Step();
+  Train(plain, iterations);
   const double err_depth = DepthError(with_depth, scene), err_plain = DepthError(plain, scene);
   const double psnr_depth = CleanPsnr(with_depth, scene), psnr_plain = CleanPsnr(plain, scene);
   std::printf("medium_depth: depth error %.3f (medium %.3f), clean PSNR %.2f (medium %.2f), depth L1 %.3f\n", err_depth,
@@ -223,11 +228,11 @@ TEST(MediumTrainer, ResumesBitIdenticallyAndRefusesOtherCheckpoints) {
   o.smoke.warmup = 15;  // the medium learns before and after the checkpoint
   const MediumScene scene = MakeMediumScene(o.background);
   Trainer straight(Initial(), scene.views, o, 1.f);
-  for (int i = 0; i < o.iterations; ++i) straight.Step();
+  Train(straight, o.iterations);
   test::TempDir dir;
   {
     Trainer first(Initial(), scene.views, o, 1.f);
-    for (int i = 0; i < 30; ++i) first.Step();
+    Train(first, 30);
     first.SaveCheckpoint(dir / "ckpt.bin");
   }
   Trainer resumed(Initial(), scene.views, o, 1.f);
