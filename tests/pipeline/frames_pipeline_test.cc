@@ -47,10 +47,14 @@ class FramesPipelineTest : public ::testing::Test {
   void SetUp() override {
     if (!test::HaveProgram("colmap")) GTEST_SKIP() << "colmap is not installed";
   }
+  // The paper's DCP (encoded values, gamma 0.5) for this dark classic-look clip: COLMAP on
+  // its radiance pseudo-clean frames (the default) registered only 3 of the 8 frames in 1 of
+  // 4 runs on a loaded machine (6 of 6 runs fine with gamma 0.5); the test is about frame
+  // selection, registration bookkeeping and the videos, not the DCP (README, Troubleshooting).
   static std::string Pipeline(const std::string& input, const fs::path& ws) {
     return test::SmokegsBinary() + " pipeline " + input + " --workspace_path " + ws.string() +
            " --Pipeline.iterations 120 --Pipeline.donor_iterations 40 --Pipeline.donors ensemble_spatial"
-           " --Pipeline.quiet 1 --Train.eval_every 0 --SfM.num_threads 2";
+           " --Pipeline.quiet 1 --Train.eval_every 0 --SfM.num_threads 2 --Dehaze.linearize 1 --Dehaze.gamma 0.5";
   }
   static TempDir* dir_;
   static fs::path scene_;
