@@ -206,6 +206,177 @@ constexpr float kMinRadiance = 1e-6f;
 float Decode(float encoded, float g) { return encoded > 0.f ? std::pow(encoded, g) : 0.f; }
 float DecodeSlope(float encoded, float g) { return encoded > 0.f ? g * std::pow(encoded, g - 1.f) : 0.f; }
 
+// A point's place in the lattice (continuous image coordinates u, v: the per-Gaussian form
+// reads each Gaussian's projected centre) with the weights' derivatives. Outside the
+// lattice the point is clamped to its border (no gradient across the clamp).
+struct PointLookup {
+  size_t rays[4];
+  float w[4], dw_du[4], dw_dv[4];
+  int k = 0;
+  float f = 0;
+  bool inside = false;
+};
+
+PointLookup LookupPoint(const Lattice& l, float u, float v, float z) {
+  PointLookup p;
+  const float s = float(l.stride);
+  float qa = (u - 0.5f) / s, qb = (v - 0.5f) / s;
+  const float ga = (qa > 0.f && qa < float(l.nx - 1)) ? 1.f / s : 0.f;
+  const float gb = (qb > 0.f && qb < float(l.ny - 1)) ? 1.f / s : 0.f;
+  qa = std::clamp(qa, 0.f, float(l.nx - 1));
+  qb = std::clamp(qb, 0.f, float(l.ny - 1));
+  const int a = std::min(int(qa), l.nx - 2), b = std::min(int(qb), l.ny - 2);
+  const float fa = qa - float(a), fb = qb - float(b);
+  p.rays[0] = size_t(b) * l.nx + a;
+  p.rays[1] = p.rays[0] + 1;
+  p.rays[2] = p.rays[0] + l.nx;
+  p.rays[3] = p.rays[2] + 1;
+  p.w[0] = (1 - fa) * (1 - fb);
+  p.w[1] = fa * (1 - fb);
+  p.w[2] = (1 - fa) * fb;
+  p.w[3] = fa * fb;
+  p.dw_du[0] = -(1 - fb) * ga, p.dw_du[1] = (1 - fb) * ga, p.dw_du[2] = -fb * ga, p.dw_du[3] = fb * ga;
+  p.dw_dv[0] = -(1 - fa) * gb, p.dw_dv[1] = -fa * gb, p.dw_dv[2] = (1 - fa) * gb, p.dw_dv[3] = fa * gb;
+  const float zc = std::max(z, 0.f);
+  p.inside = zc < l.z_far;
+  const float q = std::min(zc, l.z_far) / l.dz;
+  p.k = std::min(int(q), l.samples - 1);
+  p.f = q - float(p.k);
+  return p;
+}
+
+// The optical depth at a point lookup, and its derivatives in u, v and z.
+struct PointOpticalDepth {
+  float od = 0, d_u = 0, d_v = 0, d_z = 0;
+};
+PointOpticalDepth InterpolatePoint(const Lattice& l, const PointLookup& p, const std::vector<float>& table) {
+  PointOpticalDepth r;
+  float slope = 0;
+  for (int q = 0; q < 4; ++q) {
+    const float* t = &table[p.rays[q] * l.row()];
+    const float value = t[p.k] + p.f * (t[p.k + 1] - t[p.k]);
+    r.od += p.w[q] * value;
+    r.d_u += p.dw_du[q] * value;
+    r.d_v += p.dw_dv[q] * value;
+    slope += p.w[q] * (t[p.k + 1] - t[p.k]);
+  }
+  r.d_z = p.inside ? slope / l.dz : 0.f;
+  return r;
+}
+
+// A pixel's optical depth to the box's far side (the last table entry of its four rays).
+float FarOpticalDepth(const Lattice& l, int x, int y, const std::vector<float>& table) {
+  const PixelLookup p = Lookup(l, x, y, 0.f);
+  float od = 0;
+  for (int r = 0; r < 4; ++r) od += p.w[r] * table[p.rays[r] * l.row() + l.samples];
+  return od;
+}
+
+void MarchTables(const Camera& camera, const Lattice& l, const MediumGrid& g, const float* depth, MediumWorkspace& ws) {
+  ws.table.resize(l.num_rays() * l.row());
+  tbb::parallel_for(0, l.ny, [&](int b) {
+    for (int a = 0; a < l.nx; ++a) {
+      const int needed = depth ? SamplesNeeded(l, depth, camera.width, camera.height, a, b) : l.samples;
+      MarchRay(LatticeRay(camera, l, a, b), l, g, ws.sigma.data(), needed, &ws.table[(size_t(b) * l.nx + a) * l.row()]);
+    }
+  });
+}
+
+// dL/d table from the pixels: each lattice ray gathers from the pixels around it (fixed
+// order) their dL/d(optical depth at their depth) and, if given, dL/d(optical depth to the
+// far side).
+void GatherPixelTableGrads(const Camera& camera, const Lattice& l, const float* depth, const std::vector<float>& d_od,
+                           const float* d_far_od, std::vector<float>& d_table) {
+  const int width = camera.width, height = camera.height, s = l.stride;
+  tbb::parallel_for(0, l.ny, [&](int b) {
+    for (int a = 0; a < l.nx; ++a) {
+      const size_t ray = size_t(b) * l.nx + a;
+      float* dt = &d_table[ray * l.row()];
+      for (int y = std::max(0, (b - 1) * s + 1); y <= std::min(height - 1, (b + 1) * s - 1); ++y) {
+        for (int x = std::max(0, (a - 1) * s + 1); x <= std::min(width - 1, (a + 1) * s - 1); ++x) {
+          const size_t i = size_t(y) * width + x;
+          const float g_far = d_far_od ? d_far_od[i] : 0.f;
+          if (d_od[i] == 0.f && g_far == 0.f) continue;
+          const PixelLookup p = Lookup(l, x, y, d_od[i] != 0.f ? depth[i] : 0.f);
+          for (int r = 0; r < 4; ++r) {
+            if (p.rays[r] != ray) continue;
+            if (d_od[i] != 0.f) {
+              const float g_r = d_od[i] * p.w[r];
+              dt[p.k] += g_r * (1 - p.f);
+              dt[p.k + 1] += g_r * p.f;
+            }
+            dt[l.samples] += g_far * p.w[r];
+          }
+        }
+      }
+    }
+  });
+}
+
+// dL/d table -> through each ray's cumulative sum to its samples, then to the node
+// densities (fixed bands of lattice rows), the softplus arguments, raw and drift.
+void TableToMediumGrads(const Camera& camera, const Lattice& l, const MediumGrid& g, const MediumView& v,
+                        MediumWorkspace& ws, MediumGrads& grads) {
+  const size_t nodes = g.num_nodes();
+  const int bands = std::min(kMaxBands, l.ny);
+  const int band_rows = (l.ny + bands - 1) / bands;
+  ws.d_sigma_bands.assign(size_t(bands) * nodes, 0.0);
+  tbb::parallel_for(0, bands, [&](int band) {
+    double* d_sigma = &ws.d_sigma_bands[size_t(band) * nodes];
+    for (int b = band * band_rows; b < std::min(l.ny, (band + 1) * band_rows); ++b) {
+      for (int a = 0; a < l.nx; ++a) {
+        const float* dt = &ws.d_table[(size_t(b) * l.nx + a) * l.row()];
+        const Ray r = LatticeRay(camera, l, a, b);
+        const double step = double(l.dz) * r.length;
+        double tail = 0;  // sum of dt[k + 1 ..]: every later table entry includes sample k
+        for (int k = l.samples - 1; k >= 0; --k) {
+          tail += dt[k + 1];
+          if (tail == 0) continue;
+          const float sk = (float(k) + 0.5f) * l.dz;
+          const float x[3] = {r.origin[0] + sk * r.dir[0], r.origin[1] + sk * r.dir[1], r.origin[2] + sk * r.dir[2]};
+          int idx[8];
+          float w[8];
+          if (!Corners(g, x, idx, w)) continue;
+          const double d_sample = tail * step;
+          for (int c = 0; c < 8; ++c) d_sigma[idx[c]] += d_sample * w[c];
+        }
+      }
+    }
+  });
+  grads.raw.assign(nodes, 0.0);
+  tbb::parallel_for(size_t(0), nodes, [&](size_t n) {
+    double sum = 0;
+    for (int band = 0; band < bands; ++band) sum += ws.d_sigma_bands[size_t(band) * nodes + n];
+    grads.raw[n] = sum * g.scale * Sigmoid(ws.pre[n]);
+  });
+  grads.drift.assign(v.drift.size(), 0.0);
+  if (!v.drift.empty()) {
+    ForEachDriftWeight(g.size, v.drift_size,
+                       [&](size_t node, size_t j, float w) { grads.drift[j] += grads.raw[node] * w; });
+  }
+}
+
+// The per-Gaussian form's blended colour c tau + A e (1 - tau), written into the splats.
+void SetSmokyColours(const MediumWorkspace& ws, const float air[3], RasterContext& ctx) {
+  tbb::parallel_for(size_t(0), ctx.num_visible, [&](size_t r) {
+    const uint32_t i = ctx.sorted[r];
+    const float tau = ws.tau[i];
+    const float* c = &ws.clean_colours[size_t(i) * 3];
+    Splat& s = ctx.splats[i];
+    s.r = c[0] * tau + air[0] * (1 - tau);
+    s.g = c[1] * tau + air[1] * (1 - tau);
+    s.b = c[2] * tau + air[2] * (1 - tau);
+  });
+}
+void SetCleanColours(const MediumWorkspace& ws, RasterContext& ctx) {
+  tbb::parallel_for(size_t(0), ctx.num_visible, [&](size_t r) {
+    const uint32_t i = ctx.sorted[r];
+    const float* c = &ws.clean_colours[size_t(i) * 3];
+    Splat& s = ctx.splats[i];
+    s.r = c[0], s.g = c[1], s.b = c[2];
+  });
+}
+
 }  // namespace
 
 void MediumOptions::Check() const {
@@ -218,6 +389,9 @@ void MediumOptions::Check() const {
   if (!(init_airlight >= 0 && init_airlight <= 1)) throw Error("--Medium.init_airlight must be in [0, 1]");
   if (!(linearize >= 1 && linearize <= 4)) {
     throw Error("--Medium.linearize must be in [1, 4] (1: composite the encoded values, 2.2: sRGB-like)");
+  }
+  if (per_gaussian && linearize != 1.f) {
+    throw Error("--Medium.per_gaussian 1 composites in the encoded values: it needs --Medium.linearize 1");
   }
   if (!(box_padding >= 0 && box_padding <= 10)) throw Error("--Medium.box_padding must be in [0, 10]");
   for (float lr : {lr_density, lr_drift, lr_airlight, lr_exposure}) {
@@ -329,13 +503,7 @@ void MediumCompositeForward(const float* clean, const float* depth, const Camera
                             float* transmission) {
   const Lattice l = MakeLattice(camera, g, o);
   MediumNodeDensities(g, v, ws.sigma, &ws.pre);
-  ws.table.resize(l.num_rays() * l.row());
-  tbb::parallel_for(0, l.ny, [&](int b) {
-    for (int a = 0; a < l.nx; ++a) {
-      const int needed = SamplesNeeded(l, depth, camera.width, camera.height, a, b);
-      MarchRay(LatticeRay(camera, l, a, b), l, g, ws.sigma.data(), needed, &ws.table[(size_t(b) * l.nx + a) * l.row()]);
-    }
-  });
+  MarchTables(camera, l, g, depth, ws);
   const int width = camera.width;
   ws.optical_depth.resize(size_t(width) * camera.height);
   const bool linear = o.linearize != 1.f;
@@ -422,70 +590,185 @@ void MediumCompositeBackward(const float* clean, const float* depth, const Camer
     grads.log_exposure += row_sums[size_t(y) * 4 + 3];
   }
 
-  // 2. dL/d table: each lattice ray gathers from the pixels around it (fixed order).
+  // 2. dL/d table from the pixels, 3. through the tables to the grids.
   ws.d_table.assign(l.num_rays() * l.row(), 0.f);
-  const int s = l.stride;
-  tbb::parallel_for(0, l.ny, [&](int b) {
-    for (int a = 0; a < l.nx; ++a) {
-      const size_t ray = size_t(b) * l.nx + a;
-      float* dt = &ws.d_table[ray * l.row()];
-      for (int y = std::max(0, (b - 1) * s + 1); y <= std::min(height - 1, (b + 1) * s - 1); ++y) {
-        for (int x = std::max(0, (a - 1) * s + 1); x <= std::min(width - 1, (a + 1) * s - 1); ++x) {
-          const size_t i = size_t(y) * width + x;
-          if (d_od[i] == 0.f) continue;
-          const PixelLookup p = Lookup(l, x, y, depth[i]);
-          for (int r = 0; r < 4; ++r) {
-            if (p.rays[r] != ray) continue;
-            const float g_r = d_od[i] * p.w[r];
-            dt[p.k] += g_r * (1 - p.f);
-            dt[p.k + 1] += g_r * p.f;
-          }
+  GatherPixelTableGrads(camera, l, depth, d_od, nullptr, ws.d_table);
+  TableToMediumGrads(camera, l, g, v, ws, grads);
+}
+
+void MediumGaussianForward(const Camera& camera, const MediumGrid& g, const MediumView& v, const MediumOptions& o,
+                           MediumWorkspace& ws, RasterContext& ctx, float* smoky, float* transmission) {
+  if (o.linearize != 1.f) throw Error("MediumGaussianForward: the per-Gaussian form needs --Medium.linearize 1");
+  const Lattice l = MakeLattice(camera, g, o);
+  MediumNodeDensities(g, v, ws.sigma, &ws.pre);
+  MarchTables(camera, l, g, nullptr, ws);  // whole rays: a Gaussian or the far side may read any depth
+  const float e = Exposure(v);
+  const float air[3] = {g.airlight[0] * e, g.airlight[1] * e, g.airlight[2] * e};
+
+  // Each drawn Gaussian's transmission at its projected centre and depth.
+  ws.tau.assign(ctx.count, 1.f);
+  ws.clean_colours.resize(ctx.count * 3);
+  tbb::parallel_for(size_t(0), ctx.num_visible, [&](size_t r) {
+    const uint32_t i = ctx.sorted[r];
+    const Splat& s = ctx.splats[i];
+    const PointLookup p = LookupPoint(l, s.mx, s.my, s.z);
+    ws.tau[i] = std::exp(-InterpolatePoint(l, p, ws.table).od);
+    ws.clean_colours[size_t(i) * 3] = s.r;
+    ws.clean_colours[size_t(i) * 3 + 1] = s.g;
+    ws.clean_colours[size_t(i) * 3 + 2] = s.b;
+  });
+  // The smoky blend: same splats, attenuated colours (the clean render stays in ctx.rgb).
+  SetSmokyColours(ws, air, ctx);
+  std::swap(ctx.rgb, ws.smoky_rgb);
+  Blend(ctx);
+  std::swap(ctx.rgb, ws.smoky_rgb);
+  SetCleanColours(ws, ctx);
+
+  // Past the last Gaussian: in-scattering to the box's far side; the transmission map at
+  // the expected depth (as the surface form's).
+  const int width = camera.width;
+  const size_t npix = size_t(width) * camera.height;
+  ws.far_transmission.resize(npix);
+  ws.optical_depth.resize(npix);
+  const float* bg = ctx.options.background;
+  tbb::parallel_for(0, camera.height, [&](int y) {
+    for (int x = 0; x < width; ++x) {
+      const size_t i = size_t(y) * width + x;
+      const float far_t = std::exp(-FarOpticalDepth(l, x, y, ws.table));
+      ws.far_transmission[i] = far_t;
+      const float tf = ctx.final_T[i];
+      for (int c = 0; c < 3; ++c) smoky[i * 3 + c] = ws.smoky_rgb[i * 3 + c] + tf * (air[c] - bg[c]) * (1 - far_t);
+      float od = 0;
+      const float z = ctx.depth[i];
+      if (HitDepth(z)) {
+        const PixelLookup p = Lookup(l, x, y, z);
+        for (int r = 0; r < 4; ++r) {
+          const float* t = &ws.table[p.rays[r] * l.row()];
+          od += p.w[r] * (t[p.k] + p.f * (t[p.k + 1] - t[p.k]));
         }
       }
+      ws.optical_depth[i] = od;
+      transmission[i] = std::exp(-od);
+    }
+  });
+}
+
+void MediumGaussianBackward(const Camera& camera, const MediumGrid& g, const MediumView& v, const MediumOptions& o,
+                            MediumWorkspace& ws, RasterContext& ctx, const float* transmission, const float* d_smoky,
+                            const float* d_transmission, float* d_depth, std::vector<float>& extra_screen_grads,
+                            MediumGrads& grads) {
+  const Lattice l = MakeLattice(camera, g, o);
+  const int width = camera.width, height = camera.height;
+  const size_t npix = size_t(width) * height;
+  const float e = Exposure(v);
+  const float air[3] = {g.airlight[0] * e, g.airlight[1] * e, g.airlight[2] * e};
+  const float* bg = ctx.options.background;
+
+  // 1. Pixels: the far term (through T_final = 1 - alpha and the far transmission) and the
+  // transmission map; airlight / exposure sums per row, reduced in row order.
+  std::vector<double> row_sums(size_t(height) * 4, 0.0);
+  ws.d_alpha.assign(npix, 0.f);
+  ws.d_far_optical_depth.assign(npix, 0.f);
+  std::vector<float>& d_od = ws.d_optical_depth;
+  d_od.assign(npix, 0.f);
+  tbb::parallel_for(0, height, [&](int y) {
+    double* sums = &row_sums[size_t(y) * 4];
+    for (int x = 0; x < width; ++x) {
+      const size_t i = size_t(y) * width + x;
+      const float tf = ctx.final_T[i], far_t = ws.far_transmission[i];
+      float d_tf = 0, d_far_t = 0;
+      for (int c = 0; c < 3; ++c) {
+        const float dc = d_smoky[i * 3 + c];
+        d_tf += dc * (air[c] - bg[c]) * (1 - far_t);
+        d_far_t -= dc * tf * (air[c] - bg[c]);
+        sums[c] += double(dc) * tf * (1 - far_t) * e;
+        sums[3] += double(dc) * tf * air[c] * (1 - far_t);
+      }
+      ws.d_alpha[i] = -d_tf;
+      ws.d_far_optical_depth[i] = -d_far_t * far_t;
+      const float z = ctx.depth[i];
+      if (!d_transmission || !HitDepth(z)) continue;
+      const float g_od = -d_transmission[i] * transmission[i];
+      d_od[i] = g_od;
+      const PixelLookup p = Lookup(l, x, y, z);
+      if (!p.inside || !d_depth) continue;
+      float slope = 0;
+      for (int r = 0; r < 4; ++r) {
+        const float* tb = &ws.table[p.rays[r] * l.row()];
+        slope += p.w[r] * (tb[p.k + 1] - tb[p.k]);
+      }
+      d_depth[i] += g_od * slope / l.dz;
     }
   });
 
-  // 3. Through each ray's cumulative sum to its samples, then to the node densities, in
-  // fixed bands of lattice rows.
-  const size_t nodes = g.num_nodes();
-  const int bands = std::min(kMaxBands, l.ny);
-  const int band_rows = (l.ny + bands - 1) / bands;
-  ws.d_sigma_bands.assign(size_t(bands) * nodes, 0.0);
-  tbb::parallel_for(0, bands, [&](int band) {
-    double* d_sigma = &ws.d_sigma_bands[size_t(band) * nodes];
-    for (int b = band * band_rows; b < std::min(l.ny, (band + 1) * band_rows); ++b) {
-      for (int a = 0; a < l.nx; ++a) {
-        const float* dt = &ws.d_table[(size_t(b) * l.nx + a) * l.row()];
-        const Ray r = LatticeRay(camera, l, a, b);
-        const double step = double(l.dz) * r.length;
-        double tail = 0;  // sum of dt[k + 1 ..]: every later table entry includes sample k
-        for (int k = l.samples - 1; k >= 0; --k) {
-          tail += dt[k + 1];
-          if (tail == 0) continue;
-          const float sk = (float(k) + 0.5f) * l.dz;
-          const float x[3] = {r.origin[0] + sk * r.dir[0], r.origin[1] + sk * r.dir[1], r.origin[2] + sk * r.dir[2]};
-          int idx[8];
-          float w[8];
-          if (!Corners(g, x, idx, w)) continue;
-          const double d_sample = tail * step;
-          for (int c = 0; c < 8; ++c) d_sigma[idx[c]] += d_sample * w[c];
-        }
+  // 2. The smoky blend's screen-space gradients (its colours back in the splats meanwhile).
+  SetSmokyColours(ws, air, ctx);
+  BackwardScreen(ctx, {d_smoky, ws.d_alpha.data(), nullptr}, ws.smoky_screen_grads);
+  SetCleanColours(ws, ctx);
+
+  // 3. Per Gaussian: c' = c tau + A e (1 - tau), tau = exp(-OD(mx, my, z)). The clean colour,
+  // the projected centre and the depth get their share as extra screen-space gradients of
+  // the clean projection; A e and OD theirs (sums per fixed chunk of ranks, in order).
+  const size_t n = ctx.count, m = ctx.num_visible;
+  extra_screen_grads.assign(n * kScreenGrads, 0.f);
+  ws.d_gaussian_od.assign(n, 0.f);
+  constexpr size_t kRankChunk = 2048;
+  const size_t num_chunks = (m + kRankChunk - 1) / kRankChunk;
+  std::vector<double> chunk_sums(num_chunks * 4, 0.0);
+  tbb::parallel_for(size_t(0), num_chunks, [&](size_t chunk) {
+    double* sums = &chunk_sums[chunk * 4];
+    for (size_t r = chunk * kRankChunk; r < std::min(m, (chunk + 1) * kRankChunk); ++r) {
+      const uint32_t i = ctx.sorted[r];
+      const float* sg = &ws.smoky_screen_grads[size_t(i) * kScreenGrads];
+      float* out = &extra_screen_grads[size_t(i) * kScreenGrads];
+      const float tau = ws.tau[i];
+      const float* c = &ws.clean_colours[size_t(i) * 3];
+      float d_tau = 0;
+      for (int k = 0; k < kScreenGrads; ++k) out[k] = sg[k];
+      for (int ch = 0; ch < 3; ++ch) {
+        const float dc = sg[6 + ch];
+        out[6 + ch] = dc * tau;
+        d_tau += dc * (c[ch] - air[ch]);
+        sums[ch] += double(dc) * (1 - tau) * e;
+        sums[3] += double(dc) * air[ch] * (1 - tau);
       }
+      const float g_od = -d_tau * tau;
+      ws.d_gaussian_od[i] = g_od;
+      const Splat& s = ctx.splats[i];
+      const PointOpticalDepth pd = InterpolatePoint(l, LookupPoint(l, s.mx, s.my, s.z), ws.table);
+      out[0] += g_od * pd.d_u;
+      out[1] += g_od * pd.d_v;
+      out[9] += g_od * pd.d_z;
     }
   });
-
-  // 4. Node densities -> softplus arguments -> raw and drift.
-  grads.raw.assign(nodes, 0.0);
-  tbb::parallel_for(size_t(0), nodes, [&](size_t n) {
-    double sum = 0;
-    for (int band = 0; band < bands; ++band) sum += ws.d_sigma_bands[size_t(band) * nodes + n];
-    grads.raw[n] = sum * g.scale * Sigmoid(ws.pre[n]);
-  });
-  grads.drift.assign(v.drift.size(), 0.0);
-  if (!v.drift.empty()) {
-    ForEachDriftWeight(g.size, v.drift_size,
-                       [&](size_t node, size_t j, float w) { grads.drift[j] += grads.raw[node] * w; });
+  grads.airlight[0] = grads.airlight[1] = grads.airlight[2] = grads.log_exposure = 0;
+  for (int y = 0; y < height; ++y) {
+    for (int c = 0; c < 3; ++c) grads.airlight[c] += row_sums[size_t(y) * 4 + c];
+    grads.log_exposure += row_sums[size_t(y) * 4 + 3];
   }
+  for (size_t chunk = 0; chunk < num_chunks; ++chunk) {
+    for (int c = 0; c < 3; ++c) grads.airlight[c] += chunk_sums[chunk * 4 + c];
+    grads.log_exposure += chunk_sums[chunk * 4 + 3];
+  }
+
+  // 4. dL/d table: the pixels gather theirs, the Gaussians scatter theirs in rank order
+  // (serial: a few adds per Gaussian, and deterministic); 5. through the tables to the grids.
+  ws.d_table.assign(l.num_rays() * l.row(), 0.f);
+  GatherPixelTableGrads(camera, l, ctx.depth.data(), d_od, ws.d_far_optical_depth.data(), ws.d_table);
+  for (size_t r = 0; r < m; ++r) {
+    const uint32_t i = ctx.sorted[r];
+    const float g_od = ws.d_gaussian_od[i];
+    if (g_od == 0.f) continue;
+    const Splat& s = ctx.splats[i];
+    const PointLookup p = LookupPoint(l, s.mx, s.my, s.z);
+    for (int q = 0; q < 4; ++q) {
+      float* dt = &ws.d_table[p.rays[q] * l.row()];
+      const float g_r = g_od * p.w[q];
+      dt[p.k] += g_r * (1 - p.f);
+      dt[p.k + 1] += g_r * p.f;
+    }
+  }
+  TableToMediumGrads(camera, l, g, v, ws, grads);
 }
 
 double DarkChannelLoss(const float* rgb, int width, int height, int tile, float weight, float* d_rgb) {

@@ -605,12 +605,40 @@ void ProjectBackwardOne(const GaussianParams& gp, size_t i, const Camera& cam, c
 
 }  // namespace
 
+namespace {
+
+// Gaussian i (depth rank r)'s screen-space gradient: its pairs' gradients summed in pair
+// order (deterministic).
+void SumPairGrads(const RasterContext& ctx, size_t r, float* g) {
+  const int P_ = internal::kPairGrads;
+  for (int k = 0; k < P_; ++k) g[k] = 0.f;
+  for (uint64_t e = ctx.pair_offset[r]; e < ctx.pair_offset[r + 1]; ++e) {
+    const float* pg = ctx.pair_grads.data() + size_t(ctx.pair_pos[e]) * P_;
+    for (int k = 0; k < P_; ++k) g[k] += pg[k];
+  }
+}
+
+}  // namespace
+
+void BackwardScreen(RasterContext& ctx, const OutputGrads& og, std::vector<float>& screen_grads) {
+  if (og.depth && !ctx.options.depth)
+    throw Error("splat::BackwardScreen: a depth gradient, but the forward made no depth map");
+  static_assert(kScreenGrads == internal::kPairGrads);
+  screen_grads.assign(ctx.count * kScreenGrads, 0.f);
+  if (ctx.num_visible == 0) return;
+  internal::BackwardTiles(ctx, og);
+  tbb::parallel_for(size_t(0), ctx.num_visible,
+                    [&](size_t r) { SumPairGrads(ctx, r, &screen_grads[size_t(ctx.sorted[r]) * kScreenGrads]); });
+}
+
 void Backward(const GaussianParams& gp, const Camera& cam, const RenderOptions& opt, RasterContext& ctx,
               const OutputGrads& og, GaussianGrads& grads, const BackwardOptions& bopt) {
   const size_t n = gp.count;
   if (n != ctx.count) throw Error("splat::Backward: Gaussian count differs from the forward");
   if (og.depth && !ctx.options.depth)
     throw Error("splat::Backward: a depth gradient, but the forward made no depth map");
+  if (bopt.extra_screen_grads && bopt.extra_screen_grads->size() != n * kScreenGrads)
+    throw Error("splat::Backward: extra_screen_grads must hold N * kScreenGrads values");
   grads.means.assign(3 * n, 0);
   grads.log_scales.assign(3 * n, 0);
   grads.quats.assign(4 * n, 0);
@@ -633,17 +661,17 @@ void Backward(const GaussianParams& gp, const Camera& cam, const RenderOptions& 
   constexpr size_t kRankChunk = 2048;
   const size_t num_chunks = (m + kRankChunk - 1) / kRankChunk;
   std::vector<PoseAcc> pose_chunks(bopt.camera_grad ? num_chunks : 0);
-  const int P_ = internal::kPairGrads;
+  const float* extra = bopt.extra_screen_grads ? bopt.extra_screen_grads->data() : nullptr;
   tbb::parallel_for(size_t(0), num_chunks, [&](size_t chunk) {
     Proj P;
     PoseAcc* pose = bopt.camera_grad ? &pose_chunks[chunk] : nullptr;
     const size_t r1 = std::min(m, (chunk + 1) * kRankChunk);
     for (size_t r = chunk * kRankChunk; r < r1; ++r) {
       const uint32_t i = ctx.sorted[r];
-      float g[internal::kPairGrads] = {0};
-      for (uint64_t e = ctx.pair_offset[r]; e < ctx.pair_offset[r + 1]; ++e) {
-        const float* pg = ctx.pair_grads.data() + size_t(ctx.pair_pos[e]) * P_;
-        for (int k = 0; k < P_; ++k) g[k] += pg[k];
+      float g[internal::kPairGrads];
+      SumPairGrads(ctx, r, g);
+      if (extra) {
+        for (int k = 0; k < kScreenGrads; ++k) g[k] += extra[size_t(i) * kScreenGrads + k];
       }
       grads.means2d[2 * i] = g[0];
       grads.means2d[2 * i + 1] = g[1];

@@ -14,7 +14,8 @@
 //
 // This is the single-scattering model at the surface: the attenuation and the in-scattered
 // airlight are taken to the pixel's expected depth, not to each Gaussian's (the two agree
-// where a pixel sees one opaque surface, which the opacity of trained models approaches).
+// where a pixel sees one opaque surface, which the opacity of trained models approaches);
+// MediumGaussianForward below is the per-Gaussian form (--Medium.per_gaussian 1).
 //
 // Cost: the optical depth is marched once per ray of a coarse pixel lattice (every
 // `lattice_stride` pixels), as a cumulative table at `ray_samples` depths up to the box's
@@ -62,6 +63,10 @@ struct MediumOptions {
   // The frames' encoding exponent g: the smoke is added to the clean render in radiance,
   // smoky = (clean^g T + A e (1 - T))^(1/g), A then a radiance. 1 = in the encoded values.
   float linearize = 1.f;
+  // The per-Gaussian form (MediumGaussianForward): each Gaussian attenuated to its own depth
+  // and the airlight in-scattered in front of each, instead of the surface form at the
+  // pixel's expected depth. Needs linearize 1.
+  bool per_gaussian = false;
   void Check() const;  // throws smokegs::Error naming the option
 };
 
@@ -116,6 +121,13 @@ struct MediumWorkspace {
   std::vector<double> d_sigma_bands;   // backward: per-band dL/d sigma nodes
   std::vector<float> optical_depth;    // [H][W]
   std::vector<float> d_optical_depth;  // backward: [H][W]
+  // The per-Gaussian form:
+  std::vector<float> tau;                 // [N] each drawn Gaussian's transmission (1: not drawn)
+  std::vector<float> clean_colours;       // [N][3] the splats' own colours
+  std::vector<float> smoky_rgb;           // [H][W][3] the blend of the attenuated colours
+  std::vector<float> far_transmission;    // [H][W] to the box's far side
+  std::vector<float> smoky_screen_grads;  // backward: the smoky blend's [N][kScreenGrads]
+  std::vector<float> d_alpha, d_far_optical_depth, d_gaussian_od;  // backward scratch
 };
 
 // clean: [H][W][3], depth: [H][W] camera z. Writes composite [H][W][3] and transmission [H][W].
@@ -129,6 +141,31 @@ void MediumCompositeBackward(const float* clean, const float* depth, const Camer
                              const MediumView& view, const MediumOptions& options, MediumWorkspace& ws,
                              const float* transmission, const float* d_composite, const float* d_transmission,
                              float* d_clean, float* d_depth, MediumGrads& grads);
+
+// The per-Gaussian form of the single-scattering model. Summed over the Gaussians of a ray
+// (front to back, blend weights w_i = alpha_i T_i), the attenuated radiance and the airlight
+// in-scattered over each segment between them telescope to
+//   smoky = sum_i w_i [c_i tau_i + A e (1 - tau_i)] + T_N [A e (1 - tau_far) + bg tau_far]
+// with tau_i = exp(-OD) along the ray through Gaussian i's projected centre to its view depth
+// (the lattice tables, read bilinearly at the centre and linearly in depth), tau_far to the
+// box's far side at each pixel. So the smoky image is a second blend of the same splats with
+// colours c tau + A e (1 - tau).
+//
+// Call after Render (ctx holds the clean render and the projection): writes the smoky image
+// [H][W][3] and the transmission map [H][W] (at the expected depth, as the surface form's;
+// needs a depth map), ctx.rgb stays the clean render. Needs options.linearize 1.
+void MediumGaussianForward(const Camera& camera, const MediumGrid& grid, const MediumView& view,
+                           const MediumOptions& options, MediumWorkspace& ws, RasterContext& ctx, float* smoky,
+                           float* transmission);
+// Backward of the last MediumGaussianForward on (ws, ctx) given dL/dsmoky (and optionally
+// dL/dT): grads (overwritten), d_depth (ADDED, may be null: the transmission map's), and
+// extra_screen_grads ([N][kScreenGrads], overwritten): the smoky image's gradient w.r.t. the
+// clean projection's screen-space quantities, to pass to splat::Backward as
+// BackwardOptions::extra_screen_grads with the clean render's own output gradients.
+void MediumGaussianBackward(const Camera& camera, const MediumGrid& grid, const MediumView& view,
+                            const MediumOptions& options, MediumWorkspace& ws, RasterContext& ctx,
+                            const float* transmission, const float* d_smoky, const float* d_transmission,
+                            float* d_depth, std::vector<float>& extra_screen_grads, MediumGrads& grads);
 
 // weight * mean over tile x tile blocks (the last ones clipped) of min over the block's
 // pixels and channels of rgb ([H][W][3]); adds its (sub)gradient to d_rgb (the block's

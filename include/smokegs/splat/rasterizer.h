@@ -163,12 +163,26 @@ struct GaussianGrads {
   float Mean2dAbsGradNorm(size_t i) const;
 };
 
+// Per-Gaussian screen-space gradients (BackwardScreen, BackwardOptions::extra_screen_grads),
+// [N][kScreenGrads]: mean2d x, y, conic a, b, c, opacity, colour r, g, b (the colour the
+// blend read), view depth z, and |per-pixel dL/dmean2d| x, y.
+inline constexpr int kScreenGrads = 12;
+
 struct BackwardOptions {
   bool camera_grad = true;
+  // Added to the blend's screen-space gradients before the projection backward: the
+  // gradient of other renders of the same projection (e.g. the medium's per-Gaussian form
+  // blends smoke-attenuated colours of the same splats; see medium.h). Null: none.
+  const std::vector<float>* extra_screen_grads = nullptr;
 };
 
 void Backward(const GaussianParams& params, const Camera& camera, const RenderOptions& options, RasterContext& ctx,
               const OutputGrads& out_grads, GaussianGrads& grads, const BackwardOptions& backward_options = {});
+
+// The blend's half of Backward: dL/d(screen-space quantities) of every Gaussian for the
+// last Blend on ctx (its splats as they were blended), zero for Gaussians not drawn.
+// Nothing is propagated to the parameters (Backward with extra_screen_grads does that).
+void BackwardScreen(RasterContext& ctx, const OutputGrads& out_grads, std::vector<float>& screen_grads);
 
 // exp(x) for x in [-87, 0] (clamped below), vectorisable; max relative error <= 3e-7
 // (checked in tests against std::exp). Exposed for the tests.
