@@ -347,6 +347,7 @@ nlohmann::json RunSummary(const TrainRunOptions& r, const Trainer& trainer, cons
                          {"ray_samples", o.medium.ray_samples},
                          {"lattice_stride", o.medium.lattice_stride},
                          {"linearize", o.medium.linearize},
+                         {"per_gaussian", o.medium.per_gaussian},
                          {"box_origin", {g.origin[0], g.origin[1], g.origin[2]}},
                          {"box_extent", {g.extent[0], g.extent[1], g.extent[2]}},
                          {"airlight", {g.airlight[0], g.airlight[1], g.airlight[2]}},
@@ -533,6 +534,7 @@ MediumOptions MediumCompositeOptions(const std::filesystem::path& model_dir) {
     options.ray_samples = m.value("ray_samples", options.ray_samples);
     options.lattice_stride = m.value("lattice_stride", options.lattice_stride);
     options.linearize = m.value("linearize", options.linearize);
+    options.per_gaussian = m.value("per_gaussian", options.per_gaussian);
     options.Check();
   } catch (const std::exception& e) {
     throw FileError(path, std::string("bad \"medium\" block: ") + e.what());

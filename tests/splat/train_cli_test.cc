@@ -185,5 +185,31 @@ TEST_F(TrainCli, DonorBranchesTrainAndResumeExactly) {
   EXPECT_NE(log.find("--Train.branch"), std::string::npos) << log;
 }
 
+TEST_F(TrainCli, MediumPerGaussianFormTrainsAndRendersItsSmokyViews) {
+  std::string log;
+  const std::string medium =
+      "--Train.branch medium --Smoke.warmup 5 --Medium.grid_size 6 --Medium.per_gaussian 1 "
+      "--Train.pseudo_clean_path " +
+      (dir_ / "pc1").string();
+  ASSERT_EQ(RunCommand(Train("m", medium), &log), 0) << log;
+  const auto options = nlohmann::json::parse(ReadFileToString(dir_ / "m" / "options.json"));
+  EXPECT_EQ(options["medium"]["per_gaussian"], true);
+  // render re-smokes with the form the model was trained with: the per-Gaussian smoky view
+  // of a test camera differs from the surface form's of the same model.
+  const std::string render = SmokegsBinary() + " render --model_path " + (dir_ / "m").string() + " --input_path " +
+                             (dir_ / "transforms.json").string() + " --output_path ";
+  ASSERT_EQ(RunCommand(render + (dir_ / "r").string(), &log), 0) << log;
+  const RgbImage per_gaussian = ReadImage(dir_ / "r" / "smoky" / "v0.png");
+  auto surface_options = options;
+  surface_options["medium"]["per_gaussian"] = false;
+  WriteFileAtomic(dir_ / "m" / "options.json", surface_options.dump());
+  ASSERT_EQ(RunCommand(render + (dir_ / "s").string(), &log), 0) << log;
+  const RgbImage surface = ReadImage(dir_ / "s" / "smoky" / "v0.png");
+  EXPECT_NE(per_gaussian.data, surface.data);
+  EXPECT_GT(Psnr(per_gaussian.data.data(), surface), 20.0);  // yet close: mostly one opaque layer
+  EXPECT_NE(RunCommand(Train("n", medium + " --Medium.linearize 2.2"), &log), 0);
+  EXPECT_NE(log.find("--Medium.per_gaussian"), std::string::npos) << log;
+}
+
 }  // namespace
 }  // namespace smokegs::splat

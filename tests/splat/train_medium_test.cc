@@ -175,6 +175,33 @@ TEST(MediumTrainer, LearnsTheMediumAndBeatsTheSourceOnSmokyFrames) {
   for (const MediumView& v : medium.medium_views()) EXPECT_GT(v.mean_optical_depth, 0.f);
 }
 
+TEST(MediumTrainer, PerGaussianFormLearnsTheMediumToo) {
+  // --Medium.per_gaussian 1 on the same scene (made with the surface form: one opaque
+  // backdrop behind a few Gaussians, where the two forms nearly agree).
+  const int iterations = 600;
+  TrainOptions o = MediumTinyOptions(TrainBranch::kMedium, iterations);
+  o.medium.per_gaussian = true;
+  const MediumScene scene = MakeMediumScene(o.background);
+  Trainer medium(Initial(), scene.views, o, 1.f);
+  const StepStats last = Train(medium, iterations);
+  Trainer source(Initial(), scene.views, MediumTinyOptions(TrainBranch::kSource, iterations), 1.f);
+  Train(source, iterations);
+  const double medium_psnr = CleanPsnr(medium, scene), source_psnr = CleanPsnr(source, scene);
+  const MediumGrid& g = medium.medium();
+  std::vector<float> sigma;
+  MediumNodeDensities(g, MediumView{}, sigma);
+  double left = 0, right = 0;
+  for (int z = 0; z < g.size; ++z)
+    for (int y = 0; y < g.size; ++y)
+      for (int x = 0; x < g.size; ++x) (x < g.size / 2 ? left : right) += sigma[(size_t(z) * g.size + y) * g.size + x];
+  std::printf("per-Gaussian medium: clean PSNR %.2f dB (source %.2f), composite PSNR %.2f, density right/left %.2f\n",
+              medium_psnr, source_psnr, last.psnr, right / left);
+  EXPECT_GT(medium_psnr, source_psnr + 5.0);
+  EXPECT_GT(last.psnr, 28.0);
+  EXPECT_GT(right, 1.2 * left);
+  EXPECT_GT(g.airlight[0], g.airlight[2] + 0.05f);  // warm
+}
+
 // Mean |rendered depth - true depth| over the pixels that hit the scene.
 double DepthError(const Trainer& t, const MediumScene& scene) {
   RasterContext ctx;
@@ -266,6 +293,9 @@ TEST(MediumCompositeOptions, ReadFromTheModelsOptionsJson) {
   EXPECT_EQ(o.ray_samples, 20);
   EXPECT_EQ(o.lattice_stride, 2);
   EXPECT_FLOAT_EQ(o.linearize, 2.2f);
+  EXPECT_FALSE(o.per_gaussian);
+  WriteFileAtomic(dir / "options.json", R"({"medium": {"per_gaussian": true}})");
+  EXPECT_TRUE(MediumCompositeOptions(dir.path()).per_gaussian);
   // A model written before these were recorded: the defaults.
   WriteFileAtomic(dir / "options.json", R"({"medium": {"file": "medium.bin"}})");
   o = MediumCompositeOptions(dir.path());

@@ -185,7 +185,8 @@ class Trainer {
   std::vector<AdamState> adam_exposure_, adam_drift_;
   MediumWorkspace medium_ws_;
   MediumGrads medium_grads_;
-  std::vector<float> medium_grad_;  // float copy for Adam
+  std::vector<float> medium_screen_grads_;  // the per-Gaussian form's smoky blend, for Backward
+  std::vector<float> medium_grad_;          // float copy for Adam
 };
 
 // Renders `model` (at its active SH degree) for one camera.

@@ -76,8 +76,13 @@ int RunRender(int argc, char** argv) {
     if (medium) {
       RgbImage smoky(camera.width, camera.height);
       FloatImage transmission(camera.width, camera.height);
-      splat::MediumCompositeForward(rgb.data.data(), depth.data.data(), camera, medium->grid, medium->ViewFor(v.name),
-                                    medium_options, medium_ws, smoky.data.data(), transmission.data.data());
+      if (medium_options.per_gaussian) {  // ctx still holds this view's projection
+        splat::MediumGaussianForward(camera, medium->grid, medium->ViewFor(v.name), medium_options, medium_ws, ctx,
+                                     smoky.data.data(), transmission.data.data());
+      } else {
+        splat::MediumCompositeForward(rgb.data.data(), depth.data.data(), camera, medium->grid, medium->ViewFor(v.name),
+                                      medium_options, medium_ws, smoky.data.data(), transmission.data.data());
+      }
       WritePng(layout::SmokyFile(out, stem), smoky);
       WriteFloatTiff(layout::TransmissionFile(out, stem), transmission);
     }

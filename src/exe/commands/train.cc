@@ -226,6 +226,10 @@ void AddMediumOptions(OptionManager& options, TrainArgs& a) {
   options.AddDefault("Medium.linearize", &m.linearize,
                      "the frames' encoding exponent g: the smoke is added in radiance, (clean^g T + A (1 - T))^(1/g); "
                      "1 = in the encoded values");
+  options.AddDefault("Medium.per_gaussian", &m.per_gaussian,
+                     "the per-Gaussian form: each Gaussian attenuated to its own depth and the airlight in-scattered "
+                     "in front of it (a second blend per step; needs --Medium.linearize 1); 0: the surface form at the "
+                     "pixel's expected depth");
 }
 
 // The parsed values -> the run's options (branch defaults, derived schedule, lists).
