@@ -47,7 +47,8 @@ const EnumTable<AirlightMethod>& AirlightMethods() {
 }
 
 const EnumTable<AirlightScope>& AirlightScopes() {
-  static const EnumTable<AirlightScope> table = {{AirlightScope::kFrame, "frame"}, {AirlightScope::kScene, "scene"}};
+  static const EnumTable<AirlightScope> table = {
+      {AirlightScope::kFrame, "frame"}, {AirlightScope::kScene, "scene"}, {AirlightScope::kHazeLines, "haze_lines"}};
   return table;
 }
 

@@ -16,6 +16,8 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "smokegs/dehaze/haze_lines.h"
+#include "smokegs/io/colmap_model.h"
 #include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"
 #include "smokegs/io/image.h"
@@ -130,6 +132,18 @@ std::optional<Airlight> EstimateSceneAirlight(const std::vector<fs::path>& files
   return scene;
 }
 
+// The "haze_lines" scope's COLMAP model folder (see DehazeFolderOptions::sparse_path).
+fs::path ResolveSparsePath(const DehazeFolderOptions& folder_options, const fs::path& input_dir) {
+  if (!folder_options.sparse_path.empty()) return folder_options.sparse_path;
+  const fs::path scene = folder_options.image_path;
+  for (const fs::path& candidate :
+       {scene / "sparse" / "0", scene / "sparse", input_dir.parent_path() / "sparse" / "0"}) {
+    if (fs::exists(candidate / "images.bin") || fs::exists(candidate / "images.txt")) return candidate;
+  }
+  throw Error("--Dehaze.airlight_scope haze_lines needs a COLMAP model of the frames: none under " + scene.string() +
+              " (sparse/0, sparse) or beside " + input_dir.string() + "; give --Dehaze.sparse_path");
+}
+
 void ThrowIfAnyFailed(const std::vector<std::string>& errors) {
   size_t failed = 0;
   std::string first_error;
@@ -148,7 +162,7 @@ nlohmann::json AirlightTriple(const Airlight& a) { return {a[0], a[1], a[2]}; }
 // OUT/airlight.json: the A used per image (and, in "scene" scope, the frames' own estimates).
 void WriteAirlightJson(const fs::path& out_dir, const DehazeFolderSummary& summary, const DehazeOptions& options,
                        const std::optional<Airlight>& scene_airlight, const std::vector<fs::path>& files,
-                       const std::vector<Airlight>& frame_airlight) {
+                       const std::vector<Airlight>& frame_airlight, const nlohmann::json& haze_lines) {
   nlohmann::json images = nlohmann::json::object();
   for (const auto& [name, a] : summary.airlight) images[name] = AirlightTriple(a);
   nlohmann::json doc = {{"airlight_order", "RGB"},
@@ -163,6 +177,7 @@ void WriteAirlightJson(const fs::path& out_dir, const DehazeFolderSummary& summa
     nlohmann::json frames = nlohmann::json::object();
     for (size_t i = 0; i < files.size(); ++i) frames[files[i].filename().string()] = AirlightTriple(frame_airlight[i]);
     doc["frame_airlight"] = frames;
+    if (!haze_lines.is_null()) doc["haze_lines"] = haze_lines;
   }
   WriteFileAtomic(out_dir / "airlight.json", doc.dump(1) + "\n");
 }
@@ -202,10 +217,31 @@ DehazeFolderSummary DehazeFolder(const DehazeFolderOptions& folder_options, cons
 
   std::optional<Airlight> scene_airlight;
   std::vector<Airlight> frame_airlight;
+  nlohmann::json haze_lines;  // the "haze_lines" scope's fit, for airlight.json
   if (options.airlight) {
     scene_airlight = options.airlight;
   } else if (options.airlight_scope == AirlightScope::kScene) {
     scene_airlight = EstimateSceneAirlight(files, options, arena, folder_options.progress, frame_airlight, errors);
+  } else if (options.airlight_scope == AirlightScope::kHazeLines) {
+    const fs::path model_dir = ResolveSparsePath(folder_options, summary.input_dir);
+    const Reconstruction model = ReadReconstruction(model_dir);
+    HazeLinesOptions lines;
+    lines.linearize = options.linearize;
+    const HazeLinesFit fit = IntersectHazeLines(SampleTrackColours(model, files), lines);
+    const std::optional<Airlight> median =
+        EstimateSceneAirlight(files, options, arena, folder_options.progress, frame_airlight, errors);
+    if (median) {
+      scene_airlight = AirlightFromHazeLines(fit, *median, options.linearize);
+      haze_lines = {{"model", model_dir.string()},
+                    {"lines", fit.lines},
+                    {"intersection_radiance", AirlightTriple(fit.point)},
+                    {"condition", fit.condition}};
+      if (folder_options.progress) {
+        std::fprintf(stderr, "dehaze: haze-line airlight A = (%.3f, %.3f, %.3f) from %zu lines of %s\n",
+                     (*scene_airlight)[0], (*scene_airlight)[1], (*scene_airlight)[2], fit.lines,
+                     model_dir.string().c_str());
+      }
+    }
   }
 
   auto process = [&](size_t i) {
@@ -242,7 +278,7 @@ DehazeFolderSummary DehazeFolder(const DehazeFolderOptions& folder_options, cons
   ThrowIfAnyFailed(errors);
 
   for (size_t i = 0; i < files.size(); ++i) summary.airlight[files[i].filename().string()] = airlight[i];
-  WriteAirlightJson(out_dir, summary, options, scene_airlight, files, frame_airlight);
+  WriteAirlightJson(out_dir, summary, options, scene_airlight, files, frame_airlight, haze_lines);
   return summary;
 }
 

@@ -113,7 +113,7 @@ TEST(Airlight, ClippedEmittersAreNotTakenForTheAirlight) {
   EXPECT_THROW(o.Check(), Error);
   o.airlight_clip = 1;
   EXPECT_EQ(test::ErrorMessage([] { ParseEnum(AirlightScopes(), "room", "--Dehaze.airlight_scope"); }),
-            "--Dehaze.airlight_scope must be frame or scene, not 'room'");
+            "--Dehaze.airlight_scope must be frame, scene or haze_lines, not 'room'");
 }
 
 TEST(Airlight, MedianOfFramesAndGivenAirlight) {

@@ -66,10 +66,11 @@
 
 namespace smokegs::dehaze {
 
-enum class AirlightMethod { kBrightest, kMean };     // He et al.'s brightest candidate | He-Zhang's mean
-enum class AirlightScope { kFrame, kScene };         // an A per image | one A for a folder
+enum class AirlightMethod { kBrightest, kMean };  // He et al.'s brightest candidate | He-Zhang's mean
+// an A per image | one A for a folder | one A, its hue from multi-view haze lines (haze_lines.h)
+enum class AirlightScope { kFrame, kScene, kHazeLines };
 const EnumTable<AirlightMethod>& AirlightMethods();  // "brightest", "mean"
-const EnumTable<AirlightScope>& AirlightScopes();    // "frame", "scene"
+const EnumTable<AirlightScope>& AirlightScopes();    // "frame", "scene", "haze_lines"
 
 using Airlight = std::array<float, 3>;  // RGB
 
@@ -85,6 +86,9 @@ struct DehazeOptions {
   double airlight_clip = 1.0;
   // "frame": A per image (the method). "scene": one smoke, one A for a folder: the per-channel
   // median of the frames' own estimates (DehazeFolder; a single image is its own scene).
+  // "haze_lines": one A with the scene median's brightest channel and the hue of the point
+  // where the multi-view haze lines of a COLMAP model's tracks meet (DehazeFolderOptions::
+  // sparse_path; haze_lines.h).
   AirlightScope airlight_scope = AirlightScope::kFrame;
   // A given airlight (RGB, the frames' encoding) used for every frame instead of any
   // estimate: the user's own measurement of the smoke, or another estimator's output.

@@ -9,7 +9,9 @@
 //                              when the input PNG was 16-bit), TIFF/BMP via OpenCV.
 //   OUT/airlight.json          {"airlight_order": "RGB", "input_path": ..., "options":
 //                              {Dehaze.* values}, "images": {"<file name>": [R, G, B]}},
-//                              written atomically once every image is done.
+//                              written atomically once every image is done ("scene" and
+//                              "haze_lines" scopes add the frames' own estimates; the
+//                              latter the fit's model, line count and intersection).
 //   OUT/transmission/<stem>.tiff  with write_transmission: the transmission used for the
 //                              recovery, max(refined t, t_min), as single-channel float32
 //                              TIFF (smokegs::WriteFloatTiff).
@@ -32,6 +34,10 @@ struct DehazeFolderOptions {
   bool write_transmission = false;
   int num_threads = -1;  // -1: all cores
   bool progress = true;  // one line per image on stderr
+  // The COLMAP model whose tracks give the haze lines (airlight scope "haze_lines"); empty:
+  // image_path/sparse/0, image_path/sparse or (for a train/ folder) ../sparse/0, the first
+  // that exists.
+  std::filesystem::path sparse_path;
 };
 
 struct DehazeFolderSummary {

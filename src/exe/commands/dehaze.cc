@@ -12,7 +12,7 @@ namespace smokegs {
 namespace {
 
 int RunDehaze(int argc, char** argv) {
-  std::string image_path, output_path;
+  std::string image_path, output_path, sparse_path;
   dehaze::DehazeFolderOptions folder;
   dehaze::DehazeOptions dcp;
   OptionManager options("dehaze",
@@ -33,7 +33,12 @@ int RunDehaze(int argc, char** argv) {
                      "pixels whose dark channel or own darkest channel is >= this (clipped windows, lamps) are "
                      "not airlight candidates; 1 = keep all");
   options.AddDefault("Dehaze.airlight_scope", &dcp.airlight_scope, dehaze::AirlightScopes(),
-                     "frame (A per image, the method) or scene (one A: the median of the frames' estimates)");
+                     "frame (A per image, the method), scene (one A: the median of the frames' estimates) or "
+                     "haze_lines (one A: the scene median's brightest channel, the hue where the frames' colours of "
+                     "each COLMAP track, lines through the airlight, meet)");
+  options.AddDefault("Dehaze.sparse_path", &sparse_path,
+                     "haze_lines: the frames' COLMAP model; empty: IMAGE_PATH/sparse/0, IMAGE_PATH/sparse or "
+                     "../sparse/0 beside a train/ folder");
   std::string given_airlight;
   options.AddDefault("Dehaze.airlight", &given_airlight,
                      "R,G,B: this airlight for every frame (in the frames' encoding), no estimate; "
@@ -56,6 +61,7 @@ int RunDehaze(int argc, char** argv) {
   dcp.Check();
   folder.image_path = image_path;
   folder.output_path = output_path;
+  folder.sparse_path = sparse_path;
   const dehaze::DehazeFolderSummary summary = dehaze::DehazeFolder(folder, dcp);
   std::fprintf(stderr, "dehaze: %zu images from %s -> %s\n", summary.airlight.size(),
                summary.input_dir.string().c_str(), output_path.c_str());
