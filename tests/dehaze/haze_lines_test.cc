@@ -26,17 +26,21 @@ float Encode(float radiance) { return std::pow(std::clamp(radiance, 0.f, 1.f), 1
 
 // Points with random clean radiance J seen in `views` frames through random transmissions:
 // encoded colours (J t + A (1 - t))^(1/2.2), plus noise of `noise` (encoded units).
-std::vector<std::vector<Airlight>> Observations(const Airlight& A, int points, int views, float noise, unsigned seed) {
+// `gain_spread` > 0: each view has its own exposure, a gain in 1 +- gain_spread.
+std::vector<std::vector<Airlight>> Observations(const Airlight& A, int points, int views, float noise, unsigned seed,
+                                                float gain_spread = 0.f) {
   std::mt19937 rng(seed);
-  std::uniform_real_distribution<float> J(0.02f, 0.6f), T(0.15f, 0.95f);
+  std::uniform_real_distribution<float> J(0.02f, 0.6f), T(0.15f, 0.95f), U(-1.f, 1.f);
   std::normal_distribution<float> N(0.f, 1.f);
+  std::vector<float> gain(views);
+  for (float& g : gain) g = 1.f + gain_spread * U(rng);
   std::vector<std::vector<Airlight>> colours(points);
   for (auto& samples : colours) {
     const Airlight j = {J(rng), J(rng), J(rng)};
     for (int v = 0; v < views; ++v) {
       const float t = T(rng);
       Airlight c;
-      for (int ch = 0; ch < 3; ++ch) c[ch] = Encode(j[ch] * t + A[ch] * (1 - t)) + noise * N(rng);
+      for (int ch = 0; ch < 3; ++ch) c[ch] = Encode(gain[v] * (j[ch] * t + A[ch] * (1 - t))) + noise * N(rng);
       samples.push_back(c);
     }
   }
@@ -65,12 +69,22 @@ TEST(HazeLines, NoisyLinesKeepTheHue) {
   EXPECT_LT(fit.point[0], A[0] + 0.02f);
 }
 
+TEST(HazeLines, ExposureChangesBetweenViewsBarelyMoveTheHue) {
+  // A camera's auto exposure scales each view's colours: the lines bend toward black a
+  // little, the hue of their meeting point stays within a few per cent (+-10 % gains).
+  const Airlight A = {0.6f, 0.47f, 0.34f};
+  const HazeLinesFit fit = IntersectHazeLines(Observations(A, 3000, 6, 0.f, 4, 0.1f), HazeLinesOptions{});
+  for (int ch = 1; ch < 3; ++ch) {
+    EXPECT_NEAR(fit.point[ch] / fit.point[0], A[ch] / A[0], 0.03f) << ch;
+  }
+}
+
 TEST(HazeLines, ClippedStillAndDegenerateInputsAreRefusedOrSkipped) {
   const Airlight A = {0.7f, 0.55f, 0.4f};
   auto colours = Observations(A, 50, 4, 0.f, 3);
-  colours[0][1] = {1.f, 0.5f, 0.5f};                        // a clipped sample: that point is skipped
+  colours[0][1] = {1.f, 0.5f, 0.5f};                           // a clipped sample: that point is skipped
   colours[1] = {colours[1][0], colours[1][0], colours[1][0]};  // no colour change: no line
-  colours[2].resize(2);                                       // too few views
+  colours[2].resize(2);                                        // too few views
   HazeLinesOptions every;
   every.min_spread = 0;
   EXPECT_EQ(IntersectHazeLines(colours, every).lines, 47u);
@@ -80,8 +94,8 @@ TEST(HazeLines, ClippedStillAndDegenerateInputsAreRefusedOrSkipped) {
   std::vector<std::vector<Airlight>> same(20);
   for (int p = 0; p < 20; ++p) {
     for (float t : {0.3f, 0.6f, 0.9f}) {
-      same[p].push_back({Encode(0.2f * t + 0.7f * (1 - t)), Encode(0.3f * t + 0.55f * (1 - t)),
-                         Encode(0.1f * t + 0.4f * (1 - t))});
+      same[p].push_back(
+          {Encode(0.2f * t + 0.7f * (1 - t)), Encode(0.3f * t + 0.55f * (1 - t)), Encode(0.1f * t + 0.4f * (1 - t))});
     }
   }
   EXPECT_ERROR_CONTAINS(IntersectHazeLines(same, HazeLinesOptions{}), "parallel");

@@ -39,8 +39,8 @@ std::vector<std::vector<Airlight>> SampleTrackColours(const Reconstruction& mode
                                                       const std::vector<std::filesystem::path>& frames);
 
 struct HazeLinesFit {
-  Airlight point{};   // the least-squares intersection, radiance
-  size_t lines = 0;   // points that contributed a line
+  Airlight point{};      // the least-squares intersection, radiance
+  size_t lines = 0;      // points that contributed a line
   double condition = 0;  // smallest / largest eigenvalue of the normal matrix (0: degenerate)
 };
 
