@@ -8,8 +8,9 @@
 # and baselines; default 1500, fewer than the method's 5,000 so the demo stays within
 # 20 minutes on 2 cores), DEMO_DONOR_ITERS (default 300, the recipe's 1,000 cut down),
 # DEMO_GAMMA (default: none, i.e. the pipeline's defaults: the dark channel prior in
-# radiance, --Dehaze.linearize 2.2 --Dehaze.gamma 1; the paper's recipe is
-# `--Dehaze.linearize 1 --Dehaze.gamma 0.5`, see README "The two commands").
+# radiance, --Dehaze.linearize 2.2 --Dehaze.gamma 1, with the haze-line airlight,
+# --Dehaze.airlight_scope auto; the paper's recipe is `--Dehaze.linearize 1
+# --Dehaze.gamma 0.5 --Dehaze.airlight_scope frame`, see README "The two commands").
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 "$ROOT/scripts/install_deps.sh"

@@ -47,8 +47,10 @@ const EnumTable<AirlightMethod>& AirlightMethods() {
 }
 
 const EnumTable<AirlightScope>& AirlightScopes() {
-  static const EnumTable<AirlightScope> table = {
-      {AirlightScope::kFrame, "frame"}, {AirlightScope::kScene, "scene"}, {AirlightScope::kHazeLines, "haze_lines"}};
+  static const EnumTable<AirlightScope> table = {{AirlightScope::kFrame, "frame"},
+                                                 {AirlightScope::kScene, "scene"},
+                                                 {AirlightScope::kHazeLines, "haze_lines"},
+                                                 {AirlightScope::kAuto, "auto"}};
   return table;
 }
 

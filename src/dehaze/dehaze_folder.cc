@@ -132,16 +132,48 @@ std::optional<Airlight> EstimateSceneAirlight(const std::vector<fs::path>& files
   return scene;
 }
 
-// The "haze_lines" scope's COLMAP model folder (see DehazeFolderOptions::sparse_path).
-fs::path ResolveSparsePath(const DehazeFolderOptions& folder_options, const fs::path& input_dir) {
+nlohmann::json AirlightTriple(const Airlight& a) { return {a[0], a[1], a[2]}; }
+
+// The haze lines' COLMAP model folder (see DehazeFolderOptions::sparse_path), if any.
+std::optional<fs::path> FindSparsePath(const DehazeFolderOptions& folder_options, const fs::path& input_dir) {
   if (!folder_options.sparse_path.empty()) return folder_options.sparse_path;
   const fs::path scene = folder_options.image_path;
   for (const fs::path& candidate :
        {scene / "sparse" / "0", scene / "sparse", input_dir.parent_path() / "sparse" / "0"}) {
     if (fs::exists(candidate / "images.bin") || fs::exists(candidate / "images.txt")) return candidate;
   }
+  return std::nullopt;
+}
+
+fs::path ResolveSparsePath(const DehazeFolderOptions& folder_options, const fs::path& input_dir) {
+  if (const auto found = FindSparsePath(folder_options, input_dir)) return *found;
+  const fs::path scene = folder_options.image_path;
   throw Error("--Dehaze.airlight_scope haze_lines needs a COLMAP model of the frames: none under " + scene.string() +
               " (sparse/0, sparse) or beside " + input_dir.string() + "; give --Dehaze.sparse_path");
+}
+
+// "haze_lines": the fit over the model's tracks (throws when it has no answer), then the
+// frames' estimates for the brightness; `record` receives the fit for airlight.json.
+std::optional<Airlight> HazeLinesAirlight(const std::vector<fs::path>& files, const DehazeOptions& options,
+                                          const fs::path& model_dir, tbb::task_arena& arena, bool progress,
+                                          std::vector<Airlight>& frame_airlight, std::vector<std::string>& errors,
+                                          nlohmann::json& record) {
+  const Reconstruction model = ReadReconstruction(model_dir);
+  HazeLinesOptions lines;
+  lines.linearize = options.linearize;
+  const HazeLinesFit fit = IntersectHazeLines(SampleTrackColours(model, files), lines);
+  const std::optional<Airlight> median = EstimateSceneAirlight(files, options, arena, progress, frame_airlight, errors);
+  if (!median) return std::nullopt;
+  const Airlight a = AirlightFromHazeLines(fit, *median, options.linearize);
+  record = {{"model", model_dir.string()},
+            {"lines", fit.lines},
+            {"intersection_radiance", AirlightTriple(fit.point)},
+            {"condition", fit.condition}};
+  if (progress) {
+    std::fprintf(stderr, "dehaze: haze-line airlight A = (%.3f, %.3f, %.3f) from %zu lines of %s\n", a[0], a[1], a[2],
+                 fit.lines, model_dir.string().c_str());
+  }
+  return a;
 }
 
 void ThrowIfAnyFailed(const std::vector<std::string>& errors) {
@@ -156,8 +188,6 @@ void ThrowIfAnyFailed(const std::vector<std::string>& errors) {
                 " images failed; first: " + first_error);
   }
 }
-
-nlohmann::json AirlightTriple(const Airlight& a) { return {a[0], a[1], a[2]}; }
 
 // OUT/airlight.json: the A used per image (and, in "scene" scope, the frames' own estimates).
 void WriteAirlightJson(const fs::path& out_dir, const DehazeFolderSummary& summary, const DehazeOptions& options,
@@ -177,8 +207,8 @@ void WriteAirlightJson(const fs::path& out_dir, const DehazeFolderSummary& summa
     nlohmann::json frames = nlohmann::json::object();
     for (size_t i = 0; i < files.size(); ++i) frames[files[i].filename().string()] = AirlightTriple(frame_airlight[i]);
     doc["frame_airlight"] = frames;
-    if (!haze_lines.is_null()) doc["haze_lines"] = haze_lines;
   }
+  if (!haze_lines.is_null()) doc["haze_lines"] = haze_lines;
   WriteFileAtomic(out_dir / "airlight.json", doc.dump(1) + "\n");
 }
 
@@ -223,24 +253,23 @@ DehazeFolderSummary DehazeFolder(const DehazeFolderOptions& folder_options, cons
   } else if (options.airlight_scope == AirlightScope::kScene) {
     scene_airlight = EstimateSceneAirlight(files, options, arena, folder_options.progress, frame_airlight, errors);
   } else if (options.airlight_scope == AirlightScope::kHazeLines) {
-    const fs::path model_dir = ResolveSparsePath(folder_options, summary.input_dir);
-    const Reconstruction model = ReadReconstruction(model_dir);
-    HazeLinesOptions lines;
-    lines.linearize = options.linearize;
-    const HazeLinesFit fit = IntersectHazeLines(SampleTrackColours(model, files), lines);
-    const std::optional<Airlight> median =
-        EstimateSceneAirlight(files, options, arena, folder_options.progress, frame_airlight, errors);
-    if (median) {
-      scene_airlight = AirlightFromHazeLines(fit, *median, options.linearize);
-      haze_lines = {{"model", model_dir.string()},
-                    {"lines", fit.lines},
-                    {"intersection_radiance", AirlightTriple(fit.point)},
-                    {"condition", fit.condition}};
-      if (folder_options.progress) {
-        std::fprintf(stderr, "dehaze: haze-line airlight A = (%.3f, %.3f, %.3f) from %zu lines of %s\n",
-                     (*scene_airlight)[0], (*scene_airlight)[1], (*scene_airlight)[2], fit.lines,
-                     model_dir.string().c_str());
+    scene_airlight = HazeLinesAirlight(files, options, ResolveSparsePath(folder_options, summary.input_dir), arena,
+                                       folder_options.progress, frame_airlight, errors, haze_lines);
+  } else if (options.airlight_scope == AirlightScope::kAuto) {
+    // Haze lines where the frames have a model and it gives an answer, else one A per frame.
+    std::string reason = "no COLMAP model of the frames";
+    if (const auto model_dir = FindSparsePath(folder_options, summary.input_dir)) {
+      try {
+        scene_airlight = HazeLinesAirlight(files, options, *model_dir, arena, folder_options.progress, frame_airlight,
+                                           errors, haze_lines);
+      } catch (const Error& e) {
+        reason = e.what();
       }
+    }
+    if (haze_lines.is_null()) {
+      haze_lines = {{"not_used", reason}};
+      frame_airlight.clear();
+      if (folder_options.progress) std::fprintf(stderr, "dehaze: %s: an airlight per frame\n", reason.c_str());
     }
   }
 

@@ -603,10 +603,6 @@ void ProjectBackwardOne(const GaussianParams& gp, size_t i, const Camera& cam, c
   }
 }
 
-}  // namespace
-
-namespace {
-
 // Gaussian i (depth rank r)'s screen-space gradient: its pairs' gradients summed in pair
 // order (deterministic).
 void SumPairGrads(const RasterContext& ctx, size_t r, float* g) {

@@ -33,7 +33,7 @@ bool AllFinite(const DehazeResult& r) {
 
 TEST(DehazeOptions, DefaultsAreTheMethodsInRadiance) {
   // The method's DCP parameters, run on decoded values without the enhancement gamma (the
-  // paper's recipe is linearize 1, gamma 0.5; datasets/README.md says why).
+  // paper's recipe is linearize 1, gamma 0.5, airlight per frame; datasets/README.md says why).
   const DehazeOptions o;
   EXPECT_EQ(o.patch_size, 15);
   EXPECT_DOUBLE_EQ(o.omega, 0.95);
@@ -113,7 +113,7 @@ TEST(Airlight, ClippedEmittersAreNotTakenForTheAirlight) {
   EXPECT_THROW(o.Check(), Error);
   o.airlight_clip = 1;
   EXPECT_EQ(test::ErrorMessage([] { ParseEnum(AirlightScopes(), "room", "--Dehaze.airlight_scope"); }),
-            "--Dehaze.airlight_scope must be frame, scene or haze_lines, not 'room'");
+            "--Dehaze.airlight_scope must be frame, scene, haze_lines or auto, not 'room'");
 }
 
 TEST(Airlight, MedianOfFramesAndGivenAirlight) {

@@ -205,6 +205,33 @@ TEST(DehazeFolderLibrary, HazeLinesScopeTakesTheHueFromTheScenesModel) {
     EXPECT_NEAR(a[1] / a[0], std::pow(A[1] / A[0], 1 / kG), 0.01f) << name;
     EXPECT_NEAR(a[2] / a[0], std::pow(A[2] / A[0], 1 / kG), 0.01f) << name;
   }
+  // "auto" (the default) is the same where the model is; without one, an A per frame.
+  o.airlight_scope = AirlightScope::kAuto;
+  f.output_path = tmp / "auto";
+  EXPECT_EQ(DehazeFolder(f, o).airlight, summary.airlight);
+  fs::rename(scene_dir / "sparse", tmp / "model_elsewhere");
+  f.output_path = tmp / "auto_no_model";
+  const DehazeFolderSummary per_frame = DehazeFolder(f, o);
+  const auto doc2 = nlohmann::json::parse(ReadFileToString(tmp / "auto_no_model" / "airlight.json"));
+  EXPECT_NE(doc2["haze_lines"]["not_used"].get<std::string>().find("no COLMAP model"), std::string::npos);
+  EXPECT_NE(per_frame.airlight.at("f0.png"), per_frame.airlight.at("f1.png"));  // each frame its own
+  // A model whose lines do not meet: auto says why and falls back; haze_lines refuses.
+  Reconstruction two = scene.model;
+  while (two.points3D.size() > 2) two.points3D.erase(std::prev(two.points3D.end()));
+  for (auto& [id, image] : two.images) {
+    for (Point2D& p : image.points2D) {
+      if (p.point3D_id > 2) p.point3D_id = kInvalidPoint3DId;
+    }
+  }
+  WriteReconstructionText(two, tmp / "two");
+  f.sparse_path = tmp / "two";
+  f.output_path = tmp / "auto_two";
+  DehazeFolder(f, o);
+  const auto doc3 = nlohmann::json::parse(ReadFileToString(tmp / "auto_two" / "airlight.json"));
+  EXPECT_NE(doc3["haze_lines"]["not_used"].get<std::string>().find("only 2 points"), std::string::npos) << doc3;
+  o.airlight_scope = AirlightScope::kHazeLines;
+  f.output_path = tmp / "lines_two";
+  EXPECT_ERROR_CONTAINS(DehazeFolder(f, o), "only 2 points");
   // An explicit model folder wins over the scene's.
   f.sparse_path = tmp / "nowhere";
   f.output_path = tmp / "out2";

@@ -403,11 +403,9 @@ TEST(DarkestLightness, TakesLFromTheDarkestRenderAndABFromTheReference) {
   const ChannelStats paper = ComputeChannelStats(RgbToLab(HarmonizeView(source, {dark_donor, bright_donor}, o)));
   EXPECT_NEAR(paper.mean[0], ref.mean[0], 0.3);
   EXPECT_GT(paper.mean[0], out.mean[0] + 3.0);
-  // The default; and the paper's recipe, still one option away, is the plain transfer to
-  // the geometric mean.
-  EXPECT_TRUE(HarmonizeOptions{}.darkest_lightness);
+  // The default is the paper's recipe: the plain transfer to the geometric mean.
+  EXPECT_FALSE(HarmonizeOptions{}.darkest_lightness);
   HarmonizeOptions paper_recipe;
-  paper_recipe.darkest_lightness = false;
   paper_recipe.blur_sigma = 0;
   const RgbImage by_recipe = HarmonizeView(source, {dark_donor, bright_donor}, paper_recipe);
   const RgbImage by_hand = ReinhardTransfer(source, GeometricMean({&source, &dark_donor, &bright_donor}));

@@ -20,6 +20,10 @@
 //        low on 620x460 frames; we compute the true mean and do not copy the off-by-one.)
 //     A is clamped to >= 1/1024 per channel before dividing by it (only matters for
 //     all-black or single-channel-black frames; see "Bad input").
+//     Scope (DehazeFolder): per frame (the method), the scene's median, or "haze_lines":
+//     the median's brightest channel with the hue where the multi-view haze lines of a
+//     COLMAP model's tracks meet (haze_lines.h; the brightest pixels are often lamps and
+//     white walls, whose hue is not the smoke's).
 //  3. Raw transmission t^(x) = 1 - omega * min_{patch} min_c I^c / A^c, omega = 0.95.
 //     Not clamped (it can be < 0 where I > A), exactly as in He et al.
 //  4. Refinement: guided filter of t^ with the grey input 0.299 R + 0.587 G + 0.114 B
@@ -68,9 +72,10 @@ namespace smokegs::dehaze {
 
 enum class AirlightMethod { kBrightest, kMean };  // He et al.'s brightest candidate | He-Zhang's mean
 // an A per image | one A for a folder | one A, its hue from multi-view haze lines (haze_lines.h)
-enum class AirlightScope { kFrame, kScene, kHazeLines };
+// | haze lines where the frames have a COLMAP model, else an A per image
+enum class AirlightScope { kFrame, kScene, kHazeLines, kAuto };
 const EnumTable<AirlightMethod>& AirlightMethods();  // "brightest", "mean"
-const EnumTable<AirlightScope>& AirlightScopes();    // "frame", "scene", "haze_lines"
+const EnumTable<AirlightScope>& AirlightScopes();    // "frame", "scene", "haze_lines", "auto"
 
 using Airlight = std::array<float, 3>;  // RGB
 
@@ -88,8 +93,9 @@ struct DehazeOptions {
   // median of the frames' own estimates (DehazeFolder; a single image is its own scene).
   // "haze_lines": one A with the scene median's brightest channel and the hue of the point
   // where the multi-view haze lines of a COLMAP model's tracks meet (DehazeFolderOptions::
-  // sparse_path; haze_lines.h).
-  AirlightScope airlight_scope = AirlightScope::kFrame;
+  // sparse_path; haze_lines.h). "auto" (the default): "haze_lines" where a model is found and
+  // its lines meet, "frame" otherwise (airlight.json's "haze_lines" says which and why).
+  AirlightScope airlight_scope = AirlightScope::kAuto;
   // A given airlight (RGB, the frames' encoding) used for every frame instead of any
   // estimate: the user's own measurement of the smoke, or another estimator's output.
   std::optional<Airlight> airlight;

@@ -4,10 +4,11 @@
 //   2. Reinhard transfer in CIE-LAB: per channel z' = s_ref/s_src (z - m_src) + m_ref,
 //      means and population standard deviations over the whole image; back to sRGB,
 //      clipped to [0,1]; optional blend with the source and an a/b-only mode;
-//      by default (darkest_lightness, beyond the paper, which takes every channel from
-//      the reference) L*'s mean and std come from the darkest of the K renders: smoke
-//      left in a donor and the pseudo-clean gamma both only add light, so each render's
-//      L* error is one-sided (measured: +0.83 dB mean over 10 scenes, see datasets/README);
+//      optionally (darkest_lightness, beyond the paper, which takes every channel from
+//      the reference; the default until 2026-12-20) L*'s mean and std come from the
+//      darkest of the K renders: where smoke left in a donor and the pseudo-clean gamma
+//      only add light, each render's L* error is one-sided (+0.83 dB over 10 scenes with
+//      the paper's DCP; with the haze-line airlight the mean wins by 0.86 dB, README);
 //      optionally (min_donor_contrast > 0, not the paper's recipe) donors whose L*
 //      contrast is well below the source's are left out of a view's reference: a veil
 //      (I = J t + A (1 - t)) scales contrast by t, so such a donor still carries smoke;
@@ -73,8 +74,10 @@ struct HarmonizeOptions {
   // fraction of the source render's (0 = keep every donor, the paper's recipe).
   double min_donor_contrast = 0.0;
   // L*'s mean and std from the darkest averaged render instead of the reference (a/b
-  // still from the reference); false = the paper's recipe.
-  bool darkest_lightness = true;
+  // still from the reference). false (the default since 2026-12-20) = the paper's recipe:
+  // with the haze-line airlight the renders are no longer all too bright, and the mean wins
+  // (README, "The smoke's colour from haze lines").
+  bool darkest_lightness = false;
   double blur_sigma = 0.35;  // 0 = off
   double blur_truncate = 4.0;
   OutputFormat format = OutputFormat::kJpg;

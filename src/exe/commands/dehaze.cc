@@ -33,9 +33,10 @@ int RunDehaze(int argc, char** argv) {
                      "pixels whose dark channel or own darkest channel is >= this (clipped windows, lamps) are "
                      "not airlight candidates; 1 = keep all");
   options.AddDefault("Dehaze.airlight_scope", &dcp.airlight_scope, dehaze::AirlightScopes(),
-                     "frame (A per image, the method), scene (one A: the median of the frames' estimates) or "
+                     "frame (A per image, the method), scene (one A: the median of the frames' estimates), "
                      "haze_lines (one A: the scene median's brightest channel, the hue where the frames' colours of "
-                     "each COLMAP track, lines through the airlight, meet)");
+                     "each COLMAP track, lines through the airlight, meet) or auto (haze_lines where the frames have "
+                     "a COLMAP model, else frame)");
   options.AddDefault("Dehaze.sparse_path", &sparse_path,
                      "haze_lines: the frames' COLMAP model; empty: IMAGE_PATH/sparse/0, IMAGE_PATH/sparse or "
                      "../sparse/0 beside a train/ folder");

@@ -32,8 +32,8 @@ int RunHarmonize(int argc, char** argv) {
                      "of the source render's: a donor that keeps the veil has less contrast (0 = keep\n"
                      "every donor, the paper's recipe)");
   options.AddDefault("Harmonize.darkest_lightness", &o.darkest_lightness,
-                     "L* mean and std from the darkest of the averaged renders (smoke and gamma only add\n"
-                     "light), a*/b* from the geometric mean; 0 = the paper's recipe (all from the mean)");
+                     "L* mean and std from the darkest of the averaged renders (for renders that all keep\n"
+                     "some veil), a*/b* from the geometric mean; 0 = the paper's recipe (all from the mean)");
   options.AddDefault("Harmonize.min_stddev", &o.min_stddev,
                      "source channels flatter than this are only shifted, not scaled");
   options.AddDefault("Harmonize.blur_sigma", &o.blur_sigma, "Gaussian blur sigma in pixels (0 = off)");
