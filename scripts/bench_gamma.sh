@@ -9,8 +9,10 @@
 #
 #   scripts/bench_gamma.sh [N]     (default 4 bench seeds)
 # Environment: GAMMA_ROOT (default build/bench_gamma; scenes are reused), GAMMAS
-# (default "0.5 0.6 0.7 0.8 0.9 1 radiance": a number is the paper's DCP on the encoded
-# values at that gamma, `radiance` the defaults, the DCP on decoded values with gamma 1),
+# (default "0.5 0.6 0.7 0.8 0.9 1 radiance lines": a number is the paper's DCP on the
+# encoded values at that gamma, `radiance` the DCP on decoded values with gamma 1, both with
+# an airlight per frame; `lines` the defaults: radiance with the haze-line airlight where the
+# scene has a COLMAP model),
 # SMOKEGS_BIN (a given binary instead of building).
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -22,7 +24,7 @@ else
   BIN="${BUILD_DIR:-$ROOT/build}/smokegs"
 fi
 OUT="${GAMMA_ROOT:-$ROOT/build/bench_gamma}"
-GAMMAS="${GAMMAS:-0.5 0.6 0.7 0.8 0.9 1 radiance}"
+GAMMAS="${GAMMAS:-0.5 0.6 0.7 0.8 0.9 1 radiance lines}"
 mkdir -p "$OUT/scenes"
 
 synthesize() {  # name, synthesize_scene options...
@@ -56,8 +58,13 @@ for entry in "${datasets[@]}"; do
     if [ ! -f "$d.eval/eval_test.json" ]; then
       rm -rf "$d" "$d.eval"
       mkdir -p "$(dirname "$d")"
-      # A number: the method's DCP on the encoded values at that gamma; "radiance": the defaults.
-      if [ "$g" = radiance ]; then dcp=(--Dehaze.linearize 2.2 --Dehaze.gamma 1); else dcp=(--Dehaze.linearize 1 --Dehaze.gamma "$g"); fi
+      # A number: the method's DCP on the encoded values at that gamma; "radiance": on decoded
+      # values (both with the method's airlight per frame); "lines": the defaults.
+      case "$g" in
+        radiance) dcp=(--Dehaze.linearize 2.2 --Dehaze.gamma 1 --Dehaze.airlight_scope frame) ;;
+        lines) dcp=() ;;
+        *) dcp=(--Dehaze.linearize 1 --Dehaze.gamma "$g" --Dehaze.airlight_scope frame) ;;
+      esac
       if ! "$BIN" dehaze --image_path "$hazy" --output_path "$d" "${dcp[@]}" >"$d.log" 2>&1 ||
          ! "$BIN" evaluate --pred_path "$d" --ref_path "$clean" --output_path "$d.eval" >>"$d.log" 2>&1; then
         echo "bench_gamma: $name at gamma $g failed:" >&2
@@ -76,7 +83,7 @@ psnr = {}
 for line in open(rows):
     name, g, path = line.rstrip("\n").split("\t")
     psnr.setdefault(name, {})[g] = json.load(open(path))["PSNR"]
-print("| scene | " + " | ".join(g if g == "radiance" else f"γ {g}" for g in gammas) + " | best |")
+print("| scene | " + " | ".join(g if g in ("radiance", "lines") else f"γ {g}" for g in gammas) + " | best |")
 print("|---|" + "---:|" * (len(gammas) + 1))
 for name, p in psnr.items():
     best = max(gammas, key=lambda g: p[g])

@@ -168,7 +168,8 @@ std::optional<Airlight> HazeLinesAirlight(const std::vector<fs::path>& files, co
   record = {{"model", model_dir.string()},
             {"lines", fit.lines},
             {"intersection_radiance", AirlightTriple(fit.point)},
-            {"condition", fit.condition}};
+            {"condition", fit.condition},
+            {"alignment", fit.alignment}};
   if (progress) {
     std::fprintf(stderr, "dehaze: haze-line airlight A = (%.3f, %.3f, %.3f) from %zu lines of %s\n", a[0], a[1], a[2],
                  fit.lines, model_dir.string().c_str());

@@ -17,6 +17,7 @@ void HazeLinesOptions::Check() const {
   if (!(clip > 0 && clip <= 1)) throw Error("haze lines: clip must be in (0, 1]");
   if (min_views < 2) throw Error("haze lines: min_views must be >= 2");
   if (!(min_spread >= 0)) throw Error("haze lines: min_spread must be >= 0");
+  if (!(min_alignment >= 0 && min_alignment <= 1)) throw Error("haze lines: min_alignment must be in [0, 1]");
 }
 
 std::vector<std::vector<Airlight>> SampleTrackColours(const Reconstruction& model,
@@ -47,6 +48,7 @@ HazeLinesFit IntersectHazeLines(const std::vector<std::vector<Airlight>>& colour
   Eigen::Matrix3d normal = Eigen::Matrix3d::Zero();
   Eigen::Vector3d rhs = Eigen::Vector3d::Zero();
   HazeLinesFit fit;
+  std::vector<std::pair<Eigen::Vector3d, Eigen::Vector3d>> lines;  // (mean, direction)
   for (const std::vector<Airlight>& samples : colours) {
     if (int(samples.size()) < options.min_views) continue;
     bool clipped = false;
@@ -68,6 +70,7 @@ HazeLinesFit IntersectHazeLines(const std::vector<std::vector<Airlight>>& colour
     const Eigen::Matrix3d projector = Eigen::Matrix3d::Identity() - v * v.transpose();
     normal += spread * projector;
     rhs += spread * projector * mean.transpose();
+    lines.emplace_back(mean.transpose(), v);
     ++fit.lines;
   }
   if (fit.lines < 3) {
@@ -79,6 +82,17 @@ HazeLinesFit IntersectHazeLines(const std::vector<std::vector<Airlight>>& colour
   if (!(fit.condition > 1e-6)) throw Error("haze lines: the lines are (nearly) parallel; no intersection");
   const Eigen::Vector3d a = normal.ldlt().solve(rhs);
   for (int ch = 0; ch < 3; ++ch) fit.point[ch] = float(a(ch));
+  std::vector<double> cosines;
+  for (const auto& [mean, v] : lines) {
+    const Eigen::Vector3d to_point = a - mean;
+    cosines.push_back(to_point.norm() > 0 ? std::abs(v.dot(to_point)) / to_point.norm() : 1.0);
+  }
+  std::nth_element(cosines.begin(), cosines.begin() + cosines.size() / 2, cosines.end());
+  fit.alignment = cosines[cosines.size() / 2];
+  if (fit.alignment < options.min_alignment) {
+    throw Error("haze lines: the lines do not meet (median |cos| " + std::to_string(fit.alignment) + " < " +
+                std::to_string(options.min_alignment) + "): no common airlight in the frames' colour changes");
+  }
   return fit;
 }
 

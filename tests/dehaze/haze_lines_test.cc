@@ -56,6 +56,25 @@ TEST(HazeLines, ExactLinesMeetAtTheAirlight) {
   EXPECT_LT(IntersectHazeLines(Observations(A, 200, 4, 0.f, 1), HazeLinesOptions{}).lines, 200u);
   for (int ch = 0; ch < 3; ++ch) EXPECT_NEAR(fit.point[ch], A[ch], 2e-4f) << ch;
   EXPECT_GT(fit.condition, 1e-3);
+  EXPECT_GT(fit.alignment, 0.9999);
+}
+
+TEST(HazeLines, LinesThatDoNotMeetAreRefused) {
+  // Colour changes that are not a veil (random directions per point: shading, exposure)
+  // have a least-squares point too, but the lines do not pass near it.
+  std::mt19937 rng(9);
+  std::uniform_real_distribution<float> U(0.1f, 0.8f), D(-1.f, 1.f);
+  std::vector<std::vector<Airlight>> colours(300);
+  for (auto& samples : colours) {
+    const Airlight m = {U(rng), U(rng), U(rng)}, d = {0.2f * D(rng), 0.2f * D(rng), 0.2f * D(rng)};
+    for (float s : {-1.f, 0.f, 1.f}) {
+      samples.push_back({Encode(m[0] + s * d[0]), Encode(m[1] + s * d[1]), Encode(m[2] + s * d[2])});
+    }
+  }
+  EXPECT_ERROR_CONTAINS(IntersectHazeLines(colours, HazeLinesOptions{}), "do not meet");
+  HazeLinesOptions any;
+  any.min_alignment = 0;
+  EXPECT_LT(IntersectHazeLines(colours, any).alignment, 0.9);
 }
 
 TEST(HazeLines, NoisyLinesKeepTheHue) {
@@ -236,6 +255,26 @@ TEST(DehazeFolderLibrary, HazeLinesScopeTakesTheHueFromTheScenesModel) {
   f.sparse_path = tmp / "nowhere";
   f.output_path = tmp / "out2";
   EXPECT_ERROR_CONTAINS(DehazeFolder(f, o), "nowhere");
+}
+
+TEST(DehazeFolderLibrary, AutoKeepsThePerFrameAirlightOnARealSmokeFreeCapture) {
+  // The fox photographs have no smoke: their colour changes between views are shading and
+  // exposure, the lines do not meet (median |cos| 0.91), and auto dehazes them as "frame".
+  SMOKEGS_REQUIRE_SHARED("datasets/fox_colmap");
+  const fs::path fox = test::SharedDir() / "datasets/fox_colmap";
+  test::TempDir tmp("haze_lines_fox");
+  DehazeFolderOptions f;
+  f.image_path = fox / "images";
+  f.sparse_path = fox / "sparse/0";
+  f.output_path = tmp / "auto";
+  f.progress = false;
+  DehazeOptions o;
+  const DehazeFolderSummary automatic = DehazeFolder(f, o);
+  const auto doc = nlohmann::json::parse(ReadFileToString(tmp / "auto" / "airlight.json"));
+  EXPECT_NE(doc["haze_lines"]["not_used"].get<std::string>().find("do not meet"), std::string::npos) << doc;
+  o.airlight_scope = AirlightScope::kFrame;
+  f.output_path = tmp / "frame";
+  EXPECT_EQ(DehazeFolder(f, o).airlight, automatic.airlight);
 }
 
 TEST(DehazeCli, HazeLinesScopeReadsTheGivenModel) {

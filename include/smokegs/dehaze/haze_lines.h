@@ -29,7 +29,12 @@ struct HazeLinesOptions {
   double clip = 0.98;        // a point with any sample channel at or above this (encoded) is skipped
   int min_views = 3;         // samples a point needs
   double min_spread = 0.03;  // rms extent of a point's samples along its line (radiance); below: skipped
-  void Check() const;        // throws Error naming the option
+  // The lines must meet: the median over lines of |cos| of the angle between a line and the
+  // direction from its samples' mean to the intersection. Smoky synthetic scenes give
+  // 0.994-1.000; real smoke-free captures (../shared fox 0.911, templeRing 0.979) less:
+  // their colour changes between views are shading and exposure, not a veil.
+  double min_alignment = 0.99;
+  void Check() const;  // throws Error naming the option
 };
 
 // The colours of every 3D point (of a track with >= 1 sample) in the frames that see it,
@@ -42,11 +47,12 @@ struct HazeLinesFit {
   Airlight point{};      // the least-squares intersection, radiance
   size_t lines = 0;      // points that contributed a line
   double condition = 0;  // smallest / largest eigenvalue of the normal matrix (0: degenerate)
+  double alignment = 0;  // median |cos| between the lines and the directions to the point
 };
 
 // Least-squares intersection of the points' lines (each the principal axis of its samples,
-// decoded to radiance, weighted by its spread). Throws Error when fewer than 3 lines remain
-// or they are (nearly) parallel.
+// decoded to radiance, weighted by its spread). Throws Error when fewer than 3 lines remain,
+// they are (nearly) parallel, or they do not meet (alignment < min_alignment).
 HazeLinesFit IntersectHazeLines(const std::vector<std::vector<Airlight>>& colours, const HazeLinesOptions& options);
 
 // The airlight in the frames' encoding: the fit's hue, scaled so that its brightest channel
