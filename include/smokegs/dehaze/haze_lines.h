@@ -9,9 +9,9 @@
 // the same point (its tracks); the least-squares point nearest to every line is A.
 //
 // Measured on the synthetic bench scenes (datasets/README.md): the lines give A's colour
-// (its direction in RGB) closely, but its length too short (the point nearest to noisy
-// lines is pulled toward the data), so AirlightFromHazeLines takes the length from the
-// brightest-pixel estimate: it keeps that estimate's brightest channel and the lines' hue.
+// (its direction in RGB) closely, but its length too short (0.58-0.97 of the truth), so
+// AirlightFromHazeLines takes the length from the brightest-pixel estimate: it keeps that
+// estimate's brightest channel and the lines' hue.
 #pragma once
 
 #include <array>
