@@ -1,5 +1,6 @@
 #include "smokegs/dehaze/haze_lines.h"
 
+#include <tbb/parallel_for.h>
 #include <Eigen/Dense>
 
 #include <algorithm>
@@ -24,20 +25,31 @@ std::vector<std::vector<Airlight>> SampleTrackColours(const Reconstruction& mode
                                                       const std::vector<std::filesystem::path>& frames) {
   std::map<std::string, std::filesystem::path> by_name;
   for (const auto& f : frames) by_name[f.filename().string()] = f;
-  std::map<uint64_t, size_t> index;  // point3D id -> row
-  std::vector<std::vector<Airlight>> colours;
+  std::vector<std::pair<const Image*, std::filesystem::path>> todo;  // in the model's image order
   for (const auto& [image_id, image] : model.images) {
     const auto frame = by_name.find(std::filesystem::path(image.name).filename().string());
-    if (frame == by_name.end()) continue;
-    const RgbImage rgb = ReadImage(frame->second);
-    for (const Point2D& p : image.points2D) {
+    if (frame != by_name.end()) todo.emplace_back(&image, frame->second);
+  }
+  // Frames are read in parallel (one per thread at a time); the samples are merged in image
+  // order, so the result does not depend on the threads.
+  std::vector<std::vector<std::pair<uint64_t, Airlight>>> samples(todo.size());
+  tbb::parallel_for(size_t(0), todo.size(), [&](size_t k) {
+    const RgbImage rgb = ReadImage(todo[k].second);
+    for (const Point2D& p : todo[k].first->points2D) {
       if (!p.HasPoint3D()) continue;
       const double x = std::floor(p.x), y = std::floor(p.y);  // pixel (x, y) spans [x, x + 1)
       if (x < 0 || y < 0 || x >= rgb.width || y >= rgb.height) continue;
       const size_t i = 3 * (size_t(y) * rgb.width + size_t(x));
-      auto [it, added] = index.emplace(p.point3D_id, colours.size());
+      samples[k].push_back({p.point3D_id, {rgb.data[i], rgb.data[i + 1], rgb.data[i + 2]}});
+    }
+  });
+  std::map<uint64_t, size_t> index;  // point3D id -> row
+  std::vector<std::vector<Airlight>> colours;
+  for (const auto& image_samples : samples) {
+    for (const auto& [id, colour] : image_samples) {
+      auto [it, added] = index.emplace(id, colours.size());
       if (added) colours.emplace_back();
-      colours[it->second].push_back({rgb.data[i], rgb.data[i + 1], rgb.data[i + 2]});
+      colours[it->second].push_back(colour);
     }
   }
   return colours;

@@ -3,6 +3,8 @@
 // DehazeFolder on a scene with a COLMAP model.
 #include "smokegs/dehaze/haze_lines.h"
 
+#include <tbb/global_control.h>
+
 #include <cmath>
 #include <random>
 #include <string>
@@ -193,6 +195,9 @@ TEST(HazeLines, TrackColoursAreTheFramesPixelsUnderTheObservations) {
   EXPECT_FLOAT_EQ(colours[5][0][0], f0.data[i]);  // points appear in image order
   const HazeLinesFit fit = IntersectHazeLines(colours, HazeLinesOptions{});
   for (int ch = 0; ch < 3; ++ch) EXPECT_NEAR(fit.point[ch], A[ch], 0.01f) << ch;  // 16-bit quantisation
+  // Frames are read in parallel; the samples do not depend on the thread count.
+  tbb::global_control one(tbb::global_control::max_allowed_parallelism, 1);
+  EXPECT_EQ(SampleTrackColours(scene.model, frames), colours);
 }
 
 TEST(DehazeFolderLibrary, HazeLinesScopeTakesTheHueFromTheScenesModel) {
