@@ -125,10 +125,8 @@ struct PixelLookup {
   bool inside = false;  // z < z_far: the optical depth still grows with z
 };
 
-PixelLookup Lookup(const Lattice& l, int x, int y, float z) {
-  PixelLookup p;
-  const int a = x / l.stride, b = y / l.stride;
-  const float fa = float(x - a * l.stride) / l.stride, fb = float(y - b * l.stride) / l.stride;
+// The four rays around lattice cell (a, b) at fractions (fa, fb), and depth z's table segment.
+void FillLookup(const Lattice& l, int a, int b, float fa, float fb, float z, PixelLookup& p) {
   p.rays[0] = size_t(b) * l.nx + a;
   p.rays[1] = p.rays[0] + 1;
   p.rays[2] = p.rays[0] + l.nx;
@@ -141,7 +139,32 @@ PixelLookup Lookup(const Lattice& l, int x, int y, float z) {
   const float q = std::min(z, l.z_far) / l.dz;
   p.k = std::min(int(q), l.samples - 1);
   p.f = q - float(p.k);
+}
+
+PixelLookup Lookup(const Lattice& l, int x, int y, float z) {
+  PixelLookup p;
+  const int a = x / l.stride, b = y / l.stride;
+  FillLookup(l, a, b, float(x - a * l.stride) / l.stride, float(y - b * l.stride) / l.stride, z, p);
   return p;
+}
+
+// The optical depth at a lookup (bilinear across its rays, linear in depth), and the
+// table's slope there (per depth step: divide by dz).
+float OpticalDepthAt(const Lattice& l, const PixelLookup& p, const std::vector<float>& table) {
+  float od = 0;
+  for (int r = 0; r < 4; ++r) {
+    const float* t = &table[p.rays[r] * l.row()];
+    od += p.w[r] * (t[p.k] + p.f * (t[p.k + 1] - t[p.k]));
+  }
+  return od;
+}
+float TableSlope(const Lattice& l, const PixelLookup& p, const std::vector<float>& table) {
+  float slope = 0;
+  for (int r = 0; r < 4; ++r) {
+    const float* t = &table[p.rays[r] * l.row()];
+    slope += p.w[r] * (t[p.k + 1] - t[p.k]);
+  }
+  return slope;
 }
 
 bool HitDepth(float z) { return z > 0 && std::isfinite(z); }
@@ -209,12 +232,8 @@ float DecodeSlope(float encoded, float g) { return encoded > 0.f ? g * std::pow(
 // A point's place in the lattice (continuous image coordinates u, v: the per-Gaussian form
 // reads each Gaussian's projected centre) with the weights' derivatives. Outside the
 // lattice the point is clamped to its border (no gradient across the clamp).
-struct PointLookup {
-  size_t rays[4];
-  float w[4], dw_du[4], dw_dv[4];
-  int k = 0;
-  float f = 0;
-  bool inside = false;
+struct PointLookup : PixelLookup {
+  float dw_du[4], dw_dv[4];
 };
 
 PointLookup LookupPoint(const Lattice& l, float u, float v, float z) {
@@ -227,21 +246,9 @@ PointLookup LookupPoint(const Lattice& l, float u, float v, float z) {
   qb = std::clamp(qb, 0.f, float(l.ny - 1));
   const int a = std::min(int(qa), l.nx - 2), b = std::min(int(qb), l.ny - 2);
   const float fa = qa - float(a), fb = qb - float(b);
-  p.rays[0] = size_t(b) * l.nx + a;
-  p.rays[1] = p.rays[0] + 1;
-  p.rays[2] = p.rays[0] + l.nx;
-  p.rays[3] = p.rays[2] + 1;
-  p.w[0] = (1 - fa) * (1 - fb);
-  p.w[1] = fa * (1 - fb);
-  p.w[2] = (1 - fa) * fb;
-  p.w[3] = fa * fb;
+  FillLookup(l, a, b, fa, fb, std::max(z, 0.f), p);
   p.dw_du[0] = -(1 - fb) * ga, p.dw_du[1] = (1 - fb) * ga, p.dw_du[2] = -fb * ga, p.dw_du[3] = fb * ga;
   p.dw_dv[0] = -(1 - fa) * gb, p.dw_dv[1] = -fa * gb, p.dw_dv[2] = (1 - fa) * gb, p.dw_dv[3] = fa * gb;
-  const float zc = std::max(z, 0.f);
-  p.inside = zc < l.z_far;
-  const float q = std::min(zc, l.z_far) / l.dz;
-  p.k = std::min(int(q), l.samples - 1);
-  p.f = q - float(p.k);
   return p;
 }
 
@@ -251,16 +258,14 @@ struct PointOpticalDepth {
 };
 PointOpticalDepth InterpolatePoint(const Lattice& l, const PointLookup& p, const std::vector<float>& table) {
   PointOpticalDepth r;
-  float slope = 0;
+  r.od = OpticalDepthAt(l, p, table);
   for (int q = 0; q < 4; ++q) {
     const float* t = &table[p.rays[q] * l.row()];
     const float value = t[p.k] + p.f * (t[p.k + 1] - t[p.k]);
-    r.od += p.w[q] * value;
     r.d_u += p.dw_du[q] * value;
     r.d_v += p.dw_dv[q] * value;
-    slope += p.w[q] * (t[p.k + 1] - t[p.k]);
   }
-  r.d_z = p.inside ? slope / l.dz : 0.f;
+  r.d_z = p.inside ? TableSlope(l, p, table) / l.dz : 0.f;
   return r;
 }
 
@@ -512,14 +517,7 @@ void MediumCompositeForward(const float* clean, const float* depth, const Camera
   tbb::parallel_for(0, camera.height, [&](int y) {
     for (int x = 0; x < width; ++x) {
       const size_t i = size_t(y) * width + x;
-      float od = 0;
-      if (HitDepth(depth[i])) {
-        const PixelLookup p = Lookup(l, x, y, depth[i]);
-        for (int r = 0; r < 4; ++r) {
-          const float* t = &ws.table[p.rays[r] * l.row()];
-          od += p.w[r] * (t[p.k] + p.f * (t[p.k + 1] - t[p.k]));
-        }
-      }
+      const float od = HitDepth(depth[i]) ? OpticalDepthAt(l, Lookup(l, x, y, depth[i]), ws.table) : 0.f;
       ws.optical_depth[i] = od;
       const float t = std::exp(-od);
       transmission[i] = t;
@@ -576,12 +574,7 @@ void MediumCompositeBackward(const float* clean, const float* depth, const Camer
       d_od[i] = g_od;
       const PixelLookup p = Lookup(l, x, y, depth[i]);
       if (!p.inside || !d_depth) continue;
-      float slope = 0;
-      for (int r = 0; r < 4; ++r) {
-        const float* tb = &ws.table[p.rays[r] * l.row()];
-        slope += p.w[r] * (tb[p.k + 1] - tb[p.k]);
-      }
-      d_depth[i] += g_od * slope / l.dz;
+      d_depth[i] += g_od * TableSlope(l, p, ws.table) / l.dz;
     }
   });
   grads.airlight[0] = grads.airlight[1] = grads.airlight[2] = grads.log_exposure = 0;
@@ -638,15 +631,8 @@ void MediumGaussianForward(const Camera& camera, const MediumGrid& g, const Medi
       ws.far_transmission[i] = far_t;
       const float tf = ctx.final_T[i];
       for (int c = 0; c < 3; ++c) smoky[i * 3 + c] = ws.smoky_rgb[i * 3 + c] + tf * (air[c] - bg[c]) * (1 - far_t);
-      float od = 0;
       const float z = ctx.depth[i];
-      if (HitDepth(z)) {
-        const PixelLookup p = Lookup(l, x, y, z);
-        for (int r = 0; r < 4; ++r) {
-          const float* t = &ws.table[p.rays[r] * l.row()];
-          od += p.w[r] * (t[p.k] + p.f * (t[p.k + 1] - t[p.k]));
-        }
-      }
+      const float od = HitDepth(z) ? OpticalDepthAt(l, Lookup(l, x, y, z), ws.table) : 0.f;
       ws.optical_depth[i] = od;
       transmission[i] = std::exp(-od);
     }
@@ -692,12 +678,7 @@ void MediumGaussianBackward(const Camera& camera, const MediumGrid& g, const Med
       d_od[i] = g_od;
       const PixelLookup p = Lookup(l, x, y, z);
       if (!p.inside || !d_depth) continue;
-      float slope = 0;
-      for (int r = 0; r < 4; ++r) {
-        const float* tb = &ws.table[p.rays[r] * l.row()];
-        slope += p.w[r] * (tb[p.k + 1] - tb[p.k]);
-      }
-      d_depth[i] += g_od * slope / l.dz;
+      d_depth[i] += g_od * TableSlope(l, p, ws.table) / l.dz;
     }
   });
 
