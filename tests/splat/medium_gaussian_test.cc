@@ -13,6 +13,7 @@
 
 #include "smokegs/io/error.h"
 #include "smokegs/splat/medium.h"
+#include "splat/central_difference.h"
 #include "test_util.h"
 
 namespace smokegs::splat {
@@ -117,20 +118,6 @@ struct Problem {
     Backward(Params(), camera, render, ctx, {w_clean.data(), nullptr, d_depth.data()}, gg, bo);
   }
 };
-
-double Central(const std::function<double()>& loss, float& x, float eps) {
-  const float keep = x;
-  x = keep + eps;
-  const double up = loss();
-  x = keep - eps;
-  const double down = loss();
-  x = keep;
-  return (up - down) / (2.0 * double(eps));
-}
-
-void ExpectGradNear(double analytic, double numeric, const std::string& what) {
-  EXPECT_NEAR(analytic, numeric, 3e-3 + 1e-2 * std::abs(numeric)) << what;
-}
 
 // The lattice and the depth tables are piecewise linear: a difference quotient that
 // straddles a kink is skipped (it disagrees with one of twice the step).

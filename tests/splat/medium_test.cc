@@ -16,6 +16,7 @@
 #include "smokegs/io/file_util.h"
 #include "smokegs/io/image.h"
 #include "smokegs/splat/medium.h"
+#include "splat/central_difference.h"
 #include "test_util.h"
 
 namespace smokegs::splat {
@@ -100,20 +101,6 @@ struct Problem {
                             d_clean.data(), d_depth.data(), g);
   }
 };
-
-double Central(const std::function<double()>& loss, float& x, float eps) {
-  const float keep = x;
-  x = keep + eps;
-  const double up = loss();
-  x = keep - eps;
-  const double down = loss();
-  x = keep;
-  return (up - down) / (2.0 * double(eps));
-}
-
-void ExpectGradNear(double analytic, double numeric, const std::string& what) {
-  EXPECT_NEAR(analytic, numeric, 3e-3 + 1e-2 * std::abs(numeric)) << what;
-}
 
 TEST(MediumOpticalDepth, HomogeneousMediumMatchesClosedForm) {
   // Constant sigma inside a box that holds the whole ray: T = exp(-sigma z |d|) at every

@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <random>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -135,6 +136,17 @@ double CleanPsnr(const Trainer& t, const MediumScene& scene) {
   return sum / scene.views.size();
 }
 
+// Sums of the learned node densities over the box's left (x < G/2) and right halves.
+std::pair<double, double> DensityLeftRight(const MediumGrid& g) {
+  std::vector<float> sigma;
+  MediumNodeDensities(g, MediumView{}, sigma);
+  double left = 0, right = 0;
+  for (int z = 0; z < g.size; ++z)
+    for (int y = 0; y < g.size; ++y)
+      for (int x = 0; x < g.size; ++x) (x < g.size / 2 ? left : right) += sigma[(size_t(z) * g.size + y) * g.size + x];
+  return {left, right};
+}
+
 TEST(MediumTrainer, LearnsTheMediumAndBeatsTheSourceOnSmokyFrames) {
   const int iterations = 600;
   TrainOptions o = MediumTinyOptions(TrainBranch::kMedium, iterations);
@@ -149,12 +161,7 @@ TEST(MediumTrainer, LearnsTheMediumAndBeatsTheSourceOnSmokyFrames) {
   // density of the box's right and left halves (the learned box differs from the truth's,
   // so compare within the learned grid).
   const MediumGrid& g = medium.medium();
-  std::vector<float> sigma;
-  MediumNodeDensities(g, MediumView{}, sigma);
-  double left = 0, right = 0;
-  for (int z = 0; z < g.size; ++z)
-    for (int y = 0; y < g.size; ++y)
-      for (int x = 0; x < g.size; ++x) (x < g.size / 2 ? left : right) += sigma[(size_t(z) * g.size + y) * g.size + x];
+  const auto [left, right] = DensityLeftRight(g);
   std::printf(
       "medium: clean PSNR %.2f dB (source on smoky frames %.2f), composite PSNR %.2f, A %.3f %.3f %.3f "
       "(true 0.85 0.78 0.70), density right/left %.2f\n",
@@ -188,12 +195,7 @@ TEST(MediumTrainer, PerGaussianFormLearnsTheMediumToo) {
   Train(source, iterations);
   const double medium_psnr = CleanPsnr(medium, scene), source_psnr = CleanPsnr(source, scene);
   const MediumGrid& g = medium.medium();
-  std::vector<float> sigma;
-  MediumNodeDensities(g, MediumView{}, sigma);
-  double left = 0, right = 0;
-  for (int z = 0; z < g.size; ++z)
-    for (int y = 0; y < g.size; ++y)
-      for (int x = 0; x < g.size; ++x) (x < g.size / 2 ? left : right) += sigma[(size_t(z) * g.size + y) * g.size + x];
+  const auto [left, right] = DensityLeftRight(g);
   std::printf("per-Gaussian medium: clean PSNR %.2f dB (source %.2f), composite PSNR %.2f, density right/left %.2f\n",
               medium_psnr, source_psnr, last.psnr, right / left);
   EXPECT_GT(medium_psnr, source_psnr + 5.0);
