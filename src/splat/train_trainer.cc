@@ -254,7 +254,7 @@ StepStats Trainer::Step() {
   }
   BackwardOptions bo;
   bo.camera_grad = false;
-  if (UsesMedium(options_.branch) && options_.medium.per_gaussian) bo.extra_screen_grads = &medium_screen_grads_;
+  if (PerGaussianMedium()) bo.extra_screen_grads = &medium_screen_grads_;
   Backward(params, view.camera, ro, ctx_, og, grads_, bo);
   if (UsesMedium(options_.branch) && options_.medium.opacity_entropy_weight > 0) {
     stats.loss += OpacityEntropy(model_.opacity_logits, options_.medium.opacity_entropy_weight, grads_.opacity_logits);
@@ -303,7 +303,7 @@ void Trainer::CompositeForward(int vi, const TrainView& view) {
   const int width = view.camera.width, height = view.camera.height;
   composite_.resize(size_t(width) * height * 3);
   transmission_.resize(size_t(width) * height);
-  if (UsesMedium(options_.branch) && options_.medium.per_gaussian) {
+  if (PerGaussianMedium()) {
     MediumGaussianForward(view.camera, medium_, medium_views_[vi], options_.medium, medium_ws_, ctx_, composite_.data(),
                           transmission_.data());
   } else if (UsesMedium(options_.branch)) {
@@ -318,7 +318,7 @@ void Trainer::CompositeForward(int vi, const TrainView& view) {
 void Trainer::CompositeBackward(int vi, const TrainView& view) {
   const float* clean = ctx_.rgb.data();
   const float* depth = ctx_.depth.data();
-  if (UsesMedium(options_.branch) && options_.medium.per_gaussian) {
+  if (PerGaussianMedium()) {
     // The smoky image reaches the Gaussians through the clean projection's screen gradients
     // (added in Step's Backward); d_rgb_ keeps the clean render's own terms only.
     MediumGaussianBackward(view.camera, medium_, medium_views_[vi], options_.medium, medium_ws_, ctx_,

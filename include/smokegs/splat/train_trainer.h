@@ -145,6 +145,8 @@ class Trainer {
   void CompositeBackward(int vi, const TrainView& view);
   void StepSmokeParameters(int vi);
   void StepMediumParameters(int vi);
+  // The medium branch in its per-Gaussian form (a second blend; --Medium.per_gaussian).
+  bool PerGaussianMedium() const { return UsesMedium(options_.branch) && options_.medium.per_gaussian; }
   // View vi at 1/factor of its size (factor 1: views_[vi]).
   const TrainView& ViewAtScale(int vi, int factor) const;
 
