@@ -44,6 +44,16 @@ Args Section(const PipelineOptions& o, const std::string& section, const std::se
   return out;
 }
 
+// The value of pass-through option `key` (the last one given), or `fallback`.
+std::string PassThroughValue(const PipelineOptions& o, const std::string& key, const std::string& fallback) {
+  std::string value = fallback;
+  const Args args = Section(o, key.substr(2, key.find('.') - 2));
+  for (size_t i = 0; i + 1 < args.size(); i += 2) {
+    if (args[i] == key) value = args[i + 1];
+  }
+  return value;
+}
+
 bool HasPassThrough(const PipelineOptions& o, const std::string& key) {
   const std::string section = key.substr(2, key.find('.') - 2);
   const auto it = o.pass_through.find(section);
@@ -315,9 +325,15 @@ class StagePlan {
 
   std::vector<Stage> Build() && {
     if (o_.Input() == InputKind::kVideo) AddFrames();
-    AddDehaze();
+    if (dehaze_after_sfm_) {
+      AddSfmInput();
+      AddSfm();
+      AddDehaze();
+    } else {
+      AddDehaze();
+      if (sfm_poses_) AddSfm();
+    }
     if (AnyDonor(o_, &splat::TrainBranchTraits::ensemble_prior)) AddDehazeEnsemble();
-    if (sfm_poses_) AddSfm();
     AddSource();
     if (o_.refine == RefineMode::kOn || (o_.refine == RefineMode::kAuto && sfm_poses_)) AddRefine();
     if (AnyDonor(o_, &splat::TrainBranchTraits::depth_prior)) AddPriors();
@@ -363,17 +379,47 @@ class StagePlan {
                        .summary = "frames of the video, the sharpest of each window"});
   }
 
-  // 1. Pseudo-clean frames.
+  // Frames without cameras have no COLMAP model until SfM ran, and the airlight from the
+  // haze lines (the default's first choice) needs one: such frames are dehazed twice, once
+  // with an airlight per frame for SfM, then with the SfM model for the models' targets.
+  static bool DehazeAfterSfm(const PipelineOptions& o, const SceneFacts& facts) {
+    const std::string scope = PassThroughValue(o, "--Dehaze.airlight_scope", "auto");
+    return facts.frames_only && (scope == "auto" || scope == "haze_lines") && !HasPassThrough(o, "--Dehaze.airlight") &&
+           !HasPassThrough(o, "--Dehaze.sparse_path");
+  }
+
+  // 1. Pseudo-clean frames (after SfM when dehaze_after_sfm_, with its model's haze lines).
   void AddDehaze() {
     Args a{"dehaze", "--image_path", facts_.train_images.string(), "--output_path", pseudo_clean_};
     Append(a, Section(o_, "Dehaze"));
     std::vector<std::string> deps;
     if (o_.Input() == InputKind::kVideo) deps.push_back("frames");
+    if (dehaze_after_sfm_) {
+      Append(a, {"--Dehaze.sparse_path", Path("sfm/colmap/sparse/0")});
+      deps.push_back("sfm");
+    }
     stages_.push_back({.name = "dehaze",
                        .commands = {a},
                        .depends_on = deps,
                        .inputs = facts_.inputs,
-                       .summary = "dark channel prior on the smoky frames"});
+                       .summary = dehaze_after_sfm_ ? "dark channel prior on the smoky frames, airlight from the SfM "
+                                                      "model's haze lines"
+                                                    : "dark channel prior on the smoky frames"});
+  }
+
+  // 1'. (dehaze_after_sfm_) The frames SfM runs on: the dark channel prior with an airlight
+  // per frame (the user's other --Dehaze options).
+  void AddSfmInput() {
+    Args a{"dehaze", "--image_path", facts_.train_images.string(), "--output_path", sfm_images_};
+    Append(a, Section(o_, "Dehaze", {"--Dehaze.airlight_scope"}));
+    Append(a, {"--Dehaze.airlight_scope", "frame"});
+    std::vector<std::string> deps;
+    if (o_.Input() == InputKind::kVideo) deps.push_back("frames");
+    stages_.push_back({.name = sfm_images_stage_,
+                       .commands = {a},
+                       .depends_on = deps,
+                       .inputs = facts_.inputs,
+                       .summary = "dark channel prior (an airlight per frame) on the smoky frames, for SfM"});
   }
 
   void AddDehazeEnsemble() {
@@ -393,12 +439,12 @@ class StagePlan {
 
   // 2. Poses: SfM on the pseudo-clean frames, aligned to the given cameras (if any).
   void AddSfm() {
-    Args sfm{"sfm", "--image_path", pseudo_clean_, "--workspace_path", Path("sfm/colmap")};
+    Args sfm{"sfm", "--image_path", sfm_images_, "--workspace_path", Path("sfm/colmap")};
     Append(sfm, Section(o_, "SfM"));
     if (facts_.frames_only) {
       stages_.push_back({.name = "sfm",
                          .commands = {sfm},
-                         .depends_on = {"dehaze"},
+                         .depends_on = {sfm_images_stage_},
                          .summary = "COLMAP SfM on the pseudo-clean frames: the poses of every registered frame"});
       cameras_ = facts_.cameras;
       pose_stage_ = cameras_stage_ = "sfm";
@@ -409,7 +455,7 @@ class StagePlan {
     Append(align, Section(o_, "Align"));
     stages_.push_back({.name = "sfm",
                        .commands = {sfm, align},
-                       .depends_on = {"dehaze"},
+                       .depends_on = {sfm_images_stage_},
                        .summary = "COLMAP SfM on the pseudo-clean frames, Sim3 to the given cameras"});
     cameras_ = ws_ / "sfm" / "aligned";
     pose_stage_ = cameras_stage_ = "sfm";
@@ -441,11 +487,17 @@ class StagePlan {
         {.name = name, .commands = {train, render}, .depends_on = deps, .inputs = stage_inputs, .summary = summary});
   }
 
+  // The poses, and the pseudo-clean frames where they are made after the poses.
+  std::vector<std::string> SourceDeps() const {
+    if (dehaze_after_sfm_) return {pose_stage_, "dehaze"};
+    return {pose_stage_};
+  }
+
   // 3a. The source model: clean-only 3DGS on the pseudo-clean frames (the method), or the
   // medium branch on the smoky frames with the pseudo-clean frames as its prior.
   void AddSource() {
     if (o_.source == "source") {
-      AddTrainAndRender("source", SceneArgs(false), o_.iterations, {pose_stage_},
+      AddTrainAndRender("source", SceneArgs(false), o_.iterations, SourceDeps(),
                         "clean-only 3DGS on the pseudo-clean frames");
       return;
     }
@@ -453,7 +505,7 @@ class StagePlan {
     Append(a, {"--Train.branch", o_.source, "--Train.pseudo_clean_path", pseudo_clean_});
     Append(a, Section(o_, "Smoke"));
     Append(a, Section(o_, "Medium"));
-    AddTrainAndRender("source", a, o_.iterations, {pose_stage_},
+    AddTrainAndRender("source", a, o_.iterations, SourceDeps(),
                       o_.source + " model on the smoky frames (clean render = the source)", {"--Train.branch"});
   }
 
@@ -702,6 +754,9 @@ class StagePlan {
   const SceneFacts facts_;
   const bool sfm_poses_ = o_.poses == PoseSource::kSfm || facts_.frames_only;
   const std::string pseudo_clean_ = Path("dehaze/frames");
+  const bool dehaze_after_sfm_ = DehazeAfterSfm(o_, facts_);
+  const std::string sfm_images_stage_ = dehaze_after_sfm_ ? "sfm_input" : "dehaze";  // the frames SfM runs on
+  const std::string sfm_images_ = dehaze_after_sfm_ ? Path("sfm_input/frames") : pseudo_clean_;
   std::string ensemble_clean_ = pseudo_clean_;  // the clean prior of the depth_ensemble donor
   fs::path cameras_;                            // the cameras in use (given, SfM-aligned, refined)
   std::string pose_stage_ = "dehaze";           // the stage that produced the poses

@@ -101,6 +101,19 @@ TEST_F(FramesPipelineTest, SmokyVideoToRestoredFramesAndVideo) {
     EXPECT_NE(out.find(name.get<std::string>()), std::string::npos) << "not reported: " << name << "\n" << out;
   }
 
+  // The models' pseudo-clean frames are made after SfM, with its model: the haze lines'
+  // airlight, or why it was not used (never "no model"); SfM ran on a per-frame pass.
+  EXPECT_EQ(ListImageFiles(ws / "sfm_input/frames").size(), 8u);
+  EXPECT_EQ(ListImageFiles(ws / "dehaze/frames").size(), 8u);
+  const auto airlight = ReadJson(ws / "dehaze/frames/airlight.json");
+  ASSERT_TRUE(airlight.contains("haze_lines")) << airlight.dump();
+  const auto& lines = airlight["haze_lines"];
+  if (lines.contains("not_used")) {
+    EXPECT_EQ(lines["not_used"].get<std::string>().find("no COLMAP model"), std::string::npos) << lines.dump();
+  } else {
+    EXPECT_EQ(lines["model"].get<std::string>(), (ws / "sfm/colmap/sparse/0").string()) << lines.dump();
+  }
+
   // final/: every registered frame under its own name, and restored.mp4 of them all.
   const std::vector<fs::path> restored = ListImageFiles(ws / "final");
   EXPECT_EQ(restored.size(), registered);

@@ -1,11 +1,13 @@
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <fstream>
 #include <set>
 
 #include "smokegs/eval/plots.h"
 #include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"
+#include "smokegs/io/image.h"
 #include "smokegs/pipeline/batch.h"
 #include "smokegs/pipeline/pipeline.h"
 #include "smokegs/pipeline/report.h"
@@ -144,6 +146,70 @@ TEST(Pipeline, OptionsAreChecked) {
   EXPECT_THROW(o.Check(), Error);  // no input
   o.scene_path = (dir / "nothing").string();
   EXPECT_THROW(o.Check(), Error);  // not a scene
+}
+
+const Stage& StageNamed(const std::vector<Stage>& stages, const std::string& name) {
+  for (const Stage& s : stages) {
+    if (s.name == name) return s;
+  }
+  throw Error("no stage " + name);
+}
+
+size_t StageIndex(const std::vector<Stage>& stages, const std::string& name) {
+  return size_t(&StageNamed(stages, name) - stages.data());
+}
+
+// The value after `key` in a stage's first command ("" if absent).
+std::string ArgOf(const Stage& stage, const std::string& key) {
+  const std::vector<std::string>& c = stage.commands.at(0);
+  const auto it = std::find(c.begin(), c.end(), key);
+  return it == c.end() || it + 1 == c.end() ? "" : *(it + 1);
+}
+
+// Frames without cameras: SfM runs on a first DCP pass (an airlight per frame), and the
+// models' pseudo-clean frames are made after it with the SfM model (haze lines), unless
+// the user's --Dehaze options already settle the airlight.
+TEST(Pipeline, FramesAreDehazedAgainWithTheSfmModel) {
+  TempDir dir;
+  const RgbImage frame(8, 6, 0.5f);
+  fs::create_directories(dir / "frames");
+  for (int k = 0; k < 3; ++k) WritePng(dir / "frames" / ("f" + std::to_string(k) + ".png"), frame);
+  PipelineOptions o;
+  o.image_path = (dir / "frames").string();
+  o.workspace_path = (dir / "ws").string();
+  const std::string ws = o.workspace_path;
+
+  std::vector<Stage> stages = BuildPipelineStages(o);
+  EXPECT_LT(StageIndex(stages, "sfm_input"), StageIndex(stages, "sfm"));
+  EXPECT_LT(StageIndex(stages, "sfm"), StageIndex(stages, "dehaze"));
+  EXPECT_EQ(ArgOf(StageNamed(stages, "sfm_input"), "--Dehaze.airlight_scope"), "frame");
+  EXPECT_EQ(ArgOf(StageNamed(stages, "sfm"), "--image_path"), ws + "/sfm_input/frames");
+  const Stage& dehaze = StageNamed(stages, "dehaze");
+  EXPECT_EQ(ArgOf(dehaze, "--Dehaze.sparse_path"), ws + "/sfm/colmap/sparse/0");
+  EXPECT_EQ(ArgOf(dehaze, "--output_path"), ws + "/dehaze/frames");
+  EXPECT_EQ(dehaze.depends_on, std::vector<std::string>{"sfm"});
+  const Stage& source = StageNamed(stages, "source");
+  EXPECT_EQ(ArgOf(source, "--image_path"), ws + "/dehaze/frames");
+  EXPECT_NE(std::find(source.depends_on.begin(), source.depends_on.end(), "dehaze"), source.depends_on.end());
+
+  // haze_lines asked for: the same plan, the first pass still per frame.
+  o.pass_through["Dehaze"] = {"--Dehaze.airlight_scope", "haze_lines", "--Dehaze.gamma", "0.5"};
+  stages = BuildPipelineStages(o);
+  EXPECT_EQ(ArgOf(StageNamed(stages, "sfm_input"), "--Dehaze.airlight_scope"), "frame");
+  EXPECT_EQ(ArgOf(StageNamed(stages, "sfm_input"), "--Dehaze.gamma"), "0.5");
+  EXPECT_EQ(ArgOf(StageNamed(stages, "dehaze"), "--Dehaze.airlight_scope"), "haze_lines");
+
+  // An airlight per frame, a given airlight or a given model: one pass, before SfM.
+  for (const std::vector<std::string>& dehaze_args :
+       {std::vector<std::string>{"--Dehaze.airlight_scope", "frame"},
+        std::vector<std::string>{"--Dehaze.airlight", "0.9,0.9,0.9"},
+        std::vector<std::string>{"--Dehaze.sparse_path", (dir / "model").string()}}) {
+    o.pass_through["Dehaze"] = dehaze_args;
+    stages = BuildPipelineStages(o);
+    EXPECT_THROW(StageNamed(stages, "sfm_input"), Error) << dehaze_args[0];
+    EXPECT_LT(StageIndex(stages, "dehaze"), StageIndex(stages, "sfm")) << dehaze_args[0];
+    EXPECT_EQ(ArgOf(StageNamed(stages, "sfm"), "--image_path"), ws + "/dehaze/frames");
+  }
 }
 
 TEST(Report, Base64) {
