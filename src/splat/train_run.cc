@@ -314,6 +314,7 @@ nlohmann::json RunSummary(const TrainRunOptions& r, const Trainer& trainer, cons
                                    {"densify_until", o.densify_until},
                                    {"densify_every", o.densify_every},
                                    {"densify_grad_threshold", o.densify_grad_threshold},
+                                   {"densify_reference_side", o.densify_reference_side},
                                    {"opacity_reset_every", o.opacity_reset_every},
                                    {"sh_increase_every", o.sh_increase_every},
                                    {"lr_means", o.lr_means},

@@ -77,6 +77,11 @@ std::string DescribeSchedule(const TrainOptions& o) {
                 o.iterations, grows ? "" : "off, would be ", o.densify_from, o.densify_until, o.densify_every,
                 o.densify_grad_threshold, reset, o.sh_increase_every, o.lr_means, o.lr_means_final);
   std::string out = buf;
+  if (o.densify_reference_side > 0) {
+    std::snprintf(buf, sizeof(buf), ", gradients of frames under %g px (sqrt(W H)) scaled down to it",
+                  o.densify_reference_side);
+    out += buf;
+  }
   if (!o.resolution.stages.empty()) out += ", resolution " + FormatResolutionStages(o.resolution.stages);
   if (IsSmokeAware(o.branch)) out += ", smoke warmup " + std::to_string(o.smoke.warmup);
   return out;

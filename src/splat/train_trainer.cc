@@ -59,6 +59,11 @@ PhotometricLossTerms PhotometricLoss(const float* pred, const float* target, int
 
 }  // namespace
 
+float DensifyGradientScale(int width, int height, float reference_side) {
+  if (!(reference_side > 0)) return 1.f;
+  return std::min(1.f, std::sqrt(float(width) * float(height)) / reference_side);
+}
+
 void TrainOptions::Check() const {
   if (iterations < 0) throw Error("--Train.iterations must be >= 0");
   if (lambda_dssim < 0 || lambda_dssim > 1) throw Error("--Train.lambda_dssim must be in [0, 1]");
@@ -68,6 +73,7 @@ void TrainOptions::Check() const {
   }
   if (opacity_reset_every < 0) throw Error("--Train.opacity_reset_every must be >= 0 (0: no reset)");
   if (max_gaussians <= 0) throw Error("--Train.max_gaussians must be > 0");
+  if (!(densify_reference_side >= 0)) throw Error("--Train.densify_reference_side must be >= 0 (0: off)");
   // (The means' rate decays log-linearly: both ends must be positive.)
   if (!(lr_means > 0 && lr_means_final > 0 && std::isfinite(lr_means) && std::isfinite(lr_means_final))) {
     throw Error("--Train.lr_means and --Train.lr_means_final must be positive numbers");
@@ -264,7 +270,8 @@ StepStats Trainer::Step() {
   const size_t n = model_.size();
   const bool densifying = options_.densify && iteration < options_.densify_until;
   if (densifying) {
-    const float sx = 0.5f * view.camera.width, sy = 0.5f * view.camera.height;
+    const float scale = DensifyGradientScale(full.width, full.height, options_.densify_reference_side);
+    const float sx = 0.5f * view.camera.width * scale, sy = 0.5f * view.camera.height * scale;
     for (size_t i = 0; i < n; ++i) {
       if (ctx_.radii[i] <= 0) continue;
       const float gx = grads_.means2d[2 * i] * sx, gy = grads_.means2d[2 * i + 1] * sy;

@@ -117,6 +117,43 @@ TEST(Trainer, DensifiesAndResumesBitIdentically) {
   EXPECT_THROW(resumed.LoadCheckpoint(dir / "missing.bin"), Error);
 }
 
+TEST(Trainer, DensifyGradientScale) {
+  EXPECT_FLOAT_EQ(DensifyGradientScale(320, 240, 1000.f), std::sqrt(320.f * 240.f) / 1000.f);
+  EXPECT_FLOAT_EQ(DensifyGradientScale(1800, 1200, 1000.f), 1.f);  // RealX3D size: INRIA's threshold
+  EXPECT_FLOAT_EQ(DensifyGradientScale(32, 24, 0.f), 1.f);         // off
+  TrainOptions o;
+  o.densify_reference_side = -1.f;
+  EXPECT_THROW(o.Check(), Error);
+}
+
+// Small frames scale their gradient statistic: fewer Gaussians grow from the same
+// threshold; a reference at or below the frames' size changes nothing, to the bit.
+TEST(Trainer, SmallFramesDensifyLessAtTheSameThreshold) {
+  TrainOptions o;
+  o.iterations = 120;
+  o.densify_from = 20;
+  o.densify_every = 20;
+  o.densify_until = 100;
+  o.densify_grad_threshold = 2e-4f;
+  o.lr_means = 1.6e-3f;
+  o.seed = 3;
+  const auto views = MakeViews(GroundTruth(), o.background);
+  auto train = [&](float reference_side) {
+    TrainOptions oo = o;
+    oo.densify_reference_side = reference_side;
+    Trainer t(Initial(), views, oo, 1.f);
+    while (t.step() < oo.iterations) t.Step();
+    return t.model();
+  };
+  const GaussianModel off = train(0.f), below = train(std::sqrt(32.f * 24.f)), scaled = train(1000.f);
+  std::printf("densify 32x24: off %zu Gaussians, reference 27.7 px %zu, 1000 px %zu\n", off.size(), below.size(),
+              scaled.size());
+  EXPECT_GT(off.size(), 40u) << "densification did nothing";
+  EXPECT_EQ(below.means, off.means);
+  EXPECT_EQ(below.sh, off.sh);
+  EXPECT_LT(scaled.size() - 40, (off.size() - 40) / 2);
+}
+
 TEST(Trainer, CapsTheGaussianCount) {
   TrainOptions o;
   o.iterations = 60;

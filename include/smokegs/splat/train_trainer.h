@@ -48,9 +48,15 @@ struct TrainOptions {
   int densify_from = 500;
   int densify_until = 15000;
   int densify_every = 100;
-  float densify_grad_threshold = 2e-4f;  // in NDC units (INRIA)
-  float percent_dense = 0.01f;           // clone below, split above this * extent
-  int opacity_reset_every = 3000;        // 0: never (DeriveSchedule: runs under 15,000 steps)
+  float densify_grad_threshold = 2e-4f;  // in NDC units (INRIA), at densify_reference_side
+  // INRIA's threshold was set on frames of about a megapixel. The NDC gradient of a
+  // pixel-sized Gaussian grows as 1/size, so smaller frames densify far more (320x240,
+  // 5,000 steps: 231k Gaussians, 3.3x the time, no better). Frames with sqrt(W H) below
+  // this many pixels have their gradient statistic scaled by sqrt(W H) / it (the full-size
+  // frame's, so coarse stages of large frames keep INRIA's); 0: off (INRIA's threshold as is).
+  float densify_reference_side = 1000.f;
+  float percent_dense = 0.01f;     // clone below, split above this * extent
+  int opacity_reset_every = 3000;  // 0: never (DeriveSchedule: runs under 15,000 steps)
   float prune_opacity = 0.005f;
   // The defaults above are INRIA's 30,000-step schedule; `smokegs train` replaces them by
   // DeriveSchedule(iterations) (train_schedule.h) unless given explicitly.
@@ -84,6 +90,10 @@ struct TrainView {
   FloatImage depth_prior;   // ray-cast depth (depth_prior, dual_depth, depth_ensemble)
   FloatImage sparse_depth;  // projected SfM points (dual_depth)
 };
+
+// The factor on a width x height frame's densification gradient (TrainOptions::
+// densify_reference_side): min(1, sqrt(width height) / reference_side), 1 when it is 0.
+float DensifyGradientScale(int width, int height, float reference_side);
 
 // INRIA's "cameras_extent": 1.1 * the largest distance of a camera centre from their mean.
 float SceneExtent(const std::vector<Camera>& cameras);

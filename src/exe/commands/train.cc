@@ -133,6 +133,10 @@ void AddTrainOptions(OptionManager& options, TrainArgs& a) {
                      "steps between densifications (derived: iterations / 20 in [10, 100])");
   options.AddDefault("Train.densify_grad_threshold", &a.run.train.densify_grad_threshold,
                      "view-space (NDC) gradient threshold");
+  options.AddDefault("Train.densify_reference_side", &a.run.train.densify_reference_side,
+                     "px: frames with sqrt(W H) below this scale their gradient statistic by sqrt(W H) / it (the NDC "
+                     "gradient of a pixel-sized Gaussian grows as 1/size: INRIA's threshold would over-densify small "
+                     "frames); 0 = off, INRIA's threshold at any size");
   options.AddDefault("Train.percent_dense", &a.run.train.percent_dense, "clone below / split above this * extent");
   options.AddDefault("Train.opacity_reset_every", &a.run.train.opacity_reset_every,
                      "0 = never (derived: iterations / 10 from 15,000 steps, else 0)");
