@@ -44,10 +44,16 @@ Args Section(const PipelineOptions& o, const std::string& section, const std::se
   return out;
 }
 
+// "--Dehaze.gamma" -> "Dehaze" ("" when arg is not --Section.option).
+std::string SectionOf(const std::string& arg) {
+  const size_t dot = arg.find('.');
+  return (arg.rfind("--", 0) == 0 && dot != std::string::npos) ? arg.substr(2, dot - 2) : "";
+}
+
 // The value of pass-through option `key` (the last one given), or `fallback`.
 std::string PassThroughValue(const PipelineOptions& o, const std::string& key, const std::string& fallback) {
   std::string value = fallback;
-  const Args args = Section(o, key.substr(2, key.find('.') - 2));
+  const Args args = Section(o, SectionOf(key));
   for (size_t i = 0; i + 1 < args.size(); i += 2) {
     if (args[i] == key) value = args[i + 1];
   }
@@ -55,8 +61,7 @@ std::string PassThroughValue(const PipelineOptions& o, const std::string& key, c
 }
 
 bool HasPassThrough(const PipelineOptions& o, const std::string& key) {
-  const std::string section = key.substr(2, key.find('.') - 2);
-  const auto it = o.pass_through.find(section);
+  const auto it = o.pass_through.find(SectionOf(key));
   if (it == o.pass_through.end()) return false;
   for (size_t i = 0; i < it->second.size(); i += 2) {
     if (it->second[i] == key) return true;
@@ -104,13 +109,6 @@ const std::vector<std::string>& PassThroughSections() {
                                                     "Eval",   "Align",      "Path"};
   return sections;
 }
-
-namespace {
-std::string SectionOf(const std::string& arg) {
-  const size_t dot = arg.find('.');
-  return (arg.rfind("--", 0) == 0 && dot != std::string::npos) ? arg.substr(2, dot - 2) : "";
-}
-}  // namespace
 
 bool IsPassThroughOption(const std::string& arg) {
   const std::string section = SectionOf(arg);

@@ -78,16 +78,22 @@ TEST(Trainer, FitsASyntheticImage) {
   EXPECT_GT(late_psnr, 24.0) << "first step PSNR " << first.psnr;
 }
 
-TEST(Trainer, DensifiesAndResumesBitIdentically) {
+// 120 steps on the 32x24 views, densifying every 20 steps from step 20 to 100.
+TrainOptions ShortDensifyingRun(float densify_grad_threshold) {
   TrainOptions o;
   o.iterations = 120;
   o.densify_from = 20;
   o.densify_every = 20;
   o.densify_until = 100;
-  o.opacity_reset_every = 60;
-  o.densify_grad_threshold = 2e-5f;
+  o.densify_grad_threshold = densify_grad_threshold;
   o.lr_means = 1.6e-3f;
   o.seed = 3;
+  return o;
+}
+
+TEST(Trainer, DensifiesAndResumesBitIdentically) {
+  TrainOptions o = ShortDensifyingRun(2e-5f);
+  o.opacity_reset_every = 60;
   const GaussianModel truth = GroundTruth();
   const auto views = MakeViews(truth, o.background);
   Trainer straight(Initial(), views, o, 1.f);
@@ -129,14 +135,7 @@ TEST(Trainer, DensifyGradientScale) {
 // Small frames scale their gradient statistic: fewer Gaussians grow from the same
 // threshold; a reference at or below the frames' size changes nothing, to the bit.
 TEST(Trainer, SmallFramesDensifyLessAtTheSameThreshold) {
-  TrainOptions o;
-  o.iterations = 120;
-  o.densify_from = 20;
-  o.densify_every = 20;
-  o.densify_until = 100;
-  o.densify_grad_threshold = 2e-4f;
-  o.lr_means = 1.6e-3f;
-  o.seed = 3;
+  const TrainOptions o = ShortDensifyingRun(2e-4f);
   const auto views = MakeViews(GroundTruth(), o.background);
   auto train = [&](float reference_side) {
     TrainOptions oo = o;
