@@ -69,23 +69,38 @@ Lattice MakeLattice(const Camera& c, const MediumGrid& g, const MediumOptions& o
   return l;
 }
 
-// Trilinear lookup of the node field at world point x: corner indices and weights (all
-// weights 0 outside the box). Returns false outside.
-bool Corners(const MediumGrid& g, const float x[3], int idx[8], float w[8]) {
+// A ray in the density grid's node coordinates (node i at coordinate i along each axis):
+// the point at camera depth z is base + z * slope, so marching adds instead of divides.
+struct GridRay {
+  float base[3], slope[3];
+};
+GridRay ToGrid(const MediumGrid& g, const Ray& r) {
+  GridRay q;
+  for (int a = 0; a < 3; ++a) {
+    const float scale = float(g.size - 1) / g.extent[a];
+    q.base[a] = (r.origin[a] - g.origin[a]) * scale;
+    q.slope[a] = r.dir[a] * scale;
+  }
+  return q;
+}
+
+// Trilinear lookup of the node field at grid coordinate p: corner indices and weights.
+// Returns false outside the box.
+__attribute__((always_inline)) inline bool Corners(const MediumGrid& g, const float p[3], int idx[8], float w[8]) {
   const int n = g.size;
   int i0[3];
   float f[3];
   for (int a = 0; a < 3; ++a) {
-    const float p = (x[a] - g.origin[a]) / g.extent[a] * float(n - 1);
-    if (!(p >= 0.f && p <= float(n - 1))) return false;
-    i0[a] = std::min(int(p), n - 2);
-    f[a] = p - float(i0[a]);
+    if (!(p[a] >= 0.f && p[a] <= float(n - 1))) return false;
+    i0[a] = std::min(int(p[a]), n - 2);
+    f[a] = p[a] - float(i0[a]);
   }
-  const size_t base = (size_t(i0[2]) * n + i0[1]) * n + i0[0];
+  const int base = (i0[2] * n + i0[1]) * n + i0[0];
+  const float wx[2] = {1 - f[0], f[0]}, wy[2] = {1 - f[1], f[1]}, wz[2] = {1 - f[2], f[2]};
   for (int k = 0; k < 8; ++k) {
     const int dx = k & 1, dy = (k >> 1) & 1, dz = (k >> 2) & 1;
-    idx[k] = int(base + (size_t(dz) * n + dy) * n + dx);
-    w[k] = (dx ? f[0] : 1 - f[0]) * (dy ? f[1] : 1 - f[1]) * (dz ? f[2] : 1 - f[2]);
+    idx[k] = base + (dz * n + dy) * n + dx;
+    w[k] = wx[dx] * wy[dy] * wz[dz];
   }
   return true;
 }
@@ -97,13 +112,14 @@ void MarchRay(const Ray& r, const Lattice& l, const MediumGrid& g, const float* 
   double cum = 0;
   table[0] = 0;
   const float step = l.dz * r.length;
+  const GridRay q = ToGrid(g, r);
   for (int k = 0; k < needed; ++k) {
     const float s = (float(k) + 0.5f) * l.dz;
-    const float x[3] = {r.origin[0] + s * r.dir[0], r.origin[1] + s * r.dir[1], r.origin[2] + s * r.dir[2]};
+    const float p[3] = {q.base[0] + s * q.slope[0], q.base[1] + s * q.slope[1], q.base[2] + s * q.slope[2]};
     int idx[8];
     float w[8];
     float value = 0;
-    if (Corners(g, x, idx, w)) {
+    if (Corners(g, p, idx, w)) {
       for (int c = 0; c < 8; ++c) value += w[c] * sigma[idx[c]];
     }
     cum += double(value) * step;
@@ -125,6 +141,13 @@ struct PixelLookup {
   bool inside = false;  // z < z_far: the optical depth still grows with z
 };
 
+// Depth z's segment of a table: entries k, k + 1 and the fraction f between them.
+void DepthSegment(const Lattice& l, float z, int& k, float& f) {
+  const float q = std::min(z, l.z_far) / l.dz;
+  k = std::min(int(q), l.samples - 1);
+  f = q - float(k);
+}
+
 // The four rays around lattice cell (a, b) at fractions (fa, fb), and depth z's table segment.
 void FillLookup(const Lattice& l, int a, int b, float fa, float fb, float z, PixelLookup& p) {
   p.rays[0] = size_t(b) * l.nx + a;
@@ -135,13 +158,11 @@ void FillLookup(const Lattice& l, int a, int b, float fa, float fb, float z, Pix
   p.w[1] = fa * (1 - fb);
   p.w[2] = (1 - fa) * fb;
   p.w[3] = fa * fb;
+  DepthSegment(l, z, p.k, p.f);
   p.inside = z < l.z_far;
-  const float q = std::min(z, l.z_far) / l.dz;
-  p.k = std::min(int(q), l.samples - 1);
-  p.f = q - float(p.k);
 }
 
-PixelLookup Lookup(const Lattice& l, int x, int y, float z) {
+__attribute__((always_inline)) inline PixelLookup Lookup(const Lattice& l, int x, int y, float z) {
   PixelLookup p;
   const int a = x / l.stride, b = y / l.stride;
   FillLookup(l, a, b, float(x - a * l.stride) / l.stride, float(y - b * l.stride) / l.stride, z, p);
@@ -169,18 +190,35 @@ float TableSlope(const Lattice& l, const PixelLookup& p, const std::vector<float
 
 bool HitDepth(float z) { return z > 0 && std::isfinite(z); }
 
-// Samples ray (a, b)'s table needs: up to the deepest pixel that reads it with a nonzero
-// weight (most rays end at a surface well before the box's far side).
-int SamplesNeeded(const Lattice& l, const float* depth, int width, int height, int a, int b) {
-  const int s = l.stride;
-  int needed = 0;
-  for (int y = std::max(0, (b - 1) * s + 1); y <= std::min(height - 1, (b + 1) * s - 1); ++y) {
-    for (int x = std::max(0, (a - 1) * s + 1); x <= std::min(width - 1, (a + 1) * s - 1); ++x) {
-      const float z = depth[size_t(y) * width + x];
-      if (HitDepth(z)) needed = std::max(needed, Lookup(l, x, y, z).k + 1);
+// Samples each ray's table needs: up to the deepest pixel that reads it with a nonzero
+// weight (most rays end at a surface well before the box's far side). The per-pixel need
+// is computed once, then each ray takes the maximum over the pixels around it.
+void SamplesNeeded(const Lattice& l, const float* depth, int width, int height, std::vector<int>& pixel_needed,
+                   std::vector<int>& needed) {
+  pixel_needed.resize(size_t(width) * height);
+  tbb::parallel_for(0, height, [&](int y) {
+    for (int x = 0; x < width; ++x) {
+      const size_t i = size_t(y) * width + x;
+      int k = -1;
+      float f;
+      if (HitDepth(depth[i])) DepthSegment(l, depth[i], k, f);
+      pixel_needed[i] = k + 1;
     }
-  }
-  return needed;
+  });
+  needed.resize(l.num_rays());
+  const int s = l.stride;
+  tbb::parallel_for(0, l.ny, [&](int b) {
+    for (int a = 0; a < l.nx; ++a) {
+      int most = 0;
+      for (int y = std::max(0, (b - 1) * s + 1); y <= std::min(height - 1, (b + 1) * s - 1); ++y) {
+        const int* row = &pixel_needed[size_t(y) * width];
+        for (int x = std::max(0, (a - 1) * s + 1); x <= std::min(width - 1, (a + 1) * s - 1); ++x) {
+          most = std::max(most, row[x]);
+        }
+      }
+      needed[size_t(b) * l.nx + a] = most;
+    }
+  });
 }
 
 // Per-axis upsampling of the drift grid (D nodes) to the density grid's G nodes.
@@ -279,39 +317,58 @@ float FarOpticalDepth(const Lattice& l, int x, int y, const std::vector<float>& 
 
 void MarchTables(const Camera& camera, const Lattice& l, const MediumGrid& g, const float* depth, MediumWorkspace& ws) {
   ws.table.resize(l.num_rays() * l.row());
+  if (depth) SamplesNeeded(l, depth, camera.width, camera.height, ws.pixel_needed, ws.ray_needed);
   tbb::parallel_for(0, l.ny, [&](int b) {
     for (int a = 0; a < l.nx; ++a) {
-      const int needed = depth ? SamplesNeeded(l, depth, camera.width, camera.height, a, b) : l.samples;
-      MarchRay(LatticeRay(camera, l, a, b), l, g, ws.sigma.data(), needed, &ws.table[(size_t(b) * l.nx + a) * l.row()]);
+      const size_t ray = size_t(b) * l.nx + a;
+      const int needed = depth ? ws.ray_needed[ray] : l.samples;
+      MarchRay(LatticeRay(camera, l, a, b), l, g, ws.sigma.data(), needed, &ws.table[ray * l.row()]);
     }
   });
 }
 
-// dL/d table from the pixels: each lattice ray gathers from the pixels around it (fixed
-// order) their dL/d(optical depth at their depth) and, if given, dL/d(optical depth to the
-// far side).
+// dL/d table from the pixels (overwrites d_table): each lattice ray gathers from the pixels
+// around it (fixed order) their dL/d(optical depth at their depth) and, if given, dL/d(optical
+// depth to the far side). A pixel's weight for a ray is its bilinear weight (FillLookup's);
+// its depth segment is computed once per pixel.
 void GatherPixelTableGrads(const Camera& camera, const Lattice& l, const float* depth, const std::vector<float>& d_od,
-                           const float* d_far_od, std::vector<float>& d_table) {
+                           const float* d_far_od, MediumWorkspace& ws) {
   const int width = camera.width, height = camera.height, s = l.stride;
+  ws.pixel_segment.resize(size_t(width) * height);
+  tbb::parallel_for(0, height, [&](int y) {
+    for (int x = 0; x < width; ++x) {
+      const size_t i = size_t(y) * width + x;
+      MediumWorkspace::PixelSegment& seg = ws.pixel_segment[i];
+      seg.k = 0, seg.f = 0;
+      if (d_od[i] != 0.f) DepthSegment(l, depth[i], seg.k, seg.f);
+    }
+  });
+  // The weight of pixel coordinate x for the ray at a * s (zero outside its window).
+  const auto axis_weight = [s](int x, int a) {
+    const int cell = x / s;
+    const float f = float(x - cell * s) / s;
+    return cell == a ? 1 - f : f;
+  };
+  ws.d_table.resize(l.num_rays() * l.row());
   tbb::parallel_for(0, l.ny, [&](int b) {
     for (int a = 0; a < l.nx; ++a) {
       const size_t ray = size_t(b) * l.nx + a;
-      float* dt = &d_table[ray * l.row()];
+      float* dt = &ws.d_table[ray * l.row()];
+      std::fill(dt, dt + l.row(), 0.f);
       for (int y = std::max(0, (b - 1) * s + 1); y <= std::min(height - 1, (b + 1) * s - 1); ++y) {
+        const float wy = axis_weight(y, b);
         for (int x = std::max(0, (a - 1) * s + 1); x <= std::min(width - 1, (a + 1) * s - 1); ++x) {
           const size_t i = size_t(y) * width + x;
           const float g_far = d_far_od ? d_far_od[i] : 0.f;
           if (d_od[i] == 0.f && g_far == 0.f) continue;
-          const PixelLookup p = Lookup(l, x, y, d_od[i] != 0.f ? depth[i] : 0.f);
-          for (int r = 0; r < 4; ++r) {
-            if (p.rays[r] != ray) continue;
-            if (d_od[i] != 0.f) {
-              const float g_r = d_od[i] * p.w[r];
-              dt[p.k] += g_r * (1 - p.f);
-              dt[p.k + 1] += g_r * p.f;
-            }
-            dt[l.samples] += g_far * p.w[r];
+          const float w = axis_weight(x, a) * wy;
+          if (d_od[i] != 0.f) {
+            const MediumWorkspace::PixelSegment& seg = ws.pixel_segment[i];
+            const float g_r = d_od[i] * w;
+            dt[seg.k] += g_r * (1 - seg.f);
+            dt[seg.k + 1] += g_r * seg.f;
           }
+          dt[l.samples] += g_far * w;
         }
       }
     }
@@ -325,23 +382,25 @@ void TableToMediumGrads(const Camera& camera, const Lattice& l, const MediumGrid
   const size_t nodes = g.num_nodes();
   const int bands = std::min(kMaxBands, l.ny);
   const int band_rows = (l.ny + bands - 1) / bands;
-  ws.d_sigma_bands.assign(size_t(bands) * nodes, 0.0);
+  ws.d_sigma_bands.resize(size_t(bands) * nodes);
   tbb::parallel_for(0, bands, [&](int band) {
     double* d_sigma = &ws.d_sigma_bands[size_t(band) * nodes];
+    std::fill(d_sigma, d_sigma + nodes, 0.0);
     for (int b = band * band_rows; b < std::min(l.ny, (band + 1) * band_rows); ++b) {
       for (int a = 0; a < l.nx; ++a) {
         const float* dt = &ws.d_table[(size_t(b) * l.nx + a) * l.row()];
         const Ray r = LatticeRay(camera, l, a, b);
+        const GridRay q = ToGrid(g, r);
         const double step = double(l.dz) * r.length;
         double tail = 0;  // sum of dt[k + 1 ..]: every later table entry includes sample k
         for (int k = l.samples - 1; k >= 0; --k) {
           tail += dt[k + 1];
           if (tail == 0) continue;
           const float sk = (float(k) + 0.5f) * l.dz;
-          const float x[3] = {r.origin[0] + sk * r.dir[0], r.origin[1] + sk * r.dir[1], r.origin[2] + sk * r.dir[2]};
+          const float p[3] = {q.base[0] + sk * q.slope[0], q.base[1] + sk * q.slope[1], q.base[2] + sk * q.slope[2]};
           int idx[8];
           float w[8];
-          if (!Corners(g, x, idx, w)) continue;
+          if (!Corners(g, p, idx, w)) continue;
           const double d_sample = tail * step;
           for (int c = 0; c < 8; ++c) d_sigma[idx[c]] += d_sample * w[c];
         }
@@ -547,12 +606,13 @@ void MediumCompositeBackward(const float* clean, const float* depth, const Camer
   // 1. Pixels: d clean, d airlight / exposure (row sums, reduced in row order), d OD, d z.
   std::vector<double> row_sums(size_t(height) * 4, 0.0);
   std::vector<float>& d_od = ws.d_optical_depth;
-  d_od.assign(npix, 0.f);
+  d_od.resize(npix);
   tbb::parallel_for(0, height, [&](int y) {
     double* sums = &row_sums[size_t(y) * 4];
     for (int x = 0; x < width; ++x) {
       const size_t i = size_t(y) * width + x;
       const float t = transmission[i];
+      d_od[i] = 0.f;
       double d_t = d_transmission ? d_transmission[i] : 0.0;
       for (int c = 0; c < 3; ++c) {
         float dc = d_composite[i * 3 + c];
@@ -584,8 +644,7 @@ void MediumCompositeBackward(const float* clean, const float* depth, const Camer
   }
 
   // 2. dL/d table from the pixels, 3. through the tables to the grids.
-  ws.d_table.assign(l.num_rays() * l.row(), 0.f);
-  GatherPixelTableGrads(camera, l, depth, d_od, nullptr, ws.d_table);
+  GatherPixelTableGrads(camera, l, depth, d_od, nullptr, ws);
   TableToMediumGrads(camera, l, g, v, ws, grads);
 }
 
@@ -734,8 +793,7 @@ void MediumGaussianBackward(const Camera& camera, const MediumGrid& g, const Med
 
   // 4. dL/d table: the pixels gather theirs, the Gaussians scatter theirs in rank order
   // (serial: a few adds per Gaussian, and deterministic); 5. through the tables to the grids.
-  ws.d_table.assign(l.num_rays() * l.row(), 0.f);
-  GatherPixelTableGrads(camera, l, ctx.depth.data(), d_od, ws.d_far_optical_depth.data(), ws.d_table);
+  GatherPixelTableGrads(camera, l, ctx.depth.data(), d_od, ws.d_far_optical_depth.data(), ws);
   for (size_t r = 0; r < m; ++r) {
     const uint32_t i = ctx.sorted[r];
     const float g_od = ws.d_gaussian_od[i];

@@ -405,11 +405,15 @@ void BM_MediumCompositeForwardBackward(benchmark::State& state) {
   for (float& z : depth) z = 2.5f + u(rng);
   sp::MediumWorkspace ws;
   sp::MediumGrads grads;
-  for (auto _ : state) {
+  const auto step = [&] {
     sp::MediumCompositeForward(clean.data(), depth.data(), camera, grid, view, o, ws, composite.data(),
                                transmission.data());
     sp::MediumCompositeBackward(clean.data(), depth.data(), camera, grid, view, o, ws, transmission.data(),
                                 d_composite.data(), d_t.data(), d_clean.data(), d_depth.data(), grads);
+  };
+  step();  // the trainer keeps its workspace: time the steady state, not the first touch of its buffers
+  for (auto _ : state) {
+    step();
     benchmark::ClobberMemory();
   }
   state.counters["Mpx_per_s"] = benchmark::Counter(double(w) * h * 1e-6, benchmark::Counter::kIsIterationInvariantRate);

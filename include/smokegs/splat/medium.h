@@ -121,6 +121,13 @@ struct MediumWorkspace {
   std::vector<double> d_sigma_bands;   // backward: per-band dL/d sigma nodes
   std::vector<float> optical_depth;    // [H][W]
   std::vector<float> d_optical_depth;  // backward: [H][W]
+  std::vector<int> pixel_needed;       // [H][W] table entries each pixel's depth reads (0: no hit)
+  std::vector<int> ray_needed;         // [lattice rays] samples marched: the most its pixels read
+  struct PixelSegment {
+    int k;
+    float f;
+  };
+  std::vector<PixelSegment> pixel_segment;  // backward: [H][W] each pixel's depth segment
   // The per-Gaussian form:
   std::vector<float> tau;                 // [N] each drawn Gaussian's transmission (1: not drawn)
   std::vector<float> clean_colours;       // [N][3] the splats' own colours
