@@ -339,7 +339,7 @@ void GatherPixelTableGrads(const Camera& camera, const Lattice& l, const float* 
     for (int x = 0; x < width; ++x) {
       const size_t i = size_t(y) * width + x;
       MediumWorkspace::PixelSegment& seg = ws.pixel_segment[i];
-      seg.k = 0, seg.f = 0;
+      seg = {0, 0.f};
       if (d_od[i] != 0.f) DepthSegment(l, depth[i], seg.k, seg.f);
     }
   });
