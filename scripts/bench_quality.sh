@@ -12,7 +12,9 @@
 # reused, so a re-run resumes), BENCH_ITERS / BENCH_DONOR_ITERS (default: the method's
 # 5000 / 1000), BENCH_JOBS (scenes at once, default 1), BENCH_ARGS (extra pipeline
 # options, e.g. "--Dehaze.gamma 1"; use a fresh BENCH_ROOT per configuration),
-# SMOKEGS_BIN (run this binary instead of building build/smokegs).
+# SMOKEGS_BIN (run this binary instead of building build/smokegs), BENCH_REALISTIC=1 (add the
+# realistic default scene, `synthesize_scene --preset default --seed 0`, 640x480, as
+# "realistic": issue 16's set is it and >= 4 bench seeds).
 # color_oracle reads the clean references: a diagnostic of how much error is global
 # colour, never a result.
 set -euo pipefail
@@ -36,18 +38,22 @@ for ((seed = 0; seed < N; ++seed)); do
       grep -E "smoky vs clean" || true
   fi
 done
+if [ "${BENCH_REALISTIC:-0}" = 1 ] && [ ! -f "$OUT/scenes/realistic/scene.json" ]; then
+  echo "== synthesize_scene --preset default --seed 0"
+  "$BIN" synthesize_scene --output_path "$OUT/scenes" --preset default --seed 0 --Synth.scene_name realistic |
+    grep -E "smoky vs clean" || true
+fi
 # shellcheck disable=SC2086
 "$BIN" batch --scenes_root "$OUT/scenes" --workspace_root "$OUT/ws" --jobs "${BENCH_JOBS:-1}" \
   --Pipeline.baselines vanilla --Pipeline.iterations "$ITERS" --Pipeline.donor_iterations "$DONOR_ITERS" \
   --Pipeline.quiet 1 ${BENCH_ARGS:-}
 
-python3 - "$OUT" "$N" <<'EOF'
+python3 - "$OUT" "$N" "${BENCH_REALISTIC:-0}" <<'EOF'
 import json, math, os, sys
-out, n = sys.argv[1], int(sys.argv[2])
+out, n, realistic = sys.argv[1], int(sys.argv[2]), sys.argv[3] == "1"
 methods = ["final", "source", "donor_pool", "vanilla", "oracle", "color_oracle"]
 rows = []
-for seed in range(n):
-    name = f"bench_s{seed}"
+for name in [f"bench_s{seed}" for seed in range(n)] + (["realistic"] if realistic else []):
     summary = os.path.join(out, "ws", name, "eval", "summary.json")
     if not os.path.exists(summary):
         print(f"{name}: no eval/summary.json (pipeline failed?)", file=sys.stderr)
