@@ -165,6 +165,12 @@ TEST(ColmapOptions, CheckNamesTheBadOption) {
   o = ok;
   o.colmap_path.clear();
   EXPECT_NE(message(o).find("--SfM.colmap_path"), std::string::npos);
+  o = ok;
+  o.trials = 0;
+  EXPECT_NE(message(o).find("--SfM.trials"), std::string::npos);
+  o = ok;
+  o.retry_below = -0.1;
+  EXPECT_NE(message(o).find("--SfM.retry_below"), std::string::npos);
 }
 
 TEST(ColmapModels, LargestByImagesThenPoints) {

@@ -211,6 +211,44 @@ TEST_F(SfmCliTest, TooFewRegisteredIsAnError) {
   EXPECT_FALSE(fs::exists(ws / "sfm_summary.json"));
 }
 
+// COLMAP's CPU matcher is not deterministic; about one run in 15 of the frames test's
+// scene left the mapper with a model of 3 of its 8 frames (9 points). A stand-in COLMAP
+// whose first attempt registers only the initial pair: the second attempt is kept.
+TEST_F(SfmCliTest, AWeakModelIsMatchedAndMappedAgain) {
+  const fs::path fake = dir_->path() / "weak first colmap";
+  {
+    std::ofstream f(fake);
+    f << "#!/bin/sh\n"
+      << "case \"$*\" in mapper*/trial1/*) exec colmap \"$@\" --Mapper.abs_pose_min_num_inliers 100000 ;; esac\n"
+      << "exec colmap \"$@\"\n";
+  }
+  fs::permissions(fake, fs::perms::owner_all);
+  const std::string colmap = " --SfM.colmap_path '" + fake.string() + "' --SfM.min_registered 2";
+  const fs::path ws = dir_->path() / "ws_retry";
+  std::string log;
+  ASSERT_EQ(test::RunCommand(Sfm(scene_ / "val", ws, colmap), &log), 0) << log;
+  EXPECT_NE(log.find("2 of 8 images registered (under --SfM.retry_below 0.75): matching and mapping again, attempt "
+                     "2 of 3"),
+            std::string::npos)
+      << log;
+  const nlohmann::json s = ReadJson(ws / "sfm_summary.json");
+  EXPECT_EQ(s["trials_run"], 2) << s.dump();
+  EXPECT_EQ(s["trial_kept"], 2) << s.dump();
+  EXPECT_GE(s["images_registered"].get<int>(), 6) << s.dump();
+  EXPECT_EQ(ReadReconstruction(ws / "sparse" / "0").images.size(), s["images_registered"].get<size_t>());
+  EXPECT_FALSE(fs::exists(ws / ".sfm_work"));
+
+  // One attempt only: the weak model is what there is.
+  const fs::path ws_once = dir_->path() / "ws_once";
+  ASSERT_EQ(test::RunCommand(Sfm(scene_ / "val", ws_once, colmap + " --SfM.trials 1"), &log), 0) << log;
+  EXPECT_EQ(log.find("matching and mapping again"), std::string::npos) << log;
+  const nlohmann::json once = ReadJson(ws_once / "sfm_summary.json");
+  EXPECT_EQ(once["images_registered"], 2) << once.dump();
+  EXPECT_EQ(once["trials_run"], 1) << once.dump();
+  EXPECT_NE(test::RunCommand(Sfm(scene_ / "val", ws_once, "--SfM.trials 0"), &log), 0);
+  EXPECT_NE(log.find("--SfM.trials must be >= 1"), std::string::npos) << log;
+}
+
 TEST_F(SfmCliTest, NewerColmapGetsFeatureOptionsAndItsFailureNamesTheStep) {
   // A stand-in COLMAP 3.13: answers `help`, records the arguments of every step and fails it.
   const fs::path fake = dir_->path() / "fake colmap";  // a space: no shell is involved

@@ -49,8 +49,9 @@ class FramesPipelineTest : public ::testing::Test {
   }
   // The paper's DCP (encoded values, gamma 0.5) for this dark classic-look clip: COLMAP on
   // its radiance pseudo-clean frames (the default) registered only 3 of the 8 frames in 1 of
-  // 4 runs on a loaded machine (6 of 6 runs fine with gamma 0.5); the test is about frame
-  // selection, registration bookkeeping and the videos, not the DCP (README, Troubleshooting).
+  // 4 runs on a loaded machine; the test is about frame selection, registration bookkeeping
+  // and the videos, not the DCP (README, Troubleshooting). With gamma 0.5 one COLMAP run in
+  // ~15 still stopped at 3 of 8; sfm's default --SfM.trials 3 matches and maps again then.
   static std::string Pipeline(const std::string& input, const fs::path& ws) {
     return test::SmokegsBinary() + " pipeline " + input + " --workspace_path " + ws.string() +
            " --Pipeline.iterations 120 --Pipeline.donor_iterations 40 --Pipeline.donors ensemble_spatial"

@@ -96,6 +96,8 @@ void SfmOptions::Check() const {
     throw Error("--SfM.min_registered_fraction must be in [0, 1]");
   }
   if (num_threads == 0 || num_threads < -1) throw Error("--SfM.num_threads must be -1 (all cores) or >= 1");
+  if (trials < 1) throw Error("--SfM.trials must be >= 1");
+  if (!(retry_below >= 0 && retry_below <= 1)) throw Error("--SfM.retry_below must be in [0, 1]");
 }
 
 std::string ChooseMatcher(const std::string& option, size_t num_images, int sequential_threshold) {
@@ -533,6 +535,52 @@ fs::path WritePinholeModel(const SfmOptions& options, const ColmapOptionNames& n
   return out / "images";
 }
 
+// One matching + mapping of the extracted features, in `dir` (its own database copy).
+struct MappingAttempt {
+  fs::path database;
+  fs::path sparse_all;
+  size_t num_models = 0;
+  ModelSize largest;  // num_images 0 when the mapper made no model
+  double match_seconds = 0;
+  double map_seconds = 0;
+};
+
+MappingAttempt MatchAndMap(const SfmOptions& options, const ColmapOptionNames& names, const std::string& matcher,
+                           const fs::path& features_database, const fs::path& image_path, const fs::path& dir,
+                           size_t num_images, ColmapLog& log, const std::function<void(const std::string&)>& report) {
+  MappingAttempt attempt;
+  attempt.database = dir / "database.db";
+  attempt.sparse_all = dir / "sparse_all";
+  EnsureDirectory(attempt.sparse_all);
+  std::error_code ec;
+  fs::copy_file(features_database, attempt.database, ec);
+  if (ec) throw FileError(attempt.database, "cannot copy the feature database here: " + ec.message());
+
+  const StepResult match = RunStep(options.colmap_path, MatcherArgs(names, options, matcher, attempt.database), log);
+  attempt.match_seconds = match.seconds;
+  report("sfm: " + matcher + "_matcher " + FormatSeconds(match.seconds));
+
+  const StepResult map =
+      RunStep(options.colmap_path, MapperArgs(names, options, attempt.database, image_path, attempt.sparse_all), log,
+              " (no image pair with enough matches to start a model?)");
+  attempt.map_seconds = map.seconds;
+  std::vector<ModelSize> sizes;
+  for (const auto& [index, model_dir] : ListModels(attempt.sparse_all)) {
+    const Reconstruction m = ReadReconstruction(model_dir);
+    sizes.push_back({index, m.images.size(), m.points3D.size()});
+  }
+  attempt.num_models = sizes.size();
+  if (sizes.empty()) {
+    report("sfm: mapper made no model, " + FormatSeconds(map.seconds));
+    return attempt;
+  }
+  attempt.largest = sizes[static_cast<size_t>(ChooseLargestModel(sizes))];
+  report("sfm: mapper " + std::to_string(sizes.size()) + " model(s), largest sparse_all/" +
+         std::to_string(attempt.largest.index) + " with " + std::to_string(attempt.largest.num_images) + " of " +
+         std::to_string(num_images) + " images, " + FormatSeconds(map.seconds));
+  return attempt;
+}
+
 }  // namespace
 
 SfmSummary RunSfm(const fs::path& image_path_in, const fs::path& workspace, const SfmOptions& options,
@@ -589,35 +637,45 @@ SfmSummary RunSfm(const fs::path& image_path_in, const fs::path& workspace, cons
   // 1. Features.
   ExtractFeatures(options, names, image_path_in, image_path, images.size(), work, database, log, report, summary);
 
-  // 2. Matches.
+  // 2.-3. Matches and models, attempted again from the same features while too few register.
+  const fs::path features_database = work / "features.db";
+  Rename(database, features_database);
   summary.matcher = ChooseMatcher(options.matcher, images.size(), options.sequential_threshold);
-  const StepResult match = RunStep(options.colmap_path, MatcherArgs(names, options, summary.matcher, database), log);
-  summary.step_seconds.emplace_back(summary.matcher + "_matcher", match.seconds);
-  report("sfm: " + summary.matcher + "_matcher " + FormatSeconds(match.seconds));
-
-  // 3. Mapping.
-  const fs::path sparse_all = work / "sparse_all";
-  EnsureDirectory(sparse_all);
-  const StepResult map = RunStep(options.colmap_path, MapperArgs(names, options, database, image_path, sparse_all), log,
-                                 " (no image pair with enough matches to start a model?)");
-  summary.step_seconds.emplace_back("mapper", map.seconds);
-  const std::vector<std::pair<int, fs::path>> model_dirs = ListModels(sparse_all);
-  if (model_dirs.empty()) {
+  const size_t enough = static_cast<size_t>(std::ceil(options.retry_below * double(images.size()) - 1e-9));
+  std::optional<MappingAttempt> kept;
+  double match_seconds = 0, map_seconds = 0;
+  for (int trial = 1; trial <= options.trials; ++trial) {
+    const fs::path trial_dir = work / ("trial" + std::to_string(trial));
+    MappingAttempt attempt = MatchAndMap(options, names, summary.matcher, features_database, image_path, trial_dir,
+                                         images.size(), log, report);
+    match_seconds += attempt.match_seconds;
+    map_seconds += attempt.map_seconds;
+    summary.trials_run = trial;
+    if (!kept || ChooseLargestModel({kept->largest, attempt.largest}) == 1) {
+      kept = std::move(attempt);
+      summary.trial_kept = trial;
+    }
+    if (kept->largest.num_images >= enough) break;
+    if (trial < options.trials) {
+      report("sfm: " + std::to_string(kept->largest.num_images) + " of " + std::to_string(images.size()) +
+             " images registered (under --SfM.retry_below " + FormatNumber(options.retry_below) +
+             "): matching and mapping again, attempt " + std::to_string(trial + 1) + " of " +
+             std::to_string(options.trials));
+    }
+  }
+  summary.step_seconds.emplace_back(summary.matcher + "_matcher", match_seconds);
+  summary.step_seconds.emplace_back("mapper", map_seconds);
+  if (kept->num_models == 0) {
     throw Error("COLMAP mapper made no model from the " + std::to_string(images.size()) + " images of " +
-                image_path.string() + "; full log: " + log.path().string());
+                image_path.string() +
+                (summary.trials_run > 1 ? " in " + std::to_string(summary.trials_run) + " attempts" : std::string()) +
+                "; full log: " + log.path().string());
   }
-  std::vector<ModelSize> sizes;
-  for (const auto& [index, dir] : model_dirs) {
-    const Reconstruction m = ReadReconstruction(dir);
-    sizes.push_back({index, m.images.size(), m.points3D.size()});
-  }
-  const ModelSize chosen = sizes[static_cast<size_t>(ChooseLargestModel(sizes))];
+  const ModelSize chosen = kept->largest;
+  const fs::path sparse_all = kept->sparse_all;
   const fs::path chosen_dir = sparse_all / std::to_string(chosen.index);
   summary.model_index = chosen.index;
-  summary.num_models = sizes.size();
-  report("sfm: mapper " + std::to_string(sizes.size()) + " model(s), largest sparse_all/" +
-         std::to_string(chosen.index) + " with " + std::to_string(chosen.num_images) + " of " +
-         std::to_string(images.size()) + " images, " + FormatSeconds(map.seconds));
+  summary.num_models = kept->num_models;
   CheckRegisteredEnough(chosen.num_images, images.size(), image_path, options, log.path());
 
   // 4. Undistortion to a pinhole model when the estimated cameras have distortion.
@@ -639,7 +697,7 @@ SfmSummary RunSfm(const fs::path& image_path_in, const fs::path& workspace, cons
   summary.image_path = needs_undistortion ? fs::absolute(workspace / "images") : image_path;
 
   // 5. Publish: replace the previous run's products, the summary last.
-  PublishProducts(workspace, database, sparse_all, final_model, undistorted_images);
+  PublishProducts(workspace, kept->database, sparse_all, final_model, undistorted_images);
   summary.total_seconds = SecondsSince(start);
   WriteFileAtomic(workspace / "sfm_summary.json", SummaryJson(summary));
   char line[256];
@@ -666,6 +724,8 @@ std::string SummaryJson(const SfmSummary& s) {
   j["mean_reprojection_error"] = s.mean_reprojection_error;
   j["model_index"] = s.model_index;
   j["num_models"] = s.num_models;
+  j["trials_run"] = s.trials_run;
+  j["trial_kept"] = s.trial_kept;
   j["camera_model"] = s.camera_model;
   j["matcher"] = s.matcher;
   j["undistorted"] = s.undistorted;

@@ -6,6 +6,9 @@
 // FeatureExtraction.use_gpu, SiftMatching.* -> FeatureMatching.*); the binary is asked
 // its version (`colmap help` prints "COLMAP 3.8 -- ...") and the matching spelling used.
 //
+// Matching and mapping are attempted again (--SfM.trials) when the largest model leaves
+// out too many frames: COLMAP's matcher is not deterministic.
+//
 // Workspace layout written by RunSfm (WS = workspace):
 //   WS/database.db        COLMAP's database
 //   WS/sparse_all/N       every model the mapper made
@@ -58,6 +61,12 @@ struct SfmOptions {
   int min_registered = 3;                // fewer registered images is an error
   double min_registered_fraction = 0;    // registered / total below this is an error (0: off)
   int num_threads = -1;                  // COLMAP's -1: all cores
+  // COLMAP's CPU matcher is not deterministic, and on a weak scene one matching in some
+  // tens leaves the mapper with a model of a few frames. When the largest model registers
+  // fewer than retry_below x the frames, matching and mapping run again from the same
+  // features, up to `trials` times in all; the attempt with the largest model is kept.
+  int trials = 3;
+  double retry_below = 0.75;
 
   // Throws Error naming the --SfM.<option> that is invalid.
   void Check() const;
@@ -110,6 +119,8 @@ struct SfmSummary {
   double mean_reprojection_error = 0;
   int model_index = 0;
   size_t num_models = 0;
+  int trials_run = 1;        // matching + mapping attempts made
+  int trial_kept = 1;        // the attempt whose model was kept (1-based)
   std::string camera_model;  // the model COLMAP estimated (before undistortion)
   std::string matcher;
   bool undistorted = false;

@@ -14,13 +14,15 @@ namespace {
 int RunSfmCommand(int argc, char** argv) {
   std::string image_path, workspace_path;
   glue::SfmOptions sfm;
-  OptionManager options("sfm",
-                        "COLMAP Structure-from-Motion (CPU): feature_extractor, exhaustive or sequential "
-                        "matcher, mapper; keeps the model with the most registered images as "
-                        "WS/sparse/0 (BIN, undistorted to PINHOLE when the camera model has "
-                        "distortion, frames then in WS/images). Also writes WS/database.db, "
-                        "WS/sparse_all/N, WS/colmap.log and WS/sfm_summary.json. The image folder is "
-                        "never written to; a re-run starts from a fresh database.");
+  OptionManager options(
+      "sfm",
+      "COLMAP Structure-from-Motion (CPU): feature_extractor, exhaustive or sequential "
+      "matcher, mapper; keeps the model with the most registered images as "
+      "WS/sparse/0 (BIN, undistorted to PINHOLE when the camera model has "
+      "distortion, frames then in WS/images). Also writes WS/database.db, "
+      "WS/sparse_all/N, WS/colmap.log and WS/sfm_summary.json. The image folder is "
+      "never written to; a re-run starts from a fresh database. A run that registers too few frames is "
+      "matched and mapped again (--SfM.trials).");
   options.AddRequired("image_path", &image_path, "folder of frames (the images directly inside it)");
   options.AddRequired("workspace_path", &workspace_path, "output workspace (not inside image_path)");
   options.AddDefault("SfM.colmap_path", &sfm.colmap_path, "COLMAP binary (PATH lookup unless it has a '/')");
@@ -37,6 +39,12 @@ int RunSfmCommand(int argc, char** argv) {
   options.AddDefault("SfM.min_registered_fraction", &sfm.min_registered_fraction,
                      "error when registered/total is below this (0: off)");
   options.AddDefault("SfM.num_threads", &sfm.num_threads, "COLMAP threads; -1: all cores");
+  options.AddDefault("SfM.trials", &sfm.trials,
+                     "matching + mapping attempts: COLMAP's matcher is not deterministic, so while the largest "
+                     "model registers fewer than --SfM.retry_below of the frames, both run again from the same "
+                     "features; the attempt with the largest model is kept");
+  options.AddDefault("SfM.retry_below", &sfm.retry_below,
+                     "fraction of the frames under which another attempt is made (0: never)");
   if (HandleHelp(options, argc, argv)) return 0;
   const glue::SfmSummary summary =
       glue::RunSfm(image_path, workspace_path, sfm, [](const std::string& line) { std::cerr << line << std::endl; });
