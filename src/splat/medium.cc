@@ -462,6 +462,8 @@ void MediumOptions::Check() const {
     if (!(lr >= 0 && std::isfinite(lr))) throw Error("--Medium.lr_* must be >= 0");
   }
   if (!(opacity_entropy_weight >= 0)) throw Error("--Medium.opacity_entropy_weight must be >= 0");
+  if (!(clean_prior_weight >= 0)) throw Error("--Medium.clean_prior_weight must be >= 0");
+  if (!(prior_smoke_power >= 0 && prior_smoke_power <= 8)) throw Error("--Medium.prior_smoke_power must be in [0, 8]");
   if (dark_channel_tile < 1 || dark_channel_tile > 256) throw Error("--Medium.dark_channel_tile must be in [1, 256]");
   if (!(smoothness_weight >= 0) || !(drift_weight >= 0) || !(exposure_weight >= 0) || !(dark_channel_weight >= 0)) {
     throw Error("--Medium.smoothness_weight / drift_weight / exposure_weight / dark_channel_weight must be >= 0");

@@ -64,6 +64,10 @@ float DensifyGradientScale(int width, int height, float reference_side) {
   return std::min(1.f, std::sqrt(float(width) * float(height)) / reference_side);
 }
 
+float TrainOptions::CleanPriorWeight() const {
+  return UsesMedium(branch) ? medium.clean_prior_weight : smoke.clean_prior_weight;
+}
+
 void TrainOptions::Check() const {
   if (iterations < 0) throw Error("--Train.iterations must be >= 0");
   if (lambda_dssim < 0 || lambda_dssim > 1) throw Error("--Train.lambda_dssim must be in [0, 1]");
@@ -149,10 +153,11 @@ Trainer::Trainer(GaussianModel model, std::vector<TrainView> views, const TrainO
           CameraSizeMismatch(std::string(what) + " of view " + v.name, w, h, v.camera.width, v.camera.height);
       if (!mismatch.empty()) throw Error("Trainer: " + mismatch);
     };
-    if (options_.smoke.clean_prior_weight > 0) {
+    if (options_.CleanPriorWeight() > 0) {
       if (v.pseudo_clean.empty()) {
         throw Error("Trainer: branch " + branch + " needs a pseudo-clean frame for view " + v.name +
-                    " (--Train.pseudo_clean_path, or --Smoke.clean_prior_weight 0)");
+                    " (--Train.pseudo_clean_path, or --" + (UsesMedium(options_.branch) ? "Medium" : "Smoke") +
+                    ".clean_prior_weight 0)");
       }
       check_size(v.pseudo_clean.width, v.pseudo_clean.height, "pseudo-clean frame");
       if (options_.target_gamma != 1.f) {
@@ -363,19 +368,22 @@ void Trainer::SmokeLoss(int vi, const TrainView& view, StepStats& stats) {
   // Clean prior: confidence-weighted L1 between the clean render and the pseudo-clean frame
   // (pixels the dehazer changed a lot are trusted less).
   d_rgb_.assign(nv, 0.f);
-  if (so.clean_prior_weight > 0 && !view.pseudo_clean.empty()) {
+  const float prior_weight = options_.CleanPriorWeight();
+  if (prior_weight > 0 && !view.pseudo_clean.empty()) {
     const float* pc = view.pseudo_clean.data.data();
-    const float scale = so.clean_prior_weight / float(nv);
+    const float scale = prior_weight / float(nv);
     double cp = 0;
+    const float smoke_power = UsesMedium(options_.branch) ? options_.medium.prior_smoke_power : 0.f;
     for (size_t i = 0; i < nv; ++i) {
       const float one_minus = 1.f - std::abs(pc[i] - target[i]);
-      const float conf = std::max(one_minus * one_minus, so.confidence_floor);
+      float conf = std::max(one_minus * one_minus, so.confidence_floor);
+      if (smoke_power > 0) conf *= std::pow(std::max(1.f - transmission_[i / 3], 0.f), smoke_power);
       const float d = clean[i] - pc[i];
       cp += conf * std::abs(d);
       d_rgb_[i] = d > 0 ? scale * conf : (d < 0 ? -scale * conf : 0.f);
     }
     stats.clean_prior = cp / double(nv);
-    loss += so.clean_prior_weight * stats.clean_prior;
+    loss += prior_weight * stats.clean_prior;
   }
 
   // Regularisers: transmission_reg * mean(1 - T), airlight_reg * sum_c (A_c - 1)^2.

@@ -252,6 +252,57 @@ TEST(MediumTrainer, MediumDepthFollowsTheDepthPriors) {
   EXPECT_ERROR_CONTAINS(Trainer(Initial(), scene.views, o, 1.f), "depth_prior_path");
 }
 
+// --Medium.prior_smoke_power: the pseudo-clean prior's confidence times (1 - T)^p, T the
+// medium's own transmission. The first step's statistic, recomputed from the initial state.
+TEST(MediumTrainer, ThePseudoCleanPriorIsScaledByTheMediumsSmoke) {
+  TrainOptions o = MediumTinyOptions(TrainBranch::kMedium, 10);
+  const MediumScene scene = MakeMediumScene(o.background);
+  const Trainer initial(Initial(), scene.views, o, 1.f);
+  std::vector<double> stat;
+  int view = -1;
+  for (float power : {0.f, 2.f}) {
+    TrainOptions p = o;
+    p.medium.prior_smoke_power = power;
+    Trainer t(Initial(), scene.views, p, 1.f);
+    const StepStats first = t.Step();
+    stat.push_back(first.clean_prior);
+    view = first.view;
+  }
+  ASSERT_GE(view, 0);
+  const TrainView& v = scene.views[size_t(view)];
+  RenderOptions ro = initial.options().render;
+  ro.sh_degree = 0;  // the first step renders the base colour only
+  RasterContext ctx;
+  RenderModel(initial.model(), v.camera, ro, ctx);
+  MediumWorkspace ws;
+  std::vector<float> composite(ctx.rgb.size()), t(ctx.rgb.size() / 3);
+  MediumCompositeForward(ctx.rgb.data(), ctx.depth.data(), v.camera, initial.medium(),
+                         initial.medium_views()[size_t(view)], o.medium, ws, composite.data(), t.data());
+  double plain = 0, scaled = 0, mean_t = 0;
+  for (size_t i = 0; i < ctx.rgb.size(); ++i) {
+    const float one_minus = 1.f - std::abs(v.pseudo_clean.data[i] - v.image.data[i]);
+    const double conf = std::max(one_minus * one_minus, o.smoke.confidence_floor);
+    const double d = std::abs(ctx.rgb[i] - v.pseudo_clean.data[i]);
+    plain += conf * d;
+    scaled += conf * (1 - t[i / 3]) * (1 - t[i / 3]) * d;
+    mean_t += t[i / 3];
+  }
+  plain /= double(ctx.rgb.size());
+  scaled /= double(ctx.rgb.size());
+  mean_t /= double(ctx.rgb.size());
+  EXPECT_GT(mean_t, 0.2);  // a medium that is there, but not opaque
+  EXPECT_LT(mean_t, 0.95);
+  EXPECT_NEAR(stat[0], plain, 1e-5 * plain);
+  EXPECT_NEAR(stat[1], scaled, 1e-4 * scaled);
+  EXPECT_LT(stat[1], 0.9 * stat[0]);
+
+  o.medium.prior_smoke_power = -1;
+  EXPECT_ERROR_CONTAINS(o.Check(), "--Medium.prior_smoke_power");
+  o.medium.prior_smoke_power = 1;
+  o.medium.clean_prior_weight = -0.1f;
+  EXPECT_ERROR_CONTAINS(o.Check(), "--Medium.clean_prior_weight");
+}
+
 TEST(MediumTrainer, ResumesBitIdenticallyAndRefusesOtherCheckpoints) {
   TrainOptions o = MediumTinyOptions(TrainBranch::kMedium, 50);
   o.smoke.warmup = 15;  // the medium learns before and after the checkpoint

@@ -67,6 +67,12 @@ struct MediumOptions {
   // and the airlight in-scattered in front of each, instead of the surface form at the
   // pixel's expected depth. Needs linearize 1.
   bool per_gaussian = false;
+  // The medium branch's pseudo-clean prior (in place of --Smoke.clean_prior_weight): weight *
+  // confidence * (1 - T)^prior_smoke_power, T the medium's transmission at the pixel (held
+  // constant). Where the medium sees thin smoke the smoky frame is itself nearly clean and
+  // the dark channel prior's bias outweighs what it adds: the frames decide there.
+  float clean_prior_weight = 0.15f;
+  float prior_smoke_power = 0.f;
   void Check() const;  // throws smokegs::Error naming the option
 };
 

@@ -68,11 +68,13 @@ struct TrainOptions {
   RenderOptions render;  // background overwritten from `background`
   // Donor recipe (train_smoke.h). source = the plain trainer above, unchanged; every other
   // branch trains on the smoky targets through the per-view smoke composite of the clean
-  // render and needs TrainView::pseudo_clean (unless smoke.clean_prior_weight is 0) and,
+  // render and needs TrainView::pseudo_clean (unless CleanPriorWeight() is 0) and,
   // for the depth branches, TrainView::depth_prior / sparse_depth.
   TrainBranch branch = TrainBranch::kSource;
-  SmokeOptions smoke;    // the per-view smoke (for medium: its clean prior, confidence, warmup and transmission_reg)
+  SmokeOptions smoke;    // the per-view smoke (for medium: its confidence floor, warmup and transmission_reg)
   MediumOptions medium;  // branch medium: the shared 3D medium (medium.h)
+  // The pseudo-clean prior's weight: the medium's own for the medium branches, else the smoke's.
+  float CleanPriorWeight() const;
   void Check() const;
 };
 

@@ -234,6 +234,12 @@ void AddMediumOptions(OptionManager& options, TrainArgs& a) {
                      "the per-Gaussian form: each Gaussian attenuated to its own depth and the airlight in-scattered "
                      "in front of it (a second blend per step; needs --Medium.linearize 1); 0: the surface form at the "
                      "pixel's expected depth");
+  options.AddDefault("Medium.clean_prior_weight", &m.clean_prior_weight,
+                     "weight of the confidence-weighted L1 to the pseudo-clean frame (the medium's own "
+                     "--Smoke.clean_prior_weight)");
+  options.AddDefault("Medium.prior_smoke_power", &m.prior_smoke_power,
+                     "that confidence is also scaled by (1 - T)^p, T the medium's transmission at the pixel: thin "
+                     "smoke leans on the smoky frames, dense smoke on the pseudo-clean ones (0: off)");
 }
 
 // The parsed values -> the run's options (branch defaults, derived schedule, lists).
