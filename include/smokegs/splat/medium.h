@@ -70,9 +70,11 @@ struct MediumOptions {
   // The medium branch's pseudo-clean prior (in place of --Smoke.clean_prior_weight): weight *
   // confidence * (1 - T)^prior_smoke_power, T the medium's transmission at the pixel (held
   // constant). Where the medium sees thin smoke the smoky frame is itself nearly clean and
-  // the dark channel prior's bias outweighs what it adds: the frames decide there.
-  float clean_prior_weight = 0.15f;
-  float prior_smoke_power = 0.f;
+  // the dark channel prior's bias outweighs what it adds: the frames decide there. 0.2 keeps
+  // about the old 0.15 where the smoke is dense (T ~ 0.2); measured in README ("The prior
+  // where the medium sees thin smoke").
+  float clean_prior_weight = 0.2f;
+  float prior_smoke_power = 1.f;
   void Check() const;  // throws smokegs::Error naming the option
 };
 
