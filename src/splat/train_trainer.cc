@@ -374,13 +374,17 @@ void Trainer::SmokeLoss(int vi, const TrainView& view, StepStats& stats) {
     const float scale = prior_weight / float(nv);
     double cp = 0;
     const float smoke_power = UsesMedium(options_.branch) ? options_.medium.prior_smoke_power : 0.f;
-    for (size_t i = 0; i < nv; ++i) {
-      const float one_minus = 1.f - std::abs(pc[i] - target[i]);
-      float conf = std::max(one_minus * one_minus, so.confidence_floor);
-      if (smoke_power > 0) conf *= std::pow(std::max(1.f - transmission_[i / 3], 0.f), smoke_power);
-      const float d = clean[i] - pc[i];
-      cp += conf * std::abs(d);
-      d_rgb_[i] = d > 0 ? scale * conf : (d < 0 ? -scale * conf : 0.f);
+    for (size_t p = 0; p < npix; ++p) {
+      // (1 - T)^power once per pixel; the default power 1 needs no pow().
+      const float thin = std::max(1.f - transmission_[p], 0.f);
+      const float by_smoke = smoke_power == 0.f ? 1.f : smoke_power == 1.f ? thin : std::pow(thin, smoke_power);
+      for (size_t i = 3 * p; i < 3 * p + 3; ++i) {
+        const float one_minus = 1.f - std::abs(pc[i] - target[i]);
+        const float conf = std::max(one_minus * one_minus, so.confidence_floor) * by_smoke;
+        const float d = clean[i] - pc[i];
+        cp += conf * std::abs(d);
+        d_rgb_[i] = d > 0 ? scale * conf : (d < 0 ? -scale * conf : 0.f);
+      }
     }
     stats.clean_prior = cp / double(nv);
     loss += prior_weight * stats.clean_prior;
