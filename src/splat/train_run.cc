@@ -379,8 +379,8 @@ void TrainRunOptions::Check() const {
   const std::string branch = TrainBranchName(train.branch);
   if (IsSmokeAware(train.branch)) {
     if (pseudo_clean_dirs.empty() && train.CleanPriorWeight() > 0) {
-      throw Error("--Train.branch " + branch + " needs --Train.pseudo_clean_path (or --" +
-                  (UsesMedium(train.branch) ? "Medium" : "Smoke") + ".clean_prior_weight 0)");
+      throw Error("--Train.branch " + branch + " needs --Train.pseudo_clean_path (or " +
+                  train.CleanPriorWeightOption() + " 0)");
     }
     if (UsesDepthPrior(train.branch) && depth_prior_path.empty() && train.smoke.depth_prior_weight > 0) {
       throw Error("--Train.branch " + branch + " needs --Train.depth_prior_path (or --Smoke.depth_prior_weight 0)");

@@ -68,6 +68,10 @@ float TrainOptions::CleanPriorWeight() const {
   return UsesMedium(branch) ? medium.clean_prior_weight : smoke.clean_prior_weight;
 }
 
+const char* TrainOptions::CleanPriorWeightOption() const {
+  return UsesMedium(branch) ? "--Medium.clean_prior_weight" : "--Smoke.clean_prior_weight";
+}
+
 void TrainOptions::Check() const {
   if (iterations < 0) throw Error("--Train.iterations must be >= 0");
   if (lambda_dssim < 0 || lambda_dssim > 1) throw Error("--Train.lambda_dssim must be in [0, 1]");
@@ -156,8 +160,7 @@ Trainer::Trainer(GaussianModel model, std::vector<TrainView> views, const TrainO
     if (options_.CleanPriorWeight() > 0) {
       if (v.pseudo_clean.empty()) {
         throw Error("Trainer: branch " + branch + " needs a pseudo-clean frame for view " + v.name +
-                    " (--Train.pseudo_clean_path, or --" + (UsesMedium(options_.branch) ? "Medium" : "Smoke") +
-                    ".clean_prior_weight 0)");
+                    " (--Train.pseudo_clean_path, or " + options_.CleanPriorWeightOption() + " 0)");
       }
       check_size(v.pseudo_clean.width, v.pseudo_clean.height, "pseudo-clean frame");
       if (options_.target_gamma != 1.f) {
@@ -376,8 +379,8 @@ void Trainer::SmokeLoss(int vi, const TrainView& view, StepStats& stats) {
     const float smoke_power = UsesMedium(options_.branch) ? options_.medium.prior_smoke_power : 0.f;
     for (size_t p = 0; p < npix; ++p) {
       // (1 - T)^power once per pixel; the default power 1 needs no pow().
-      const float thin = std::max(1.f - transmission_[p], 0.f);
-      const float by_smoke = smoke_power == 0.f ? 1.f : smoke_power == 1.f ? thin : std::pow(thin, smoke_power);
+      const float veil = std::max(1.f - transmission_[p], 0.f);
+      const float by_smoke = smoke_power == 0.f ? 1.f : smoke_power == 1.f ? veil : std::pow(veil, smoke_power);
       for (size_t i = 3 * p; i < 3 * p + 3; ++i) {
         const float one_minus = 1.f - std::abs(pc[i] - target[i]);
         const float conf = std::max(one_minus * one_minus, so.confidence_floor) * by_smoke;

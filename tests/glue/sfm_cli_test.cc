@@ -211,7 +211,7 @@ TEST_F(SfmCliTest, TooFewRegisteredIsAnError) {
   EXPECT_FALSE(fs::exists(ws / "sfm_summary.json"));
 }
 
-// COLMAP's CPU matcher is not deterministic; about one run in 15 of the frames test's
+// COLMAP's matching and mapping are not deterministic; about one run in 15 of the frames test's
 // scene left the mapper with a model of 3 of its 8 frames (9 points). A stand-in COLMAP
 // whose first attempt registers only the initial pair: the second attempt is kept.
 TEST_F(SfmCliTest, AWeakModelIsMatchedAndMappedAgain) {

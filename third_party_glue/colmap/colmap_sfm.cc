@@ -449,11 +449,15 @@ void CheckWorkspaceMayBeReplaced(const fs::path& image_path_in, const fs::path& 
   }
 }
 
+// The fewest images that make up `fraction` of `total` (a hair of slack for 0.75 * 8).
+size_t AtLeastFraction(double fraction, size_t total) {
+  return static_cast<size_t>(std::ceil(fraction * double(total) - 1e-9));
+}
+
 void CheckRegisteredEnough(size_t registered, size_t total, const fs::path& image_path, const SfmOptions& options,
                            const fs::path& log_path) {
-  const size_t need =
-      std::max<size_t>(static_cast<size_t>(options.min_registered),
-                       static_cast<size_t>(std::ceil(options.min_registered_fraction * double(total) - 1e-9)));
+  const size_t need = std::max<size_t>(static_cast<size_t>(options.min_registered),
+                                       AtLeastFraction(options.min_registered_fraction, total));
   if (registered < need) {
     throw Error("COLMAP registered only " + std::to_string(registered) + " of " + std::to_string(total) +
                 " images of " + image_path.string() + " in its largest model (need " + std::to_string(need) +
@@ -641,7 +645,7 @@ SfmSummary RunSfm(const fs::path& image_path_in, const fs::path& workspace, cons
   const fs::path features_database = work / "features.db";
   Rename(database, features_database);
   summary.matcher = ChooseMatcher(options.matcher, images.size(), options.sequential_threshold);
-  const size_t enough = static_cast<size_t>(std::ceil(options.retry_below * double(images.size()) - 1e-9));
+  const size_t enough = AtLeastFraction(options.retry_below, images.size());
   std::optional<MappingAttempt> kept;
   double match_seconds = 0, map_seconds = 0;
   for (int trial = 1; trial <= options.trials; ++trial) {

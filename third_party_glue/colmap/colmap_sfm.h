@@ -7,7 +7,7 @@
 // its version (`colmap help` prints "COLMAP 3.8 -- ...") and the matching spelling used.
 //
 // Matching and mapping are attempted again (--SfM.trials) when the largest model leaves
-// out too many frames: COLMAP's matcher is not deterministic.
+// out too many frames: COLMAP's threaded matching and mapping are not deterministic.
 //
 // Workspace layout written by RunSfm (WS = workspace):
 //   WS/database.db        COLMAP's database
@@ -61,8 +61,8 @@ struct SfmOptions {
   int min_registered = 3;                // fewer registered images is an error
   double min_registered_fraction = 0;    // registered / total below this is an error (0: off)
   int num_threads = -1;                  // COLMAP's -1: all cores
-  // COLMAP's CPU matcher is not deterministic, and on a weak scene one matching in some
-  // tens leaves the mapper with a model of a few frames. When the largest model registers
+  // COLMAP's threaded matching and mapping are not deterministic, and on a weak scene one
+  // run in some tens ends with a model of a few frames. When the largest model registers
   // fewer than retry_below x the frames, matching and mapping run again from the same
   // features, up to `trials` times in all; the attempt with the largest model is kept.
   int trials = 3;

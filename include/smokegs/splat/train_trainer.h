@@ -75,6 +75,7 @@ struct TrainOptions {
   MediumOptions medium;  // branch medium: the shared 3D medium (medium.h)
   // The pseudo-clean prior's weight: the medium's own for the medium branches, else the smoke's.
   float CleanPriorWeight() const;
+  const char* CleanPriorWeightOption() const;  // "--Medium.clean_prior_weight" or "--Smoke...."
   void Check() const;
 };
 

@@ -40,7 +40,7 @@ int RunSfmCommand(int argc, char** argv) {
                      "error when registered/total is below this (0: off)");
   options.AddDefault("SfM.num_threads", &sfm.num_threads, "COLMAP threads; -1: all cores");
   options.AddDefault("SfM.trials", &sfm.trials,
-                     "matching + mapping attempts: COLMAP's matcher is not deterministic, so while the largest "
+                     "matching + mapping attempts: COLMAP's are not deterministic, so while the largest "
                      "model registers fewer than --SfM.retry_below of the frames, both run again from the same "
                      "features; the attempt with the largest model is kept");
   options.AddDefault("SfM.retry_below", &sfm.retry_below,
