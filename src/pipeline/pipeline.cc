@@ -106,7 +106,7 @@ void WriteDonorPool(const std::vector<fs::path>& render_dirs, const fs::path& di
 const std::vector<std::string>& PassThroughSections() {
   static const std::vector<std::string> sections = {"Video",  "Dehaze",     "SfM",    "Train",  "Smoke",
                                                     "Medium", "DepthPrior", "Refine", "Render", "Harmonize",
-                                                    "Eval",   "Align",      "Path"};
+                                                    "Eval",   "Align",      "Path",   "Deveil"};
   return sections;
 }
 
@@ -186,6 +186,9 @@ void PipelineOptions::Check() const {
   }
   if (source != "source" && source != "medium") {
     throw Error("--Pipeline.source must be source (the method) or medium, not " + source);
+  }
+  if (pseudo_clean != "dcp" && pseudo_clean != "medium") {
+    throw Error("--Pipeline.pseudo_clean must be dcp (the method) or medium, not " + pseudo_clean);
   }
   const std::vector<std::string> known = splat::DonorBranchNames();
   for (const std::string& d : donors) {
@@ -314,6 +317,9 @@ bool AnyDonor(const PipelineOptions& o, bool splat::TrainBranchTraits::*trait) {
   return std::any_of(o.donors.begin(), o.donors.end(), [&](const std::string& d) { return DonorTraits(d).*trait; });
 }
 
+// Train options a donor sets itself (its step count, seed and branch), not the user's.
+const std::set<std::string> kDonorOwnedTrainOptions = {"--Train.iterations", "--Train.seed", "--Train.branch"};
+
 // Builds the stage list in pipeline order, one method per stage. Later stages read what
 // earlier ones decided (the cameras in use and the stage that produced them).
 class StagePlan {
@@ -331,6 +337,7 @@ class StagePlan {
       AddDehaze();
       if (sfm_poses_) AddSfm();
     }
+    if (o_.pseudo_clean == "medium") AddDeveil();
     if (AnyDonor(o_, &splat::TrainBranchTraits::ensemble_prior)) AddDehazeEnsemble();
     AddSource();
     if (o_.refine == RefineMode::kOn || (o_.refine == RefineMode::kAuto && sfm_poses_)) AddRefine();
@@ -361,10 +368,10 @@ class StagePlan {
   Args SceneArgs(bool smoky) const {
     if (o_.HasScene() && o_.poses == PoseSource::kGiven && cameras_ != ws_ / "refine" / "sparse") {
       Args a{"--scene_path", scene_.string()};
-      if (!smoky) Append(a, {"--Train.target_path", pseudo_clean_});
+      if (!smoky) Append(a, {"--Train.target_path", targets_});
       return a;
     }
-    return {"--image_path", smoky ? facts_.train_images.string() : pseudo_clean_, "--input_path", cameras_.string()};
+    return {"--image_path", smoky ? facts_.train_images.string() : targets_, "--input_path", cameras_.string()};
   }
 
   // 0. A video's frames: the sharpest of each window, in time order.
@@ -459,10 +466,9 @@ class StagePlan {
     pose_stage_ = cameras_stage_ = "sfm";
   }
 
-  // 3. (and the donors, baselines) A trainer run and its render of the test cameras.
-  void AddTrainAndRender(const std::string& name, const Args& train_args, int iterations,
-                         const std::vector<std::string>& deps, const std::string& summary,
-                         const std::set<std::string>& drop_train = {}, const std::vector<fs::path>& stage_inputs = {}) {
+  // A trainer run into WS/<name>/model (resumable, checkpointed).
+  Args TrainArgs(const std::string& name, const Args& train_args, int iterations,
+                 const std::set<std::string>& drop_train) const {
     Args train{"train", "--output_path", Path(name + "/model"), "--resume", "1"};
     Append(train, train_args);
     Append(train, Section(o_, "Train", drop_train));
@@ -473,6 +479,14 @@ class StagePlan {
       Append(train, {"--Train.checkpoint_every", std::to_string(o_.checkpoint_every)});
     }
     if (o_.holdout_every > 0) Append(train, {"--Train.test_every", std::to_string(o_.holdout_every)});
+    return train;
+  }
+
+  // 3. (and the donors, baselines) A trainer run and its render of the test cameras.
+  void AddTrainAndRender(const std::string& name, const Args& train_args, int iterations,
+                         const std::vector<std::string>& deps, const std::string& summary,
+                         const std::set<std::string>& drop_train = {}, const std::vector<fs::path>& stage_inputs = {}) {
+    const Args train = TrainArgs(name, train_args, iterations, drop_train);
     Args render{"render",
                 "--model_path",
                 Path(name + "/model"),
@@ -487,8 +501,33 @@ class StagePlan {
 
   // The poses, and the pseudo-clean frames where they are made after the poses.
   std::vector<std::string> SourceDeps() const {
-    if (dehaze_after_sfm_) return {pose_stage_, "dehaze"};
-    return {pose_stage_};
+    std::vector<std::string> deps = {pose_stage_};
+    if (dehaze_after_sfm_) deps.push_back("dehaze");
+    if (deveil_stage_) deps.push_back("deveil");
+    return deps;
+  }
+
+  // 2b. (--Pipeline.pseudo_clean medium) The models' clean targets: a medium fitted to the
+  // smoky frames (the DCP frames its weak prior, the donors' step count), then the frames
+  // de-veiled with its smoke. The source and every later stage train on these instead.
+  void AddDeveil() {
+    Args a = SceneArgs(true);
+    Append(a, {"--Train.branch", "medium", "--Train.pseudo_clean_path", pseudo_clean_});
+    Append(a, Section(o_, "Smoke"));
+    Append(a, Section(o_, "Medium"));
+    const Args train = TrainArgs("deveil", a, o_.donor_iterations, kDonorOwnedTrainOptions);
+    Args deveil{"deveil", "--model_path", Path("deveil/model"), "--output_path", Path("deveil/frames")};
+    Append(deveil, SceneArgs(true));
+    Append(deveil, Section(o_, "Deveil"));
+    std::vector<std::string> deps = SourceDeps();
+    if (std::find(deps.begin(), deps.end(), "dehaze") == deps.end()) deps.push_back("dehaze");
+    stages_.push_back({.name = "deveil",
+                       .commands = {train, deveil},
+                       .depends_on = deps,
+                       .summary = "the smoky frames de-veiled with a 3D smoke medium fitted to them"});
+    targets_ = Path("deveil/frames");
+    ensemble_clean_ = targets_;
+    deveil_stage_ = true;
   }
 
   // 3a. The source model: clean-only 3DGS on the pseudo-clean frames (the method), or the
@@ -500,7 +539,7 @@ class StagePlan {
       return;
     }
     Args a = SceneArgs(true);
-    Append(a, {"--Train.branch", o_.source, "--Train.pseudo_clean_path", pseudo_clean_});
+    Append(a, {"--Train.branch", o_.source, "--Train.pseudo_clean_path", targets_});
     Append(a, Section(o_, "Smoke"));
     Append(a, Section(o_, "Medium"));
     AddTrainAndRender("source", a, o_.iterations, SourceDeps(),
@@ -509,7 +548,7 @@ class StagePlan {
 
   // 4. Camera refinement against the source model (Ceres).
   void AddRefine() {
-    Args r{"refine",          "--model_path",  Path("source/model"), "--image_path",      pseudo_clean_, "--input_path",
+    Args r{"refine",          "--model_path",  Path("source/model"), "--image_path",      targets_,  "--input_path",
            cameras_.string(), "--output_path", Path("refine"),       "--Refine.jacobian", "analytic"};
     Append(r, Section(o_, "Refine", {"--Refine.jacobian"}));
     stages_.push_back({.name = "refine",
@@ -542,8 +581,8 @@ class StagePlan {
   void AddDonor(const std::string& branch) {
     const splat::TrainBranchTraits& traits = DonorTraits(branch);
     Args a = SceneArgs(true);
-    Append(a, {"--Train.branch", branch, "--Train.pseudo_clean_path",
-               traits.ensemble_prior ? ensemble_clean_ : pseudo_clean_});
+    Append(a,
+           {"--Train.branch", branch, "--Train.pseudo_clean_path", traits.ensemble_prior ? ensemble_clean_ : targets_});
     std::vector<std::string> deps = {"source", cameras_stage_};
     if (traits.depth_prior) {
       Append(a, {"--Train.depth_prior_path", Path("priors")});
@@ -553,7 +592,7 @@ class StagePlan {
     Append(a, Section(o_, "Smoke"));
     if (traits.medium) Append(a, Section(o_, "Medium"));
     AddTrainAndRender("donors/" + branch, a, o_.donor_iterations, deps, "donor " + branch + " (smoke-aware)",
-                      {"--Train.iterations", "--Train.seed", "--Train.branch"});
+                      kDonorOwnedTrainOptions);
     donor_renders_.push_back(layout::RenderRgbDir(ws_ / "donors" / branch));
     donor_stages_.push_back("donors/" + branch);
   }
@@ -755,6 +794,8 @@ class StagePlan {
   const bool dehaze_after_sfm_ = DehazeAfterSfm(o_, facts_);
   const std::string sfm_images_stage_ = dehaze_after_sfm_ ? "sfm_input" : "dehaze";  // the frames SfM runs on
   const std::string sfm_images_ = dehaze_after_sfm_ ? Path("sfm_input/frames") : pseudo_clean_;
+  std::string targets_ = pseudo_clean_;  // the models' clean targets (deveil/frames after AddDeveil)
+  bool deveil_stage_ = false;
   std::string ensemble_clean_ = pseudo_clean_;  // the clean prior of the depth_ensemble donor
   fs::path cameras_;                            // the cameras in use (given, SfM-aligned, refined)
   std::string pose_stage_ = "dehaze";           // the stage that produced the poses

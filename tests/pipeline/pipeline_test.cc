@@ -12,6 +12,7 @@
 #include "smokegs/pipeline/pipeline.h"
 #include "smokegs/pipeline/report.h"
 #include "smokegs/pipeline/stage.h"
+#include "smokegs/splat/medium_deveil.h"
 #include "test_util.h"
 
 namespace smokegs::pipeline {
@@ -212,6 +213,52 @@ TEST(Pipeline, FramesAreDehazedAgainWithTheSfmModel) {
   }
 }
 
+// --Pipeline.pseudo_clean medium: a medium is fitted to the smoky frames (the DCP frames its
+// prior) and the frames de-veiled with it; the source, refine and every donor then take the
+// de-veiled frames where they took the DCP's.
+TEST(Pipeline, PseudoCleanMediumDeveilsTheFramesBeforeTheSource) {
+  TempDir dir;
+  const RgbImage frame(8, 6, 0.5f);
+  fs::create_directories(dir / "frames");
+  for (int k = 0; k < 3; ++k) WritePng(dir / "frames" / ("f" + std::to_string(k) + ".png"), frame);
+  PipelineOptions o;
+  o.image_path = (dir / "frames").string();
+  o.workspace_path = (dir / "ws").string();
+  o.pseudo_clean = "medium";
+  o.Check();
+  const std::string ws = o.workspace_path;
+  const std::vector<Stage> stages = BuildPipelineStages(o);
+  const Stage& deveil = StageNamed(stages, "deveil");
+  EXPECT_LT(StageIndex(stages, "dehaze"), StageIndex(stages, "deveil"));
+  EXPECT_LT(StageIndex(stages, "deveil"), StageIndex(stages, "source"));
+  ASSERT_EQ(deveil.commands.size(), 2u);
+  EXPECT_EQ(ArgOf(deveil, "--Train.branch"), "medium");
+  EXPECT_EQ(ArgOf(deveil, "--Train.pseudo_clean_path"), ws + "/dehaze/frames");
+  EXPECT_EQ(ArgOf(deveil, "--image_path"), (dir / "frames").string());  // the smoky frames
+  EXPECT_EQ(ArgOf(deveil, "--Train.iterations"), std::to_string(o.donor_iterations));
+  const std::vector<std::string>& run = deveil.commands[1];
+  ASSERT_EQ(run.at(0), "deveil");
+  EXPECT_EQ(*(std::find(run.begin(), run.end(), "--output_path") + 1), ws + "/deveil/frames");
+  EXPECT_NE(std::find(deveil.depends_on.begin(), deveil.depends_on.end(), "dehaze"), deveil.depends_on.end());
+
+  const Stage& source = StageNamed(stages, "source");
+  EXPECT_EQ(ArgOf(source, "--image_path"), ws + "/deveil/frames");
+  EXPECT_NE(std::find(source.depends_on.begin(), source.depends_on.end(), "deveil"), source.depends_on.end());
+  EXPECT_EQ(ArgOf(StageNamed(stages, "refine"), "--image_path"), ws + "/deveil/frames");
+  EXPECT_EQ(ArgOf(StageNamed(stages, "sfm"), "--image_path"), ws + "/sfm_input/frames");  // SfM keeps the DCP's
+  for (const std::string& donor : o.donors) {
+    const std::string prior = ArgOf(StageNamed(stages, "donors/" + donor), "--Train.pseudo_clean_path");
+    EXPECT_EQ(prior.substr(0, (ws + "/deveil/frames").size()), ws + "/deveil/frames") << donor;
+  }
+
+  // The method's plan has no deveil stage; an unknown value is refused.
+  o.pseudo_clean = "dcp";
+  EXPECT_THROW(StageNamed(BuildPipelineStages(o), "deveil"), Error);
+  EXPECT_EQ(ArgOf(StageNamed(BuildPipelineStages(o), "source"), "--image_path"), ws + "/dehaze/frames");
+  o.pseudo_clean = "haze_lines";
+  EXPECT_THROW(o.Check(), Error);
+}
+
 TEST(Report, Base64) {
   EXPECT_EQ(Base64(""), "");
   EXPECT_EQ(Base64("f"), "Zg==");
@@ -354,7 +401,8 @@ TEST(PipelineCli, MediumAsSourceAndDonorWithHoldout) {
             0);
   const std::string cmd = bin + " pipeline --scene_path " + (dir / "scene/SmokeRoom").string() + " --workspace_path " +
                           (dir / "ws").string() +
-                          " --Pipeline.source medium --Pipeline.iterations 120 --Pipeline.donor_iterations 60 "
+                          " --Pipeline.source medium --Pipeline.pseudo_clean medium --Pipeline.iterations 120 "
+                          "--Pipeline.donor_iterations 60 "
                           "--Pipeline.donors ensemble_spatial,medium --Pipeline.holdout_every 3 --Pipeline.quiet 1 "
                           "--Train.eval_every 0 --Medium.grid_size 12";
   std::string out;
@@ -366,6 +414,38 @@ TEST(PipelineCli, MediumAsSourceAndDonorWithHoldout) {
     EXPECT_TRUE(fs::exists(dir / "ws" / model / "medium.bin")) << model;
   }
   EXPECT_FALSE(fs::exists(dir / "ws/donors/ensemble_spatial/model/medium.bin"));
+  // The de-veiled frames: one per training frame, named as the frames, each the frame with
+  // the deveil model's veil removed (recomputed here from `render` of its training views).
+  const auto deveil = nlohmann::json::parse(ReadFileToString(dir / "ws/deveil/frames/deveil.json"));
+  const fs::path frames = dir / "scene/SmokeRoom/train";
+  ASSERT_EQ(deveil["frames"].size(), ListImageFiles(frames).size());
+  ASSERT_EQ(test::RunCommand(bin + " render --model_path " + (dir / "ws/deveil/model").string() + " --input_path " +
+                             (dir / "scene/SmokeRoom").string() + " --Render.split train --output_path " +
+                             (dir / "train_render").string() + " > /dev/null 2>&1"),
+            0);
+  for (const auto& f : deveil["frames"]) {
+    const std::string name = f["name"], stem = fs::path(name).stem().string();
+    EXPECT_GT(f["mean_transmission"].get<double>(), 0.0);
+    EXPECT_LE(f["mean_transmission"].get<double>(), 1.0);
+    splat::MediumRender r{ReadImage(dir / "train_render/rgb" / (stem + ".png")),
+                          ReadImage(dir / "train_render/smoky" / (stem + ".png")),
+                          {},
+                          ReadFloatTiff(dir / "train_render/transmission" / (stem + ".tiff"))};
+    const RgbImage expected = splat::DeveilFrame(ReadImage(frames / name), r, 1.f, splat::DeveilOptions{});
+
+    const RgbImage written = ReadImage(dir / "ws/deveil/frames" / name);
+    ASSERT_EQ(written.data.size(), expected.data.size()) << name;
+    const RgbImage smoky = ReadImage(frames / name);
+    double diff = 0, veil = 0;
+    for (size_t i = 0; i < written.data.size(); ++i) {
+      diff += std::abs(written.data[i] - expected.data[i]);
+      veil += std::abs(written.data[i] - smoky.data[i]);
+    }
+    EXPECT_LT(diff / double(written.data.size()), 0.02) << name;  // 8-bit renders and frames
+    EXPECT_GT(veil, 3 * diff) << name;                            // the veil was taken off
+  }
+  const auto source_manifest = nlohmann::json::parse(ReadFileToString(dir / "ws/source/manifest.json"));
+  EXPECT_NE(source_manifest["commands"][0].dump().find("deveil/frames"), std::string::npos);
   // render writes the re-smoked views and their transmission for a model with a medium.
   size_t smoky = 0;
   for (const auto& entry : fs::directory_iterator(dir / "ws/donors/medium/render/rgb")) {
@@ -379,7 +459,9 @@ TEST(PipelineCli, MediumAsSourceAndDonorWithHoldout) {
   ASSERT_EQ(holdout["donors"].size(), 2u);
   for (const auto& d : holdout["donors"]) {
     EXPECT_GT(d["smoky_psnr"].get<double>(), 10.0) << d.dump();
-    if (d["name"] == "medium") EXPECT_EQ(d["views"][0]["nearest_train_view"], "(3D medium)");
+    if (d["name"] == "medium") {
+      EXPECT_EQ(d["views"][0]["nearest_train_view"], "(3D medium)");
+    }
   }
   const auto summary = nlohmann::json::parse(ReadFileToString(dir / "ws/eval/summary.json"));
   std::set<std::string> names;

@@ -1,6 +1,6 @@
 // The end-to-end method as workspace stages (stage.h), each a few `smokegs` commands:
 //
-//   dehaze [+ dehaze_ensemble] -> [sfm] -> source -> [refine] -> priors -> donors/<branch>
+//   dehaze [+ dehaze_ensemble] -> [sfm] -> [deveil] -> source -> [refine] -> priors -> donors/<branch>
 //   -> donor_pool -> final (harmonized test views) -> [baselines/<name>] -> [eval] -> report
 //
 // Inputs: a RealX3D-layout scene (train/ smoky frames, test cameras, optional val/ and
@@ -46,7 +46,10 @@ struct PipelineOptions {
   PoseSource poses = PoseSource::kGiven;
   RefineMode refine = RefineMode::kAuto;
   std::vector<std::string> donors = splat::DefaultDonorBranchNames();  // the branch table's default donors
-  std::string source = "source";       // the source model's branch: source (the method) or medium
+  std::string source = "source";  // the source model's branch: source (the method) or medium
+  // The models' clean targets: dcp (the dark channel prior's frames, the method) or medium
+  // (the smoky frames de-veiled with a medium fitted to them, splat/medium_deveil.h).
+  std::string pseudo_clean = "dcp";
   std::vector<std::string> baselines;  // vanilla (+ oracle when clean frames exist), oracle
   int iterations = 5000;               // source model and baselines (the method's 5,000)
   int donor_iterations = 1000;         // each donor (the authors' donor recipe)

@@ -17,6 +17,7 @@
 #include "smokegs/io/options.h"
 #include "smokegs/io/scene.h"
 #include "smokegs/splat/medium.h"
+#include "smokegs/splat/medium_deveil.h"
 #include "smokegs/splat/ply.h"
 #include "smokegs/splat/train_run.h"
 #include "smokegs/splat/train_trainer.h"
@@ -61,33 +62,26 @@ int RunRender(int argc, char** argv) {
   }
   splat::MediumWorkspace medium_ws;
   splat::RasterContext ctx;
+  splat::MediumRender with_medium;
   for (size_t k = 0; k < views.size(); ++k) {
     const View& v = views[k];
     const auto start = std::chrono::steady_clock::now();
-    const splat::Camera camera = splat::Camera::FromView(v);
-    splat::RenderModel(model, camera, ro, ctx);
-    RgbImage rgb(camera.width, camera.height);
-    rgb.data = ctx.rgb;
-    FloatImage depth(camera.width, camera.height);
-    depth.data = ctx.depth;
     const std::string stem = std::filesystem::path(v.name).stem().string();
+    if (medium) {
+      splat::RenderWithMedium(model, *medium, medium_options, v, ro, medium_ws, ctx, &with_medium);
+      WritePng(layout::SmokyFile(out, stem), with_medium.smoky);
+      WriteFloatTiff(layout::TransmissionFile(out, stem), with_medium.transmission);
+    } else {
+      splat::RenderModel(model, splat::Camera::FromView(v), ro, ctx);
+    }
+    RgbImage rgb(v.camera.width, v.camera.height);
+    rgb.data = ctx.rgb;
+    FloatImage depth(v.camera.width, v.camera.height);
+    depth.data = ctx.depth;
     WritePng(layout::RgbFile(out, stem), rgb);
     WriteFloatTiff(layout::DepthFile(out, stem), depth);
-    if (medium) {
-      RgbImage smoky(camera.width, camera.height);
-      FloatImage transmission(camera.width, camera.height);
-      if (medium_options.per_gaussian) {  // ctx still holds this view's projection
-        splat::MediumGaussianForward(camera, medium->grid, medium->ViewFor(v.name), medium_options, medium_ws, ctx,
-                                     smoky.data.data(), transmission.data.data());
-      } else {
-        splat::MediumCompositeForward(rgb.data.data(), depth.data.data(), camera, medium->grid, medium->ViewFor(v.name),
-                                      medium_options, medium_ws, smoky.data.data(), transmission.data.data());
-      }
-      WritePng(layout::SmokyFile(out, stem), smoky);
-      WriteFloatTiff(layout::TransmissionFile(out, stem), transmission);
-    }
-    std::fprintf(stderr, "render [%zu/%zu] %s  %dx%d  %.2f s\n", k + 1, views.size(), v.name.c_str(), camera.width,
-                 camera.height, std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+    std::fprintf(stderr, "render [%zu/%zu] %s  %dx%d  %.2f s\n", k + 1, views.size(), v.name.c_str(), v.camera.width,
+                 v.camera.height, std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
   }
   std::fprintf(stderr, "render: %zu views of %zu Gaussians -> %s\n", views.size(), model.size(), output_path.c_str());
   return 0;
