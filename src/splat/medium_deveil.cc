@@ -44,8 +44,7 @@ void DeveilOptions::Check() const {
   }
 }
 
-RgbImage DeveilFrame(const RgbImage& frame, const MediumRender& render, float linearize,
-                     const DeveilOptions& options) {
+RgbImage DeveilFrame(const RgbImage& frame, const MediumRender& render, float linearize, const DeveilOptions& options) {
   const int w = frame.width, h = frame.height;
   if (render.clean.width != w || render.clean.height != h || render.smoky.width != w || render.smoky.height != h ||
       render.transmission.width != w || render.transmission.height != h) {
@@ -93,8 +92,8 @@ std::vector<DeveilFrameRecord> DeveilFrames(const fs::path& model_dir, const std
   for (size_t k = 0; k < views.size(); ++k) {
     const View& v = views[k];
     const RgbImage frame = ReadImage(v.image_path);
-    const std::string mismatch = CameraSizeMismatch("the frame", frame.width, frame.height, v.camera.width,
-                                                      v.camera.height);
+    const std::string mismatch =
+        CameraSizeMismatch("the frame", frame.width, frame.height, v.camera.width, v.camera.height);
     if (!mismatch.empty()) throw FileError(v.image_path, mismatch);
     RenderWithMedium(model, medium, medium_options, v, render_options, ws, ctx, &render);
     EnsureDirectory((output_dir / v.name).parent_path());
@@ -110,7 +109,8 @@ std::vector<DeveilFrameRecord> DeveilFrames(const fs::path& model_dir, const std
     }
   }
   nlohmann::json frames = nlohmann::json::array();
-  for (const DeveilFrameRecord& r : records) frames.push_back({{"name", r.name}, {"mean_transmission", r.mean_transmission}});
+  for (const DeveilFrameRecord& r : records)
+    frames.push_back({{"name", r.name}, {"mean_transmission", r.mean_transmission}});
   const nlohmann::json summary{{"model_path", model_dir.string()},
                                {"Deveil.transmission_floor", options.transmission_floor},
                                {"linearize", medium_options.linearize},

@@ -444,6 +444,18 @@ TEST(PipelineCli, MediumAsSourceAndDonorWithHoldout) {
     EXPECT_LT(diff / double(written.data.size()), 0.02) << name;  // 8-bit renders and frames
     EXPECT_GT(veil, 3 * diff) << name;                            // the veil was taken off
   }
+  // A model without a medium, or an output inside the scene, is refused by name.
+  const std::string deveil_cmd = bin + " deveil --scene_path " + (dir / "scene/SmokeRoom").string() + " --model_path ";
+  EXPECT_NE(test::RunCommand(deveil_cmd + (dir / "ws/donors/ensemble_spatial/model").string() + " --output_path " +
+                                 (dir / "dv").string(),
+                             &out),
+            0);
+  EXPECT_NE(out.find("medium.bin"), std::string::npos) << out;
+  EXPECT_NE(test::RunCommand(deveil_cmd + (dir / "ws/deveil/model").string() + " --output_path " +
+                                 (dir / "scene/SmokeRoom/dv").string(),
+                             &out),
+            0);
+  EXPECT_FALSE(fs::exists(dir / "scene/SmokeRoom/dv"));
   const auto source_manifest = nlohmann::json::parse(ReadFileToString(dir / "ws/source/manifest.json"));
   EXPECT_NE(source_manifest["commands"][0].dump().find("deveil/frames"), std::string::npos);
   // render writes the re-smoked views and their transmission for a model with a medium.

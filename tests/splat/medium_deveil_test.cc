@@ -16,9 +16,7 @@ const float kAirlight[3] = {0.82f, 0.74f, 0.61f};
 
 // A scene J seen through transmission t with airlight A, in the encoding with exponent g:
 // (J^g t + A (1 - t))^(1/g).
-float Smoky(float j, float t, float a, float g) {
-  return std::pow(std::pow(j, g) * t + a * (1 - t), 1 / g);
-}
+float Smoky(float j, float t, float a, float g) { return std::pow(std::pow(j, g) * t + a * (1 - t), 1 / g); }
 
 struct Case {
   RgbImage truth, frame;

@@ -47,8 +47,7 @@ struct DeveilOptions {
 };
 
 // J of one frame (formula above), clamped to [0, 1]. Throws Error when the sizes differ.
-RgbImage DeveilFrame(const RgbImage& frame, const MediumRender& render, float linearize,
-                     const DeveilOptions& options);
+RgbImage DeveilFrame(const RgbImage& frame, const MediumRender& render, float linearize, const DeveilOptions& options);
 
 struct DeveilFrameRecord {
   std::string name;
