@@ -200,7 +200,9 @@ void PipelineOptions::Check() const {
     if (b != "vanilla" && b != "oracle")
       throw Error("--Pipeline.baselines: unknown baseline '" + b + "' (vanilla, oracle)");
   }
-  if (iterations <= 0 || donor_iterations <= 0) throw Error("--Pipeline iteration counts must be > 0");
+  if (iterations <= 0 || donor_iterations <= 0 || deveil_iterations <= 0) {
+    throw Error("--Pipeline iteration counts must be > 0");
+  }
   if (checkpoint_every <= 0) throw Error("--Pipeline.checkpoint_every must be > 0");
   if (holdout_every < 0 || holdout_every == 1) {
     throw Error("--Pipeline.holdout_every must be 0 (off) or >= 2 (every N-th frame held out)");
@@ -508,14 +510,14 @@ class StagePlan {
   }
 
   // 2b. (--Pipeline.pseudo_clean medium) The models' clean targets: a medium fitted to the
-  // smoky frames (the DCP frames its weak prior, the donors' step count), then the frames
+  // smoky frames (the DCP frames its weak prior), then the frames
   // de-veiled with its smoke. The source and every later stage train on these instead.
   void AddDeveil() {
     Args a = SceneArgs(true);
     Append(a, {"--Train.branch", "medium", "--Train.pseudo_clean_path", pseudo_clean_});
     Append(a, Section(o_, "Smoke"));
     Append(a, Section(o_, "Medium"));
-    const Args train = TrainArgs("deveil", a, o_.donor_iterations, kDonorOwnedTrainOptions);
+    const Args train = TrainArgs("deveil", a, o_.deveil_iterations, kDonorOwnedTrainOptions);
     Args deveil{"deveil", "--model_path", Path("deveil/model"), "--output_path", Path("deveil/frames")};
     Append(deveil, SceneArgs(true));
     Append(deveil, Section(o_, "Deveil"));

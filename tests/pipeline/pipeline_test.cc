@@ -225,6 +225,7 @@ TEST(Pipeline, PseudoCleanMediumDeveilsTheFramesBeforeTheSource) {
   o.image_path = (dir / "frames").string();
   o.workspace_path = (dir / "ws").string();
   o.pseudo_clean = "medium";
+  o.deveil_iterations = 700;
   o.Check();
   const std::string ws = o.workspace_path;
   const std::vector<Stage> stages = BuildPipelineStages(o);
@@ -235,7 +236,7 @@ TEST(Pipeline, PseudoCleanMediumDeveilsTheFramesBeforeTheSource) {
   EXPECT_EQ(ArgOf(deveil, "--Train.branch"), "medium");
   EXPECT_EQ(ArgOf(deveil, "--Train.pseudo_clean_path"), ws + "/dehaze/frames");
   EXPECT_EQ(ArgOf(deveil, "--image_path"), (dir / "frames").string());  // the smoky frames
-  EXPECT_EQ(ArgOf(deveil, "--Train.iterations"), std::to_string(o.donor_iterations));
+  EXPECT_EQ(ArgOf(deveil, "--Train.iterations"), std::to_string(o.deveil_iterations));
   const std::vector<std::string>& run = deveil.commands[1];
   ASSERT_EQ(run.at(0), "deveil");
   EXPECT_EQ(*(std::find(run.begin(), run.end(), "--output_path") + 1), ws + "/deveil/frames");
@@ -401,7 +402,8 @@ TEST(PipelineCli, MediumAsSourceAndDonorWithHoldout) {
             0);
   const std::string cmd = bin + " pipeline --scene_path " + (dir / "scene/SmokeRoom").string() + " --workspace_path " +
                           (dir / "ws").string() +
-                          " --Pipeline.source medium --Pipeline.pseudo_clean medium --Pipeline.iterations 120 "
+                          " --Pipeline.source medium --Pipeline.pseudo_clean medium --Pipeline.deveil_iterations 60 "
+                          "--Pipeline.iterations 120 "
                           "--Pipeline.donor_iterations 60 "
                           "--Pipeline.donors ensemble_spatial,medium --Pipeline.holdout_every 3 --Pipeline.quiet 1 "
                           "--Train.eval_every 0 --Medium.grid_size 12";

@@ -53,6 +53,7 @@ struct PipelineOptions {
   std::vector<std::string> baselines;  // vanilla (+ oracle when clean frames exist), oracle
   int iterations = 5000;               // source model and baselines (the method's 5,000)
   int donor_iterations = 1000;         // each donor (the authors' donor recipe)
+  int deveil_iterations = 1000;        // the medium of --Pipeline.pseudo_clean medium
   std::string lpips_model;             // ONNX for LPIPS in the evaluation (empty: LPIPS null)
   std::string from_stage;              // restart point (that stage and every later one rerun)
   int checkpoint_every = 250;          // trainers' checkpoint period (resume granularity)

@@ -66,12 +66,15 @@ int RunPipelineCommand(int argc, char** argv) {
                      "(one 3D smoke medium fitted on the smoky frames; its clean render is the source)");
   options.AddDefault("Pipeline.pseudo_clean", &o.pseudo_clean,
                      "the models' clean targets: dcp (the dark channel prior's frames, the method) or medium (the "
-                     "smoky frames de-veiled with a 3D smoke medium fitted to them for --Pipeline.donor_iterations "
+                     "smoky frames de-veiled with a 3D smoke medium fitted to them for --Pipeline.deveil_iterations "
                      "steps, the DCP frames its prior)");
   options.AddDefault("Pipeline.baselines", &baselines,
                      "vanilla (plain 3DGS on the smoky frames, + the clean oracle when val/ exists), oracle");
   options.AddDefault("Pipeline.iterations", &o.iterations, "source model and baselines (--Train.iterations overrides)");
   options.AddDefault("Pipeline.donor_iterations", &o.donor_iterations, "each donor");
+  options.AddDefault("Pipeline.deveil_iterations", &o.deveil_iterations,
+                     "the medium of --Pipeline.pseudo_clean medium (its clean render degrades with longer training, "
+                     "its de-veiled frames too: README)");
   options.AddDefault("Pipeline.lpips_model", &o.lpips_model,
                      "LPIPS AlexNet ONNX (scripts/export_lpips_onnx.py); empty: no LPIPS");
   options.AddDefault("Pipeline.from_stage", &o.from_stage, "rerun from this stage (e.g. donors/depth_prior, final)");
