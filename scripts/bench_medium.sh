@@ -28,6 +28,7 @@ fi
 OUT="${BENCH_ROOT:-$ROOT/build/bench_medium}"
 ITERS="${BENCH_ITERS:-5000}"
 DONOR_ITERS="${BENCH_DONOR_ITERS:-1000}"
+# The method's four per-view donors (the pipeline's default until 2026-12-24), on the DCP frames.
 DEFAULT_DONORS="ensemble_spatial,depth_prior,dual_depth,depth_ensemble"
 mkdir -p "$OUT/scenes" "$OUT/results"
 
@@ -40,7 +41,8 @@ run_pipeline() {  # workspace scene extra-args...
   shift 2
   # shellcheck disable=SC2086
   "$BIN" pipeline --scene_path "$scene" --workspace_path "$ws" --Pipeline.baselines vanilla \
-    --Pipeline.iterations "$ITERS" --Pipeline.donor_iterations "$DONOR_ITERS" --Pipeline.quiet 1 "$@" \
+    --Pipeline.iterations "$ITERS" --Pipeline.donor_iterations "$DONOR_ITERS" --Pipeline.pseudo_clean dcp \
+    --Pipeline.quiet 1 "$@" \
     ${BENCH_ARGS:-} >"$ws.log" 2>&1 || { echo "pipeline failed, see $ws.log" >&2; tail -5 "$ws.log" >&2; return 1; }
 }
 

@@ -10,7 +10,7 @@ WORK="${3:-$(mktemp -d)}"
 mkdir -p "$WORK"
 SCENE="$WORK/scene/SmokeRoom"
 [ -d "$SCENE" ] || "$BIN" synthesize_scene --output_path "$WORK/scene" --preset tiny --seed 5 >/dev/null 2>&1
-ARGS=(--scene_path "$SCENE" --Pipeline.iterations 300 --Pipeline.donor_iterations 150
+ARGS=(--scene_path "$SCENE" --Pipeline.iterations 300 --Pipeline.donor_iterations 150 --Pipeline.deveil_iterations 150
       --Pipeline.donors ensemble_spatial,depth_prior --Pipeline.baselines vanilla
       --Pipeline.checkpoint_every 20 --Pipeline.quiet 1 --Train.eval_every 0)
 rm -rf "$WORK/reference" "$WORK/killed"

@@ -19,10 +19,11 @@ const std::vector<TrainBranchTraits>& TrainBranches() {
        "smoke-aware, ray-cast and sparse COLMAP depth"},
       {TrainBranch::kDepthEnsemble, "depth_ensemble", true, false, true, false, true, 0,
        "smoke-aware, depth prior, clean prior from a DCP ensemble"},
-      // Not a default donor yet: in the pool it moved the final +0.10 ± 0.09 dB over four bench
-      // scenes at reduced source counts (README, "The 3D smoke medium"); opt in by name.
+      // The default donor since the source trains on the medium's de-veiled frames
+      // (--Pipeline.pseudo_clean medium): there the per-view donors pull the harmonized colours
+      // back toward the smoke (README, "De-veiled frames from the medium").
       {TrainBranch::kMedium, "medium", true, false, false, false, false, 0,
-       "smoke-aware, one 3D smoke medium shared by all views", true, false},
+       "smoke-aware, one 3D smoke medium shared by all views", true, true},
       // The medium with the depth donors' priors (the source's ray-cast depth and COLMAP's
       // sparse depth): the transmission is read at the rendered depth, so a right depth is
       // what ties each pixel's optical depth to the 3D field.

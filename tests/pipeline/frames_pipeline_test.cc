@@ -54,7 +54,8 @@ class FramesPipelineTest : public ::testing::Test {
   // ~15 still stopped at 3 of 8; sfm's default --SfM.trials 3 matches and maps again then.
   static std::string Pipeline(const std::string& input, const fs::path& ws) {
     return test::SmokegsBinary() + " pipeline " + input + " --workspace_path " + ws.string() +
-           " --Pipeline.iterations 120 --Pipeline.donor_iterations 40 --Pipeline.donors ensemble_spatial"
+           " --Pipeline.iterations 120 --Pipeline.donor_iterations 40 --Pipeline.deveil_iterations 40"
+           " --Pipeline.donors ensemble_spatial"
            " --Pipeline.quiet 1 --Train.eval_every 0 --SfM.num_threads 2 --Dehaze.linearize 1 --Dehaze.gamma 0.5";
   }
   static TempDir* dir_;

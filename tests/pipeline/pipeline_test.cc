@@ -178,6 +178,7 @@ TEST(Pipeline, FramesAreDehazedAgainWithTheSfmModel) {
   PipelineOptions o;
   o.image_path = (dir / "frames").string();
   o.workspace_path = (dir / "ws").string();
+  o.pseudo_clean = "dcp";  // the models train on the DCP frames themselves
   const std::string ws = o.workspace_path;
 
   std::vector<Stage> stages = BuildPipelineStages(o);
@@ -330,8 +331,9 @@ TEST(PipelineCli, TinySceneEndToEndAndRerunSkips) {
             0);
   const std::string cmd = bin + " pipeline --scene_path " + (dir / "scene/SmokeRoom").string() + " --workspace_path " +
                           (dir / "ws").string() +
-                          " --Pipeline.iterations 150 --Pipeline.donor_iterations 60 --Pipeline.donors "
-                          "ensemble_spatial,depth_ensemble --Pipeline.baselines vanilla --Pipeline.quiet 1 "
+                          " --Pipeline.iterations 150 --Pipeline.donor_iterations 60 --Pipeline.pseudo_clean dcp "
+                          "--Pipeline.donors ensemble_spatial,depth_ensemble --Pipeline.baselines vanilla "
+                          "--Pipeline.quiet 1 "
                           "--Train.eval_every 0";
   std::string out;
   ASSERT_EQ(test::RunCommand(cmd, &out), 0) << out;

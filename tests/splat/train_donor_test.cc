@@ -124,8 +124,7 @@ TEST(SmokeComposite, OneBranchTableDrivesTheTraits) {
   const std::vector<std::string> donors = DonorBranchNames();
   EXPECT_EQ(donors, (std::vector<std::string>{"ensemble_spatial", "depth_prior", "dual_depth", "depth_ensemble",
                                               "medium", "medium_depth"}));
-  EXPECT_EQ(DefaultDonorBranchNames(),
-            (std::vector<std::string>{"ensemble_spatial", "depth_prior", "dual_depth", "depth_ensemble"}));
+  EXPECT_EQ(DefaultDonorBranchNames(), (std::vector<std::string>{"medium"}));
   std::set<std::string> names;
   for (const TrainBranchTraits& t : TrainBranches()) {
     EXPECT_TRUE(names.insert(t.name).second) << t.name;  // unique
@@ -136,7 +135,7 @@ TEST(SmokeComposite, OneBranchTableDrivesTheTraits) {
     EXPECT_EQ(UsesMedium(t.branch), t.medium);
     EXPECT_TRUE(!t.medium || t.smoke_aware) << t.name;
     EXPECT_FALSE(std::string(t.summary).empty());
-    if (t.sparse_depth) EXPECT_TRUE(t.depth_prior) << t.name;  // dual_depth adds to the ray-cast prior
+    EXPECT_TRUE(!t.sparse_depth || t.depth_prior) << t.name;  // dual_depth adds to the ray-cast prior
   }
   EXPECT_EQ(TrainBranches().front().branch, TrainBranch::kSource);
   EXPECT_FALSE(IsSmokeAware(TrainBranch::kSource));

@@ -47,9 +47,10 @@ struct PipelineOptions {
   RefineMode refine = RefineMode::kAuto;
   std::vector<std::string> donors = splat::DefaultDonorBranchNames();  // the branch table's default donors
   std::string source = "source";  // the source model's branch: source (the method) or medium
-  // The models' clean targets: dcp (the dark channel prior's frames, the method) or medium
-  // (the smoky frames de-veiled with a medium fitted to them, splat/medium_deveil.h).
-  std::string pseudo_clean = "dcp";
+  // The models' clean targets: medium (the smoky frames de-veiled with a medium fitted to
+  // them, splat/medium_deveil.h; the default) or dcp (the dark channel prior's frames, the
+  // method's).
+  std::string pseudo_clean = "medium";
   std::vector<std::string> baselines;  // vanilla (+ oracle when clean frames exist), oracle
   int iterations = 5000;               // source model and baselines (the method's 5,000)
   int donor_iterations = 1000;         // each donor (the authors' donor recipe)

@@ -37,15 +37,15 @@ enum class TrainBranch {
 struct TrainBranchTraits {
   TrainBranch branch;
   const char* name;
-  bool smoke_aware;           // trains on the smoky frames through a learned smoke composite
-  bool spatial_grid;          // per-view transmission grid
-  bool depth_prior;           // L1 to the ray-cast depth prior (the pipeline's priors stage)
-  bool sparse_depth;          // L1 to sparse COLMAP depth
-  bool ensemble_prior;        // clean prior: geometric mean of DCP variants (patch 7 / 15 / 31)
-  uint64_t default_seed;      // a second seed keeps dual_depth from repeating depth_prior
-  const char* summary;        // for help texts and the report
-  bool medium = false;        // the smoke composite is the 3D medium's (medium.h)
-  bool default_donor = true;  // in the pipeline's default donor list
+  bool smoke_aware;            // trains on the smoky frames through a learned smoke composite
+  bool spatial_grid;           // per-view transmission grid
+  bool depth_prior;            // L1 to the ray-cast depth prior (the pipeline's priors stage)
+  bool sparse_depth;           // L1 to sparse COLMAP depth
+  bool ensemble_prior;         // clean prior: geometric mean of DCP variants (patch 7 / 15 / 31)
+  uint64_t default_seed;       // a second seed keeps dual_depth from repeating depth_prior
+  const char* summary;         // for help texts and the report
+  bool medium = false;         // the smoke composite is the 3D medium's (medium.h)
+  bool default_donor = false;  // in the pipeline's default donor list
 };
 const std::vector<TrainBranchTraits>& TrainBranches();  // source first, then the donors
 const TrainBranchTraits& Traits(TrainBranch branch);

@@ -65,9 +65,10 @@ int RunPipelineCommand(int argc, char** argv) {
                      "source model: source (clean-only 3DGS on the pseudo-clean frames, the method) or medium "
                      "(one 3D smoke medium fitted on the smoky frames; its clean render is the source)");
   options.AddDefault("Pipeline.pseudo_clean", &o.pseudo_clean,
-                     "the models' clean targets: dcp (the dark channel prior's frames, the method) or medium (the "
-                     "smoky frames de-veiled with a 3D smoke medium fitted to them for --Pipeline.deveil_iterations "
-                     "steps, the DCP frames its prior)");
+                     "the models' clean targets: medium (the smoky frames de-veiled with a 3D smoke medium fitted "
+                     "to them for --Pipeline.deveil_iterations steps, the DCP frames its prior) or dcp (the dark "
+                     "channel prior's frames, the method's; its donors: --Pipeline.donors "
+                     "ensemble_spatial,depth_prior,dual_depth,depth_ensemble)");
   options.AddDefault("Pipeline.baselines", &baselines,
                      "vanilla (plain 3DGS on the smoky frames, + the clean oracle when val/ exists), oracle");
   options.AddDefault("Pipeline.iterations", &o.iterations, "source model and baselines (--Train.iterations overrides)");
