@@ -521,6 +521,10 @@ class StagePlan {
     Args deveil{"deveil", "--model_path", Path("deveil/model"), "--output_path", Path("deveil/frames")};
     Append(deveil, SceneArgs(true));
     Append(deveil, Section(o_, "Deveil"));
+    // The renders must see the background the medium was trained against.
+    if (HasPassThrough(o_, "--Train.background") && !HasPassThrough(o_, "--Deveil.background")) {
+      Append(deveil, {"--Deveil.background", PassThroughValue(o_, "--Train.background", "white")});
+    }
     std::vector<std::string> deps = SourceDeps();
     if (std::find(deps.begin(), deps.end(), "dehaze") == deps.end()) deps.push_back("dehaze");
     stages_.push_back({.name = "deveil",

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <iterator>
 
 #include <tbb/parallel_for.h>
 #include <nlohmann/json.hpp>
@@ -83,7 +84,7 @@ std::vector<DeveilFrameRecord> DeveilFrames(const fs::path& model_dir, const std
   const MediumFile medium = ReadMediumFile(medium_path);
   const MediumOptions medium_options = MediumCompositeOptions(model_dir);
   RenderOptions render_options;
-  render_options.background[0] = render_options.background[1] = render_options.background[2] = 1.f;  // as trained
+  std::copy(std::begin(options.background), std::end(options.background), std::begin(render_options.background));
   EnsureDirectory(output_dir);
   MediumWorkspace ws;
   RasterContext ctx;

@@ -253,6 +253,13 @@ TEST(Pipeline, PseudoCleanMediumDeveilsTheFramesBeforeTheSource) {
     EXPECT_EQ(prior.substr(0, (ws + "/deveil/frames").size()), ws + "/deveil/frames") << donor;
   }
 
+  // A model trained against another background is rendered against it when de-veiling.
+  o.pass_through["Train"] = {"--Train.background", "black"};
+  const std::vector<std::string> on_black = StageNamed(BuildPipelineStages(o), "deveil").commands[1];
+  ASSERT_NE(std::find(on_black.begin(), on_black.end(), "--Deveil.background"), on_black.end());
+  EXPECT_EQ(*(std::find(on_black.begin(), on_black.end(), "--Deveil.background") + 1), "black");
+  o.pass_through.erase("Train");
+
   // The method's plan has no deveil stage; an unknown value is refused.
   o.pseudo_clean = "dcp";
   EXPECT_THROW(StageNamed(BuildPipelineStages(o), "deveil"), Error);

@@ -43,7 +43,8 @@ struct DeveilOptions {
   // T below this is raised to it: where almost nothing of the surface gets through, 1 / T
   // would amplify the frame's noise without bound.
   float transmission_floor = 0.1f;
-  void Check() const;  // throws smokegs::Error naming the option
+  float background[3] = {1.f, 1.f, 1.f};  // the renders' background: the model's training one
+  void Check() const;                     // throws smokegs::Error naming the option
 };
 
 // J of one frame (formula above), clamped to [0, 1]. Throws Error when the sizes differ.

@@ -15,7 +15,7 @@ namespace smokegs {
 namespace {
 
 int RunDeveil(int argc, char** argv) {
-  std::string model_path, scene_path, image_path, input_path, output_path;
+  std::string model_path, scene_path, image_path, input_path, output_path, background = "white";
   splat::DeveilOptions o;
   OptionManager options("deveil",
                         "De-veil the smoky training frames with the medium of a --Train.branch medium model: J = (I - "
@@ -28,7 +28,9 @@ int RunDeveil(int argc, char** argv) {
   options.AddRequired("output_path", &output_path, "output folder");
   options.AddDefault("Deveil.transmission_floor", &o.transmission_floor,
                      "T below this is raised to it (1 / T would amplify the noise without bound)");
+  options.AddDefault("Deveil.background", &background, "white, black or r,g,b (the model's --Train.background)");
   if (HandleHelp(options, argc, argv)) return 0;
+  ParseColorOption("Deveil.background", background, o.background);
   o.Check();
 
   const Scene scene = LoadSceneFromOptions(scene_path, image_path, input_path);
