@@ -433,6 +433,7 @@ class StagePlan {
     Stage st{.name = "dehaze_ensemble",
              .depends_on = {"dehaze"},
              .summary = "DCP variants (patch 7 and 31) for the depth_ensemble clean prior"};
+    ensemble_clean_ = targets_;  // the models' clean targets, then the DCP variants
     for (int patch : {7, 31}) {
       const std::string out = Path("dehaze_ensemble/p" + std::to_string(patch));
       Args a{"dehaze", "--image_path", facts_.train_images.string(), "--output_path", out};
@@ -532,7 +533,6 @@ class StagePlan {
                        .depends_on = deps,
                        .summary = "the smoky frames de-veiled with a 3D smoke medium fitted to them"});
     targets_ = Path("deveil/frames");
-    ensemble_clean_ = targets_;
     deveil_stage_ = true;
   }
 
@@ -802,10 +802,10 @@ class StagePlan {
   const std::string sfm_images_ = dehaze_after_sfm_ ? Path("sfm_input/frames") : pseudo_clean_;
   std::string targets_ = pseudo_clean_;  // the models' clean targets (deveil/frames after AddDeveil)
   bool deveil_stage_ = false;
-  std::string ensemble_clean_ = pseudo_clean_;  // the clean prior of the depth_ensemble donor
-  fs::path cameras_;                            // the cameras in use (given, SfM-aligned, refined)
-  std::string pose_stage_ = "dehaze";           // the stage that produced the poses
-  std::string cameras_stage_ = "dehaze";        // ... and the cameras in use
+  std::string ensemble_clean_;            // the clean prior of the depth_ensemble donor
+  fs::path cameras_;                      // the cameras in use (given, SfM-aligned, refined)
+  std::string pose_stage_ = "dehaze";     // the stage that produced the poses
+  std::string cameras_stage_ = "dehaze";  // ... and the cameras in use
   std::vector<fs::path> donor_renders_;
   std::vector<std::string> donor_stages_, baselines_;
   std::vector<Stage> stages_;

@@ -167,17 +167,23 @@ std::string ArgOf(const Stage& stage, const std::string& key) {
   return it == c.end() || it + 1 == c.end() ? "" : *(it + 1);
 }
 
-// Frames without cameras: SfM runs on a first DCP pass (an airlight per frame), and the
-// models' pseudo-clean frames are made after it with the SfM model (haze lines), unless
-// the user's --Dehaze options already settle the airlight.
-TEST(Pipeline, FramesAreDehazedAgainWithTheSfmModel) {
-  TempDir dir;
+// Three small frames in DIR/frames and no cameras, the workspace DIR/ws.
+PipelineOptions FramesOnlyOptions(const TempDir& dir) {
   const RgbImage frame(8, 6, 0.5f);
   fs::create_directories(dir / "frames");
   for (int k = 0; k < 3; ++k) WritePng(dir / "frames" / ("f" + std::to_string(k) + ".png"), frame);
   PipelineOptions o;
   o.image_path = (dir / "frames").string();
   o.workspace_path = (dir / "ws").string();
+  return o;
+}
+
+// Frames without cameras: SfM runs on a first DCP pass (an airlight per frame), and the
+// models' pseudo-clean frames are made after it with the SfM model (haze lines), unless
+// the user's --Dehaze options already settle the airlight.
+TEST(Pipeline, FramesAreDehazedAgainWithTheSfmModel) {
+  TempDir dir;
+  PipelineOptions o = FramesOnlyOptions(dir);
   o.pseudo_clean = "dcp";  // the models train on the DCP frames themselves
   const std::string ws = o.workspace_path;
 
@@ -219,12 +225,7 @@ TEST(Pipeline, FramesAreDehazedAgainWithTheSfmModel) {
 // de-veiled frames where they took the DCP's.
 TEST(Pipeline, PseudoCleanMediumDeveilsTheFramesBeforeTheSource) {
   TempDir dir;
-  const RgbImage frame(8, 6, 0.5f);
-  fs::create_directories(dir / "frames");
-  for (int k = 0; k < 3; ++k) WritePng(dir / "frames" / ("f" + std::to_string(k) + ".png"), frame);
-  PipelineOptions o;
-  o.image_path = (dir / "frames").string();
-  o.workspace_path = (dir / "ws").string();
+  PipelineOptions o = FramesOnlyOptions(dir);
   o.pseudo_clean = "medium";
   o.deveil_iterations = 700;
   o.Check();

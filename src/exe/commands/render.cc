@@ -73,13 +73,13 @@ int RunRender(int argc, char** argv) {
       WriteFloatTiff(layout::TransmissionFile(out, stem), with_medium.transmission);
     } else {
       splat::RenderModel(model, splat::Camera::FromView(v), ro, ctx);
+      with_medium.clean = RgbImage(v.camera.width, v.camera.height);
+      with_medium.clean.data = ctx.rgb;
+      with_medium.depth = FloatImage(v.camera.width, v.camera.height);
+      with_medium.depth.data = ctx.depth;
     }
-    RgbImage rgb(v.camera.width, v.camera.height);
-    rgb.data = ctx.rgb;
-    FloatImage depth(v.camera.width, v.camera.height);
-    depth.data = ctx.depth;
-    WritePng(layout::RgbFile(out, stem), rgb);
-    WriteFloatTiff(layout::DepthFile(out, stem), depth);
+    WritePng(layout::RgbFile(out, stem), with_medium.clean);
+    WriteFloatTiff(layout::DepthFile(out, stem), with_medium.depth);
     std::fprintf(stderr, "render [%zu/%zu] %s  %dx%d  %.2f s\n", k + 1, views.size(), v.name.c_str(), v.camera.width,
                  v.camera.height, std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
   }
