@@ -190,6 +190,9 @@ void PipelineOptions::Check() const {
   if (pseudo_clean != "dcp" && pseudo_clean != "medium") {
     throw Error("--Pipeline.pseudo_clean must be dcp (the method) or medium, not " + pseudo_clean);
   }
+  if (medium_donor != "deveil" && medium_donor != "train") {
+    throw Error("--Pipeline.medium_donor must be deveil (the deveil stage's medium) or train, not " + medium_donor);
+  }
   const std::vector<std::string> known = splat::DonorBranchNames();
   for (const std::string& d : donors) {
     if (std::find(known.begin(), known.end(), d) == known.end()) {
@@ -585,6 +588,7 @@ class StagePlan {
 
   // 6. A donor: a smoke-aware branch on the raw smoky frames.
   void AddDonor(const std::string& branch) {
+    if (branch == "medium" && deveil_stage_ && o_.medium_donor == "deveil") return AddDeveilDonor();
     const splat::TrainBranchTraits& traits = DonorTraits(branch);
     Args a = SceneArgs(true);
     Append(a,
@@ -599,8 +603,32 @@ class StagePlan {
     if (traits.medium) Append(a, Section(o_, "Medium"));
     AddTrainAndRender("donors/" + branch, a, o_.donor_iterations, deps, "donor " + branch + " (smoke-aware)",
                       kDonorOwnedTrainOptions);
+    AddDonorOutputs(branch, ws_ / "donors" / branch / "model");
+  }
+
+  // 6'. (--Pipeline.medium_donor deveil) The medium donor is the deveil stage's medium: its
+  // clean render at the test cameras, no second medium trained (as good, measured: README).
+  void AddDeveilDonor() {
+    const std::string name = "donors/medium";
+    Args render{"render",
+                "--model_path",
+                Path("deveil/model"),
+                "--input_path",
+                facts_.test_cameras,
+                "--output_path",
+                Path(name + "/" + layout::kRender)};
+    Append(render, Section(o_, "Render"));
+    stages_.push_back({.name = name,
+                       .commands = {render},
+                       .depends_on = {"deveil"},
+                       .summary = "donor medium: the deveil stage's medium, rendered"});
+    AddDonorOutputs("medium", ws_ / "deveil" / "model");
+  }
+
+  void AddDonorOutputs(const std::string& branch, const fs::path& model) {
     donor_renders_.push_back(layout::RenderRgbDir(ws_ / "donors" / branch));
     donor_stages_.push_back("donors/" + branch);
+    donor_models_[branch] = model;
   }
 
   void AddDonorPool() {
@@ -623,12 +651,12 @@ class StagePlan {
     std::vector<HoldoutDonor> donors;
     for (const std::string& b : o_.donors) {
       const fs::path renders = ws_ / "holdout" / "renders" / b;
-      Args render{"render",       "--model_path",   Path("donors/" + b + "/model"),
+      Args render{"render",       "--model_path",   donor_models_.at(b).string(),
                   "--input_path", cameras.string(), "--Render.split",
                   split,          "--output_path",  renders.string()};
       Append(render, Section(o_, "Render", {"--Render.split", "--Render.images"}));
       st.commands.push_back(render);
-      donors.push_back({b, ws_ / "donors" / b / "model", renders});
+      donors.push_back({b, donor_models_.at(b), renders});
     }
     st.in_process = [donors, cameras, split, smoky = facts_.train_images](const fs::path& dir) {
       EvaluateHoldout(donors, cameras, split, smoky, dir);
@@ -802,10 +830,11 @@ class StagePlan {
   const std::string sfm_images_ = dehaze_after_sfm_ ? Path("sfm_input/frames") : pseudo_clean_;
   std::string targets_ = pseudo_clean_;  // the models' clean targets (deveil/frames after AddDeveil)
   bool deveil_stage_ = false;
-  std::string ensemble_clean_;            // the clean prior of the depth_ensemble donor
-  fs::path cameras_;                      // the cameras in use (given, SfM-aligned, refined)
-  std::string pose_stage_ = "dehaze";     // the stage that produced the poses
-  std::string cameras_stage_ = "dehaze";  // ... and the cameras in use
+  std::map<std::string, fs::path> donor_models_;  // donor branch -> its model folder
+  std::string ensemble_clean_;                    // the clean prior of the depth_ensemble donor
+  fs::path cameras_;                              // the cameras in use (given, SfM-aligned, refined)
+  std::string pose_stage_ = "dehaze";             // the stage that produced the poses
+  std::string cameras_stage_ = "dehaze";          // ... and the cameras in use
   std::vector<fs::path> donor_renders_;
   std::vector<std::string> donor_stages_, baselines_;
   std::vector<Stage> stages_;

@@ -249,10 +249,29 @@ TEST(Pipeline, PseudoCleanMediumDeveilsTheFramesBeforeTheSource) {
   EXPECT_NE(std::find(source.depends_on.begin(), source.depends_on.end(), "deveil"), source.depends_on.end());
   EXPECT_EQ(ArgOf(StageNamed(stages, "refine"), "--image_path"), ws + "/deveil/frames");
   EXPECT_EQ(ArgOf(StageNamed(stages, "sfm"), "--image_path"), ws + "/sfm_input/frames");  // SfM keeps the DCP's
+  // The medium donor is the deveil stage's medium, rendered; no second medium is trained.
+  const Stage& medium = StageNamed(stages, "donors/medium");
+  ASSERT_EQ(medium.commands.size(), 1u);
+  EXPECT_EQ(medium.commands[0].at(0), "render");
+  EXPECT_EQ(ArgOf(medium, "--model_path"), ws + "/deveil/model");
+  EXPECT_EQ(medium.depends_on, std::vector<std::string>{"deveil"});
+  EXPECT_EQ(ArgOf(StageNamed(stages, "final"), "--reference_paths"), ws + "/donors/medium/render/rgb");
+  // Held-out frames are scored with the model that rendered the donor.
+  o.holdout_every = 4;
+  EXPECT_EQ(ArgOf(StageNamed(BuildPipelineStages(o), "holdout"), "--model_path"), ws + "/deveil/model");
+  o.holdout_every = 0;
+  // Trained again, and every other donor, a donor learns from the de-veiled frames.
+  o.medium_donor = "train";
+  o.donors = {"medium", "ensemble_spatial", "depth_ensemble"};
+  const std::vector<Stage> trained = BuildPipelineStages(o);
   for (const std::string& donor : o.donors) {
-    const std::string prior = ArgOf(StageNamed(stages, "donors/" + donor), "--Train.pseudo_clean_path");
+    const std::string prior = ArgOf(StageNamed(trained, "donors/" + donor), "--Train.pseudo_clean_path");
     EXPECT_EQ(prior.substr(0, (ws + "/deveil/frames").size()), ws + "/deveil/frames") << donor;
   }
+  EXPECT_EQ(ArgOf(StageNamed(trained, "donors/medium"), "--output_path"), ws + "/donors/medium/model");
+  o.medium_donor = "both";
+  EXPECT_THROW(o.Check(), Error);
+  o.medium_donor = "deveil";
 
   // A model trained against another background is rendered against it when de-veiling.
   o.pass_through["Train"] = {"--Train.background", "black"};
@@ -265,6 +284,7 @@ TEST(Pipeline, PseudoCleanMediumDeveilsTheFramesBeforeTheSource) {
   o.pseudo_clean = "dcp";
   EXPECT_THROW(StageNamed(BuildPipelineStages(o), "deveil"), Error);
   EXPECT_EQ(ArgOf(StageNamed(BuildPipelineStages(o), "source"), "--image_path"), ws + "/dehaze/frames");
+  EXPECT_EQ(ArgOf(StageNamed(BuildPipelineStages(o), "donors/medium"), "--Train.branch"), "medium");  // trained
   o.pseudo_clean = "haze_lines";
   EXPECT_THROW(o.Check(), Error);
 }
@@ -419,7 +439,9 @@ TEST(PipelineCli, MediumAsSourceAndDonorWithHoldout) {
                           "--Train.eval_every 0 --Medium.grid_size 12";
   std::string out;
   ASSERT_EQ(test::RunCommand(cmd, &out), 0) << out;
-  for (const char* model : {"source/model", "donors/medium/model"}) {
+  // The medium donor is the deveil stage's model (--Pipeline.medium_donor deveil): not trained again.
+  EXPECT_FALSE(fs::exists(dir / "ws/donors/medium/model"));
+  for (const char* model : {"source/model", "deveil/model"}) {
     const auto options = nlohmann::json::parse(ReadFileToString(dir / "ws" / model / "options.json"));
     EXPECT_EQ(options["branch"], "medium") << model;
     EXPECT_EQ(options["medium"]["grid_size"], 12) << model;  // --Medium.* reached the trainer

@@ -51,6 +51,10 @@ struct PipelineOptions {
   // them, splat/medium_deveil.h; the default) or dcp (the dark channel prior's frames, the
   // method's).
   std::string pseudo_clean = "medium";
+  // With pseudo_clean medium, the medium donor: deveil (the deveil stage's medium, rendered at
+  // the test cameras; no second medium trained) or train (a medium trained again, on the
+  // de-veiled frames, for --Pipeline.donor_iterations steps).
+  std::string medium_donor = "deveil";
   std::vector<std::string> baselines;  // vanilla (+ oracle when clean frames exist), oracle
   int iterations = 5000;               // source model and baselines (the method's 5,000)
   int donor_iterations = 1000;         // each donor (the authors' donor recipe)

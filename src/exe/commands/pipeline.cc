@@ -69,6 +69,10 @@ int RunPipelineCommand(int argc, char** argv) {
                      "to them for --Pipeline.deveil_iterations steps, the DCP frames its prior) or dcp (the dark "
                      "channel prior's frames, the method's; its donors: --Pipeline.donors "
                      "ensemble_spatial,depth_prior,dual_depth,depth_ensemble)");
+  options.AddDefault("Pipeline.medium_donor", &o.medium_donor,
+                     "with --Pipeline.pseudo_clean medium, the medium donor: deveil (the deveil stage's medium, "
+                     "rendered; no second medium trained) or train (a new medium on the de-veiled frames, "
+                     "--Pipeline.donor_iterations steps)");
   options.AddDefault("Pipeline.baselines", &baselines,
                      "vanilla (plain 3DGS on the smoky frames, + the clean oracle when val/ exists), oracle");
   options.AddDefault("Pipeline.iterations", &o.iterations, "source model and baselines (--Train.iterations overrides)");
