@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# The whole method on one synthetic scene at the method's defaults (5,000 source steps,
-# four 1,000-step donors, no baselines): synthesizes the scene once (reused), runs
+# The whole pipeline on one synthetic scene at its defaults (5,000 source steps, the
+# 1,000-step deveil medium, no baselines): synthesizes the scene once (reused), runs
 # `smokegs pipeline` in a fresh workspace, prints every stage's seconds and peak RSS, and
 # ends with one machine-readable line:
 #   RESULT pipeline_s=<s> final_psnr=<dB> final_ssim=<x>
