@@ -493,16 +493,24 @@ class StagePlan {
                          const std::vector<std::string>& deps, const std::string& summary,
                          const std::set<std::string>& drop_train = {}, const std::vector<fs::path>& stage_inputs = {}) {
     const Args train = TrainArgs(name, train_args, iterations, drop_train);
+    stages_.push_back({.name = name,
+                       .commands = {train, TestRenderArgs(Path(name + "/model"), name)},
+                       .depends_on = deps,
+                       .inputs = stage_inputs,
+                       .summary = summary});
+  }
+
+  // A model's render of the test cameras into WS/<name>/render.
+  Args TestRenderArgs(const std::string& model, const std::string& name) const {
     Args render{"render",
                 "--model_path",
-                Path(name + "/model"),
+                model,
                 "--input_path",
                 facts_.test_cameras,
                 "--output_path",
                 Path(name + "/" + layout::kRender)};
     Append(render, Section(o_, "Render"));
-    stages_.push_back(
-        {.name = name, .commands = {train, render}, .depends_on = deps, .inputs = stage_inputs, .summary = summary});
+    return render;
   }
 
   // The poses, and the pseudo-clean frames where they are made after the poses.
@@ -610,16 +618,8 @@ class StagePlan {
   // clean render at the test cameras, no second medium trained (as good, measured: README).
   void AddDeveilDonor() {
     const std::string name = "donors/medium";
-    Args render{"render",
-                "--model_path",
-                Path("deveil/model"),
-                "--input_path",
-                facts_.test_cameras,
-                "--output_path",
-                Path(name + "/" + layout::kRender)};
-    Append(render, Section(o_, "Render"));
     stages_.push_back({.name = name,
-                       .commands = {render},
+                       .commands = {TestRenderArgs(Path("deveil/model"), name)},
                        .depends_on = {"deveil"},
                        .summary = "donor medium: the deveil stage's medium, rendered"});
     AddDonorOutputs("medium", ws_ / "deveil" / "model");
