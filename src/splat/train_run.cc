@@ -100,36 +100,6 @@ nlohmann::json CamerasJson(const std::vector<View>& views) {
   return out;
 }
 
-// Whether the run settled: the mean logged loss and the Gaussian count over the last
-// tenth of the steps against the tenth before (from train_log.jsonl, so a resumed run
-// reports the whole run).
-nlohmann::json SettlingSummary(const std::filesystem::path& log_path, int iterations) {
-  const int tenth = std::max(1, iterations / 10);
-  double sum[2] = {0, 0};
-  int count[2] = {0, 0};
-  int64_t gaussians[2] = {0, 0};
-  std::istringstream log(ReadFileToString(log_path));
-  std::string line;
-  while (std::getline(log, line)) {
-    const auto j = nlohmann::json::parse(line, nullptr, false);
-    if (j.is_discarded() || !j.contains("step") || !j.contains("loss")) continue;
-    const int step = j["step"].get<int>();
-    const int window = step > iterations - tenth ? 1 : step > iterations - 2 * tenth ? 0 : -1;
-    if (window < 0) continue;
-    sum[window] += j["loss"].get<double>();
-    ++count[window];
-    gaussians[window] = j.value("num_gaussians", int64_t(0));
-  }
-  if (count[0] == 0 || count[1] == 0) return nullptr;
-  const double before = sum[0] / count[0], last = sum[1] / count[1];
-  return {{"steps", {iterations - 2 * tenth + 1, iterations}},
-          {"loss_previous_tenth", before},
-          {"loss_last_tenth", last},
-          {"loss_change", last / before - 1},
-          {"gaussians_previous_tenth", gaussians[0]},
-          {"gaussians_last_tenth", gaussians[1]}};
-}
-
 // Training and test views: the scene's test views plus the held-out training views.
 struct ViewSplit {
   std::vector<View> train, test;
@@ -294,17 +264,6 @@ std::vector<TrainView> LoadTrainViews(const std::vector<View>& train, const Trai
   return views;
 }
 
-std::string SettlingNote(const nlohmann::json& settling) {
-  char line[256];
-  std::snprintf(line, sizeof line,
-                "train: settling: mean loss %.5f over the last tenth of the steps vs %.5f the tenth before "
-                "(%+.1f %%); %lld Gaussians (were %lld)",
-                settling["loss_last_tenth"].get<double>(), settling["loss_previous_tenth"].get<double>(),
-                100 * settling["loss_change"].get<double>(), settling["gaussians_last_tenth"].get<long long>(),
-                settling["gaussians_previous_tenth"].get<long long>());
-  return line;
-}
-
 nlohmann::json RunSummary(const TrainRunOptions& r, const Trainer& trainer, const ViewSplit& split, float extent,
                           size_t initial_gaussians, double test_psnr) {
   const TrainOptions& o = r.train;
@@ -374,6 +333,55 @@ nlohmann::json RunSummary(const TrainRunOptions& r, const Trainer& trainer, cons
 }
 
 }  // namespace
+
+nlohmann::json SettlingSummary(const std::filesystem::path& log_path, int iterations) {
+  const int tenth = std::max(1, iterations / 10);
+  double sum[2] = {0, 0};
+  int count[2] = {0, 0};
+  int64_t gaussians[2] = {0, 0};
+  int downscale[2] = {1, 1};
+  std::istringstream log(ReadFileToString(log_path));
+  std::string line;
+  while (std::getline(log, line)) {
+    const auto j = nlohmann::json::parse(line, nullptr, false);
+    if (j.is_discarded() || !j.contains("step") || !j.contains("loss")) continue;
+    const int step = j["step"].get<int>();
+    const int window = step > iterations - tenth ? 1 : step > iterations - 2 * tenth ? 0 : -1;
+    if (window < 0) continue;
+    sum[window] += j["loss"].get<double>();
+    ++count[window];
+    gaussians[window] = j.value("num_gaussians", int64_t(0));
+    downscale[window] = std::max(downscale[window], j.value("downscale", 1));  // the coarsest in the window
+  }
+  if (count[0] == 0 || count[1] == 0) return nullptr;
+  const double before = sum[0] / count[0], last = sum[1] / count[1];
+  return {{"steps", {iterations - 2 * tenth + 1, iterations}},
+          {"loss_previous_tenth", before},
+          {"loss_last_tenth", last},
+          {"loss_change", last / before - 1},
+          {"gaussians_previous_tenth", gaussians[0]},
+          {"gaussians_last_tenth", gaussians[1]},
+          {"downscale_previous_tenth", downscale[0]},
+          {"downscale_last_tenth", downscale[1]}};
+}
+
+std::string SettlingNote(const nlohmann::json& settling) {
+  char line[384];
+  const int coarse = settling.value("downscale_previous_tenth", 1), fine = settling.value("downscale_last_tenth", 1);
+  char resolution[128] = "";
+  if (coarse != fine) {
+    std::snprintf(resolution, sizeof resolution,
+                  "; the tenth before trained at 1/%d size, the last at 1/%d, so the losses are not comparable", coarse,
+                  fine);
+  }
+  std::snprintf(line, sizeof line,
+                "train: settling: mean loss %.5f over the last tenth of the steps vs %.5f the tenth before "
+                "(%+.1f %%); %lld Gaussians (were %lld)%s",
+                settling["loss_last_tenth"].get<double>(), settling["loss_previous_tenth"].get<double>(),
+                100 * settling["loss_change"].get<double>(), settling["gaussians_last_tenth"].get<long long>(),
+                settling["gaussians_previous_tenth"].get<long long>(), resolution);
+  return line;
+}
 
 void TrainRunOptions::Check() const {
   const std::string branch = TrainBranchName(train.branch);

@@ -8,6 +8,7 @@
 
 #include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"
+#include "smokegs/splat/train_run.h"
 #include "smokegs/splat/train_schedule.h"
 #include "smokegs/splat/train_trainer.h"
 #include "test_util.h"
@@ -118,6 +119,48 @@ TEST(TrainSchedule, DescriptionNamesEveryPart) {
   EXPECT_NE(text.find("densify 100..250 every 50"), std::string::npos) << text;
   EXPECT_NE(text.find("no opacity reset"), std::string::npos) << text;
   EXPECT_NE(text.find("SH +1 every 50"), std::string::npos) << text;
+}
+
+// A train_log.jsonl of steps 1..100: loss `before` at 1/`coarse` size up to step 90, then
+// `last` at full size.
+std::string SettlingLog(double before, double last, int coarse) {
+  std::string log;
+  for (int step = 1; step <= 100; ++step) {
+    const bool last_tenth = step > 90;
+    log += nlohmann::json{{"step", step},
+                          {"loss", last_tenth ? last : before},
+                          {"num_gaussians", last_tenth ? 120 : 100},
+                          {"downscale", last_tenth ? 1 : coarse}}
+               .dump() +
+           "\n";
+  }
+  return log;
+}
+
+TEST(TrainSchedule, SettlingComparesTheLastTenthAndSaysWhenTheResolutionDiffers) {
+  test::TempDir dir;
+  const fs::path log = dir / "train_log.jsonl";
+  // Coarse to fine: the loss doubles because the target got finer, and the note says so.
+  WriteFileAtomic(log, SettlingLog(0.02, 0.04, 2));
+  const nlohmann::json coarse = SettlingSummary(log, 100);
+  ASSERT_FALSE(coarse.is_null());
+  EXPECT_NEAR(coarse["loss_change"].get<double>(), 1.0, 1e-9);
+  EXPECT_EQ(coarse["gaussians_previous_tenth"].get<int>(), 100);
+  EXPECT_EQ(coarse["gaussians_last_tenth"].get<int>(), 120);
+  EXPECT_EQ(coarse["downscale_previous_tenth"].get<int>(), 2);
+  EXPECT_EQ(coarse["downscale_last_tenth"].get<int>(), 1);
+  const std::string coarse_note = SettlingNote(coarse);
+  EXPECT_NE(coarse_note.find("(+100.0 %)"), std::string::npos) << coarse_note;
+  EXPECT_NE(coarse_note.find("the tenth before trained at 1/2 size"), std::string::npos) << coarse_note;
+  // One resolution throughout: a plain comparison, no caveat.
+  WriteFileAtomic(log, SettlingLog(0.04, 0.03, 1));
+  const nlohmann::json same = SettlingSummary(log, 100);
+  EXPECT_NEAR(same["loss_change"].get<double>(), -0.25, 1e-9);
+  const std::string same_note = SettlingNote(same);
+  EXPECT_NE(same_note.find("(-25.0 %)"), std::string::npos) << same_note;
+  EXPECT_EQ(same_note.find("not comparable"), std::string::npos) << same_note;
+  // A log that stops before the last tenth: nothing to say.
+  EXPECT_TRUE(SettlingSummary(log, 1000).is_null());
 }
 
 TEST(TrainScheduleCli, HelpShowsTheDerivedValuesAndOptionsJsonRecordsThem) {

@@ -13,6 +13,8 @@
 #include <string>
 #include <vector>
 
+#include <nlohmann/json.hpp>
+
 #include "smokegs/splat/train_trainer.h"
 
 namespace smokegs::splat {
@@ -76,5 +78,13 @@ TrainRunResult RunTraining(const TrainRunOptions& options, const TrainProgress& 
 // model written before they were recorded), so that `render` re-smokes it the same way.
 // Throws Error naming the file when options.json is unreadable.
 MediumOptions MediumCompositeOptions(const std::filesystem::path& model_dir);
+
+// Whether a run settled, from its train_log.jsonl: the mean logged loss, the Gaussian count
+// and the training resolution ("downscale") over the last tenth of the steps against the
+// tenth before; null when the log has no step in one of them. With the coarse-to-fine
+// schedule the last tenth trains at full size and the tenth before at 1/2, and a finer
+// target has the higher loss, so the note says when the two are not comparable.
+nlohmann::json SettlingSummary(const std::filesystem::path& log_path, int iterations);
+std::string SettlingNote(const nlohmann::json& settling);  // one "train: settling: ..." line
 
 }  // namespace smokegs::splat
