@@ -366,21 +366,20 @@ nlohmann::json SettlingSummary(const std::filesystem::path& log_path, int iterat
 }
 
 std::string SettlingNote(const nlohmann::json& settling) {
-  char line[384];
-  const int coarse = settling.value("downscale_previous_tenth", 1), fine = settling.value("downscale_last_tenth", 1);
-  char resolution[128] = "";
-  if (coarse != fine) {
-    std::snprintf(resolution, sizeof resolution,
-                  "; the tenth before trained at 1/%d size, the last at 1/%d, so the losses are not comparable", coarse,
-                  fine);
-  }
+  char line[256];
   std::snprintf(line, sizeof line,
                 "train: settling: mean loss %.5f over the last tenth of the steps vs %.5f the tenth before "
-                "(%+.1f %%); %lld Gaussians (were %lld)%s",
+                "(%+.1f %%); %lld Gaussians (were %lld)",
                 settling["loss_last_tenth"].get<double>(), settling["loss_previous_tenth"].get<double>(),
                 100 * settling["loss_change"].get<double>(), settling["gaussians_last_tenth"].get<long long>(),
-                settling["gaussians_previous_tenth"].get<long long>(), resolution);
-  return line;
+                settling["gaussians_previous_tenth"].get<long long>());
+  std::string note = line;
+  const int coarse = settling.value("downscale_previous_tenth", 1), fine = settling.value("downscale_last_tenth", 1);
+  if (coarse != fine) {
+    note += "; the tenth before trained at 1/" + std::to_string(coarse) + " size, the last at 1/" +
+            std::to_string(fine) + ", so the losses are not comparable";
+  }
+  return note;
 }
 
 void TrainRunOptions::Check() const {
