@@ -1,6 +1,7 @@
 #include "smokegs/splat/medium.h"
 
 #include <tbb/parallel_for.h>
+#include <nlohmann/json.hpp>
 
 #include <algorithm>
 #include <cmath>
@@ -13,6 +14,29 @@
 
 namespace smokegs::splat {
 namespace {
+
+// Running sums for a Pearson correlation.
+struct PearsonSums {
+  size_t count = 0;
+  double sx = 0, sy = 0, sxx = 0, syy = 0, sxy = 0;
+  void Add(double x, double y) {
+    ++count;
+    sx += x;
+    sy += y;
+    sxx += x * x;
+    syy += y * y;
+    sxy += x * y;
+  }
+  double MeanX() const { return count ? sx / double(count) : 0.0; }
+  double MeanY() const { return count ? sy / double(count) : 0.0; }
+  // 0 when either side is constant.
+  double Correlation() const {
+    if (count == 0) return 0.0;
+    const double n = double(count), mx = sx / n, my = sy / n;
+    const double vx = sxx / n - mx * mx, vy = syy / n - my * my;
+    return vx > 0 && vy > 0 ? (sxy / n - mx * my) / std::sqrt(vx * vy) : 0.0;
+  }
+};
 
 constexpr char kMagic[8] = {'S', 'G', 'S', 'M', 'E', 'D', 'M', '1'};
 // The backward's d_sigma scatter runs in at most this many bands of lattice rows (one G^3
@@ -986,7 +1010,8 @@ TransmissionAgreement CompareTransmissionMaps(const std::filesystem::path& fitte
   }
   std::sort(files.begin(), files.end());
   TransmissionAgreement a;
-  double sx = 0, sy = 0, sxx = 0, syy = 0, sxy = 0, sad = 0;
+  PearsonSums sums;
+  double sad = 0;
   for (const fs::path& file : files) {
     const fs::path reference = reference_dir / file.filename();
     if (!fs::exists(reference)) continue;
@@ -997,24 +1022,115 @@ TransmissionAgreement CompareTransmissionMaps(const std::filesystem::path& fitte
                                      std::to_string(fitted.height));
     }
     for (size_t i = 0; i < fitted.data.size(); ++i) {
-      const double x = fitted.data[i], y = truth.data[i];
-      sx += x;
-      sy += y;
-      sxx += x * x;
-      syy += y * y;
-      sxy += x * y;
-      sad += std::abs(x - y);
+      sums.Add(fitted.data[i], truth.data[i]);
+      sad += std::abs(double(fitted.data[i]) - truth.data[i]);
     }
     a.pixels += fitted.data.size();
     ++a.views;
   }
   if (a.views == 0) throw FileError(reference_dir, "has no transmission map with a stem of " + fitted_dir.string());
-  const double n = double(a.pixels);
-  a.mean_fitted = sx / n;
-  a.mean_reference = sy / n;
-  a.mean_abs_error = sad / n;
-  const double vx = sxx / n - a.mean_fitted * a.mean_fitted, vy = syy / n - a.mean_reference * a.mean_reference;
-  a.correlation = vx > 0 && vy > 0 ? (sxy / n - a.mean_fitted * a.mean_reference) / std::sqrt(vx * vy) : 0.0;
+  a.mean_fitted = sums.MeanX();
+  a.mean_reference = sums.MeanY();
+  a.mean_abs_error = sad / double(a.pixels);
+  a.correlation = sums.Correlation();
+  return a;
+}
+
+bool ExtinctionVolume::Sample(const float x[3], float* value) const {
+  const int n[3] = {nx, ny, nz};
+  int i0[3];
+  float f[3];
+  for (int a = 0; a < 3; ++a) {
+    const float g = (x[a] - origin[a]) / spacing;
+    if (!(g >= 0.f && g <= float(n[a] - 1))) return false;
+    i0[a] = std::min(int(g), std::max(n[a] - 2, 0));
+    f[a] = n[a] > 1 ? g - float(i0[a]) : 0.f;
+  }
+  auto at = [&](int dx, int dy, int dz) {
+    const int ix = std::min(i0[0] + dx, nx - 1), iy = std::min(i0[1] + dy, ny - 1), iz = std::min(i0[2] + dz, nz - 1);
+    return values[(size_t(iz) * ny + iy) * nx + ix];
+  };
+  auto lerp = [](float a, float b, float t) { return a + (b - a) * t; };
+  const float c00 = lerp(at(0, 0, 0), at(1, 0, 0), f[0]), c10 = lerp(at(0, 1, 0), at(1, 1, 0), f[0]);
+  const float c01 = lerp(at(0, 0, 1), at(1, 0, 1), f[0]), c11 = lerp(at(0, 1, 1), at(1, 1, 1), f[0]);
+  *value = lerp(lerp(c00, c10, f[1]), lerp(c01, c11, f[1]), f[2]);
+  return true;
+}
+
+ExtinctionVolume ReadSceneExtinction(const std::filesystem::path& scene_path) {
+  namespace fs = std::filesystem;
+  const fs::path json_path = fs::is_directory(scene_path) ? scene_path / "scene.json" : scene_path;
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(ReadFileToString(json_path));
+  } catch (const nlohmann::json::exception& e) {
+    throw FileError(json_path, std::string("is not valid JSON: ") + e.what());
+  }
+  if (!j.contains("extinction")) {
+    throw FileError(json_path, "has no \"extinction\" entry (a smoke-free scene, or one synthesized before it)");
+  }
+  ExtinctionVolume v;
+  fs::path tiff;
+  try {
+    const nlohmann::json& e = j.at("extinction");
+    for (int a = 0; a < 3; ++a) v.origin[a] = e.at("origin").at(a).get<float>();
+    v.spacing = e.at("spacing").get<float>();
+    v.nx = e.at("size").at(0).get<int>();
+    v.ny = e.at("size").at(1).get<int>();
+    v.nz = e.at("size").at(2).get<int>();
+    tiff = json_path.parent_path() / e.at("path").get<std::string>();
+  } catch (const nlohmann::json::exception& e) {
+    throw FileError(json_path, std::string("has a malformed \"extinction\" entry: ") + e.what());
+  }
+  if (!(v.spacing > 0.f) || v.nx < 1 || v.ny < 1 || v.nz < 1) {
+    throw FileError(json_path, "\"extinction\" needs spacing > 0 and a size of at least 1 per axis");
+  }
+  const FloatImage slices = ReadFloatTiff(tiff);
+  if (slices.width != v.nx || slices.height != v.ny * v.nz) {
+    throw FileError(tiff, "is " + std::to_string(slices.width) + "x" + std::to_string(slices.height) + ", " +
+                              json_path.string() + " says " + std::to_string(v.nx) + "x" + std::to_string(v.ny * v.nz) +
+                              " (nx by ny*nz)");
+  }
+  v.values = slices.data;
+  return v;
+}
+
+DensityAgreement CompareMediumDensity(const MediumGrid& grid, const ExtinctionVolume& reference) {
+  grid.Check();
+  std::vector<float> sigma;
+  MediumNodeDensities(grid, MediumView{}, sigma);
+  const int n = grid.size;
+  PearsonSums linear, logarithmic, profile;
+  DensityAgreement a;
+  for (int k = 0; k < n; ++k) {
+    double layer_fitted = 0, layer_reference = 0;
+    size_t layer_nodes = 0;
+    for (int j = 0; j < n; ++j) {
+      for (int i = 0; i < n; ++i) {
+        const int idx[3] = {i, j, k};
+        float x[3], truth;
+        for (int axis = 0; axis < 3; ++axis) x[axis] = grid.origin[axis] + grid.extent[axis] * idx[axis] / float(n - 1);
+        if (!reference.Sample(x, &truth)) continue;
+        const float fitted = sigma[(size_t(k) * n + j) * n + i];
+        linear.Add(fitted, truth);
+        // Log of sigma compares the shape of the field whatever its dynamic range.
+        logarithmic.Add(std::log(std::max(fitted, 1e-9f)), std::log(std::max(truth, 1e-9f)));
+        layer_fitted += fitted;
+        layer_reference += truth;
+        ++layer_nodes;
+      }
+    }
+    if (layer_nodes == 0) continue;
+    profile.Add(layer_fitted / double(layer_nodes), layer_reference / double(layer_nodes));
+    ++a.profile_layers;
+  }
+  a.nodes = linear.count;
+  if (a.nodes == 0) throw Error("the medium's box and the reference extinction grid do not overlap");
+  a.correlation = linear.Correlation();
+  a.log_correlation = logarithmic.Correlation();
+  a.mean_fitted = linear.MeanX();
+  a.mean_reference = linear.MeanY();
+  a.profile_correlation = profile.Correlation();
   return a;
 }
 

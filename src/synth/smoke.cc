@@ -221,6 +221,18 @@ BakedExtinction SmokeField::Bake(float time, float spacing) const {
   return b;
 }
 
+BakedExtinction SmokeField::MeanBake(const std::vector<float>& times, float spacing) const {
+  if (times.empty()) throw Error("MeanBake needs at least one time");
+  BakedExtinction mean = Bake(times[0], spacing);
+  for (size_t k = 1; k < times.size(); ++k) {
+    const BakedExtinction b = Bake(times[k], spacing);
+    for (size_t i = 0; i < mean.values.size(); ++i) mean.values[i] += b.values[i];
+  }
+  const float inv = 1.f / float(times.size());
+  for (float& v : mean.values) v *= inv;
+  return mean;
+}
+
 void SmokeField::March(const Vector3f& origin, const Vector3f& direction, float tmax, float time, float jitter,
                        MarchedRay* out, const BakedExtinction* baked) const {
   const int K = std::clamp(int(std::ceil(tmax / params_.step)), 1, params_.max_steps);

@@ -371,6 +371,10 @@ nlohmann::ordered_json LayoutJson() {
            "depth/{train,test}/<stem>.tiff: float32 camera-space z (metres) of the pixel-centre ray; 0 = no surface; "
            "val/ shares depth/train/"},
           {"transmission", "transmission/train/<stem>.tiff: float32 mean transmittance of the smoky pixel"},
+          {"extinction",
+           "smoke/extinction.tiff: float32 extinction (1/m), the mean over the train captures' smoke states, on the "
+           "grid of scene.json's \"extinction\": z slices stacked top to bottom, lowest z first (nx wide, ny*nz "
+           "tall); smoky scenes only"},
           {"sparse", "sparse/0: COLMAP model of the train poses, both .bin and .txt (identical content)"},
           {"image_encoding", "sRGB-like gamma 2.2 of linear radiance; smoke is composited in linear space"}};
 }
@@ -636,6 +640,26 @@ Reconstruction SceneSynthesizer::SparseModel(const std::vector<std::vector<uint8
   return model;
 }
 
+nlohmann::ordered_json SceneSynthesizer::WriteMeanExtinction(const fs::path& stage) const {
+  // The static part of the smoke is what a medium without per-view drift can recover, so
+  // the reference is the field averaged over the train captures' states.
+  std::vector<float> times;
+  for (const Capture& c : captures_) {
+    if (!c.is_test) times.push_back(float(c.sequence));
+  }
+  const BakedExtinction mean = smoke_.MeanBake(times, kExtinctionSpacing);
+  FloatImage slices(mean.nx, mean.ny * mean.nz);
+  slices.data = mean.values;  // [z][y][x]: the z slices stack top to bottom
+  EnsureDirectory(stage / "smoke");
+  WriteFloatTiff(stage / "smoke" / "extinction.tiff", slices);
+  return {{"path", "smoke/extinction.tiff"},
+          {"units", "1/m"},
+          {"origin", {mean.origin.x(), mean.origin.y(), mean.origin.z()}},
+          {"spacing", mean.spacing},
+          {"size", {mean.nx, mean.ny, mean.nz}},
+          {"averaged_over", "the train captures' smoke states"}};
+}
+
 SynthesisResult SceneSynthesizer::Write(const fs::path& output_path, std::ostream* log) const {
   using Clock = std::chrono::steady_clock;
   const auto start = Clock::now();
@@ -683,6 +707,8 @@ SynthesisResult SceneSynthesizer::Write(const fs::path& output_path, std::ostrea
       *log << line << std::flush;
     }
   }
+  nlohmann::ordered_json extinction;
+  if (smoke_.params().density > 0.f) extinction = WriteMeanExtinction(stage);
   const Reconstruction model = SparseModel(unreliable);
   WriteReconstructionBinary(model, stage / "sparse/0");
   WriteReconstructionText(model, stage / "sparse/0");
@@ -718,6 +744,7 @@ SynthesisResult SceneSynthesizer::Write(const fs::path& output_path, std::ostrea
                        {"num_points3D", stats.num_points3D},
                        {"num_observations", stats.num_observations},
                        {"mean_track_length", stats.mean_track_length}};
+  if (!extinction.is_null()) j["extinction"] = extinction;
   j["mean_train_transmission"] = num_T ? sum_T / double(num_T) : 1.0;
   j["look"] = MakeSceneLook(options_).ToJson();
   const ImageStatistics image_statistics = statistics.Finish();

@@ -517,6 +517,14 @@ TEST(PipelineCli, MediumAsSourceAndDonorWithHoldout) {
   ASSERT_EQ(test::RunCommand(bin + " medium_info --model_path " + (dir / "ws/source/model").string(), &out), 0) << out;
   EXPECT_NE(out.find("Airlight:"), std::string::npos) << out;
   EXPECT_NE(out.find("Mean optical depth:"), std::string::npos) << out;
+  // Against the synthetic scene's true extinction (the generator's metres are the model's units).
+  ASSERT_EQ(test::RunCommand(bin + " medium_info --model_path " + (dir / "ws/source/model").string() +
+                                 " --MediumInfo.extinction_path " + (dir / "scene/SmokeRoom").string(),
+                             &out),
+            0)
+      << out;
+  EXPECT_NE(out.find("Density vs reference:"), std::string::npos) << out;
+  EXPECT_EQ(out.find("nan"), std::string::npos) << out;
   EXPECT_NE(
       test::RunCommand(bin + " medium_info --model_path " + (dir / "ws/donors/ensemble_spatial/model").string(), &out),
       0);

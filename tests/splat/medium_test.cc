@@ -347,6 +347,100 @@ TEST(MediumTransmissionAgreement, CorrelatesMapsByStemAndNamesBadFolders) {
   EXPECT_ERROR_CONTAINS(CompareTransmissionMaps(dir / "ref", dir / "fit"), "no transmission map");
 }
 
+// A reference volume over the BoxGrid's box holding f(x) = a + b x + c z^2 (1 / world units).
+ExtinctionVolume Reference(float a, float b, float c) {
+  ExtinctionVolume v;
+  v.spacing = 0.25f;
+  v.nx = v.ny = v.nz = 13;  // -1.5 .. 1.5
+  for (float& o : v.origin) o = -1.5f;
+  for (int k = 0; k < v.nz; ++k) {
+    for (int j = 0; j < v.ny; ++j) {
+      for (int i = 0; i < v.nx; ++i) {
+        const float x = v.origin[0] + v.spacing * i, z = v.origin[2] + v.spacing * k;
+        v.values.push_back(a + b * x + c * z * z);
+      }
+    }
+  }
+  return v;
+}
+
+// The grid's raw values so that sigma at each node is f(node) of Reference(a, b, c).
+void SetDensity(MediumGrid& g, float a, float b, float c) {
+  const int n = g.size;
+  for (int k = 0; k < n; ++k) {
+    for (int j = 0; j < n; ++j) {
+      for (int i = 0; i < n; ++i) {
+        const float x = g.origin[0] + g.extent[0] * i / float(n - 1), z = g.origin[2] + g.extent[2] * k / float(n - 1);
+        const float u = (a + b * x + c * z * z) / g.scale;  // softplus(raw) = u
+        g.raw[(size_t(k) * n + j) * n + i] = std::log(std::expm1(u));
+      }
+    }
+  }
+}
+
+TEST(MediumDensityAgreement, ScoresTheStaticDensityAgainstAReferenceVolume) {
+  const ExtinctionVolume truth = Reference(0.3f, 0.1f, 0.05f);
+  float v = 0;
+  const float inside[3] = {0.4f, -1.2f, 0.9f}, outside[3] = {0.4f, -1.6f, 0.9f};
+  ASSERT_TRUE(truth.Sample(inside, &v));
+  EXPECT_NEAR(v, 0.3f + 0.1f * 0.4f + 0.05f * 0.81f, 2e-3f);  // trilinear: exact in x, close in z^2
+  EXPECT_FALSE(truth.Sample(outside, &v));
+
+  MediumGrid g = BoxGrid(9, 0.f);
+  SetDensity(g, 0.3f, 0.1f, 0.05f);
+  DensityAgreement d = CompareMediumDensity(g, truth);
+  EXPECT_EQ(d.nodes, g.num_nodes());
+  EXPECT_NEAR(d.correlation, 1.0, 1e-4);
+  EXPECT_NEAR(d.log_correlation, 1.0, 1e-3);
+  EXPECT_NEAR(d.mean_fitted, d.mean_reference, 1e-3);
+  EXPECT_EQ(d.profile_layers, 9);
+  EXPECT_NEAR(d.profile_correlation, 1.0, 1e-4);
+
+  // Half as dense everywhere: the same shape, half the mean.
+  SetDensity(g, 0.15f, 0.05f, 0.025f);
+  d = CompareMediumDensity(g, truth);
+  EXPECT_NEAR(d.correlation, 1.0, 1e-4);
+  EXPECT_NEAR(d.mean_fitted / d.mean_reference, 0.5, 1e-3);
+
+  // Density that falls where the reference rises along x, and a flat height profile.
+  SetDensity(g, 0.3f, -0.1f, 0.f);
+  d = CompareMediumDensity(g, Reference(0.3f, 0.1f, 0.f));
+  EXPECT_NEAR(d.correlation, -1.0, 1e-4);
+  EXPECT_EQ(d.profile_correlation, 0.0);  // constant profiles: no correlation to speak of
+
+  // A medium box beside the reference grid is an error, not a score of nothing.
+  for (float& o : g.origin) o = 5.f;
+  EXPECT_ERROR_CONTAINS(CompareMediumDensity(g, truth), "do not overlap");
+}
+
+TEST(MediumDensityAgreement, ReadsASceneVolumeAndNamesBadFiles) {
+  test::TempDir dir("smokegs_extinction");
+  const ExtinctionVolume truth = Reference(0.3f, 0.1f, 0.05f);
+  FloatImage slices(truth.nx, truth.ny * truth.nz);
+  slices.data = truth.values;
+  std::filesystem::create_directories(dir / "smoke");
+  WriteFloatTiff(dir / "smoke" / "extinction.tiff", slices);
+  WriteFileAtomic(dir / "scene.json",
+                  R"({"extinction": {"path": "smoke/extinction.tiff", "origin": [-1.5, -1.5, -1.5], "spacing": 0.25,
+                      "size": [13, 13, 13]}})");
+  const ExtinctionVolume back = ReadSceneExtinction(dir.path());
+  EXPECT_EQ(back.values, truth.values);
+  EXPECT_EQ(back.nx, 13);
+  EXPECT_EQ(back.spacing, 0.25f);
+  EXPECT_EQ(ReadSceneExtinction(dir / "scene.json").values, truth.values);
+
+  WriteFileAtomic(dir / "scene.json",
+                  R"({"extinction": {"path": "smoke/extinction.tiff", "origin": [-1.5, -1.5, -1.5], "spacing": 0.25,
+                      "size": [13, 13, 12]}})");
+  EXPECT_ERROR_CONTAINS(ReadSceneExtinction(dir.path()), "extinction.tiff", "13x156");
+  WriteFileAtomic(dir / "scene.json", R"({"extinction": {"path": "smoke/extinction.tiff", "spacing": 0.25}})");
+  EXPECT_ERROR_CONTAINS(ReadSceneExtinction(dir.path()), "scene.json", "malformed");
+  WriteFileAtomic(dir / "scene.json", R"({"seed": 1})");
+  EXPECT_ERROR_CONTAINS(ReadSceneExtinction(dir.path()), "scene.json", "no \"extinction\"");
+  WriteFileAtomic(dir / "scene.json", "{");
+  EXPECT_ERROR_CONTAINS(ReadSceneExtinction(dir.path()), "scene.json", "not valid JSON");
+}
+
 TEST(MediumDarkChannel, MeanOfBlockMinimaWithItsSubgradient) {
   // 5x3 image, tile 2: blocks of 2x2 (the last column and row clipped): 3 x 2 blocks.
   const int w = 5, h = 3;

@@ -8,6 +8,7 @@
 #include <gtest/gtest.h>
 #include <tbb/global_control.h>
 #include <Eigen/Geometry>
+#include <nlohmann/json.hpp>
 
 #include "smokegs/eval/metrics.h"
 #include "smokegs/io/colmap_model.h"
@@ -235,6 +236,39 @@ TEST(SceneSynthesizer, SameSeedIsByteIdenticalDifferentSeedDiffers) {
   // Rewriting replaces the scene in place.
   SceneSynthesizer(Tiny(7)).Write(dir / "a");
   EXPECT_EQ(ReadTree(a.scene_dir).size(), ta.size());
+}
+
+TEST(SceneSynthesizer, WritesTheMeanExtinctionOfTheTrainCapturesOnlyForSmokyScenes) {
+  test::TempDir dir("synth_extinction");
+  const SceneSynthesizer synth(Tiny(2));
+  const SynthesisResult result = synth.Write(dir / "smoky");
+  const auto json = nlohmann::json::parse(ReadFileToString(result.scene_dir / "scene.json"));
+  ASSERT_TRUE(json.contains("extinction")) << json.dump();
+  const auto& e = json["extinction"];
+  const int nx = e["size"][0], ny = e["size"][1], nz = e["size"][2];
+  const FloatImage slices = ReadFloatTiff(result.scene_dir / e["path"].get<std::string>());
+  ASSERT_EQ(slices.width, nx);
+  ASSERT_EQ(slices.height, ny * nz);
+  EXPECT_FLOAT_EQ(e["spacing"].get<float>(), kExtinctionSpacing);
+  // A node is the field's mean over the train captures' smoke states (the test captures' excluded).
+  std::vector<float> times;
+  for (const Capture& c : synth.captures()) {
+    if (!c.is_test) times.push_back(float(c.sequence));
+  }
+  ASSERT_LT(times.size(), synth.captures().size());
+  const int ix = nx / 3, iy = ny / 2, iz = nz / 4;
+  const Eigen::Vector3f x = Eigen::Vector3f(e["origin"][0], e["origin"][1], e["origin"][2]) +
+                            kExtinctionSpacing * Eigen::Vector3f(float(ix), float(iy), float(iz));
+  double mean = 0;
+  for (float t : times) mean += synth.smoke().Extinction(x, t) / double(times.size());
+  EXPECT_NEAR(slices.at(ix, iz * ny + iy), mean, 1e-4 * (1 + mean));
+  EXPECT_GT(mean, 0.0);
+
+  SynthOptions clean = Tiny(2);
+  clean.density = 0;
+  const SynthesisResult none = SceneSynthesizer(clean).Write(dir / "clean");
+  EXPECT_FALSE(nlohmann::json::parse(ReadFileToString(none.scene_dir / "scene.json")).contains("extinction"));
+  EXPECT_FALSE(fs::exists(none.scene_dir / "smoke"));
 }
 
 // The done-when check: the COLMAP model agrees with the depth maps.

@@ -229,4 +229,33 @@ struct TransmissionAgreement {
 TransmissionAgreement CompareTransmissionMaps(const std::filesystem::path& fitted_dir,
                                               const std::filesystem::path& reference_dir);
 
+// A reference extinction field on a regular grid: a synthetic scene's smoke/extinction.tiff,
+// described by the "extinction" entry of its scene.json. Value (ix, iy, iz) lies at
+// origin + spacing * (ix, iy, iz); values are [z][y][x].
+struct ExtinctionVolume {
+  float origin[3] = {0, 0, 0};
+  float spacing = 1;
+  int nx = 0, ny = 0, nz = 0;
+  std::vector<float> values;
+  // Trilinear value at world point x; false outside the grid.
+  bool Sample(const float x[3], float* value) const;
+};
+// `scene_path`: a synthetic scene folder or its scene.json. Throws smokegs::Error naming the
+// file when there is no "extinction" entry (a smoke-free scene, or one written before it) or
+// the volume does not match it.
+ExtinctionVolume ReadSceneExtinction(const std::filesystem::path& scene_path);
+
+// Agreement of the medium's static density (drift excluded) with a reference extinction,
+// at the medium's nodes inside the reference grid: Pearson correlation of sigma and of
+// log sigma, the means, and the correlation of the height profiles (mean sigma per node
+// layer along world z, the axis of a floor layer). Both in 1 / world units, so the means
+// compare only when the model is in the reference's units (a synthetic scene's metres).
+struct DensityAgreement {
+  size_t nodes = 0;
+  double correlation = 0, log_correlation = 0, mean_fitted = 0, mean_reference = 0;
+  int profile_layers = 0;
+  double profile_correlation = 0;
+};
+DensityAgreement CompareMediumDensity(const MediumGrid& grid, const ExtinctionVolume& reference);
+
 }  // namespace smokegs::splat

@@ -75,6 +75,8 @@ class SmokeField {
 
   // The extinction at `time` on a grid of `spacing` over the room (parallel, deterministic).
   BakedExtinction Bake(float time, float spacing = 0.08f) const;
+  // The mean of Bake(t) over `times`: the static smoke a model without drift can recover.
+  BakedExtinction MeanBake(const std::vector<float>& times, float spacing) const;
 
   const SmokeParams& params() const { return params_; }
   nlohmann::ordered_json ToJson() const;  // params + plumes + wind

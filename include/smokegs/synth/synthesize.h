@@ -133,6 +133,9 @@ struct SynthesisResult {
   ImageStatistics statistics;
 };
 
+// Grid spacing (m) of the reference extinction volume a smoky scene writes.
+inline constexpr float kExtinctionSpacing = 0.16f;
+
 class SceneSynthesizer {
  public:
   explicit SceneSynthesizer(const SynthOptions& options);
@@ -156,6 +159,9 @@ class SceneSynthesizer {
   SynthesisResult Write(const std::filesystem::path& output_path, std::ostream* log = nullptr) const;
 
  private:
+  // smoke/extinction.tiff under `stage`; returns its scene.json entry.
+  nlohmann::ordered_json WriteMeanExtinction(const std::filesystem::path& stage) const;
+
   SynthOptions options_;
   SceneTracer tracer_;
   SmokeField smoke_;

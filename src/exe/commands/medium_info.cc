@@ -29,6 +29,10 @@ int RunMediumInfo(int argc, char** argv) {
   options.AddDefault("MediumInfo.reference_path", &reference_path,
                      "... compared with these transmission maps (same stems; e.g. SCENE/transmission/train of a "
                      "synthetic scene)");
+  std::string extinction_path;
+  options.AddDefault("MediumInfo.extinction_path", &extinction_path,
+                     "a synthetic scene (or its scene.json): compare the density with its true extinction "
+                     "(smoke/extinction.tiff, the mean over the train captures)");
   if (HandleHelp(options, argc, argv)) return 0;
 
   std::filesystem::path path(model_path);
@@ -87,6 +91,14 @@ int RunMediumInfo(int argc, char** argv) {
         "Transmission vs reference: %zu views, correlation %.4f, mean |T - T_ref| %.4f (mean T %.4f, "
         "reference %.4f)\n",
         t.views, t.correlation, t.mean_abs_error, t.mean_fitted, t.mean_reference);
+  }
+  if (!extinction_path.empty()) {
+    const splat::DensityAgreement d = splat::CompareMediumDensity(g, splat::ReadSceneExtinction(extinction_path));
+    std::printf(
+        "Density vs reference: %zu nodes, correlation %.4f, of log sigma %.4f, height profile %.4f (%d layers); "
+        "mean sigma %.5f, reference %.5f\n",
+        d.nodes, d.correlation, d.log_correlation, d.profile_correlation, d.profile_layers, d.mean_fitted,
+        d.mean_reference);
   }
   return 0;
 }
