@@ -15,6 +15,7 @@
 #include "smokegs/io/view_names.h"
 #include "smokegs/pipeline/holdout.h"
 #include "smokegs/pipeline/report.h"
+#include "smokegs/splat/medium_deveil.h"
 #include "smokegs/splat/train_smoke.h"
 
 namespace smokegs::pipeline {
@@ -58,6 +59,18 @@ std::string PassThroughValue(const PipelineOptions& o, const std::string& key, c
     if (args[i] == key) value = args[i + 1];
   }
   return value;
+}
+
+// --Deveil.detail_sigma as the deveil command will read it (a malformed value counts as set:
+// the command names it).
+float DetailSigma(const PipelineOptions& o) {
+  const std::string value =
+      PassThroughValue(o, "--Deveil.detail_sigma", std::to_string(splat::DeveilOptions{}.detail_sigma));
+  try {
+    return std::stof(value);
+  } catch (const std::exception&) {
+    return 1.f;
+  }
 }
 
 bool HasPassThrough(const PipelineOptions& o, const std::string& key) {
@@ -533,6 +546,10 @@ class StagePlan {
     Args deveil{"deveil", "--model_path", Path("deveil/model"), "--output_path", Path("deveil/frames")};
     Append(deveil, SceneArgs(true));
     Append(deveil, Section(o_, "Deveil"));
+    // The DCP frames supply the detail above --Deveil.detail_sigma px, where that is > 0.
+    if (DetailSigma(o_) != 0.f && !HasPassThrough(o_, "--Deveil.detail_path")) {
+      Append(deveil, {"--Deveil.detail_path", pseudo_clean_});
+    }
     // The renders must see the background the medium was trained against.
     if (HasPassThrough(o_, "--Train.background") && !HasPassThrough(o_, "--Deveil.background")) {
       Append(deveil, {"--Deveil.background", PassThroughValue(o_, "--Train.background", "white")});

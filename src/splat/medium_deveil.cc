@@ -7,6 +7,7 @@
 
 #include <tbb/parallel_for.h>
 #include <nlohmann/json.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"
@@ -43,6 +44,25 @@ void DeveilOptions::Check() const {
   if (!(transmission_floor > 0.f && transmission_floor <= 1.f)) {
     throw Error("--Deveil.transmission_floor must be in (0, 1]");
   }
+  if (!(std::isfinite(detail_sigma) && detail_sigma >= 0.f)) throw Error("--Deveil.detail_sigma must be >= 0");
+  if (detail_min_side < 0) throw Error("--Deveil.detail_min_side must be >= 0");
+  if (!detail_path.empty() && detail_sigma == 0.f) {
+    throw Error("--Deveil.detail_path needs --Deveil.detail_sigma > 0 (the scale above which its detail is taken)");
+  }
+}
+
+RgbImage TransferDetail(const RgbImage& frame, const RgbImage& detail, float sigma) {
+  if (frame.width != detail.width || frame.height != detail.height) {
+    throw Error("TransferDetail: the frame is " + std::to_string(frame.width) + "x" + std::to_string(frame.height) +
+                ", the detail frame " + std::to_string(detail.width) + "x" + std::to_string(detail.height));
+  }
+  RgbImage difference(frame.width, frame.height);
+  for (size_t i = 0; i < frame.data.size(); ++i) difference.data[i] = frame.data[i] - detail.data[i];
+  cv::Mat low;
+  cv::GaussianBlur(ToMat(difference), low, cv::Size(), sigma, sigma, cv::BORDER_REFLECT_101);
+  RgbImage out = RgbFromMat(low);
+  for (size_t i = 0; i < out.data.size(); ++i) out.data[i] = std::clamp(detail.data[i] + out.data[i], 0.f, 1.f);
+  return out;
 }
 
 RgbImage DeveilFrame(const RgbImage& frame, const MediumRender& render, float linearize, const DeveilOptions& options) {
@@ -97,11 +117,21 @@ std::vector<DeveilFrameRecord> DeveilFrames(const fs::path& model_dir, const std
         CameraSizeMismatch("the frame", frame.width, frame.height, v.camera.width, v.camera.height);
     if (!mismatch.empty()) throw FileError(v.image_path, mismatch);
     RenderWithMedium(model, medium, medium_options, v, render_options, ws, ctx, &render);
+    RgbImage J = DeveilFrame(frame, render, medium_options.linearize, options);
+    const bool detail = !options.detail_path.empty() && std::min(frame.width, frame.height) >= options.detail_min_side;
+    if (detail) {
+      const fs::path detail_file = options.detail_path / v.name;
+      const RgbImage detail = ReadImage(detail_file);
+      const std::string wrong =
+          CameraSizeMismatch("the detail frame", detail.width, detail.height, frame.width, frame.height);
+      if (!wrong.empty()) throw FileError(detail_file, wrong);
+      J = TransferDetail(J, detail, options.detail_sigma);
+    }
     EnsureDirectory((output_dir / v.name).parent_path());
-    WriteImage(output_dir / v.name, DeveilFrame(frame, render, medium_options.linearize, options));
+    WriteImage(output_dir / v.name, J);
     double sum = 0;
     for (float t : render.transmission.data) sum += t;
-    records.push_back({v.name, sum / double(render.transmission.data.size())});
+    records.push_back({v.name, sum / double(render.transmission.data.size()), detail});
     if (progress) {
       char line[256];
       std::snprintf(line, sizeof line, "deveil [%zu/%zu] %s  mean transmission %.3f", k + 1, views.size(),
@@ -111,9 +141,12 @@ std::vector<DeveilFrameRecord> DeveilFrames(const fs::path& model_dir, const std
   }
   nlohmann::json frames = nlohmann::json::array();
   for (const DeveilFrameRecord& r : records)
-    frames.push_back({{"name", r.name}, {"mean_transmission", r.mean_transmission}});
+    frames.push_back({{"name", r.name}, {"mean_transmission", r.mean_transmission}, {"detail", r.detail}});
   const nlohmann::json summary{{"model_path", model_dir.string()},
                                {"Deveil.transmission_floor", options.transmission_floor},
+                               {"Deveil.detail_path", options.detail_path.string()},
+                               {"Deveil.detail_sigma", options.detail_sigma},
+                               {"Deveil.detail_min_side", options.detail_min_side},
                                {"linearize", medium_options.linearize},
                                {"frames", frames}};
   WriteFileAtomic(output_dir / "deveil.json", summary.dump(2) + "\n");

@@ -243,6 +243,18 @@ TEST(Pipeline, PseudoCleanMediumDeveilsTheFramesBeforeTheSource) {
   ASSERT_EQ(run.at(0), "deveil");
   EXPECT_EQ(*(std::find(run.begin(), run.end(), "--output_path") + 1), ws + "/deveil/frames");
   EXPECT_NE(std::find(deveil.depends_on.begin(), deveil.depends_on.end(), "dehaze"), deveil.depends_on.end());
+  // The DCP frames give the detail above --Deveil.detail_sigma px; at 0 the deveil command gets no detail frames.
+  auto detail_path = [&](const std::vector<std::string>& value) {
+    o.pass_through["Deveil"] = value;
+    const std::vector<std::string> cmd = StageNamed(BuildPipelineStages(o), "deveil").commands[1];
+    const auto it = std::find(cmd.begin(), cmd.end(), "--Deveil.detail_path");
+    return it == cmd.end() ? std::string("(none)") : *(it + 1);
+  };
+  EXPECT_EQ(detail_path({}), splat::DeveilOptions{}.detail_sigma > 0 ? ws + "/dehaze/frames" : "(none)");
+  EXPECT_EQ(detail_path({"--Deveil.detail_sigma", "0"}), "(none)");
+  EXPECT_EQ(detail_path({"--Deveil.detail_sigma", "3"}), ws + "/dehaze/frames");
+  EXPECT_EQ(detail_path({"--Deveil.detail_sigma", "3", "--Deveil.detail_path", "/x"}), "/x");
+  o.pass_through.erase("Deveil");
 
   const Stage& source = StageNamed(stages, "source");
   EXPECT_EQ(ArgOf(source, "--image_path"), ws + "/deveil/frames");
@@ -490,6 +502,46 @@ TEST(PipelineCli, MediumAsSourceAndDonorWithHoldout) {
                              &out),
             0);
   EXPECT_FALSE(fs::exists(dir / "scene/SmokeRoom/dv"));
+  // The DCP frames' detail above 2 px; a detail folder without the frame is refused by the file's name.
+  const std::string detail = deveil_cmd + (dir / "ws/deveil/model").string() + " --Deveil.detail_sigma 2";
+  ASSERT_EQ(test::RunCommand(detail + " --Deveil.detail_min_side 0 --output_path " + (dir / "dvd").string() +
+                                 " --Deveil.detail_path " + (dir / "ws/dehaze/frames").string(),
+                             &out),
+            0)
+      << out;
+  const auto detail_json = nlohmann::json::parse(ReadFileToString(dir / "dvd/deveil.json"));
+  EXPECT_EQ(detail_json["Deveil.detail_sigma"].get<double>(), 2.0);
+  EXPECT_TRUE(detail_json["frames"][0]["detail"].get<bool>());
+  // Frames smaller than --Deveil.detail_min_side keep their own detail: the plain de-veiled frames.
+  ASSERT_EQ(
+      test::RunCommand(
+          deveil_cmd + (dir / "ws/deveil/model").string() + " --output_path " + (dir / "dv_plain").string(), &out),
+      0)
+      << out;
+  ASSERT_EQ(test::RunCommand(detail + " --output_path " + (dir / "dvs").string() + " --Deveil.detail_path " +
+                                 (dir / "ws/dehaze/frames").string() + " --Deveil.detail_min_side 100000",
+                             &out),
+            0)
+      << out;
+  EXPECT_FALSE(nlohmann::json::parse(ReadFileToString(dir / "dvs/deveil.json"))["frames"][0]["detail"].get<bool>());
+  for (const auto& entry : fs::directory_iterator(dir / "dvs")) {
+    if (entry.path().extension() == ".json") continue;
+    EXPECT_EQ(ReadFileToString(entry.path()), ReadFileToString(dir / "dv_plain" / entry.path().filename()))
+        << entry.path();
+  }
+  size_t detailed = 0;
+  for (const auto& entry : fs::directory_iterator(dir / "ws/deveil/frames")) {
+    if (entry.path().extension() == ".json") continue;
+    EXPECT_TRUE(fs::exists(dir / "dvd" / entry.path().filename())) << entry.path();
+    ++detailed;
+  }
+  EXPECT_GT(detailed, 0u);
+  fs::create_directories(dir / "no_detail");
+  EXPECT_NE(test::RunCommand(detail + " --Deveil.detail_min_side 0 --output_path " + (dir / "dvd2").string() +
+                                 " --Deveil.detail_path " + (dir / "no_detail").string(),
+                             &out),
+            0);
+  EXPECT_NE(out.find("no_detail"), std::string::npos) << out;
   const auto source_manifest = nlohmann::json::parse(ReadFileToString(dir / "ws/source/manifest.json"));
   EXPECT_NE(source_manifest["commands"][0].dump().find("deveil/frames"), std::string::npos);
   // render writes the re-smoked views and their transmission for a model with a medium.

@@ -89,5 +89,49 @@ TEST(DeveilFrame, BadInputIsRefused) {
   EXPECT_THROW(DeveilFrames("/nonexistent/model", {}, "/tmp/unused", DeveilOptions{}), Error);
 }
 
+// Below sigma the frame, above it the detail frame: the blend of a smooth frame and a
+// frame of fine texture keeps the one's gradient and the other's texture.
+TEST(TransferDetail, KeepsTheFramesLowFrequenciesAndTheDetailFramesHighOnes) {
+  const int w = 64, h = 48;
+  RgbImage smooth(w, h), textured(w, h);
+  for (int y = 0; y < h; ++y) {
+    for (int x = 0; x < w; ++x) {
+      const float ramp = 0.2f + 0.5f * float(x) / float(w - 1);
+      const float checker = ((x + y) % 2 == 0) ? 0.1f : -0.1f;  // the finest texture there is
+      for (int c = 0; c < 3; ++c) {
+        smooth.pixel(x, y)[c] = ramp;
+        textured.pixel(x, y)[c] = 0.5f + checker;  // another mean, the texture on top
+      }
+    }
+  }
+  const RgbImage out = TransferDetail(smooth, textured, 3.f);
+  double texture = 0, offset = 0;
+  int n = 0;
+  for (int y = 10; y < h - 10; ++y) {
+    for (int x = 10; x < w - 10; ++x, ++n) {
+      const float ramp = smooth.pixel(x, y)[0];
+      const float checker = textured.pixel(x, y)[0] - 0.5f;
+      texture += (out.pixel(x, y)[0] - ramp) * checker / (0.01 * 1.0);  // 1 where the checker is fully kept
+      offset += std::abs(out.pixel(x, y)[0] - ramp - checker);
+    }
+  }
+  EXPECT_NEAR(texture / n, 1.0, 0.02);
+  EXPECT_LT(offset / n, 0.01);
+  // A constant difference passes unchanged: the frame itself comes back.
+  RgbImage shifted = smooth;
+  for (float& v : shifted.data) v += 0.1f;
+  const RgbImage same = TransferDetail(smooth, shifted, 3.f);
+  for (size_t i = 0; i < same.data.size(); ++i) ASSERT_NEAR(same.data[i], smooth.data[i], 1e-5f) << i;
+  EXPECT_THROW(TransferDetail(smooth, RgbImage(w, h - 1), 3.f), Error);
+  DeveilOptions o;
+  o.detail_sigma = -1.f;
+  EXPECT_THROW(o.Check(), Error);
+  o.detail_sigma = 0.f;
+  o.detail_path = "/some/frames";
+  EXPECT_THROW(o.Check(), Error);  // a detail folder without a scale is a mistake, not a no-op
+  o.detail_sigma = 2.f;
+  EXPECT_NO_THROW(o.Check());
+}
+
 }  // namespace
 }  // namespace smokegs::splat

@@ -44,18 +44,35 @@ struct DeveilOptions {
   // would amplify the frame's noise without bound.
   float transmission_floor = 0.1f;
   float background[3] = {1.f, 1.f, 1.f};  // the renders' background: the model's training one
-  void Check() const;                     // throws smokegs::Error naming the option
+  // With detail_path (frames of the same names and sizes, e.g. the dark channel prior's):
+  // J keeps its own content below detail_sigma px (Gaussian low pass) and takes that
+  // frame's above it. The medium is too thin where the smoke is dense, so 1 / T restores
+  // too little of the surfaces' texture; the per-frame prior's denser estimate restores
+  // more of it (and more noise, which the views' fusion averages out).
+  std::filesystem::path detail_path;
+  float detail_sigma = 4.f;  // px; 0: no detail transfer
+  // Frames whose short side is below this keep their own detail. The dark channel prior's
+  // patch and guided-filter radius are fixed in pixels; measured, its detail pays at 640x480
+  // and 1800x1200 and is a coin flip at 320x240 (README, "Detail from the dark channel prior").
+  int detail_min_side = 480;
+  void Check() const;  // throws smokegs::Error naming the option
 };
 
 // J of one frame (formula above), clamped to [0, 1]. Throws Error when the sizes differ.
 RgbImage DeveilFrame(const RgbImage& frame, const MediumRender& render, float linearize, const DeveilOptions& options);
 
+// detail + G_sigma * (frame - detail), clamped to [0, 1]: `frame` below sigma px, `detail`
+// above. Throws Error when the sizes differ.
+RgbImage TransferDetail(const RgbImage& frame, const RgbImage& detail, float sigma);
+
 struct DeveilFrameRecord {
   std::string name;
   double mean_transmission = 0;
+  bool detail = false;  // took the detail frame's detail
 };
 
-// Every view of `views` (image_path: its smoky frame): output_dir/<view name>, written in the
+// Every view of `views` (image_path: its smoky frame): output_dir/<view name> (with
+// options.detail_path, TransferDetail'ed with detail_path/<view name>), written in the
 // frame's format (JPEG at quality 95, PNG 8-bit, ...), atomically; then
 // output_dir/deveil.json (options, per-frame mean transmission). A frame whose size is not
 // its camera's is an Error naming the file. `progress` (optional) gets one line per frame.

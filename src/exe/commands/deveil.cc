@@ -29,13 +29,23 @@ int RunDeveil(int argc, char** argv) {
   options.AddDefault("Deveil.transmission_floor", &o.transmission_floor,
                      "T below this is raised to it (1 / T would amplify the noise without bound)");
   options.AddDefault("Deveil.background", &background, "white, black or r,g,b (the model's --Train.background)");
+  std::string detail_path;
+  options.AddDefault("Deveil.detail_path", &detail_path,
+                     "frames of the same names (e.g. `dehaze` output) whose detail above --Deveil.detail_sigma px "
+                     "replaces the de-veiled frame's");
+  options.AddDefault("Deveil.detail_sigma", &o.detail_sigma,
+                     "px: the Gaussian low pass below which the de-veiled frame is kept (0: no detail transfer)");
+  options.AddDefault("Deveil.detail_min_side", &o.detail_min_side,
+                     "px: frames with a shorter short side keep their own detail (the dark channel prior's constants "
+                     "are in pixels)");
   if (HandleHelp(options, argc, argv)) return 0;
   ParseColorOption("Deveil.background", background, o.background);
+  o.detail_path = detail_path;
   o.Check();
 
   const Scene scene = LoadSceneFromOptions(scene_path, image_path, input_path);
   const std::filesystem::path out(output_path);
-  CheckOutputNotInsideInputFolders(out, {scene_path.empty() ? image_path : scene_path, model_path});
+  CheckOutputNotInsideInputFolders(out, {scene_path.empty() ? image_path : scene_path, model_path, detail_path});
   const auto records = splat::DeveilFrames(model_path, scene.train_views, out, o,
                                            [](const std::string& line) { std::fprintf(stderr, "%s\n", line.c_str()); });
   double sum = 0;
