@@ -121,11 +121,11 @@ std::vector<DeveilFrameRecord> DeveilFrames(const fs::path& model_dir, const std
     const bool detail = !options.detail_path.empty() && std::min(frame.width, frame.height) >= options.detail_min_side;
     if (detail) {
       const fs::path detail_file = options.detail_path / v.name;
-      const RgbImage detail = ReadImage(detail_file);
+      const RgbImage detail_frame = ReadImage(detail_file);
       const std::string wrong =
-          CameraSizeMismatch("the detail frame", detail.width, detail.height, frame.width, frame.height);
+          CameraSizeMismatch("the detail frame", detail_frame.width, detail_frame.height, frame.width, frame.height);
       if (!wrong.empty()) throw FileError(detail_file, wrong);
-      J = TransferDetail(J, detail, options.detail_sigma);
+      J = TransferDetail(J, detail_frame, options.detail_sigma);
     }
     EnsureDirectory((output_dir / v.name).parent_path());
     WriteImage(output_dir / v.name, J);
