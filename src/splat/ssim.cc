@@ -160,7 +160,8 @@ void ForEachChannelBand(int height, const Body& body) {
 
 }  // namespace
 
-double Ssim(const float* x, const float* y, int width, int height, SsimWorkspace& ws, float* d_x, float grad_scale) {
+double Ssim(const float* x, const float* y, int width, int height, SsimWorkspace& ws, float* d_x, float grad_scale,
+            const float* weights) {
   const size_t plane = size_t(width) * height;
   const size_t n = plane * 3;  // values per image
   const bool backward = d_x != nullptr;
@@ -205,6 +206,7 @@ double Ssim(const float* x, const float* y, int width, int height, SsimWorkspace
       float* d_mu = backward ? ws.planes.data() + base : nullptr;
       float* d_xx = backward ? ws.planes.data() + n + base : nullptr;
       float* d_xy = backward ? ws.planes.data() + 2 * n + base : nullptr;
+      const float* w_row = weights ? weights + size_t(yy) * width : nullptr;
       for (int i = 0; i < width; ++i) {
         const float ux = mx[i], uy = my[i];
         const float sx = exx[i] - ux * ux, sy = eyy[i] - uy * uy, sxy = exy[i] - ux * uy;
@@ -212,14 +214,15 @@ double Ssim(const float* x, const float* y, int width, int height, SsimWorkspace
         const float C = ux * ux + uy * uy + kC1, D = sx + sy + kC2;
         const float CD = C * D;
         const float s = (A * B) / CD;
-        ssim_row[i] = s;
+        const float w = w_row ? w_row[i] : 1.f;
+        ssim_row[i] = w * s;
         if (backward) {
           const float ds_dux = (2.f * uy * B) / CD - s * 2.f * ux / C;
           const float ds_dsx = -s / D;
           const float ds_dsxy = 2.f * A / CD;
-          d_mu[i] = ds_dux - 2.f * ux * ds_dsx - uy * ds_dsxy;
-          d_xx[i] = ds_dsx;
-          d_xy[i] = ds_dsxy;
+          d_mu[i] = w * (ds_dux - 2.f * ux * ds_dsx - uy * ds_dsxy);
+          d_xx[i] = w * ds_dsx;
+          d_xy[i] = w * ds_dsxy;
         }
       }
       // Row sums in a fixed order keep the result independent of the thread count.

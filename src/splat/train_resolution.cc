@@ -47,6 +47,14 @@ RgbImage DownscaleRgb(const RgbImage& image, int factor) {
   return out;
 }
 
+// Box mean of a dense one-channel map (loss weights).
+FloatImage DownscaleMean(const FloatImage& map, int factor) {
+  if (map.empty()) return {};
+  FloatImage out(map.width / factor, map.height / factor, 0.f);
+  out.data = BoxDownscale(map.data, map.width, 1, factor, out.width, out.height);
+  return out;
+}
+
 // Mean of the valid depths of each block (a sparse map keeps every block that has a point).
 FloatImage DownscaleDepth(const FloatImage& depth, int factor) {
   if (depth.empty()) return {};
@@ -152,6 +160,7 @@ TrainView DownscaleTrainView(const TrainView& view, int factor) {
   out.pseudo_clean = DownscaleRgb(view.pseudo_clean, factor);
   out.depth_prior = DownscaleDepth(view.depth_prior, factor);
   out.sparse_depth = DownscaleDepth(view.sparse_depth, factor);
+  out.loss_weight = DownscaleMean(view.loss_weight, factor);
   return out;
 }
 

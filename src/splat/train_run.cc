@@ -252,7 +252,38 @@ nlohmann::json LogLine(const StepStats& s, const TrainStepReport& report, double
   return line;
 }
 
-// Every training view with its target and (donors) its priors.
+// T^power of the view's transmission map (layout::TransmissionFile), unnormalised.
+FloatImage TransmissionWeight(const View& view, const std::string& dir, float power, const Camera& camera) {
+  const std::filesystem::path path = layout::TransmissionFile(dir, std::filesystem::path(view.name).stem().string());
+  if (!std::filesystem::exists(path)) {
+    throw FileError(path, "--Train.transmission_path has no transmission map for training view " + view.name);
+  }
+  FloatImage t = ReadFloatTiff(path);
+  const std::string mismatch = CameraSizeMismatch("transmission map", t.width, t.height, camera.width, camera.height);
+  if (!mismatch.empty()) throw FileError(path, mismatch);
+  for (float& v : t.data) {
+    if (!std::isfinite(v)) throw FileError(path, "transmission map has a non-finite value");
+    v = std::pow(std::clamp(v, 0.f, 1.f), power);
+  }
+  return t;
+}
+
+// Every view's weights divided by their mean over all the views' pixels.
+void NormaliseLossWeights(std::vector<TrainView>& views, const std::string& dir) {
+  double sum = 0, count = 0;
+  for (const TrainView& v : views) {
+    for (float w : v.loss_weight.data) sum += w;
+    count += double(v.loss_weight.data.size());
+  }
+  if (!(sum > 0)) throw FileError(dir, "--Train.transmission_path: every transmission map is 0");
+  const float scale = float(count / sum);
+  for (TrainView& v : views) {
+    for (float& w : v.loss_weight.data) w *= scale;
+  }
+}
+
+// Every training view with its target, (donors) its priors and (with a transmission path)
+// its loss weights.
 std::vector<TrainView> LoadTrainViews(const std::vector<View>& train, const TrainRunOptions& r) {
   std::vector<TrainView> views;
   for (const View& v : train) {
@@ -260,7 +291,11 @@ std::vector<TrainView> LoadTrainViews(const std::vector<View>& train, const Trai
     if (IsSmokeAware(r.train.branch)) {
       LoadDonorPriors(v, r.pseudo_clean_dirs, r.depth_prior_path, r.sparse_depth_path, r.train.branch, views.back());
     }
+    if (!r.transmission_path.empty()) {
+      views.back().loss_weight = TransmissionWeight(v, r.transmission_path, r.transmission_power, views.back().camera);
+    }
   }
+  if (!r.transmission_path.empty()) NormaliseLossWeights(views, r.transmission_path);
   return views;
 }
 
@@ -395,6 +430,12 @@ void TrainRunOptions::Check() const {
   } else if (!pseudo_clean_dirs.empty() || !depth_prior_path.empty()) {
     throw Error(
         "--Train.pseudo_clean_path / --Train.depth_prior_path are for the donor branches, not --Train.branch source");
+  }
+  if (!transmission_path.empty() && IsSmokeAware(train.branch)) {
+    throw Error("--Train.transmission_path weights the source branch's loss, not --Train.branch " + branch + "'s");
+  }
+  if (!(transmission_power > 0) || !std::isfinite(transmission_power)) {
+    throw Error("--Train.transmission_power must be > 0");
   }
   if (!scene_path.empty() && (!image_path.empty() || !input_path.empty())) {
     throw Error("give either --scene_path or --image_path/--input_path, not both");

@@ -25,10 +25,12 @@ struct PhotometricLossTerms {
   double l1 = 0, ssim = 1, loss = 0, se = 0;  // se: squared error of the clamped prediction
 };
 
-// (1 - lambda) L1 + lambda (1 - SSIM) of `pred` against `target` (n = width * height * 3);
-// d_pred is overwritten with the loss gradient.
+// (1 - lambda) L1 + lambda (1 - SSIM) of `pred` against `target` (n = width * height * 3),
+// both terms per pixel times `weights` ([H][W]; null: 1); d_pred is overwritten with the
+// loss gradient. se stays unweighted (it is the training PSNR's).
 PhotometricLossTerms PhotometricLoss(const float* pred, const float* target, int width, int height, float lambda,
-                                     SsimWorkspace& ssim_ws, std::vector<float>& d_pred) {
+                                     SsimWorkspace& ssim_ws, std::vector<float>& d_pred,
+                                     const float* weights = nullptr) {
   const size_t nv = size_t(width) * height * 3, row = size_t(width) * 3;
   d_pred.resize(nv);  // every element is written below
   const float l1_scale = (1.f - lambda) / float(nv);
@@ -40,10 +42,12 @@ PhotometricLossTerms PhotometricLoss(const float* pred, const float* target, int
       for (size_t l = 0; l < 8 && i + l < end; ++l) {
         const size_t k = i + l;
         const float d = pred[k] - target[k];
-        l1[l] += std::abs(d);
+        const float w = weights ? weights[k / 3] : 1.f;
+        l1[l] += w * std::abs(d);
         const float rc = std::clamp(pred[k], 0.f, 1.f) - target[k];
         se[l] += double(rc) * rc;
-        d_pred[k] = d > 0 ? l1_scale : (d < 0 ? -l1_scale : 0.f);
+        const float g = w * l1_scale;
+        d_pred[k] = d > 0 ? g : (d < 0 ? -g : 0.f);
       }
     }
     row_l1[y] = internal::SumLanes(l1);
@@ -52,7 +56,7 @@ PhotometricLossTerms PhotometricLoss(const float* pred, const float* target, int
   PhotometricLossTerms t;
   for (int y = 0; y < height; ++y) t.l1 += row_l1[y], t.se += row_se[y];
   t.l1 /= double(nv);
-  if (lambda > 0) t.ssim = Ssim(pred, target, width, height, ssim_ws, d_pred.data(), -lambda);
+  if (lambda > 0) t.ssim = Ssim(pred, target, width, height, ssim_ws, d_pred.data(), -lambda, weights);
   t.loss = (1 - lambda) * t.l1 + lambda * (1 - t.ssim);
   return t;
 }
@@ -253,8 +257,9 @@ StepStats Trainer::Step() {
   } else {  // source: (1 - l) L1 + l (1 - SSIM) on the render
     const size_t nv = view.image.data.size();
     const float lambda = options_.lambda_dssim;
+    const float* weights = view.loss_weight.empty() ? nullptr : view.loss_weight.data.data();
     const PhotometricLossTerms t = PhotometricLoss(ctx_.rgb.data(), view.image.data.data(), view.camera.width,
-                                                   view.camera.height, lambda, ssim_ws_, d_rgb_);
+                                                   view.camera.height, lambda, ssim_ws_, d_rgb_, weights);
     stats.l1 = t.l1;
     stats.ssim = t.ssim;
     stats.loss = t.loss;

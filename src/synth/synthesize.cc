@@ -261,7 +261,20 @@ nlohmann::ordered_json ImageStatistics::ToJson() const {
           {"clean_std", clean_std},
           {"smoky_clipped_fraction", smoky_clipped},
           {"clean_clipped_fraction", clean_clipped},
+          {"smoky_black_level", smoky_black_level},
+          {"clean_black_level", clean_black_level},
           {"smoky_vs_clean_psnr", smoky_vs_clean_psnr}};
+}
+
+double BlackLevel(const RgbImage& image) {
+  if (image.num_pixels() == 0) return 0;
+  std::vector<float> darkest(image.num_pixels());
+  for (size_t p = 0; p < darkest.size(); ++p) {
+    darkest[p] = std::min({image.data[3 * p], image.data[3 * p + 1], image.data[3 * p + 2]});
+  }
+  const auto k = std::ptrdiff_t(darkest.size() / 100);
+  std::nth_element(darkest.begin(), darkest.begin() + k, darkest.end());
+  return darkest[size_t(k)];
 }
 
 namespace {
@@ -287,13 +300,15 @@ struct StatisticsAccumulator {
   };
   Sums smoky, clean;
   size_t pixels = 0, views = 0;
-  double psnr_sum = 0;
+  double psnr_sum = 0, smoky_black_sum = 0, clean_black_sum = 0;
 
   void Add(const RgbImage& smoky_image, const RgbImage& clean_image) {
     smoky.Add(smoky_image);
     clean.Add(clean_image);
     pixels += smoky_image.num_pixels();
     psnr_sum += eval::Psnr(smoky_image, clean_image);
+    smoky_black_sum += BlackLevel(smoky_image);
+    clean_black_sum += BlackLevel(clean_image);
     ++views;
   }
   ImageStatistics Finish() const {
@@ -309,6 +324,8 @@ struct StatisticsAccumulator {
     finish(smoky, &s.smoky_mean, &s.smoky_std, &s.smoky_clipped);
     finish(clean, &s.clean_mean, &s.clean_std, &s.clean_clipped);
     s.smoky_vs_clean_psnr = psnr_sum / double(views);
+    s.smoky_black_level = smoky_black_sum / double(views);
+    s.clean_black_level = clean_black_sum / double(views);
     return s;
   }
 };
@@ -402,11 +419,11 @@ std::string SummaryLines(const SynthesisResult& result, double seconds) {
   std::snprintf(line, sizeof(line),
                 "  wrote %s: %zu points3D, %zu observations, mean transmission %.3f, %.1f s\n"
                 "  smoky vs clean %.2f dB; mean RGB smoky %.2f %.2f %.2f, clean %.2f %.2f %.2f; "
-                "std smoky %.3f, clean %.3f; clipped smoky %.3f, clean %.3f\n",
+                "std smoky %.3f, clean %.3f; clipped smoky %.3f, clean %.3f; black level smoky %.3f, clean %.3f\n",
                 result.scene_dir.string().c_str(), result.num_points3D, result.num_observations,
                 result.mean_transmission, seconds, st.smoky_vs_clean_psnr, st.smoky_mean.x(), st.smoky_mean.y(),
                 st.smoky_mean.z(), st.clean_mean.x(), st.clean_mean.y(), st.clean_mean.z(), st.smoky_std, st.clean_std,
-                st.smoky_clipped, st.clean_clipped);
+                st.smoky_clipped, st.clean_clipped, st.smoky_black_level, st.clean_black_level);
   return line;
 }
 

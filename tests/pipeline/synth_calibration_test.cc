@@ -5,12 +5,16 @@
 #include <cmath>
 #include <cstdio>
 #include <string>
+#include <vector>
 
 #include <gtest/gtest.h>
 
 #include "smokegs/dehaze/dark_channel.h"
 #include "smokegs/eval/metrics.h"
+#include "smokegs/io/file_util.h"
+#include "smokegs/io/image.h"
 #include "smokegs/synth/synthesize.h"
+#include "test_util.h"
 
 namespace smokegs::synth {
 namespace {
@@ -21,6 +25,9 @@ struct LookMeasurement {
   double smoky_std = 0, clean_std = 0;
   double dcp_psnr_gamma_half = 0, dcp_psnr_gamma_one = 0;
   double airlight_min_channel = 0;  // the DCP's estimate, mean over the frames
+  // The clean frames' black level: the 1st percentile of each pixel's darkest channel,
+  // mean over the frames (real clean photographs: 0.00-0.08; a veil lifts it).
+  double clean_black_level = 0;
 };
 
 LookMeasurement MeasureLook(const std::string& look) {
@@ -45,6 +52,7 @@ LookMeasurement MeasureLook(const std::string& look) {
       }
     }
     pixels += double(r.clean.num_pixels());
+    m.clean_black_level += BlackLevel(r.clean) / double(views);
     dehaze::DehazeOptions dcp;
     dcp.linearize = 1.0;  // the real photographs' relations are of the DCP on encoded values
     dcp.gamma = 1.0;
@@ -60,10 +68,10 @@ LookMeasurement MeasureLook(const std::string& look) {
   m.smoky_std = std::sqrt(smoky_sq / (3 * pixels) - std::pow(m.smoky_mean.mean(), 2));
   m.clean_std = std::sqrt(clean_sq / (3 * pixels) - std::pow(m.clean_mean.mean(), 2));
   std::printf(
-      "[ look ] %-9s smoky %.2f %.2f %.2f (std %.3f) clean %.2f %.2f %.2f (std %.3f) DCP gamma 0.5 %.2f dB, "
-      "gamma 1 %.2f dB, airlight min channel %.2f\n",
+      "[ look ] %-9s smoky %.2f %.2f %.2f (std %.3f) clean %.2f %.2f %.2f (std %.3f, black level %.3f) DCP "
+      "gamma 0.5 %.2f dB, gamma 1 %.2f dB, airlight min channel %.2f\n",
       look.c_str(), m.smoky_mean.x(), m.smoky_mean.y(), m.smoky_mean.z(), m.smoky_std, m.clean_mean.x(),
-      m.clean_mean.y(), m.clean_mean.z(), m.clean_std, m.dcp_psnr_gamma_half, m.dcp_psnr_gamma_one,
+      m.clean_mean.y(), m.clean_mean.z(), m.clean_std, m.clean_black_level, m.dcp_psnr_gamma_half, m.dcp_psnr_gamma_one,
       m.airlight_min_channel);
   return m;
 }
@@ -83,6 +91,39 @@ TEST(SceneLook, RealisticSmokeKeepsTheRelationsOfRealPhotographs) {
   EXPECT_GT(real.dcp_psnr_gamma_half, real.dcp_psnr_gamma_one + 1.0);
   const LookMeasurement classic = MeasureLook("classic");
   EXPECT_GT(classic.dcp_psnr_gamma_one, classic.dcp_psnr_gamma_half);
+}
+
+// Real clean photographs (../shared: the SOTS-indoor references, the fox and workshop
+// photographs) against the realistic look's clean frames: the photographs have a black
+// level near 0 and a pooled std above 0.19. The look's clean frames are lifted (0.25) and
+// flatter (0.145), which is what makes gamma 0.5 win after the dark channel prior here
+// (README, "How real the embedded clean frames are"); the test states the photographs'
+// side, the numbers printed show the gap.
+TEST(SceneLook, RealCleanPhotographsHaveABlackLevelNearZero) {
+  SMOKEGS_REQUIRE_SHARED("datasets");
+  const std::filesystem::path shared = test::SharedDir() / "datasets";
+  for (const char* folder : {"sots_indoor/gt", "fox_colmap/images", "workshop_colmap/dense/0/images"}) {
+    const std::filesystem::path dir = shared / folder;
+    if (!std::filesystem::exists(dir)) continue;
+    std::vector<double> black, spread;
+    for (const std::filesystem::path& file : ListImageFiles(dir)) {
+      if (black.size() == 12) break;
+      const RgbImage image = ReadImage(file);
+      black.push_back(BlackLevel(image));
+      double sum = 0, sum_sq = 0;
+      for (float v : image.data) sum += v, sum_sq += double(v) * v;
+      const double n = double(image.data.size()), mean = sum / n;
+      spread.push_back(std::sqrt(std::max(0.0, sum_sq / n - mean * mean)));
+    }
+    ASSERT_FALSE(black.empty()) << dir;
+    std::sort(black.begin(), black.end());
+    std::sort(spread.begin(), spread.end());
+    const double median_black = black[black.size() / 2], median_std = spread[spread.size() / 2];
+    std::printf("[ real ] %-30s %zu photographs: black level %.3f, std %.3f (medians)\n", folder, black.size(),
+                median_black, median_std);
+    EXPECT_LT(median_black, 0.1) << folder;
+    EXPECT_GT(median_std, 0.18) << folder;
+  }
 }
 
 }  // namespace

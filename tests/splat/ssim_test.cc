@@ -27,7 +27,9 @@ TEST(Ssim, IdenticalImagesGiveOne) {
 }
 
 // Direct per-pixel definition with zero padding, in double: checks the separable blur.
-double SsimReference(const std::vector<float>& x, const std::vector<float>& y, int w, int h) {
+// With `weights` ([h][w]) the mean is of weight * SSIM.
+double SsimReference(const std::vector<float>& x, const std::vector<float>& y, int w, int h,
+                     const std::vector<float>* weights = nullptr) {
   double win[11], sum = 0;
   for (int i = -5; i <= 5; ++i) sum += win[i + 5] = std::exp(-(i * i) / 4.5);
   for (double& v : win) v /= sum;
@@ -50,7 +52,8 @@ double SsimReference(const std::vector<float>& x, const std::vector<float>& y, i
             xy += g * a * b;
           }
         const double sx = xx - mx * mx, sy = yy - my * my, sxy = xy - mx * my;
-        total += (2 * mx * my + c1) * (2 * sxy + c2) / ((mx * mx + my * my + c1) * (sx + sy + c2));
+        const double weight = weights ? (*weights)[size_t(py) * w + px] : 1.0;
+        total += weight * (2 * mx * my + c1) * (2 * sxy + c2) / ((mx * mx + my * my + c1) * (sx + sy + c2));
       }
   return total / (3.0 * w * h);
 }
@@ -67,12 +70,13 @@ ImagePair CorrelatedPair(int w, int h, uint32_t seed, float mix) {
 }
 
 // Central difference of the direct definition w.r.t. element i of x.
-double FiniteDifference(const std::vector<float>& x, const std::vector<float>& y, int w, int h, size_t i) {
+double FiniteDifference(const std::vector<float>& x, const std::vector<float>& y, int w, int h, size_t i,
+                        const std::vector<float>* weights = nullptr) {
   const double eps = 1e-3;
   std::vector<float> xp = x, xm = x;
   xp[i] += eps;
   xm[i] -= eps;
-  return (SsimReference(xp, y, w, h) - SsimReference(xm, y, w, h)) / (2 * eps);
+  return (SsimReference(xp, y, w, h, weights) - SsimReference(xm, y, w, h, weights)) / (2 * eps);
 }
 
 TEST(Ssim, MatchesDirectDefinition) {
@@ -119,6 +123,34 @@ TEST(Ssim, BandEdgesMatchDirectDefinition) {
   // The value alone (no backward) is the same.
   SsimWorkspace fresh;
   EXPECT_EQ(Ssim(x.data(), y.data(), w, h, fresh), Ssim(x.data(), y.data(), w, h, ws, grad.data(), 1.f));
+}
+
+// Per-pixel weights (the source's transmission weighting): the value is the weighted mean
+// of the SSIM map, the gradient matches its central differences, and weights of 1 change
+// nothing, bit for bit.
+TEST(Ssim, WeightedMatchesDirectDefinitionAndFiniteDifferences) {
+  const int w = 16, h = 12;
+  const auto [x, y] = CorrelatedPair(w, h, 9, 0.7f);
+  std::vector<float> weights(size_t(w) * h);
+  std::mt19937 rng(10);
+  std::uniform_real_distribution<float> u(0.f, 2.f);
+  for (float& v : weights) v = u(rng);
+  SsimWorkspace ws;
+  std::vector<float> grad(x.size(), 0.f);
+  const float scale = -0.2f;
+  const double value = Ssim(x.data(), y.data(), w, h, ws, grad.data(), scale, weights.data());
+  EXPECT_NEAR(value, SsimReference(x, y, w, h, &weights), 2e-6);
+  EXPECT_GT(std::abs(value - SsimReference(x, y, w, h)), 1e-3);  // the weights do change it
+  for (int trial = 0; trial < 40; ++trial) {
+    const size_t i = rng() % x.size();
+    const double fd = scale * FiniteDifference(x, y, w, h, i, &weights);
+    EXPECT_NEAR(grad[i], fd, 2e-3 * std::abs(fd) + 2e-6) << "element " << i;
+  }
+  const std::vector<float> ones(size_t(w) * h, 1.f);
+  std::vector<float> plain(x.size(), 0.f), unit(x.size(), 0.f);
+  EXPECT_EQ(Ssim(x.data(), y.data(), w, h, ws, plain.data(), scale),
+            Ssim(x.data(), y.data(), w, h, ws, unit.data(), scale, ones.data()));
+  EXPECT_EQ(plain, unit);
 }
 
 }  // namespace

@@ -134,6 +134,41 @@ TEST_F(TrainCli, TrainsResumesExactlyAndRenders) {
   EXPECT_NE(log.find("nope.png"), std::string::npos) << log;
 }
 
+// --Train.transmission_path: the maps render writes weight the source's loss; a missing or
+// wrongly sized map names its file; the donor branches and a power of 0 are refused.
+TEST_F(TrainCli, TransmissionWeightsTheSourceLossAndNamesBadMaps) {
+  for (int k = 0; k < 5; ++k) {
+    const std::string stem = "v" + std::to_string(k);
+    FloatImage t(24, 20, 0.2f);
+    for (int y = 0; y < 20; ++y)
+      for (int x = 12; x < 24; ++x) t.at(x, y) = 0.9f;
+    EnsureDirectory(dir_ / "tm" / "transmission");
+    WriteFloatTiff(dir_ / "tm" / "transmission" / (stem + ".tiff"), t);
+  }
+  std::string log;
+  const std::string tm = " --Train.transmission_path " + (dir_ / "tm").string();
+  ASSERT_EQ(RunCommand(Train("w", tm + " --Train.transmission_power 2"), &log), 0) << log;
+  ASSERT_EQ(RunCommand(Train("u", ""), &log), 0) << log;
+  EXPECT_NE(ReadFileToString(dir_ / "w" / "point_cloud.ply"), ReadFileToString(dir_ / "u" / "point_cloud.ply"));
+  const auto options = nlohmann::json::parse(ReadFileToString(dir_ / "w" / "options.json"));
+  EXPECT_EQ(options["options"]["Train.transmission_power"], "2") << options.dump();
+
+  EXPECT_NE(RunCommand(Train("x", tm + " --Train.transmission_power 0"), &log), 0);
+  EXPECT_NE(log.find("--Train.transmission_power"), std::string::npos) << log;
+  EXPECT_NE(RunCommand(Train("x", tm + " --Train.branch ensemble_spatial --Train.pseudo_clean_path " +
+                                      (dir_ / "pc1").string()),
+                       &log),
+            0);
+  EXPECT_NE(log.find("--Train.transmission_path"), std::string::npos) << log;
+  WriteFloatTiff(dir_ / "tm" / "transmission" / "v3.tiff", FloatImage(12, 10, 0.5f));
+  EXPECT_NE(RunCommand(Train("x", tm), &log), 0);
+  EXPECT_NE(log.find("v3.tiff"), std::string::npos) << log;
+  fs::remove(dir_ / "tm" / "transmission" / "v3.tiff");
+  EXPECT_NE(RunCommand(Train("x", tm), &log), 0);
+  EXPECT_NE(log.find("v3.tiff"), std::string::npos) << log;
+  EXPECT_NE(log.find("no transmission map"), std::string::npos) << log;
+}
+
 TEST_F(TrainCli, SecondProcessOnTheSameModelFolderIsRefused) {
   std::string pid_text;
   ASSERT_EQ(RunCommand(Train("locked", "--Train.iterations 1000000") + " >/dev/null 2>&1 & echo $!", &pid_text), 0);

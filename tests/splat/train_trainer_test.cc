@@ -123,6 +123,63 @@ TEST(Trainer, DensifiesAndResumesBitIdentically) {
   EXPECT_THROW(resumed.LoadCheckpoint(dir / "missing.bin"), Error);
 }
 
+// Loss weights (--Train.transmission_path): a view whose left half is wrong (a veil left in
+// a de-veiled frame) pulls the fit toward it unless those pixels weigh 0; weights of 1 train
+// bit-identically to none.
+TEST(Trainer, LossWeightsKeepWrongPixelsOutOfTheFit) {
+  TrainOptions o;
+  o.iterations = 300;
+  o.densify = false;
+  o.lr_means = 1.6e-3f;
+  o.lr_means_final = 1.6e-5f;
+  o.sh_increase_every = 100;
+  const GaussianModel truth = GroundTruth();
+  const std::vector<TrainView> clean = MakeViews(truth, o.background);
+  std::vector<TrainView> veiled = clean;
+  for (TrainView& v : veiled) {
+    for (int y = 0; y < v.image.height; ++y) {
+      for (int x = 0; x < v.image.width / 2; ++x) {
+        for (int c = 0; c < 3; ++c) v.image.data[(size_t(y) * v.image.width + x) * 3 + c] = c == 0 ? 1.f : 0.2f;
+      }
+    }
+  }
+  // Each view veiled on its left half, except the last, which sees everything clearly.
+  std::vector<TrainView> unweighted(veiled.begin(), veiled.end() - 1);
+  unweighted.push_back(clean.back());
+  std::vector<TrainView> weighted = unweighted;
+  for (size_t k = 0; k + 1 < weighted.size(); ++k) {
+    TrainView& v = weighted[k];
+    v.loss_weight = FloatImage(v.image.width, v.image.height, 1.f);
+    for (int y = 0; y < v.image.height; ++y) {
+      for (int x = 0; x < v.image.width / 2; ++x) v.loss_weight.at(x, y) = 0.f;
+    }
+  }
+  auto error_to_truth = [&](const std::vector<TrainView>& views) {
+    Trainer trainer(Initial(), views, o, 1.f);
+    for (int i = 0; i < o.iterations; ++i) trainer.Step();
+    RasterContext ctx;
+    double se = 0;
+    size_t n = 0;
+    for (const TrainView& v : clean) {
+      RenderModel(trainer.model(), v.camera, trainer.options().render, ctx);
+      for (size_t i = 0; i < ctx.rgb.size(); ++i, ++n)
+        se += (ctx.rgb[i] - v.image.data[i]) * (ctx.rgb[i] - v.image.data[i]);
+    }
+    return se / double(n);
+  };
+  const double mse_unweighted = error_to_truth(unweighted), mse_weighted = error_to_truth(weighted);
+  std::printf("loss weights: MSE to the clean views %.5f unweighted, %.5f weighted\n", mse_unweighted, mse_weighted);
+  EXPECT_LT(mse_weighted, 0.5 * mse_unweighted);
+
+  std::vector<TrainView> ones = clean;
+  for (TrainView& v : ones) v.loss_weight = FloatImage(v.image.width, v.image.height, 1.f);
+  TrainOptions brief = o;
+  brief.iterations = 30;
+  Trainer a(Initial(), clean, brief, 1.f), b(Initial(), ones, brief, 1.f);
+  for (int i = 0; i < brief.iterations; ++i) EXPECT_EQ(a.Step().loss, b.Step().loss) << "step " << i;
+  EXPECT_EQ(a.model().means, b.model().means);
+}
+
 TEST(Trainer, DensifyGradientScale) {
   EXPECT_FLOAT_EQ(DensifyGradientScale(320, 240, 1000.f), std::sqrt(320.f * 240.f) / 1000.f);
   EXPECT_FLOAT_EQ(DensifyGradientScale(1800, 1200, 1000.f), 1.f);  // RealX3D size: INRIA's threshold

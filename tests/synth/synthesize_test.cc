@@ -363,6 +363,7 @@ double MeanPsnr(const fs::path& scene_dir) {
 TEST(SceneSynthesizer, SmokyVersusCleanPsnrFollowsDensity) {
   test::TempDir dir("synth_psnr");
   std::map<std::string, double> psnr;
+  std::map<std::string, ImageStatistics> stats;
   for (const char* level : {"light", "medium", "heavy"}) {
     SynthOptions o;
     o.preset = "small";
@@ -370,13 +371,36 @@ TEST(SceneSynthesizer, SmokyVersusCleanPsnrFollowsDensity) {
     o.num_test = 0;
     o.smoke = level;
     o.scene_name = level;
-    psnr[level] = MeanPsnr(SceneSynthesizer(o).Write(dir.path()).scene_dir);
-    std::printf("[ psnr ] %-6s %.2f dB\n", level, psnr[level]);
+    const SynthesisResult result = SceneSynthesizer(o).Write(dir.path());
+    psnr[level] = MeanPsnr(result.scene_dir);
+    stats[level] = result.statistics;
+    std::printf("[ psnr ] %-6s %.2f dB, black level smoky %.3f clean %.3f\n", level, psnr[level],
+                result.statistics.smoky_black_level, result.statistics.clean_black_level);
   }
   EXPECT_GT(psnr["medium"], 9.0);
   EXPECT_LT(psnr["medium"], 14.0);
   EXPECT_GT(psnr["light"], psnr["medium"] + 1.0);
   EXPECT_LT(psnr["heavy"], psnr["medium"] - 1.0);
+  // The veil lifts the black level with the density; the clean frames are the same scene.
+  EXPECT_GT(stats["medium"].smoky_black_level, stats["light"].smoky_black_level + 0.02);
+  EXPECT_GT(stats["heavy"].smoky_black_level, stats["medium"].smoky_black_level + 0.02);
+  EXPECT_GT(stats["light"].smoky_black_level, stats["light"].clean_black_level);
+  EXPECT_NEAR(stats["light"].clean_black_level, stats["heavy"].clean_black_level, 1e-9);
+  const auto scene = nlohmann::json::parse(ReadFileToString(dir.path() / "heavy" / "scene.json"));
+  EXPECT_NEAR(scene["image_statistics"]["smoky_black_level"].get<double>(), stats["heavy"].smoky_black_level, 1e-9);
+}
+
+// The 1st percentile of the darkest channel: 2 % of black pixels make it 0, the darkest
+// channel counts (not the mean), and an empty image gives 0.
+TEST(BlackLevel, IsTheFirstPercentileOfTheDarkestChannel) {
+  RgbImage image(20, 10);
+  for (size_t p = 0; p < image.num_pixels(); ++p) {
+    image.data[3 * p] = 0.9f, image.data[3 * p + 1] = 0.3f, image.data[3 * p + 2] = 0.6f;
+  }
+  EXPECT_FLOAT_EQ(float(BlackLevel(image)), 0.3f);
+  for (size_t p = 0; p < 4; ++p) image.data[3 * p + 1] = 0.f;  // 2 % of the 200 pixels
+  EXPECT_FLOAT_EQ(float(BlackLevel(image)), 0.f);
+  EXPECT_EQ(BlackLevel(RgbImage()), 0.0);
 }
 
 TEST(SceneLook, BenchVariesWithTheSeedAndKeepsTheLayout) {

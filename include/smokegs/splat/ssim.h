@@ -15,8 +15,10 @@ struct SsimWorkspace {
 };
 
 // x, y: [H][W][3] interleaved. Returns mean SSIM. When d_x is non-null it receives
-// d(mean SSIM)/dx scaled by `grad_scale` and ADDED to d_x ([H][W][3]).
+// d(mean SSIM)/dx scaled by `grad_scale` and ADDED to d_x ([H][W][3]). With `weights`
+// ([H][W], one per pixel) the mean is of weights * SSIM map (sum / (W H 3), so weights
+// whose mean is 1 keep the scale), and its gradient with it.
 double Ssim(const float* x, const float* y, int width, int height, SsimWorkspace& ws, float* d_x = nullptr,
-            float grad_scale = 1.f);
+            float grad_scale = 1.f, const float* weights = nullptr);
 
 }  // namespace smokegs::splat

@@ -37,6 +37,11 @@ struct TrainRunOptions {
   // Donor priors: pseudo-clean folders (geometric mean when several) and depth priors.
   std::vector<std::string> pseudo_clean_dirs;
   std::string depth_prior_path, sparse_depth_path;
+  // Source branch: DIR/transmission/<stem>.tiff per training view (the layout `render` and
+  // `deveil` write) weights each pixel's loss by T^transmission_power, the weights scaled
+  // to a mean of 1 over all the training pixels. Empty: every pixel weighs 1.
+  std::string transmission_path;
+  float transmission_power = 1.f;
   TrainOptions train;  // the trainer's options (schedule already derived)
   // The command line's option values, recorded in options.json under "options".
   std::map<std::string, std::string> recorded_options;

@@ -92,6 +92,10 @@ struct TrainView {
   RgbImage pseudo_clean;    // the clean prior (e.g. dark channel prior output)
   FloatImage depth_prior;   // ray-cast depth (depth_prior, dual_depth, depth_ensemble)
   FloatImage sparse_depth;  // projected SfM points (dual_depth)
+  // Source branch: per-pixel weights of the photometric loss (empty: 1), e.g. the smoke's
+  // transmission T^p, so that a surface is learnt from the views that see it through the
+  // least smoke (the de-veiled frame's noise grows as 1 / T).
+  FloatImage loss_weight;
 };
 
 // The factor on a width x height frame's densification gradient (TrainOptions::

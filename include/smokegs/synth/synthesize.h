@@ -98,10 +98,17 @@ struct ImageStatistics {
   Eigen::Vector3d smoky_mean = Eigen::Vector3d::Zero(), clean_mean = Eigen::Vector3d::Zero();  // encoded [0, 1]
   double smoky_std = 0, clean_std = 0;          // pooled over channels and pixels
   double smoky_clipped = 0, clean_clipped = 0;  // fraction of pixels with a channel >= 254/255
-  double smoky_vs_clean_psnr = 0;               // mean over the train views, dB
+  // BlackLevel, mean over the train views. Real clean photographs sit at 0.00-0.08 (README,
+  // "How real the embedded clean frames are"); a veil lifts it.
+  double smoky_black_level = 0, clean_black_level = 0;
+  double smoky_vs_clean_psnr = 0;  // mean over the train views, dB
 
   nlohmann::ordered_json ToJson() const;
 };
+
+// The 1st percentile of each pixel's darkest channel (encoded [0, 1]): the frame's black
+// level, what the dark channel prior assumes is near 0 in a clean frame. 0 for an empty image.
+double BlackLevel(const RgbImage& image);
 
 // Multiplier of the named smoke level (none 0, haze 0.25, light 0.5, medium 1,
 // heavy 1.8, dense 3); throws Error for unknown names.
