@@ -89,6 +89,8 @@ void SynthOptions::Check() const {
   require(num_plumes >= 0 && num_plumes <= 16, "num_plumes must be in [0, 16]");
   require(std::isfinite(drift) && drift >= 0, "drift must be >= 0");
   require(airlight_variation >= 0, "airlight_variation must be >= 0");
+  require(std::isfinite(albedo_floor) && albedo_floor < 1, "albedo_floor must be < 1 (< 0: the look's)");
+  require(std::isfinite(light_power_scale) && light_power_scale > 0, "light_power_scale must be > 0");
   require(fov_x_deg > 10 && fov_x_deg < 150, "fov_x_deg must be in (10, 150)");
   require(arc_deg >= 0 && arc_deg <= 300, "arc_deg must be in [0, 300]");
   require(camera_radius > 0.5 && camera_radius < 3.4, "camera_radius must be in (0.5, 3.4) m (inside the room)");
@@ -135,6 +137,8 @@ nlohmann::ordered_json SynthOptions::ToJson() const {
           {"num_plumes", num_plumes},
           {"drift", drift},
           {"airlight_variation", airlight_variation},
+          {"albedo_floor", albedo_floor},
+          {"light_power_scale", light_power_scale},
           {"fov_x_deg", fov_x_deg},
           {"arc_deg", arc_deg},
           {"camera_radius", camera_radius},
@@ -235,6 +239,8 @@ SceneLook MakeSceneLook(const SynthOptions& o) {
     look.noise_scale = rng.Uniform(0.5, 1.6);
     look.extra_plumes = rng.UniformInt(-2, 2);
   }
+  if (o.albedo_floor >= 0) look.albedo_floor = float(o.albedo_floor);
+  look.lighting.power *= float(o.light_power_scale);
   return look;
 }
 

@@ -28,7 +28,17 @@ struct LookMeasurement {
   // The clean frames' black level: the 1st percentile of each pixel's darkest channel,
   // mean over the frames (real clean photographs: 0.00-0.08; a veil lifts it).
   double clean_black_level = 0;
+  double clean_dark_patches = 0;  // DarkPatchFraction of the clean frames, mean
 };
+
+// The fraction of pixels whose dark channel (the method's 15 px patch) is below 0.1: the
+// patches where the dark channel prior's assumption holds.
+double DarkPatchFraction(const RgbImage& image) {
+  const FloatImage dark = dehaze::DarkChannel(image, 15);
+  double below = 0;
+  for (float v : dark.data) below += v < 0.1f;
+  return below / double(dark.data.size());
+}
 
 LookMeasurement MeasureLook(const std::string& look) {
   SynthOptions o;
@@ -53,6 +63,7 @@ LookMeasurement MeasureLook(const std::string& look) {
     }
     pixels += double(r.clean.num_pixels());
     m.clean_black_level += BlackLevel(r.clean) / double(views);
+    m.clean_dark_patches += DarkPatchFraction(r.clean) / double(views);
     dehaze::DehazeOptions dcp;
     dcp.linearize = 1.0;  // the real photographs' relations are of the DCP on encoded values
     dcp.gamma = 1.0;
@@ -68,11 +79,11 @@ LookMeasurement MeasureLook(const std::string& look) {
   m.smoky_std = std::sqrt(smoky_sq / (3 * pixels) - std::pow(m.smoky_mean.mean(), 2));
   m.clean_std = std::sqrt(clean_sq / (3 * pixels) - std::pow(m.clean_mean.mean(), 2));
   std::printf(
-      "[ look ] %-9s smoky %.2f %.2f %.2f (std %.3f) clean %.2f %.2f %.2f (std %.3f, black level %.3f) DCP "
-      "gamma 0.5 %.2f dB, gamma 1 %.2f dB, airlight min channel %.2f\n",
+      "[ look ] %-9s smoky %.2f %.2f %.2f (std %.3f) clean %.2f %.2f %.2f (std %.3f, black level %.3f, dark "
+      "patches %.2f) DCP gamma 0.5 %.2f dB, gamma 1 %.2f dB, airlight min channel %.2f\n",
       look.c_str(), m.smoky_mean.x(), m.smoky_mean.y(), m.smoky_mean.z(), m.smoky_std, m.clean_mean.x(),
-      m.clean_mean.y(), m.clean_mean.z(), m.clean_std, m.clean_black_level, m.dcp_psnr_gamma_half, m.dcp_psnr_gamma_one,
-      m.airlight_min_channel);
+      m.clean_mean.y(), m.clean_mean.z(), m.clean_std, m.clean_black_level, m.clean_dark_patches, m.dcp_psnr_gamma_half,
+      m.dcp_psnr_gamma_one, m.airlight_min_channel);
   return m;
 }
 
@@ -94,22 +105,23 @@ TEST(SceneLook, RealisticSmokeKeepsTheRelationsOfRealPhotographs) {
 }
 
 // Real clean photographs (../shared: the SOTS-indoor references, the fox and workshop
-// photographs) against the realistic look's clean frames: the photographs have a black
-// level near 0 and a pooled std above 0.19. The look's clean frames are lifted (0.25) and
-// flatter (0.145), which is what makes gamma 0.5 win after the dark channel prior here
-// (README, "How real the embedded clean frames are"); the test states the photographs'
-// side, the numbers printed show the gap.
-TEST(SceneLook, RealCleanPhotographsHaveABlackLevelNearZero) {
+// photographs): a black level near 0, a pooled std above 0.18, and a fifth or more of the
+// pixels with a dark channel below 0.1. The realistic look's clean frames (printed by the
+// test above) are lifted (black level 0.25), flatter (0.145) and have no dark patch at all,
+// which is what makes gamma 0.5 win after the dark channel prior there (README, "How real
+// the embedded clean frames are"); this test states the photographs' side.
+TEST(SceneLook, RealCleanPhotographsHaveDarkPatches) {
   SMOKEGS_REQUIRE_SHARED("datasets");
   const std::filesystem::path shared = test::SharedDir() / "datasets";
   for (const char* folder : {"sots_indoor/gt", "fox_colmap/images", "workshop_colmap/dense/0/images"}) {
     const std::filesystem::path dir = shared / folder;
     if (!std::filesystem::exists(dir)) continue;
-    std::vector<double> black, spread;
+    std::vector<double> black, spread, dark;
     for (const std::filesystem::path& file : ListImageFiles(dir)) {
       if (black.size() == 12) break;
       const RgbImage image = ReadImage(file);
       black.push_back(BlackLevel(image));
+      dark.push_back(DarkPatchFraction(image));
       double sum = 0, sum_sq = 0;
       for (float v : image.data) sum += v, sum_sq += double(v) * v;
       const double n = double(image.data.size()), mean = sum / n;
@@ -118,11 +130,14 @@ TEST(SceneLook, RealCleanPhotographsHaveABlackLevelNearZero) {
     ASSERT_FALSE(black.empty()) << dir;
     std::sort(black.begin(), black.end());
     std::sort(spread.begin(), spread.end());
+    std::sort(dark.begin(), dark.end());
     const double median_black = black[black.size() / 2], median_std = spread[spread.size() / 2];
-    std::printf("[ real ] %-30s %zu photographs: black level %.3f, std %.3f (medians)\n", folder, black.size(),
-                median_black, median_std);
+    const double median_dark = dark[dark.size() / 2];
+    std::printf("[ real ] %-30s %zu photographs: black level %.3f, std %.3f, dark patches %.2f (medians)\n", folder,
+                black.size(), median_black, median_std, median_dark);
     EXPECT_LT(median_black, 0.1) << folder;
     EXPECT_GT(median_std, 0.18) << folder;
+    EXPECT_GT(median_dark, 0.15) << folder;
   }
 }
 

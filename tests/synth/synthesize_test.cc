@@ -403,6 +403,42 @@ TEST(BlackLevel, IsTheFirstPercentileOfTheDarkestChannel) {
   EXPECT_EQ(BlackLevel(RgbImage()), 0.0);
 }
 
+// --Synth.albedo_floor / --Synth.light_power_scale override the look; the clean frames of
+// the realistic look without its albedo floor get darker blacks and more contrast.
+TEST(SceneLook, AlbedoFloorAndLightPowerOverrideTheLook) {
+  SynthOptions o;
+  o.preset = "bench";
+  o.seed = 2;
+  const SceneLook look = MakeSceneLook(o.Resolved());
+  EXPECT_FLOAT_EQ(look.albedo_floor, 0.13f);
+  o.albedo_floor = 0;
+  o.light_power_scale = 2;
+  const SceneLook dark = MakeSceneLook(o.Resolved());
+  EXPECT_EQ(dark.albedo_floor, 0.f);
+  EXPECT_FLOAT_EQ(dark.lighting.power, 2 * look.lighting.power);
+  EXPECT_EQ(dark.density_scale, look.density_scale);  // the seed's draws are the same
+  o.albedo_floor = 1;
+  EXPECT_THROW(o.Check(), Error);
+  o.albedo_floor = -1;
+  o.light_power_scale = 0;
+  EXPECT_THROW(o.Check(), Error);
+
+  test::TempDir dir("synth_floor");
+  std::map<double, ImageStatistics> stats;
+  for (double floor : {-1.0, 0.0}) {
+    SynthOptions s;
+    s.preset = "tiny";
+    s.num_test = 0;
+    s.albedo_floor = floor;
+    s.scene_name = floor < 0 ? "look" : "floor0";
+    stats[floor] = SceneSynthesizer(s).Write(dir.path()).statistics;
+  }
+  std::printf("[ floor ] clean black level %.3f -> %.3f, std %.3f -> %.3f\n", stats[-1].clean_black_level,
+              stats[0].clean_black_level, stats[-1].clean_std, stats[0].clean_std);
+  EXPECT_LT(stats[0].clean_black_level, stats[-1].clean_black_level - 0.05);
+  EXPECT_GT(stats[0].clean_std, stats[-1].clean_std);
+}
+
 TEST(SceneLook, BenchVariesWithTheSeedAndKeepsTheLayout) {
   SynthOptions o;
   o.preset = "bench";

@@ -55,6 +55,11 @@ struct SynthOptions {
   int num_plumes = 3;
   double drift = 0.06;              // m the smoke moves between consecutive captures
   double airlight_variation = 1.0;  // 0 = uniform airlight colour
+  // The look's surfaces and light, overridden (README, "How real the embedded clean frames
+  // are"): the albedo floor (< 0: the look's; the realistic look lifts every albedo to
+  // at least 0.13) and a multiplier of the look's light power.
+  double albedo_floor = -1.0;
+  double light_power_scale = 1.0;
   // Cameras: an inward-facing arc around the table with hand-held jitter.
   double fov_x_deg = 60.0;
   double arc_deg = 140.0;

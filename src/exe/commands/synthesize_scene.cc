@@ -40,6 +40,9 @@ int RunSynthesizeScene(int argc, char** argv) {
   options.AddDefault("Synth.drift", &o.drift, "metres the smoke drifts between consecutive captures");
   options.AddDefault("Synth.airlight_variation", &o.airlight_variation,
                      "spatial variation of the airlight colour (0 = uniform)");
+  options.AddDefault("Synth.albedo_floor", &o.albedo_floor,
+                     "lifts every albedo to at least this (< 0: the look's; realistic 0.13, classic 0)");
+  options.AddDefault("Synth.light_power_scale", &o.light_power_scale, "multiplier of the look's light power");
   options.AddDefault("Synth.fov_x_deg", &o.fov_x_deg, "horizontal field of view");
   options.AddDefault("Synth.arc_deg", &o.arc_deg, "angle spanned by the camera arc");
   options.AddDefault("Synth.camera_radius", &o.camera_radius, "distance of the cameras from the table (m)");
