@@ -25,6 +25,29 @@ struct PhotometricLossTerms {
   double l1 = 0, ssim = 1, loss = 0, se = 0;  // se: squared error of the clamped prediction
 };
 
+// One row's L1 and squared-error sums (eight double lanes) and L1 gradient; kWeighted: each
+// element's term times its pixel's weight (a template, so the unweighted loop stays as it was).
+template <bool kWeighted>
+void PhotometricRow(const float* pred, const float* target, const float* weights, size_t begin, size_t end,
+                    float l1_scale, std::vector<float>& d_pred, double (&l1)[8], double (&se)[8]) {
+  for (size_t i = begin; i < end; i += 8) {
+    for (size_t l = 0; l < 8 && i + l < end; ++l) {
+      const size_t k = i + l;
+      const float d = pred[k] - target[k];
+      float g = l1_scale, ad = std::abs(d);
+      if constexpr (kWeighted) {
+        const float w = weights[k / 3];
+        g *= w;
+        ad *= w;
+      }
+      l1[l] += ad;
+      const float rc = std::clamp(pred[k], 0.f, 1.f) - target[k];
+      se[l] += double(rc) * rc;
+      d_pred[k] = d > 0 ? g : (d < 0 ? -g : 0.f);
+    }
+  }
+}
+
 // (1 - lambda) L1 + lambda (1 - SSIM) of `pred` against `target` (n = width * height * 3),
 // both terms per pixel times `weights` ([H][W]; null: 1); d_pred is overwritten with the
 // loss gradient. se stays unweighted (it is the training PSNR's).
@@ -38,17 +61,11 @@ PhotometricLossTerms PhotometricLoss(const float* pred, const float* target, int
   std::vector<double> row_l1(height), row_se(height);
   tbb::parallel_for(0, height, [&](int y) {
     double l1[8] = {0, 0, 0, 0, 0, 0, 0, 0}, se[8] = {0, 0, 0, 0, 0, 0, 0, 0};
-    for (size_t i = y * row, end = i + row; i < end; i += 8) {
-      for (size_t l = 0; l < 8 && i + l < end; ++l) {
-        const size_t k = i + l;
-        const float d = pred[k] - target[k];
-        const float w = weights ? weights[k / 3] : 1.f;
-        l1[l] += w * std::abs(d);
-        const float rc = std::clamp(pred[k], 0.f, 1.f) - target[k];
-        se[l] += double(rc) * rc;
-        const float g = w * l1_scale;
-        d_pred[k] = d > 0 ? g : (d < 0 ? -g : 0.f);
-      }
+    const size_t begin = y * row, end = begin + row;
+    if (weights) {
+      PhotometricRow<true>(pred, target, weights, begin, end, l1_scale, d_pred, l1, se);
+    } else {
+      PhotometricRow<false>(pred, target, nullptr, begin, end, l1_scale, d_pred, l1, se);
     }
     row_l1[y] = internal::SumLanes(l1);
     row_se[y] = internal::SumLanes(se);

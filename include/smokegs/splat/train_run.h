@@ -37,8 +37,8 @@ struct TrainRunOptions {
   // Donor priors: pseudo-clean folders (geometric mean when several) and depth priors.
   std::vector<std::string> pseudo_clean_dirs;
   std::string depth_prior_path, sparse_depth_path;
-  // Source branch: DIR/transmission/<stem>.tiff per training view (the layout `render` and
-  // `deveil` write) weights each pixel's loss by T^transmission_power, the weights scaled
+  // Source branch: DIR/transmission/<stem>.tiff per training view (the layout `render` of a
+  // medium model writes) weights each pixel's loss by T^transmission_power, the weights scaled
   // to a mean of 1 over all the training pixels. Empty: every pixel weighs 1.
   std::string transmission_path;
   float transmission_power = 1.f;

@@ -157,10 +157,11 @@ void AddTrainOptions(OptionManager& options, TrainArgs& a) {
   options.AddDefault("Train.target_path", &a.run.target_path,
                      "folder whose images (same file names) replace the training targets, e.g. pseudo-clean frames "
                      "for a RealX3D --scene_path (cameras and points stay the scene's)");
-  options.AddDefault("Train.transmission_path", &a.run.transmission_path,
-                     "source: DIR with DIR/transmission/<stem>.tiff per training view (what render and deveil write); "
-                     "each pixel's loss is weighted by T^power (mean 1), so surfaces are learnt from the views that "
-                     "see them through the least smoke");
+  options.AddDefault(
+      "Train.transmission_path", &a.run.transmission_path,
+      "source: DIR with DIR/transmission/<stem>.tiff per training view (what render of a medium writes); "
+      "each pixel's loss is weighted by T^power (mean 1), so surfaces are learnt from the views that "
+      "see them through the least smoke");
   options.AddDefault("Train.transmission_power", &a.run.transmission_power,
                      "the exponent p of the --Train.transmission_path weights T^p");
   options.AddDefault("Train.clean_targets", &a.run.clean_targets,
