@@ -37,6 +37,17 @@ TrainView LoadTrainView(const View& view) {
   return tv;
 }
 
+// A per-view float map (depth, transmission) at `path`, `not_found` the error when it is
+// missing; a size other than the camera's is an error naming the file.
+FloatImage ReadViewMap(const std::filesystem::path& path, const std::string& what, const std::string& not_found,
+                       const Camera& camera) {
+  if (!std::filesystem::exists(path)) throw FileError(path, not_found);
+  FloatImage map = ReadFloatTiff(path);
+  const std::string mismatch = CameraSizeMismatch(what, map.width, map.height, camera.width, camera.height);
+  if (!mismatch.empty()) throw FileError(path, mismatch);
+  return map;
+}
+
 // Donor inputs of one view: the pseudo-clean frame (geometric mean over the folders, e.g.
 // DCP variants) and the depth maps, matched by image file name / stem.
 void LoadDonorPriors(const View& view, const std::vector<std::string>& pseudo_clean_dirs,
@@ -63,11 +74,7 @@ void LoadDonorPriors(const View& view, const std::vector<std::string>& pseudo_cl
     tv.pseudo_clean = GeometricMean(pointers);  // the depth_ensemble clean prior
   }
   auto read_depth = [&](const fs::path& path) {
-    if (!fs::exists(path)) throw FileError(path, "depth map of view " + view.name + " not found");
-    FloatImage d = ReadFloatTiff(path);
-    const std::string mismatch = CameraSizeMismatch("depth map", d.width, d.height, tv.camera.width, tv.camera.height);
-    if (!mismatch.empty()) throw FileError(path, mismatch);
-    return d;
+    return ReadViewMap(path, "depth map", "depth map of view " + view.name + " not found", tv.camera);
   };
   if (UsesDepthPrior(branch) && !depth_prior_dir.empty()) {
     tv.depth_prior = read_depth(layout::DepthFile(depth_prior_dir, stem));
@@ -255,12 +262,9 @@ nlohmann::json LogLine(const StepStats& s, const TrainStepReport& report, double
 // T^power of the view's transmission map (layout::TransmissionFile), unnormalised.
 FloatImage TransmissionWeight(const View& view, const std::string& dir, float power, const Camera& camera) {
   const std::filesystem::path path = layout::TransmissionFile(dir, std::filesystem::path(view.name).stem().string());
-  if (!std::filesystem::exists(path)) {
-    throw FileError(path, "--Train.transmission_path has no transmission map for training view " + view.name);
-  }
-  FloatImage t = ReadFloatTiff(path);
-  const std::string mismatch = CameraSizeMismatch("transmission map", t.width, t.height, camera.width, camera.height);
-  if (!mismatch.empty()) throw FileError(path, mismatch);
+  FloatImage t =
+      ReadViewMap(path, "transmission map",
+                  "--Train.transmission_path has no transmission map for training view " + view.name, camera);
   for (float& v : t.data) {
     if (!std::isfinite(v)) throw FileError(path, "transmission map has a non-finite value");
     v = std::pow(std::clamp(v, 0.f, 1.f), power);
