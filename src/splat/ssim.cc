@@ -158,6 +158,34 @@ void ForEachChannelBand(int height, const Body& body) {
   });
 }
 
+// One row of the SSIM map from its blurred moments, and (d_mu non-null) its partial
+// derivatives; kWeighted: both times the pixel's weight (a template, so the unweighted loop
+// stays as it was).
+template <bool kWeighted>
+void SsimRow(const float* mx, const float* my, const float* exx, const float* eyy, const float* exy, const float* w_row,
+             int width, float* ssim_row, float* d_mu, float* d_xx, float* d_xy) {
+  for (int i = 0; i < width; ++i) {
+    const float ux = mx[i], uy = my[i];
+    const float sx = exx[i] - ux * ux, sy = eyy[i] - uy * uy, sxy = exy[i] - ux * uy;
+    const float A = 2.f * ux * uy + kC1, B = 2.f * sxy + kC2;
+    const float C = ux * ux + uy * uy + kC1, D = sx + sy + kC2;
+    const float CD = C * D;
+    const float s = (A * B) / CD;
+    float w = 1.f;
+    if constexpr (kWeighted) w = w_row[i];
+    ssim_row[i] = kWeighted ? w * s : s;
+    if (d_mu) {
+      const float ds_dux = (2.f * uy * B) / CD - s * 2.f * ux / C;
+      const float ds_dsx = -s / D;
+      const float ds_dsxy = 2.f * A / CD;
+      const float g_mu = ds_dux - 2.f * ux * ds_dsx - uy * ds_dsxy;
+      d_mu[i] = kWeighted ? w * g_mu : g_mu;
+      d_xx[i] = kWeighted ? w * ds_dsx : ds_dsx;
+      d_xy[i] = kWeighted ? w * ds_dsxy : ds_dsxy;
+    }
+  }
+}
+
 }  // namespace
 
 double Ssim(const float* x, const float* y, int width, int height, SsimWorkspace& ws, float* d_x, float grad_scale,
@@ -206,24 +234,10 @@ double Ssim(const float* x, const float* y, int width, int height, SsimWorkspace
       float* d_mu = backward ? ws.planes.data() + base : nullptr;
       float* d_xx = backward ? ws.planes.data() + n + base : nullptr;
       float* d_xy = backward ? ws.planes.data() + 2 * n + base : nullptr;
-      const float* w_row = weights ? weights + size_t(yy) * width : nullptr;
-      for (int i = 0; i < width; ++i) {
-        const float ux = mx[i], uy = my[i];
-        const float sx = exx[i] - ux * ux, sy = eyy[i] - uy * uy, sxy = exy[i] - ux * uy;
-        const float A = 2.f * ux * uy + kC1, B = 2.f * sxy + kC2;
-        const float C = ux * ux + uy * uy + kC1, D = sx + sy + kC2;
-        const float CD = C * D;
-        const float s = (A * B) / CD;
-        const float w = w_row ? w_row[i] : 1.f;
-        ssim_row[i] = w * s;
-        if (backward) {
-          const float ds_dux = (2.f * uy * B) / CD - s * 2.f * ux / C;
-          const float ds_dsx = -s / D;
-          const float ds_dsxy = 2.f * A / CD;
-          d_mu[i] = w * (ds_dux - 2.f * ux * ds_dsx - uy * ds_dsxy);
-          d_xx[i] = w * ds_dsx;
-          d_xy[i] = w * ds_dsxy;
-        }
+      if (weights) {
+        SsimRow<true>(mx, my, exx, eyy, exy, weights + size_t(yy) * width, width, ssim_row, d_mu, d_xx, d_xy);
+      } else {
+        SsimRow<false>(mx, my, exx, eyy, exy, nullptr, width, ssim_row, d_mu, d_xx, d_xy);
       }
       // Row sums in a fixed order keep the result independent of the thread count.
       double lanes[8] = {0, 0, 0, 0, 0, 0, 0, 0};
