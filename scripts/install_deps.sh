@@ -15,6 +15,7 @@ PACKAGES=(
   clang libclang-rt-14-dev clang-format
   slurmctld slurmd slurm-client munge  # the slurm_end_to_end test's one-node cluster
   chromium                             # ReportBrowserTest: the HTML report in headless Chromium
+  python3-numpy python3-opencv         # the README's throw-away diagnostics (/usr/bin/python3); no test uses them
 )
 
 missing=()
