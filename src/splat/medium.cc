@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <type_traits>
 
 #include "smokegs/io/binary_io.h"
 #include "smokegs/io/error.h"
@@ -38,7 +39,10 @@ struct PearsonSums {
   }
 };
 
+// Version 1: one airlight. Version 2 (written only with an airlight field) appends the
+// field's size and values after the density grid.
 constexpr char kMagic[8] = {'S', 'G', 'S', 'M', 'E', 'D', 'M', '1'};
+constexpr char kMagicField[8] = {'S', 'G', 'S', 'M', 'E', 'D', 'M', '2'};
 // The backward's d_sigma scatter runs in at most this many bands of lattice rows (one G^3
 // buffer each, reduced in order): the split depends on the image size only, so the sums do
 // not depend on the thread count, and the buffers stay few at any resolution.
@@ -127,6 +131,52 @@ __attribute__((always_inline)) inline bool Corners(const MediumGrid& g, const fl
     w[k] = wx[dx] * wy[dy] * wz[dz];
   }
   return true;
+}
+
+// The airlight field at the midpoint of a pixel's ray to depth z (clamped into the box; no
+// gradient across the clamp): its 8 nodes, their weights and (kSlope) the weights'
+// derivatives in z.
+struct FieldLookup {
+  int idx[8];
+  float w[8], dw_dz[8];
+};
+template <bool kSlope = false>
+FieldLookup FieldAt(const MediumGrid& g, const Ray& r, float z) {
+  FieldLookup q;
+  const int n = g.airlight_field_size;
+  int i0[3];
+  float f[3], df[3];
+  for (int a = 0; a < 3; ++a) {
+    const float scale = float(n - 1) / g.extent[a];
+    const float p = (r.origin[a] + 0.5f * z * r.dir[a] - g.origin[a]) * scale;
+    const float clamped = std::clamp(p, 0.f, float(n - 1));
+    i0[a] = std::min(int(clamped), n - 2);
+    f[a] = clamped - float(i0[a]);
+    if (kSlope) df[a] = p > 0.f && p < float(n - 1) ? 0.5f * r.dir[a] * scale : 0.f;
+  }
+  for (int k = 0; k < 8; ++k) {
+    const int d[3] = {k & 1, (k >> 1) & 1, (k >> 2) & 1};
+    float w[3];
+    for (int a = 0; a < 3; ++a) w[a] = d[a] ? f[a] : 1 - f[a];
+    q.idx[k] = ((i0[2] + d[2]) * n + (i0[1] + d[1])) * n + (i0[0] + d[0]);
+    q.w[k] = w[0] * w[1] * w[2];
+    if (kSlope) {
+      float dw[3];
+      for (int a = 0; a < 3; ++a) dw[a] = d[a] ? df[a] : -df[a];
+      q.dw_dz[k] = dw[0] * w[1] * w[2] + w[0] * dw[1] * w[2] + w[0] * w[1] * dw[2];
+    }
+  }
+  return q;
+}
+
+// The airlight's multipliers exp(f) at a field lookup.
+void FieldMultipliers(const MediumGrid& g, const FieldLookup& q, float m[3]) {
+  float f[3] = {0, 0, 0};
+  for (int k = 0; k < 8; ++k) {
+    const float* node = &g.airlight_field[size_t(q.idx[k]) * 3];
+    for (int c = 0; c < 3; ++c) f[c] += q.w[k] * node[c];
+  }
+  for (int c = 0; c < 3; ++c) m[c] = std::exp(f[c]);
 }
 
 // Cumulative optical depth at z = k dz for k = 0..samples (midpoint rule), marched for the
@@ -444,6 +494,18 @@ void TableToMediumGrads(const Camera& camera, const Lattice& l, const MediumGrid
   }
 }
 
+// weight * mean(values^2); adds its gradient to d_values.
+double MeanSquarePenalty(const std::vector<float>& values, float weight, std::vector<double>& d_values) {
+  if (weight <= 0 || values.empty()) return 0;
+  const double scale = weight / double(values.size());
+  double sum = 0;
+  for (size_t i = 0; i < values.size(); ++i) {
+    sum += double(values[i]) * values[i];
+    d_values[i] += 2 * scale * values[i];
+  }
+  return sum * scale;
+}
+
 // The per-Gaussian form's blended colour c tau + A e (1 - tau), written into the splats.
 void SetSmokyColours(const MediumWorkspace& ws, const float air[3], RasterContext& ctx) {
   tbb::parallel_for(size_t(0), ctx.num_visible, [&](size_t r) {
@@ -489,6 +551,15 @@ void MediumOptions::Check() const {
   if (!(clean_prior_weight >= 0)) throw Error("--Medium.clean_prior_weight must be >= 0");
   if (!(prior_smoke_power >= 0 && prior_smoke_power <= 8)) throw Error("--Medium.prior_smoke_power must be in [0, 8]");
   if (dark_channel_tile < 1 || dark_channel_tile > 256) throw Error("--Medium.dark_channel_tile must be in [1, 256]");
+  if (airlight_field_size != 0 && (airlight_field_size < 2 || airlight_field_size > 32)) {
+    throw Error("--Medium.airlight_field_size must be 0 (one airlight) or in [2, 32]");
+  }
+  if (per_gaussian && airlight_field_size != 0) {
+    throw Error("--Medium.airlight_field_size needs the surface form (--Medium.per_gaussian 0)");
+  }
+  if (!(airlight_field_weight >= 0) || !(lr_airlight_field >= 0 && std::isfinite(lr_airlight_field))) {
+    throw Error("--Medium.airlight_field_weight and --Medium.lr_airlight_field must be >= 0");
+  }
   if (!(smoothness_weight >= 0) || !(drift_weight >= 0) || !(exposure_weight >= 0) || !(dark_channel_weight >= 0)) {
     throw Error("--Medium.smoothness_weight / drift_weight / exposure_weight / dark_channel_weight must be >= 0");
   }
@@ -505,6 +576,13 @@ void MediumGrid::Check() const {
   if (!(scale > 0 && std::isfinite(scale))) throw Error("medium grid: density scale must be positive");
   if (!std::all_of(raw.begin(), raw.end(), [](float x) { return std::isfinite(x); })) {
     throw Error("medium grid: a density is not finite");
+  }
+  if (airlight_field_size < 0 || airlight_field_size == 1 || airlight_field_size > 32 ||
+      airlight_field.size() != num_field_values()) {
+    throw Error("medium grid: airlight field size and value count disagree");
+  }
+  if (!std::all_of(airlight_field.begin(), airlight_field.end(), [](float x) { return std::isfinite(x); })) {
+    throw Error("medium grid: an airlight field value is not finite");
   }
 }
 
@@ -542,6 +620,8 @@ MediumGrid InitialMedium(const std::vector<Camera>& cameras, const std::vector<f
   g.size = o.grid_size;
   MediumBox(cameras, points, o.box_padding, g.origin, g.extent);
   g.raw.assign(g.num_nodes(), 0.f);
+  g.airlight_field_size = o.airlight_field_size;
+  g.airlight_field.assign(g.num_field_values(), 0.f);
   // init_airlight is in the frames' encoding; with linearize the airlight is a radiance.
   std::fill(std::begin(g.airlight), std::end(g.airlight), std::pow(o.init_airlight, o.linearize));
   // Median camera-to-point distance (subsampled): the depth the initial optical depth refers to.
@@ -599,23 +679,41 @@ void MediumCompositeForward(const float* clean, const float* depth, const Camera
   const bool linear = o.linearize != 1.f;
   const float e = Exposure(v);
   const float air[3] = {g.airlight[0] * e, g.airlight[1] * e, g.airlight[2] * e};
-  tbb::parallel_for(0, camera.height, [&](int y) {
+  // kField: the airlight field is on (without it the loop is the one-airlight code).
+  const auto pixel_row = [&](auto field_tag, int y) {
+    constexpr bool kField = decltype(field_tag)::value;
     for (int x = 0; x < width; ++x) {
       const size_t i = size_t(y) * width + x;
-      const float od = HitDepth(depth[i]) ? OpticalDepthAt(l, Lookup(l, x, y, depth[i]), ws.table) : 0.f;
+      const bool hit = HitDepth(depth[i]);
+      const float od = hit ? OpticalDepthAt(l, Lookup(l, x, y, depth[i]), ws.table) : 0.f;
       ws.optical_depth[i] = od;
       const float t = std::exp(-od);
       transmission[i] = t;
+      float air_px[3] = {air[0], air[1], air[2]};
+      if constexpr (kField) {
+        float m[3] = {1.f, 1.f, 1.f};
+        if (hit) FieldMultipliers(g, FieldAt(g, PixelRay(camera, x + 0.5f, y + 0.5f), depth[i]), m);
+        for (int c = 0; c < 3; ++c) {
+          ws.airlight_multiplier[i * 3 + c] = m[c];
+          air_px[c] *= m[c];
+        }
+      }
       if (linear) {
         for (int c = 0; c < 3; ++c) {
-          const float radiance = Decode(clean[i * 3 + c], o.linearize) * t + air[c] * (1 - t);
+          const float radiance = Decode(clean[i * 3 + c], o.linearize) * t + air_px[c] * (1 - t);
           composite[i * 3 + c] = std::pow(std::max(radiance, kMinRadiance), 1.f / o.linearize);
         }
       } else {
-        for (int c = 0; c < 3; ++c) composite[i * 3 + c] = clean[i * 3 + c] * t + air[c] * (1 - t);
+        for (int c = 0; c < 3; ++c) composite[i * 3 + c] = clean[i * 3 + c] * t + air_px[c] * (1 - t);
       }
     }
-  });
+  };
+  if (!g.airlight_field.empty()) {
+    ws.airlight_multiplier.resize(size_t(width) * camera.height * 3);
+    tbb::parallel_for(0, camera.height, [&](int y) { pixel_row(std::true_type{}, y); });
+  } else {
+    tbb::parallel_for(0, camera.height, [&](int y) { pixel_row(std::false_type{}, y); });
+  }
 }
 
 void MediumCompositeBackward(const float* clean, const float* depth, const Camera& camera, const MediumGrid& g,
@@ -629,40 +727,82 @@ void MediumCompositeBackward(const float* clean, const float* depth, const Camer
   const float e = Exposure(v);
   const float air[3] = {g.airlight[0] * e, g.airlight[1] * e, g.airlight[2] * e};
 
-  // 1. Pixels: d clean, d airlight / exposure (row sums, reduced in row order), d OD, d z.
+  // 1. Pixels: d clean, d airlight / exposure (row sums, reduced in row order), d OD, d z,
+  // and with a field d field (fixed bands of rows, one buffer each, reduced in band order).
   std::vector<double> row_sums(size_t(height) * 4, 0.0);
   std::vector<float>& d_od = ws.d_optical_depth;
   d_od.resize(npix);
-  tbb::parallel_for(0, height, [&](int y) {
-    double* sums = &row_sums[size_t(y) * 4];
-    for (int x = 0; x < width; ++x) {
-      const size_t i = size_t(y) * width + x;
-      const float t = transmission[i];
-      d_od[i] = 0.f;
-      double d_t = d_transmission ? d_transmission[i] : 0.0;
-      for (int c = 0; c < 3; ++c) {
-        float dc = d_composite[i * 3 + c];
-        float value = clean[i * 3 + c], d_value = 1.f;  // the clean value in the composite's space, its slope
-        if (linear) {
-          // composite = radiance^(1/g), radiance = Decode(clean) T + A e (1 - T)
-          value = Decode(clean[i * 3 + c], o.linearize);
-          d_value = DecodeSlope(clean[i * 3 + c], o.linearize);
-          const float radiance = value * t + air[c] * (1 - t);
-          dc = radiance > kMinRadiance ? dc * std::pow(radiance, 1.f / o.linearize - 1.f) / o.linearize : 0.f;
+  const bool field = !g.airlight_field.empty();
+  const size_t field_values = g.num_field_values();
+  const int bands = std::min(kMaxBands, height);
+  const int band_rows = (height + bands - 1) / bands;
+  // Rows [y0, y1); kField: the airlight field is on (without it the loop is the one-airlight code).
+  const auto pixel_rows = [&](auto field_tag, int y0, int y1, double* d_field) {
+    constexpr bool kField = decltype(field_tag)::value;
+    for (int y = y0; y < y1; ++y) {
+      double* sums = &row_sums[size_t(y) * 4];
+      for (int x = 0; x < width; ++x) {
+        const size_t i = size_t(y) * width + x;
+        const float t = transmission[i];
+        d_od[i] = 0.f;
+        double d_t = d_transmission ? d_transmission[i] : 0.0;
+        const bool hit = HitDepth(depth[i]);
+        float air_px[3] = {air[0], air[1], air[2]};
+        float d_log_multiplier[3] = {0, 0, 0};
+        if constexpr (kField) {
+          for (int c = 0; c < 3; ++c) air_px[c] *= ws.airlight_multiplier[i * 3 + c];
         }
-        if (d_clean) d_clean[i * 3 + c] += dc * t * d_value;
-        sums[c] += double(dc) * e * (1 - t);
-        sums[3] += double(dc) * air[c] * (1 - t);
-        d_t += double(dc) * (value - air[c]);
+        for (int c = 0; c < 3; ++c) {
+          float dc = d_composite[i * 3 + c];
+          float value = clean[i * 3 + c], d_value = 1.f;  // the clean value in the composite's space, its slope
+          if (linear) {
+            // composite = radiance^(1/g), radiance = Decode(clean) T + A m e (1 - T)
+            value = Decode(clean[i * 3 + c], o.linearize);
+            d_value = DecodeSlope(clean[i * 3 + c], o.linearize);
+            const float radiance = value * t + air_px[c] * (1 - t);
+            dc = radiance > kMinRadiance ? dc * std::pow(radiance, 1.f / o.linearize - 1.f) / o.linearize : 0.f;
+          }
+          if (d_clean) d_clean[i * 3 + c] += dc * t * d_value;
+          if constexpr (kField) {
+            sums[c] += double(dc) * e * ws.airlight_multiplier[i * 3 + c] * (1 - t);
+            d_log_multiplier[c] = dc * air_px[c] * (1 - t);
+          } else {
+            sums[c] += double(dc) * e * (1 - t);
+          }
+          sums[3] += double(dc) * air_px[c] * (1 - t);
+          d_t += double(dc) * (value - air_px[c]);
+        }
+        if (!hit) continue;
+        if constexpr (kField) {  // the field's nodes, and the depth through the ray's midpoint
+          const FieldLookup q = FieldAt<true>(g, PixelRay(camera, x + 0.5f, y + 0.5f), depth[i]);
+          float d_z = 0;
+          for (int k = 0; k < 8; ++k) {
+            const float* node = &g.airlight_field[size_t(q.idx[k]) * 3];
+            double* d_node = &d_field[size_t(q.idx[k]) * 3];
+            for (int c = 0; c < 3; ++c) {
+              d_node[c] += double(d_log_multiplier[c]) * q.w[k];
+              d_z += d_log_multiplier[c] * q.dw_dz[k] * node[c];
+            }
+          }
+          if (d_depth) d_depth[i] += d_z;
+        }
+        const float g_od = float(-d_t * t);
+        d_od[i] = g_od;
+        const PixelLookup p = Lookup(l, x, y, depth[i]);
+        if (!p.inside || !d_depth) continue;
+        d_depth[i] += g_od * TableSlope(l, p, ws.table) / l.dz;
       }
-      if (!HitDepth(depth[i])) continue;
-      const float g_od = float(-d_t * t);
-      d_od[i] = g_od;
-      const PixelLookup p = Lookup(l, x, y, depth[i]);
-      if (!p.inside || !d_depth) continue;
-      d_depth[i] += g_od * TableSlope(l, p, ws.table) / l.dz;
     }
-  });
+  };
+  if (field) {
+    ws.d_field_bands.assign(size_t(bands) * field_values, 0.0);
+    tbb::parallel_for(0, bands, [&](int band) {
+      pixel_rows(std::true_type{}, band * band_rows, std::min(height, (band + 1) * band_rows),
+                 &ws.d_field_bands[size_t(band) * field_values]);
+    });
+  } else {
+    tbb::parallel_for(0, height, [&](int y) { pixel_rows(std::false_type{}, y, y + 1, nullptr); });
+  }
   grads.airlight[0] = grads.airlight[1] = grads.airlight[2] = grads.log_exposure = 0;
   for (int y = 0; y < height; ++y) {
     for (int c = 0; c < 3; ++c) grads.airlight[c] += row_sums[size_t(y) * 4 + c];
@@ -672,6 +812,11 @@ void MediumCompositeBackward(const float* clean, const float* depth, const Camer
   // 2. dL/d table from the pixels, 3. through the tables to the grids.
   GatherPixelTableGrads(camera, l, depth, d_od, nullptr, ws);
   TableToMediumGrads(camera, l, g, v, ws, grads);
+  grads.airlight_field.assign(field_values, 0.0);
+  for (int band = 0; field && band < bands; ++band) {
+    const double* in = &ws.d_field_bands[size_t(band) * field_values];
+    for (size_t j = 0; j < field_values; ++j) grads.airlight_field[j] += in[j];
+  }
 }
 
 void MediumGaussianForward(const Camera& camera, const MediumGrid& g, const MediumView& v, const MediumOptions& o,
@@ -899,15 +1044,12 @@ double MediumSmoothness(const MediumGrid& g, float weight, std::vector<double>& 
   return sum * scale;
 }
 
+double MediumAirlightFieldPenalty(const MediumGrid& g, float weight, std::vector<double>& d_field) {
+  return MeanSquarePenalty(g.airlight_field, weight, d_field);
+}
+
 double MediumDriftPenalty(const MediumView& v, float weight, std::vector<double>& d_drift) {
-  if (weight <= 0 || v.drift.empty()) return 0;
-  const double scale = weight / double(v.drift.size());
-  double sum = 0;
-  for (size_t i = 0; i < v.drift.size(); ++i) {
-    sum += double(v.drift[i]) * v.drift[i];
-    d_drift[i] += 2 * scale * v.drift[i];
-  }
-  return sum * scale;
+  return MeanSquarePenalty(v.drift, weight, d_drift);
 }
 
 MediumView MediumFile::ViewFor(const std::string& name) const {
@@ -920,13 +1062,18 @@ MediumView MediumFile::ViewFor(const std::string& name) const {
 void WriteMediumFile(const std::filesystem::path& path, const MediumFile& m) {
   m.grid.Check();
   BinaryWriter out;
-  for (char c : kMagic) out.Write<char>(c);
+  const bool field = !m.grid.airlight_field.empty();
+  for (char c : field ? kMagicField : kMagic) out.Write<char>(c);
   out.Write<int32_t>(m.grid.size);
   for (float x : m.grid.origin) out.Write<float>(x);
   for (float x : m.grid.extent) out.Write<float>(x);
   out.Write<float>(m.grid.scale);
   for (float x : m.grid.airlight) out.Write<float>(x);
   out.WriteVector(m.grid.raw);
+  if (field) {
+    out.Write<int32_t>(m.grid.airlight_field_size);
+    out.WriteVector(m.grid.airlight_field);
+  }
   out.Write<uint64_t>(m.views.size());
   for (size_t i = 0; i < m.views.size(); ++i) {
     const MediumView& v = m.views[i];
@@ -942,7 +1089,8 @@ void WriteMediumFile(const std::filesystem::path& path, const MediumFile& m) {
 MediumFile ReadMediumFile(const std::filesystem::path& path) { return ParseMediumFile(ReadFileToString(path), path); }
 
 MediumFile ParseMediumFile(std::string_view bytes, const std::filesystem::path& path) {
-  if (bytes.size() < 8 || std::memcmp(bytes.data(), kMagic, 8) != 0) {
+  const bool field = bytes.size() >= 8 && std::memcmp(bytes.data(), kMagicField, 8) == 0;
+  if (bytes.size() < 8 || (!field && std::memcmp(bytes.data(), kMagic, 8) != 0)) {
     throw FileError(path, "not a SmokeGS medium file (medium.bin of a --Train.branch medium model)");
   }
   BinaryReader in(bytes, path);
@@ -954,6 +1102,10 @@ MediumFile ParseMediumFile(std::string_view bytes, const std::filesystem::path& 
   m.grid.scale = in.Read<float>("the density scale");
   for (float& x : m.grid.airlight) x = in.Read<float>("the airlight");
   m.grid.raw = in.ReadVector<float>("the density grid");
+  if (field) {
+    m.grid.airlight_field_size = in.Read<int32_t>("the airlight field size");
+    m.grid.airlight_field = in.ReadVector<float>("the airlight field");
+  }
   try {
     m.grid.Check();
   } catch (const Error& e) {

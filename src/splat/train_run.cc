@@ -350,6 +350,7 @@ nlohmann::json RunSummary(const TrainRunOptions& r, const Trainer& trainer, cons
                          {"box_origin", {g.origin[0], g.origin[1], g.origin[2]}},
                          {"box_extent", {g.extent[0], g.extent[1], g.extent[2]}},
                          {"airlight", {g.airlight[0], g.airlight[1], g.airlight[2]}},
+                         {"airlight_field_size", g.airlight_field_size},
                          {"mean_sigma", st.mean_sigma},
                          {"max_sigma", st.max_sigma},
                          {"views", views}};

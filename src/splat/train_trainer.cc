@@ -462,6 +462,7 @@ void Trainer::SmokeLoss(int vi, const TrainView& view, StepStats& stats) {
     const MediumOptions& mo = options_.medium;
     loss += MediumSmoothness(medium_, mo.smoothness_weight, medium_grads_.raw);
     loss += MediumDriftPenalty(medium_views_[vi], mo.drift_weight, medium_grads_.drift);
+    loss += MediumAirlightFieldPenalty(medium_, mo.airlight_field_weight, medium_grads_.airlight_field);
     loss += DarkChannelLoss(clean, width, height, mo.dark_channel_tile, mo.dark_channel_weight, d_rgb_.data());
     const float log_exposure = medium_views_[vi].log_exposure;
     loss += mo.exposure_weight * double(log_exposure) * log_exposure;
@@ -515,6 +516,12 @@ void Trainer::StepMediumParameters(int vi) {
   for (int c = 0; c < 3; ++c) g_air[c] = float(medium_grads_.airlight[c]);
   AdamStep(medium_.airlight, g_air, 3, mo.lr_airlight, adam_medium_airlight_, cfg);
   for (float& a : medium_.airlight) a = std::clamp(a, 0.f, 1.f);
+  if (!medium_.airlight_field.empty()) {
+    medium_grad_.assign(medium_grads_.airlight_field.begin(), medium_grads_.airlight_field.end());
+    AdamStep(medium_.airlight_field.data(), medium_grad_.data(), medium_grad_.size(), mo.lr_airlight_field,
+             adam_airlight_field_, cfg);
+    for (float& f : medium_.airlight_field) f = std::clamp(f, -1.f, 1.f);  // multipliers in [1/e, e]
+  }
   float g_exposure = float(medium_grads_.log_exposure);
   AdamStep(&mv.log_exposure, &g_exposure, 1, mo.lr_exposure, adam_exposure_[vi], cfg);
   mv.log_exposure = std::clamp(mv.log_exposure, -1.f, 1.f);
@@ -749,12 +756,13 @@ SmokeCheckpoint ParseSmokeCheckpoint(BinaryReader& in, TrainBranch run_branch, s
 struct MediumCheckpoint {
   MediumGrid grid;
   std::vector<MediumView> views;
-  AdamState density, airlight;
+  AdamState density, airlight, airlight_field;
   std::vector<AdamState> exposure, drift;
 };
 
 void PutMedium(BinaryWriter& out, const MediumGrid& g, const std::vector<MediumView>& views, const AdamState& density,
-               const AdamState& airlight, const std::vector<AdamState>& exposure, const std::vector<AdamState>& drift) {
+               const AdamState& airlight, const AdamState& airlight_field, const std::vector<AdamState>& exposure,
+               const std::vector<AdamState>& drift) {
   out.Write<int32_t>(g.size);
   for (float x : g.origin) out.Write<float>(x);
   for (float x : g.extent) out.Write<float>(x);
@@ -770,6 +778,11 @@ void PutMedium(BinaryWriter& out, const MediumGrid& g, const std::vector<MediumV
     out.WriteVector(views[v].drift);
     PutAdam(out, exposure[v]);
     PutAdam(out, drift[v]);
+  }
+  if (!g.airlight_field.empty()) {  // without one the layout is the old one
+    out.Write<int32_t>(g.airlight_field_size);
+    out.WriteVector(g.airlight_field);
+    PutAdam(out, airlight_field);
   }
 }
 
@@ -814,6 +827,16 @@ MediumCheckpoint ParseMediumCheckpoint(BinaryReader& in, const MediumOptions& op
     GetAdam(in, m.exposure[v], 1, "the exposure of view " + std::to_string(v));
     GetAdam(in, m.drift[v], mv.drift.size(), "the medium drift of view " + std::to_string(v));
   }
+  if (options.airlight_field_size > 0) {
+    g.airlight_field_size = in.Read<int32_t>("the airlight field size");
+    g.airlight_field = in.ReadVector<float>("the airlight field");
+    if (g.airlight_field_size != options.airlight_field_size || g.airlight_field.size() != g.num_field_values()) {
+      throw FileError(path, "checkpoint airlight field disagrees with --Medium.airlight_field_size " +
+                                std::to_string(options.airlight_field_size));
+    }
+    if (!AllFinite(g.airlight_field)) throw FileError(path, "checkpoint airlight field is not finite");
+    GetAdam(in, m.airlight_field, g.airlight_field.size(), "the airlight field");
+  }
   return m;
 }
 }  // namespace
@@ -856,7 +879,8 @@ void Trainer::SaveCheckpoint(const std::filesystem::path& path) const {
     }
   }
   if (UsesMedium(options_.branch)) {
-    PutMedium(out, medium_, medium_views_, adam_density_, adam_medium_airlight_, adam_exposure_, adam_drift_);
+    PutMedium(out, medium_, medium_views_, adam_density_, adam_medium_airlight_, adam_airlight_field_, adam_exposure_,
+              adam_drift_);
   }
   WriteFileAtomic(path, out.bytes());
 }
@@ -957,6 +981,7 @@ void Trainer::ParseCheckpoint(std::string_view bytes, const std::filesystem::pat
     medium_views_ = std::move(medium.views);
     adam_density_ = std::move(medium.density);
     adam_medium_airlight_ = std::move(medium.airlight);
+    adam_airlight_field_ = std::move(medium.airlight_field);
     adam_exposure_ = std::move(medium.exposure);
     adam_drift_ = std::move(medium.drift);
   }

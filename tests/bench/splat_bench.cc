@@ -376,7 +376,8 @@ BENCHMARK(BM_SsimForwardBackward)
 
 // The medium branch's composite (forward + backward, as the trainer calls it per step):
 // a 32^3 grid with a 4^3 drift, 48 depth samples per lattice ray, every 4th pixel, at the
-// realx3d preset's resolution stages. Compare with BM_SsimForwardBackward at the same size.
+// realx3d preset's resolution stages (airlight_field: --Medium.airlight_field_size, 0: off).
+// Compare with BM_SsimForwardBackward at the same size.
 void BM_MediumCompositeForwardBackward(benchmark::State& state) {
   const int w = int(state.range(0)), h = int(state.range(1));
   namespace sp = smokegs::splat;
@@ -388,12 +389,14 @@ void BM_MediumCompositeForwardBackward(benchmark::State& state) {
   camera.cy = 0.5f * h;
   camera.t[2] = 2.f;
   sp::MediumOptions o;
+  o.airlight_field_size = int(state.range(2));  // 0: one airlight
   std::vector<float> points;
   std::mt19937 rng(3);
   std::uniform_real_distribution<float> u(0.f, 1.f);
   for (int i = 0; i < 1000; ++i) points.insert(points.end(), {4 * u(rng) - 2, 3 * u(rng) - 1.5f, 2 * u(rng) + 0.5f});
   sp::MediumGrid grid = sp::InitialMedium({camera}, points, o);
   for (float& r : grid.raw) r = u(rng) - 0.5f;
+  for (float& f : grid.airlight_field) f = 0.2f * (u(rng) - 0.5f);
   sp::MediumView view = sp::InitialMediumView(o);
   const size_t n = size_t(w) * h;
   std::vector<float> clean(n * 3), depth(n), composite(n * 3), transmission(n), d_composite(n * 3), d_t(n, 0.f),
@@ -419,10 +422,11 @@ void BM_MediumCompositeForwardBackward(benchmark::State& state) {
   state.counters["Mpx_per_s"] = benchmark::Counter(double(w) * h * 1e-6, benchmark::Counter::kIsIterationInvariantRate);
 }
 BENCHMARK(BM_MediumCompositeForwardBackward)
-    ->Args({1800, 1200})
-    ->Args({900, 600})
-    ->Args({450, 300})
-    ->ArgNames({"w", "h"})
+    ->Args({1800, 1200, 0})
+    ->Args({1800, 1200, 8})
+    ->Args({900, 600, 0})
+    ->Args({450, 300, 0})
+    ->ArgNames({"w", "h", "airlight_field"})
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime()
     ->MinTime(1.0);

@@ -8,6 +8,7 @@
 #include <functional>
 #include <random>
 #include <string>
+#include <tuple>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -160,12 +161,29 @@ TEST(MediumOpticalDepth, NoSmokeOutsideTheBoxOrWhereNothingWasHit) {
   for (float t : t_none) EXPECT_EQ(t, 1.f);
 }
 
-class MediumCompositeGradients : public ::testing::TestWithParam<float> {};
+// A random airlight field over the box (log multipliers within +-0.4).
+void AddAirlightField(MediumGrid& grid, int size) {
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<float> u(-0.4f, 0.4f);
+  grid.airlight_field_size = size;
+  grid.airlight_field.resize(grid.num_field_values());
+  for (float& f : grid.airlight_field) f = u(rng);
+}
 
-// linearize 1 (the composite in encoded values) and 2.2 (in radiance).
+// (linearize, airlight field): linearize 1 (the composite in encoded values) and 2.2 (in
+// radiance), with one airlight or a 3^3 field.
+class MediumCompositeGradients : public ::testing::TestWithParam<std::tuple<float, bool>> {
+ protected:
+  Problem MakeProblem() const {
+    Problem p;
+    p.options.linearize = std::get<0>(GetParam());
+    if (std::get<1>(GetParam())) AddAirlightField(p.grid, 3);
+    return p;
+  }
+};
+
 TEST_P(MediumCompositeGradients, MatchCentralDifferences) {
-  Problem p;
-  p.options.linearize = GetParam();
+  Problem p = MakeProblem();
   std::vector<float> d_clean, d_depth;
   MediumGrads g;
   p.Gradients(d_clean, d_depth, g);
@@ -182,6 +200,11 @@ TEST_P(MediumCompositeGradients, MatchCentralDifferences) {
     ExpectGradNear(g.airlight[c], Central(loss, p.grid.airlight[c], 1e-2f), "airlight " + std::to_string(c));
   }
   ExpectGradNear(g.log_exposure, Central(loss, p.view.log_exposure, 1e-2f), "log exposure");
+  ASSERT_EQ(g.airlight_field.size(), p.grid.airlight_field.size());
+  for (size_t i = 0; i < p.grid.airlight_field.size(); ++i) {
+    ExpectGradNear(g.airlight_field[i], Central(loss, p.grid.airlight_field[i], 1e-2f),
+                   "airlight field " + std::to_string(i));
+  }
   for (size_t i = 0; i < p.pixels(); i += 7) {
     ExpectGradNear(d_clean[i * 3 + 1], Central(loss, p.clean[i * 3 + 1], 1e-2f), "clean " + std::to_string(i));
   }
@@ -204,8 +227,7 @@ TEST_P(MediumCompositeGradients, MatchCentralDifferences) {
 }
 
 TEST_P(MediumCompositeGradients, IdenticalForAnyThreadCount) {
-  Problem p;
-  p.options.linearize = GetParam();
+  Problem p = MakeProblem();
   std::vector<float> clean1, depth1, clean2, depth2;
   MediumGrads g1, g2;
   {
@@ -221,9 +243,77 @@ TEST_P(MediumCompositeGradients, IdenticalForAnyThreadCount) {
   EXPECT_EQ(g1.raw, g2.raw);
   EXPECT_EQ(g1.drift, g2.drift);
   EXPECT_EQ(g1.log_exposure, g2.log_exposure);
+  EXPECT_EQ(g1.airlight_field, g2.airlight_field);
 }
 
-INSTANTIATE_TEST_SUITE_P(Encodings, MediumCompositeGradients, ::testing::Values(1.f, 2.2f));
+INSTANTIATE_TEST_SUITE_P(EncodingsAndFields, MediumCompositeGradients,
+                         ::testing::Combine(::testing::Values(1.f, 2.2f), ::testing::Bool()));
+
+TEST(MediumAirlightField, ZeroFieldIsTheOneAirlightAndAFieldVariesTheVeilInSpace) {
+  Problem p;
+  MediumWorkspace ws;
+  std::vector<float> plain(p.pixels() * 3), zero(p.pixels() * 3), varied(p.pixels() * 3), t(p.pixels());
+  MediumCompositeForward(p.clean.data(), p.depth.data(), p.camera, p.grid, p.view, p.options, ws, plain.data(),
+                         t.data());
+  MediumGrid g = p.grid;
+  g.airlight_field_size = 4;
+  g.airlight_field.assign(g.num_field_values(), 0.f);
+  MediumCompositeForward(p.clean.data(), p.depth.data(), p.camera, g, p.view, p.options, ws, zero.data(), t.data());
+  EXPECT_EQ(zero, plain);  // bit-identical: every multiplier is exp(0) = 1
+  // log multiplier = 0.3 * (world x of the node): the veil's red grows to the right of the
+  // image by the field's factor at each pixel's ray midpoint.
+  for (int z = 0; z < 4; ++z)
+    for (int y = 0; y < 4; ++y)
+      for (int x = 0; x < 4; ++x) {
+        const float wx = g.origin[0] + g.extent[0] * float(x) / 3.f;
+        g.airlight_field[((size_t(z) * 4 + y) * 4 + x) * 3 + 0] = 0.3f * wx;
+      }
+  MediumCompositeForward(p.clean.data(), p.depth.data(), p.camera, g, p.view, p.options, ws, varied.data(), t.data());
+  const float e = std::exp(p.view.log_exposure);
+  int checked = 0;
+  for (int y = 0; y < p.camera.height; ++y) {
+    for (int x = 0; x < p.camera.width; ++x) {
+      const size_t i = size_t(y) * p.camera.width + x;
+      if (p.depth[i] == 0.f || t[i] > 0.95f) continue;
+      // The midpoint of the pixel's ray (the camera looks down +z with a small rotation).
+      const Camera& c = p.camera;
+      const float dc[3] = {(x + 0.5f - c.cx) / c.fx, (y + 0.5f - c.cy) / c.fy, 1.f};
+      float centre[3], dir[3];
+      for (int a = 0; a < 3; ++a) {
+        centre[a] = -(c.R[a] * c.t[0] + c.R[3 + a] * c.t[1] + c.R[6 + a] * c.t[2]);
+        dir[a] = c.R[a] * dc[0] + c.R[3 + a] * dc[1] + c.R[6 + a] * dc[2];
+      }
+      const float mid_x = std::clamp(centre[0] + 0.5f * p.depth[i] * dir[0], g.origin[0], g.origin[0] + g.extent[0]);
+      const float expected = p.clean[i * 3] * t[i] + p.grid.airlight[0] * e * std::exp(0.3f * mid_x) * (1 - t[i]);
+      ASSERT_NEAR(varied[i * 3], expected, 1e-5f) << x << "," << y;
+      EXPECT_EQ(varied[i * 3 + 1], plain[i * 3 + 1]);  // the other channels keep the one airlight
+      ++checked;
+    }
+  }
+  EXPECT_GT(checked, 100);
+}
+
+TEST(MediumAirlightField, PenaltyGradientAndOptionChecks) {
+  MediumGrid g = BoxGrid(4, 0.f);
+  AddAirlightField(g, 3);
+  std::vector<double> d(g.airlight_field.size(), 0.0);
+  MediumAirlightFieldPenalty(g, 0.5f, d);
+  const auto penalty = [&] {
+    std::vector<double> scratch(g.airlight_field.size(), 0.0);
+    return MediumAirlightFieldPenalty(g, 0.5f, scratch);
+  };
+  for (size_t i = 0; i < d.size(); i += 4) EXPECT_NEAR(d[i], Central(penalty, g.airlight_field[i], 1e-2f), 1e-6) << i;
+  MediumOptions o;
+  o.airlight_field_size = 1;
+  EXPECT_ERROR_CONTAINS(o.Check(), "--Medium.airlight_field_size");
+  o.airlight_field_size = 4;
+  o.per_gaussian = true;
+  EXPECT_ERROR_CONTAINS(o.Check(), "--Medium.airlight_field_size", "per_gaussian");
+  o.per_gaussian = false;
+  EXPECT_NO_THROW(o.Check());
+  const MediumGrid initial = InitialMedium({TestCamera(10, 10)}, {0.f, 0.f, 1.f, 0.5f, 0.2f, 1.5f}, o);
+  EXPECT_EQ(initial.airlight_field, std::vector<float>(4 * 4 * 4 * 3, 0.f));
+}
 
 TEST(MediumComposite, LinearizeAddsTheSmokeInRadiance) {
   Problem p;
@@ -320,6 +410,23 @@ TEST(MediumFileFormat, RoundTripsAndNamesTheFileOnBadInput) {
   std::memcpy(&nan_raw[8 + 4 + 4 * 10 + 8], &nan, 4);  // the first density node
   EXPECT_ERROR_CONTAINS(ParseMediumFile(nan_raw, dir / "medium.bin"), "medium.bin", "not finite");
   EXPECT_ERROR_CONTAINS(ParseMediumFile(bytes + "x", dir / "medium.bin"), "medium.bin", "trailing");
+
+  // With an airlight field (format version 2); without one the file keeps version 1.
+  EXPECT_EQ(bytes[7], '1');
+  AddAirlightField(m.grid, 3);
+  WriteMediumFile(dir / "field.bin", m);
+  const MediumFile field = ReadMediumFile(dir / "field.bin");
+  EXPECT_EQ(field.grid.airlight_field_size, 3);
+  EXPECT_EQ(field.grid.airlight_field, m.grid.airlight_field);
+  EXPECT_EQ(field.grid.raw, m.grid.raw);
+  EXPECT_EQ(field.views[0].drift, m.views[0].drift);
+  const std::string field_bytes = ReadFileToString(dir / "field.bin");
+  EXPECT_EQ(field_bytes[7], '2');
+  // Cut inside the field's values: magic, size, box, scale, airlight, the density vector
+  // (count + values), the field's size and count, then 10 bytes of its values.
+  const size_t field_values = 8 + 4 + 6 * 4 + 4 + 3 * 4 + 8 + 4 * m.grid.raw.size() + 4 + 8 + 10;
+  EXPECT_ERROR_CONTAINS(ParseMediumFile(std::string_view(field_bytes).substr(0, field_values), dir / "field.bin"),
+                        "field.bin", "airlight field");
 }
 
 TEST(MediumTransmissionAgreement, CorrelatesMapsByStemAndNamesBadFolders) {

@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
+#include <memory>
 #include <random>
 #include <string>
 #include <utility>
@@ -63,10 +65,10 @@ MediumGrid TrueMedium() {
   return g;
 }
 
-MediumScene MakeMediumScene(const float background[3]) {
+MediumScene MakeMediumScene(const float background[3], const MediumGrid& medium = TrueMedium()) {
   const GaussianModel truth = KnownGaussiansWithBackdrop();
   MediumScene scene;
-  scene.truth = TrueMedium();
+  scene.truth = medium;
   RasterContext ctx;
   RenderOptions ro;
   std::copy(background, background + 3, ro.background);
@@ -180,6 +182,66 @@ TEST(MediumTrainer, LearnsTheMediumAndBeatsTheSourceOnSmokyFrames) {
   EXPECT_NEAR(g.airlight[2] * exposure, 0.70, 0.2);
   EXPECT_GT(g.airlight[0], g.airlight[2] + 0.05f);  // warm
   for (const MediumView& v : medium.medium_views()) EXPECT_GT(v.mean_optical_depth, 0.f);
+}
+
+// Mean PSNR of the trainer's re-smoked renders against the smoky training frames.
+double CompositePsnr(const Trainer& t, const MediumScene& scene) {
+  RasterContext ctx;
+  MediumWorkspace ws;
+  double sum = 0;
+  for (size_t k = 0; k < scene.views.size(); ++k) {
+    const TrainView& v = scene.views[k];
+    RenderModel(t.model(), v.camera, t.options().render, ctx);
+    std::vector<float> composite(ctx.rgb.size()), transmission(ctx.depth.size());
+    MediumCompositeForward(ctx.rgb.data(), ctx.depth.data(), v.camera, t.medium(), t.medium_views()[k],
+                           t.options().medium, ws, composite.data(), transmission.data());
+    sum += Psnr(composite.data(), v.image);
+  }
+  return sum / double(scene.views.size());
+}
+
+TEST(MediumTrainer, AnAirlightFieldLearnsAVeilLitUnevenly) {
+  // The true veil brightens toward +y: log multiplier 0.5 * world y (x1.8 across the rays'
+  // midpoints, which lie within y = +-0.6). Both media reproduce the smoky frames (the
+  // Gaussians can take up the veil's gradient), but with one airlight the clean render
+  // keeps it: --Medium.airlight_field_size 4 learns the direction and a cleaner render
+  // (measured 21.5 against 17.9 dB).
+  const int iterations = 600;
+  MediumGrid lit = TrueMedium();
+  lit.airlight_field_size = 8;
+  for (int z = 0; z < 8; ++z)
+    for (int y = 0; y < 8; ++y)
+      for (int x = 0; x < 8; ++x) {
+        const float f = 0.5f * (lit.origin[1] + lit.extent[1] * float(y) / 7.f);
+        lit.airlight_field.insert(lit.airlight_field.end(), {f, f, f});
+      }
+  TrainOptions o = MediumTinyOptions(TrainBranch::kMedium, iterations);
+  const MediumScene scene = MakeMediumScene(o.background, lit);
+  Trainer one(Initial(), scene.views, o, 1.f);
+  Train(one, iterations);
+  o.medium.airlight_field_size = 4;
+  o.medium.lr_airlight_field = 0.05f;
+  Trainer field(Initial(), scene.views, o, 1.f);
+  Train(field, iterations);
+  const double one_psnr = CompositePsnr(one, scene), field_psnr = CompositePsnr(field, scene);
+  const MediumGrid& g = field.medium();
+  ASSERT_EQ(g.airlight_field.size(), size_t(4 * 4 * 4 * 3));
+  // Mean log multiplier of the two middle node layers along y (the rays' midpoints lie
+  // between them; the box spans the cameras and the scene).
+  double below = 0, above = 0;
+  for (size_t j = 0; j < g.airlight_field.size(); ++j) {
+    const int y = int(j / 3 / 4) % 4;
+    if (y == 1) below += g.airlight_field[j] / 48.0;
+    if (y == 2) above += g.airlight_field[j] / 48.0;
+  }
+  std::printf(
+      "airlight field: composite PSNR %.2f dB (one airlight %.2f), clean %.2f (%.2f), log multiplier %.3f "
+      "below the middle, %.3f above\n",
+      field_psnr, one_psnr, CleanPsnr(field, scene), CleanPsnr(one, scene), below, above);
+  EXPECT_GT(CleanPsnr(field, scene), CleanPsnr(one, scene) + 2.0);
+  EXPECT_GT(field_psnr, 33.0);
+  EXPECT_GT(one_psnr, 33.0);
+  EXPECT_GT(above, below + 0.1);
 }
 
 TEST(MediumTrainer, PerGaussianFormLearnsTheMediumToo) {
@@ -303,21 +365,30 @@ TEST(MediumTrainer, ThePseudoCleanPriorIsScaledByTheMediumsSmoke) {
   EXPECT_ERROR_CONTAINS(o.Check(), "--Medium.clean_prior_weight");
 }
 
+// A run straight through, and one checkpointed at step 30 to `checkpoint` and resumed.
+std::pair<std::unique_ptr<Trainer>, std::unique_ptr<Trainer>> StraightAndResumed(
+    const TrainOptions& o, const MediumScene& scene, const std::filesystem::path& checkpoint) {
+  auto straight = std::make_unique<Trainer>(Initial(), scene.views, o, 1.f);
+  Train(*straight, o.iterations);
+  {
+    Trainer first(Initial(), scene.views, o, 1.f);
+    Train(first, 30);
+    first.SaveCheckpoint(checkpoint);
+  }
+  auto resumed = std::make_unique<Trainer>(Initial(), scene.views, o, 1.f);
+  resumed->LoadCheckpoint(checkpoint);
+  while (resumed->step() < o.iterations) resumed->Step();
+  return {std::move(straight), std::move(resumed)};
+}
+
 TEST(MediumTrainer, ResumesBitIdenticallyAndRefusesOtherCheckpoints) {
   TrainOptions o = MediumTinyOptions(TrainBranch::kMedium, 50);
   o.smoke.warmup = 15;  // the medium learns before and after the checkpoint
   const MediumScene scene = MakeMediumScene(o.background);
-  Trainer straight(Initial(), scene.views, o, 1.f);
-  Train(straight, o.iterations);
   test::TempDir dir;
-  {
-    Trainer first(Initial(), scene.views, o, 1.f);
-    Train(first, 30);
-    first.SaveCheckpoint(dir / "ckpt.bin");
-  }
-  Trainer resumed(Initial(), scene.views, o, 1.f);
-  resumed.LoadCheckpoint(dir / "ckpt.bin");
-  while (resumed.step() < o.iterations) resumed.Step();
+  const auto [straight_run, resumed_run] = StraightAndResumed(o, scene, dir / "ckpt.bin");
+  const Trainer& straight = *straight_run;
+  const Trainer& resumed = *resumed_run;
   EXPECT_EQ(straight.model().means, resumed.model().means);
   EXPECT_EQ(straight.model().sh, resumed.model().sh);
   EXPECT_EQ(straight.medium().raw, resumed.medium().raw);
@@ -327,6 +398,21 @@ TEST(MediumTrainer, ResumesBitIdenticallyAndRefusesOtherCheckpoints) {
     EXPECT_EQ(straight.medium_views()[k].drift, resumed.medium_views()[k].drift);
     EXPECT_EQ(straight.medium_views()[k].log_exposure, resumed.medium_views()[k].log_exposure);
   }
+
+  // With an airlight field: resumed bit-identically too; a run without one refuses it.
+  TrainOptions with_field = o;
+  with_field.medium.airlight_field_size = 3;
+  const auto [field_straight, field_resumed] = StraightAndResumed(with_field, scene, dir / "field.bin");
+  EXPECT_EQ(field_straight->medium().airlight_field, field_resumed->medium().airlight_field);
+  EXPECT_NE(field_straight->medium().airlight_field, std::vector<float>(3 * 3 * 3 * 3, 0.f))
+      << "the field did not learn";
+  EXPECT_EQ(field_straight->model().means, field_resumed->model().means);
+  Trainer no_field(Initial(), scene.views, o, 1.f);
+  EXPECT_ERROR_CONTAINS(no_field.LoadCheckpoint(dir / "field.bin"), "field.bin");
+  TrainOptions bigger_field = with_field;
+  bigger_field.medium.airlight_field_size = 4;
+  Trainer wrong_field(Initial(), scene.views, bigger_field, 1.f);
+  EXPECT_ERROR_CONTAINS(wrong_field.LoadCheckpoint(dir / "field.bin"), "field.bin", "--Medium.airlight_field_size");
 
   TrainOptions other = o;
   other.branch = TrainBranch::kEnsembleSpatial;

@@ -3,14 +3,17 @@
 //
 //   sigma_v(x) = trilinear over the nodes of  scale * softplus(raw + up(drift_v))
 //   T(pixel)   = exp(-OD),  OD = integral_0^{z} sigma_v(C + s d) |d| ds  along the pixel's ray
-//   smoky      = clean * T + A * exp(log_exposure_v) * (1 - T)
+//   smoky      = clean * T + A * m(x_mid) * exp(log_exposure_v) * (1 - T)
 //                (with linearize = g: (clean^g T + A e_v (1 - T))^(1/g), the sum in radiance)
 //
 // raw is a G^3 grid over an axis-aligned box around the cameras and the scene; drift_v is a
 // coarse D^3 per-view correction (smoke that moves between captures), upsampled to the G^3
 // nodes; A is the scene's one airlight (RGB); z is the rasterizer's expected depth (camera
 // z; d has unit z component). Outside the box sigma is 0. Pixels where nothing was hit
-// have z = 0, so T = 1 there.
+// have z = 0, so T = 1 there. m is 1, or with --Medium.airlight_field_size F the airlight's
+// spatial variation: exp of a per-channel F^3 trilinear field over the same box, read at
+// the midpoint x_mid = C + (z / 2) d of the pixel's ray (smoke lit by the room's lights is
+// brighter near them; the midpoint stands for where the veil is in-scattered).
 //
 // This is the single-scattering model at the surface: the attenuation and the in-scattered
 // airlight are taken to the pixel's expected depth, not to each Gaussian's (the two agree
@@ -75,6 +78,12 @@ struct MediumOptions {
   // where the medium sees thin smoke").
   float clean_prior_weight = 0.2f;
   float prior_smoke_power = 1.f;
+  // The airlight's spatial variation: F nodes per side of a per-channel log-multiplier field
+  // (0: one airlight for the whole scene), regularised by airlight_field_weight * mean(f^2)
+  // toward the scene's airlight. Surface form only (per_gaussian 0).
+  int airlight_field_size = 0;
+  float airlight_field_weight = 1e-2f;
+  float lr_airlight_field = 1e-2f;
   void Check() const;  // throws smokegs::Error naming the option
 };
 
@@ -86,7 +95,13 @@ struct MediumGrid {
   float scale = 1;              // sigma = scale * softplus(...), 1 / world units
   float airlight[3] = {0.85f, 0.85f, 0.85f};
   std::vector<float> raw;  // [G][G][G], z-major then y then x
+  // log multipliers of the airlight, [F][F][F][3] over the same box; empty: none (F = 0).
+  int airlight_field_size = 0;
+  std::vector<float> airlight_field;
   size_t num_nodes() const { return size_t(size) * size * size; }
+  size_t num_field_values() const {
+    return size_t(airlight_field_size) * airlight_field_size * airlight_field_size * 3;
+  }
   void Check() const;  // throws smokegs::Error on a malformed grid
 };
 
@@ -102,6 +117,7 @@ struct MediumGrads {
   std::vector<double> raw;    // same layout as MediumGrid::raw
   std::vector<double> drift;  // same layout as MediumView::drift
   double airlight[3] = {0, 0, 0};
+  std::vector<double> airlight_field;  // same layout as MediumGrid::airlight_field
   double log_exposure = 0;
 };
 
@@ -123,14 +139,16 @@ void MediumNodeDensities(const MediumGrid& grid, const MediumView& view, std::ve
 
 // Scratch of one view's composite, reused across steps (forward fills it, backward reads it).
 struct MediumWorkspace {
-  std::vector<float> sigma, pre;       // node densities and their softplus arguments
-  std::vector<float> table;            // [lattice rays][ray_samples + 1] cumulative optical depth
-  std::vector<float> d_table;          // backward: dL/d table
-  std::vector<double> d_sigma_bands;   // backward: per-band dL/d sigma nodes
-  std::vector<float> optical_depth;    // [H][W]
-  std::vector<float> d_optical_depth;  // backward: [H][W]
-  std::vector<int> pixel_needed;       // [H][W] table entries each pixel's depth reads (0: no hit)
-  std::vector<int> ray_needed;         // [lattice rays] samples marched: the most its pixels read
+  std::vector<float> sigma, pre;           // node densities and their softplus arguments
+  std::vector<float> table;                // [lattice rays][ray_samples + 1] cumulative optical depth
+  std::vector<float> d_table;              // backward: dL/d table
+  std::vector<double> d_sigma_bands;       // backward: per-band dL/d sigma nodes
+  std::vector<float> optical_depth;        // [H][W]
+  std::vector<float> airlight_multiplier;  // [H][W][3] exp(field) at each pixel (with a field)
+  std::vector<float> d_optical_depth;      // backward: [H][W]
+  std::vector<double> d_field_bands;       // backward: per-band dL/d airlight field
+  std::vector<int> pixel_needed;           // [H][W] table entries each pixel's depth reads (0: no hit)
+  std::vector<int> ray_needed;             // [lattice rays] samples marched: the most its pixels read
   struct PixelSegment {
     int k;
     float f;
@@ -193,6 +211,8 @@ double OpacityEntropy(const std::vector<float>& logits, float weight, std::vecto
 
 // smoothness_weight * mean over grid edges of (raw_i - raw_j)^2; adds its gradient to d_raw.
 double MediumSmoothness(const MediumGrid& grid, float weight, std::vector<double>& d_raw);
+// weight * mean over the airlight field's values of f^2; adds its gradient to d_field.
+double MediumAirlightFieldPenalty(const MediumGrid& grid, float weight, std::vector<double>& d_field);
 // drift_weight * mean(drift^2); adds its gradient to d_drift.
 double MediumDriftPenalty(const MediumView& view, float weight, std::vector<double>& d_drift);
 

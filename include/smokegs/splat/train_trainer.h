@@ -200,7 +200,7 @@ class Trainer {
   // medium state: the grid, per-view parts and their Adam moments
   MediumGrid medium_;
   std::vector<MediumView> medium_views_;
-  AdamState adam_density_, adam_medium_airlight_;
+  AdamState adam_density_, adam_medium_airlight_, adam_airlight_field_;
   std::vector<AdamState> adam_exposure_, adam_drift_;
   MediumWorkspace medium_ws_;
   MediumGrads medium_grads_;

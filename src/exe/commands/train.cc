@@ -247,6 +247,12 @@ void AddMediumOptions(OptionManager& options, TrainArgs& a) {
   options.AddDefault("Medium.prior_smoke_power", &m.prior_smoke_power,
                      "that confidence is also scaled by (1 - T)^p, T the medium's transmission at the pixel: thin "
                      "smoke leans on the smoky frames, dense smoke on the pseudo-clean ones (0: off)");
+  options.AddDefault("Medium.airlight_field_size", &m.airlight_field_size,
+                     "the airlight's spatial variation: nodes per side of a per-channel log-multiplier field over the "
+                     "box, read at the midpoint of each pixel's ray (smoke lit by the room's lights; 0: one airlight)");
+  options.AddDefault("Medium.airlight_field_weight", &m.airlight_field_weight,
+                     "weight of the field's mean squared log multiplier (pulls it toward the one airlight)");
+  options.AddDefault("Medium.lr_airlight_field", &m.lr_airlight_field, "");
 }
 
 // The parsed values -> the run's options (branch defaults, derived schedule, lists).
