@@ -1151,6 +1151,22 @@ MediumStats ComputeMediumStats(const MediumGrid& g) {
   return s;
 }
 
+AirlightFieldStats ComputeAirlightFieldStats(const MediumGrid& g) {
+  AirlightFieldStats s;
+  const size_t f = size_t(g.airlight_field_size);
+  if (g.airlight_field.empty()) return s;
+  std::fill(std::begin(s.min), std::end(s.min), INFINITY);
+  std::fill(std::begin(s.max), std::end(s.max), -INFINITY);
+  s.layer_mean.assign(f, 0.0);
+  for (size_t j = 0; j < g.airlight_field.size(); ++j) {
+    const double m = std::exp(double(g.airlight_field[j]));
+    s.min[j % 3] = std::min(s.min[j % 3], m);
+    s.max[j % 3] = std::max(s.max[j % 3], m);
+    s.layer_mean[j / 3 / (f * f)] += m / double(3 * f * f);  // [z][y][x][channel]
+  }
+  return s;
+}
+
 TransmissionAgreement CompareTransmissionMaps(const std::filesystem::path& fitted_dir,
                                               const std::filesystem::path& reference_dir) {
   namespace fs = std::filesystem;

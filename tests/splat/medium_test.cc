@@ -313,6 +313,24 @@ TEST(MediumAirlightField, PenaltyGradientAndOptionChecks) {
   EXPECT_NO_THROW(o.Check());
   const MediumGrid initial = InitialMedium({TestCamera(10, 10)}, {0.f, 0.f, 1.f, 0.5f, 0.2f, 1.5f}, o);
   EXPECT_EQ(initial.airlight_field, std::vector<float>(4 * 4 * 4 * 3, 0.f));
+  EXPECT_TRUE(ComputeAirlightFieldStats(BoxGrid(4, 0.f)).layer_mean.empty());  // no field
+}
+
+TEST(MediumAirlightField, StatsGiveTheRangeAndTheHeightProfile) {
+  MediumGrid g = BoxGrid(4, 0.f);
+  g.airlight_field_size = 2;
+  // Bottom layer (z = 0): log 0.8 in every channel; top layer: log 1.25, except one blue node.
+  for (int z = 0; z < 2; ++z)
+    for (int node = 0; node < 4; ++node)
+      for (int c = 0; c < 3; ++c) g.airlight_field.push_back(std::log(z ? 1.25f : 0.8f));
+  g.airlight_field.back() = std::log(1.5f);
+  const AirlightFieldStats s = ComputeAirlightFieldStats(g);
+  ASSERT_EQ(s.layer_mean.size(), 2u);
+  EXPECT_NEAR(s.layer_mean[0], 0.8, 1e-6);
+  EXPECT_NEAR(s.layer_mean[1], 1.25 + 0.25 / 12, 1e-6);
+  EXPECT_NEAR(s.min[0], 0.8, 1e-6);
+  EXPECT_NEAR(s.max[0], 1.25, 1e-6);
+  EXPECT_NEAR(s.max[2], 1.5, 1e-6);
 }
 
 TEST(MediumComposite, LinearizeAddsTheSmokeInRadiance) {

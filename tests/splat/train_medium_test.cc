@@ -409,6 +409,8 @@ TEST(MediumTrainer, ResumesBitIdenticallyAndRefusesOtherCheckpoints) {
   EXPECT_EQ(field_straight->model().means, field_resumed->model().means);
   Trainer no_field(Initial(), scene.views, o, 1.f);
   EXPECT_ERROR_CONTAINS(no_field.LoadCheckpoint(dir / "field.bin"), "field.bin");
+  Trainer field_without(Initial(), scene.views, with_field, 1.f);  // a checkpoint written without one
+  EXPECT_ERROR_CONTAINS(field_without.LoadCheckpoint(dir / "ckpt.bin"), "ckpt.bin", "airlight field");
   TrainOptions bigger_field = with_field;
   bigger_field.medium.airlight_field_size = 4;
   Trainer wrong_field(Initial(), scene.views, bigger_field, 1.f);

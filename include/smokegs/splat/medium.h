@@ -238,6 +238,15 @@ struct MediumStats {
 };
 MediumStats ComputeMediumStats(const MediumGrid& grid);
 
+// The airlight field's multipliers exp(f): per channel the smallest and largest, and the
+// mean over channels and nodes of each node layer along world z (bottom first). Empty
+// layers: no field.
+struct AirlightFieldStats {
+  double min[3] = {1, 1, 1}, max[3] = {1, 1, 1};
+  std::vector<double> layer_mean;
+};
+AirlightFieldStats ComputeAirlightFieldStats(const MediumGrid& grid);
+
 // Agreement of fitted transmission maps (render's transmission/<stem>.tiff) with reference
 // ones of the same stems (e.g. a synthetic scene's ground truth, transmission/train/):
 // Pearson correlation over all pixels, mean |T - T_ref|, and the means. Throws

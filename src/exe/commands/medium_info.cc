@@ -4,7 +4,6 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
-#include <vector>
 
 #include "../command.h"
 #include "smokegs/io/error.h"
@@ -57,19 +56,11 @@ int RunMediumInfo(int argc, char** argv) {
     }
   }
   if (!g.airlight_field.empty()) {
-    const int f = g.airlight_field_size;
-    double lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
-    std::vector<double> layer(size_t(f), 0.0);  // mean multiplier (channel mean) per z layer
-    for (size_t j = 0; j < g.airlight_field.size(); ++j) {
-      const double mult = std::exp(double(g.airlight_field[j]));
-      lo[j % 3] = std::min(lo[j % 3], mult);
-      hi[j % 3] = std::max(hi[j % 3], mult);
-      layer[j / 3 / (size_t(f) * f)] += mult / (3.0 * f * f);
-    }
-    std::printf("Airlight field:     %d^3 nodes, multipliers R %.3f-%.3f, G %.3f-%.3f, B %.3f-%.3f\n", f, lo[0], hi[0],
-                lo[1], hi[1], lo[2], hi[2]);
+    const splat::AirlightFieldStats f = splat::ComputeAirlightFieldStats(g);
+    std::printf("Airlight field:     %d^3 nodes, multipliers R %.3f-%.3f, G %.3f-%.3f, B %.3f-%.3f\n",
+                g.airlight_field_size, f.min[0], f.max[0], f.min[1], f.max[1], f.min[2], f.max[2]);
     std::printf("Airlight by height: ");
-    for (double x : layer) std::printf(" %.3f", x);
+    for (double x : f.layer_mean) std::printf(" %.3f", x);
     std::printf("  (mean multiplier per node layer, world z upward)\n");
   }
   std::printf("Sigma:              mean %.5f, median %.5f, p95 %.5f, min %.5f, max %.5f\n", s.mean_sigma, s.p50_sigma,
