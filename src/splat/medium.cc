@@ -149,7 +149,7 @@ FieldLookup FieldAt(const MediumGrid& g, const Ray& r, float z) {
   for (int a = 0; a < 3; ++a) {
     const float scale = float(n - 1) / g.extent[a];
     const float p = (r.origin[a] + 0.5f * z * r.dir[a] - g.origin[a]) * scale;
-    const float clamped = std::clamp(p, 0.f, float(n - 1));
+    const float clamped = std::min(std::max(0.f, p), float(n - 1));  // NaN (0 * inf of a degenerate box) -> 0
     i0[a] = std::min(int(clamped), n - 2);
     f[a] = clamped - float(i0[a]);
     if (kSlope) df[a] = p > 0.f && p < float(n - 1) ? 0.5f * r.dir[a] * scale : 0.f;
@@ -566,7 +566,8 @@ void MediumOptions::Check() const {
 }
 
 void MediumGrid::Check() const {
-  if (size < 2 || raw.size() != num_nodes()) throw Error("medium grid: size and node count disagree");
+  // (A size beyond --Medium.grid_size's range could make size^3 wrap around to the count.)
+  if (size < 2 || size > 256 || raw.size() != num_nodes()) throw Error("medium grid: size and node count disagree");
   for (int i = 0; i < 3; ++i) {
     if (!(extent[i] > 0 && std::isfinite(extent[i]) && std::isfinite(origin[i]))) {
       throw Error("medium grid: the box is not a finite, positive volume");

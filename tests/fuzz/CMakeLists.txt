@@ -14,8 +14,8 @@ target_compile_options(smokegs_io_fuzz PUBLIC -fsanitize=fuzzer-no-link,address,
 target_include_directories(smokegs_io_fuzz PUBLIC ${SMOKEGS_COMMON_INCLUDES})
 target_link_libraries(smokegs_io_fuzz PUBLIC ${SMOKEGS_IO_DEPS})
 
-# The checkpoint reader restores into a Trainer: the whole splat module (minus the files
-# already above).
+# The checkpoint reader restores into a Trainer, and the medium reader's output is
+# composited: the whole splat module (minus the files already above).
 file(GLOB splat_srcs CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/splat/*.cc)
 list(REMOVE_ITEM splat_srcs ${ply_srcs})
 add_library(smokegs_splat_fuzz STATIC ${splat_srcs})
@@ -29,7 +29,7 @@ foreach(src ${fuzz_srcs})
   target_compile_options(${name} PRIVATE ${fuzz_flags})
   target_link_options(${name} PRIVATE ${fuzz_flags})
   target_link_libraries(${name} PRIVATE smokegs_io_fuzz)
-  if(name STREQUAL "checkpoint_fuzz")
+  if(name STREQUAL "checkpoint_fuzz" OR name STREQUAL "medium_fuzz")
     target_link_libraries(${name} PRIVATE smokegs_splat_fuzz)
   endif()
 endforeach()

@@ -60,9 +60,10 @@ TEST(FuzzRegressions, EveryCommittedCrashInputIsACleanError) {
   ASSERT_TRUE(fs::is_directory(root)) << root;
   size_t cases = 0;
   for (const auto& dir : fs::directory_iterator(root)) {
-    // Readers outside io replay theirs in tests/splat/checkpoint_robustness_test.cc.
+    // Readers outside io replay theirs in tests/splat/checkpoint_robustness_test.cc and
+    // tests/splat/medium_test.cc (medium_fuzz).
     const std::string target = dir.path().filename().string();
-    if (target == "checkpoint_fuzz" || target == "ply_fuzz") continue;
+    if (target == "checkpoint_fuzz" || target == "ply_fuzz" || target == "medium_fuzz") continue;
     const auto it = Parsers().find(target);
     ASSERT_NE(it, Parsers().end()) << "no parser for " << dir.path();
     for (const auto& file : fs::directory_iterator(dir.path())) {

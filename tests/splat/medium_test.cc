@@ -13,6 +13,7 @@
 
 #include <gtest/gtest.h>
 
+#include "fuzz/medium_fuzz_composite.h"
 #include "smokegs/io/error.h"
 #include "smokegs/io/file_util.h"
 #include "smokegs/io/image.h"
@@ -445,6 +446,27 @@ TEST(MediumFileFormat, RoundTripsAndNamesTheFileOnBadInput) {
   const size_t field_values = 8 + 4 + 6 * 4 + 4 + 3 * 4 + 8 + 4 * m.grid.raw.size() + 4 + 8 + 10;
   EXPECT_ERROR_CONTAINS(ParseMediumFile(std::string_view(field_bytes).substr(0, field_values), dir / "field.bin"),
                         "field.bin", "airlight field");
+}
+
+TEST(MediumFuzzRegressions, EveryCommittedInputIsAnErrorOrAFiniteComposite) {
+  // The fuzz target's seeds and the inputs it crashed on (tests/fuzz/regressions/medium_fuzz/:
+  // a box so thin that the field lookup met 0 * inf; a grid size whose cube wrapped around
+  // to the empty density vector's count).
+  const std::filesystem::path fuzz = std::filesystem::path(SMOKEGS_SOURCE_DIR) / "tests" / "fuzz";
+  size_t cases = 0;
+  for (const char* dir : {"corpus/medium_fuzz", "regressions/medium_fuzz"}) {
+    for (const auto& f : std::filesystem::directory_iterator(fuzz / dir)) {
+      ++cases;
+      const std::string bytes = ReadFileToString(f.path());
+      fuzz::ParsedMediumComposite c;
+      const std::string error =
+          test::ErrorMessage([&] { c = fuzz::CompositeParsedMedium(ParseMediumFile(bytes, f.path())); });
+      if (!error.empty()) continue;
+      for (float x : c.transmission) EXPECT_TRUE(x >= 0.f && x <= 1.f) << f.path() << ": transmission " << x;
+      for (float x : c.composite) EXPECT_TRUE(std::isfinite(x)) << f.path() << ": composite " << x;
+    }
+  }
+  EXPECT_GE(cases, 3u);
 }
 
 TEST(MediumTransmissionAgreement, CorrelatesMapsByStemAndNamesBadFolders) {
