@@ -6,6 +6,7 @@
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   namespace sp = smokegs::splat;
-  SMOKEGS_FUZZ_EXPECT_ONLY_ERRORS((void)sp::fuzz::CompositeParsedMedium(sp::ParseMediumFile(FuzzBytes(data, size), "medium.bin")));
+  SMOKEGS_FUZZ_EXPECT_ONLY_ERRORS(
+      (void)sp::fuzz::CompositeParsedMedium(sp::ParseMediumFile(FuzzBytes(data, size), "medium.bin")));
   return 0;
 }
