@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# Formats every tracked C++ file with .clang-format (Google style, 120 columns), or with
-# --check lists the files that differ and exits 1. The tree is formatted with Debian 12's
+# Formats every C++ file git knows or would add (tracked, and untracked but not ignored: a
+# new file is formatted before its first commit) with .clang-format (Google style, 120
+# columns), or with --check lists the files that differ and exits 1. The tree is formatted with Debian 12's
 # clang-format 14; other versions break lines differently, so --check skips them (with a
 # note) rather than failing on a version difference.
 # Usage: scripts/format.sh [--check]
@@ -12,7 +13,7 @@ if ! command -v clang-format >/dev/null; then
   exit 0
 fi
 version="$(clang-format --version | grep -o 'version [0-9]*' | grep -o '[0-9]*$')"
-mapfile -t files < <(git ls-files '*.cc' '*.h')
+mapfile -t files < <(git ls-files --cached --others --exclude-standard '*.cc' '*.h' | sort -u)
 if [ "${1:-}" = "--check" ]; then
   if [ "$version" != "14" ]; then
     echo "format.sh: clang-format $version, the tree is formatted with 14; not checked"
