@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # Formats every C++ file git knows or would add (tracked, and untracked but not ignored: a
 # new file is formatted before its first commit) with .clang-format (Google style, 120
-# columns), or with --check lists the files that differ and exits 1. The tree is formatted with Debian 12's
-# clang-format 14; other versions break lines differently, so --check skips them (with a
-# note) rather than failing on a version difference.
+# columns), or with --check lists the files that differ and exits 1. The tree is formatted
+# with Debian 12's clang-format 14; other versions break lines differently, so --check
+# skips them (with a note) rather than failing on a version difference.
 # Usage: scripts/format.sh [--check]
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
