@@ -830,11 +830,15 @@ MediumCheckpoint ParseMediumCheckpoint(BinaryReader& in, const MediumOptions& op
   if (options.airlight_field_size > 0) {
     g.airlight_field_size = in.Read<int32_t>("the airlight field size");
     g.airlight_field = in.ReadVector<float>("the airlight field");
-    if (g.airlight_field_size != options.airlight_field_size || g.airlight_field.size() != g.num_field_values()) {
+    if (g.airlight_field_size != options.airlight_field_size) {
       throw FileError(path, "checkpoint airlight field disagrees with --Medium.airlight_field_size " +
                                 std::to_string(options.airlight_field_size));
     }
-    if (!AllFinite(g.airlight_field)) throw FileError(path, "checkpoint airlight field is not finite");
+    try {
+      g.Check();  // the field's value count and finiteness, as the medium file's reader checks them
+    } catch (const Error& e) {
+      throw FileError(path, std::string("checkpoint ") + e.what());
+    }
     GetAdam(in, m.airlight_field, g.airlight_field.size(), "the airlight field");
   }
   return m;
