@@ -1,11 +1,11 @@
 // The hot loops: per-tile front-to-back compositing and its back-to-front backward.
 //
 // A tile is 16x16 pixels; one tile row is one 16-float vector (one AVX-512 register or
-// two AVX2 registers). For each Gaussian of the tile's list only the rows its
-// contributing ellipse reaches are evaluated; every lane runs the same branch-free code
-// (selects instead of branches) so GCC vectorises the 16-lane loops, including the
-// polynomial exp (internal::ExpPoly). Verified in the assembly: see the report /
-// scripts/bench_render.sh (objdump of this object).
+// two AVX2 registers). A Gaussian is evaluated only on the rows its contributing ellipse
+// reaches; every lane runs the same branch-free code (selects instead of branches),
+// including the polynomial exp (internal::ExpPoly). The forward is written with GCC's
+// vector extensions, the backward as 16-lane loops GCC vectorises. Verified in the
+// assembly: scripts/bench_render.sh counts the packed FMAs of this object.
 //
 // Contraction to FMA is allowed here (the project builds with -std=c++20, which turns
 // -ffp-contract off by default): the reference tests allow 1e-5.
@@ -38,57 +38,92 @@ inline void RowRange(const Splat& s, int y0, int ny, int& r0, int& r1) {
   r1 = static_cast<int>(f1);
 }
 
-// One Gaussian over one 16-pixel tile row (no early-out inside: selects only). kDepth:
-// also the depth and weight-sum accumulators (off where no loss reads the depth map).
-template <bool kDepth>
-__attribute__((always_inline)) inline void BlendRow(const Splat& s, float pyc, const float* __restrict xc,
-                                                    float* __restrict T, float* __restrict Cr, float* __restrict Cg,
-                                                    float* __restrict Cb, float* __restrict Dz, float* __restrict Wsum,
-                                                    float* __restrict act, int32_t* __restrict last, int32_t jj,
-                                                    const BlendConsts& k) {
-  const float dy = s.my - pyc;
-  const float a = s.ca, bdy = s.cb * dy, cdy = -0.5f * s.cc * dy * dy;
-  const float op = s.opacity, cr = s.r, cg = s.g, cb = s.b, z = s.z;
-  for (int x = 0; x < kT; ++x) {
-    const float dx = s.mx - xc[x];
-    const float power = (-0.5f * a * dx - bdy) * dx + cdy;
-    const float e = ExpPoly(power);
-    float alpha = op * e;
-    alpha = alpha < k.max_alpha ? alpha : k.max_alpha;
-    const bool ok = (act[x] != 0.0f) & (power <= 0.0f) & (power >= k.pmin) & (alpha >= k.min_alpha);
-    const float Tx = T[x];
-    const float Tn = Tx * (1.0f - alpha);
-    const bool stop = ok & (Tn < k.min_T);
-    const bool apply = ok & !stop;
-    const float w = apply ? alpha * Tx : 0.0f;
-    Cr[x] += w * cr;
-    Cg[x] += w * cg;
-    Cb[x] += w * cb;
-    if constexpr (kDepth) {
-      Dz[x] += w * z;
-      Wsum[x] += w;
-    }
-    T[x] = apply ? Tn : Tx;
-    last[x] = apply ? jj : last[x];
-    act[x] = stop ? 0.0f : act[x];
-  }
+// The forward walks a tile row by row: a row's state (transmittance, colour, the active
+// and last-contributor masks) stays in vector registers across the Gaussians of its list,
+// where a Gaussian-by-Gaussian walk over the rows loads and stores it for every
+// evaluation (1.3x faster at 1800x1200; same operations per pixel, same results). GCC's
+// vector extensions lower a 16-float vector to one AVX-512 register, two AVX2 ones or four
+// SSE ones, so the kernel stays portable.
+// These vectors are passed and returned only between inlined functions of this file, so
+// GCC's note that their ABI depends on the target (without -march=native) does not apply.
+#pragma GCC diagnostic ignored "-Wpsabi"
+typedef float RowF __attribute__((vector_size(kT * sizeof(float))));
+typedef int32_t RowI __attribute__((vector_size(kT * sizeof(int32_t))));
+typedef uint32_t RowU __attribute__((vector_size(kT * sizeof(uint32_t))));
+
+// internal::ExpPoly, lane by lane (the same operations).
+inline RowF ExpPolyRow(RowF x) {
+  x = x < -87.0f ? RowF{} - 87.0f : x;
+  const float magic = 12582912.0f;
+  const RowF t = x * 1.44269504088896341f + magic;
+  const RowF kf = t - magic;
+  const RowI ki = reinterpret_cast<RowI>(t) - 0x4B400000;
+  RowF r = x - kf * 0.693359375f;
+  r = r - kf * -2.12194440e-4f;
+  RowF p = RowF{} + 1.9875691500e-4f;
+  p = p * r + 1.3981999507e-3f;
+  p = p * r + 8.3334519073e-3f;
+  p = p * r + 4.1665795894e-2f;
+  p = p * r + 1.6666665459e-1f;
+  p = p * r + 5.0000001201e-1f;
+  p = p * (r * r) + r + 1.0f;
+  return reinterpret_cast<RowF>(reinterpret_cast<RowU>(p) + (reinterpret_cast<RowU>(ki) << 23));
 }
 
-// Rows with any active pixel; returns whether any row is active. Termination is only
-// checked every kCheckEvery list entries: evaluating a finished row is harmless (the
-// act mask keeps it exact), checking costs a horizontal reduction.
-inline bool UpdateActiveRows(const float* act, bool* row_active) {
-  bool any = false;
-  for (int r = 0; r < kT; ++r) {
-    float m = 0.0f;
-    for (int x = 0; x < kT; ++x) m = std::max(m, act[r * kT + x]);
-    row_active[r] = m != 0.0f;
-    any |= row_active[r];
-  }
-  return any;
+inline bool AnyLane(RowI m) {
+  static_assert(kT == 16);
+  m |= __builtin_shufflevector(m, m, 8, 9, 10, 11, 12, 13, 14, 15, 0, 1, 2, 3, 4, 5, 6, 7);
+  m |= __builtin_shufflevector(m, m, 4, 5, 6, 7, 0, 1, 2, 3, 12, 13, 14, 15, 8, 9, 10, 11);
+  m |= __builtin_shufflevector(m, m, 2, 3, 0, 1, 6, 7, 4, 5, 10, 11, 8, 9, 14, 15, 12, 13);
+  m |= __builtin_shufflevector(m, m, 1, 0, 3, 2, 5, 4, 7, 6, 9, 8, 11, 10, 13, 12, 15, 14);
+  return m[0] != 0;
 }
+
+// One tile row's accumulators. Masks are all-ones lanes (active: not yet terminated).
+struct RowState {
+  RowF T, Cr, Cg, Cb, Dz, Ws;
+  RowI active, last;
+};
+
+// One Gaussian over one tile row (selects only, no branch). kDepth: also the depth and
+// weight-sum accumulators (off where no loss reads the depth map).
+template <bool kDepth>
+__attribute__((always_inline)) inline void BlendRow(const Splat& s, float pyc, RowF xc, int32_t jj,
+                                                    const BlendConsts& k, RowState& st) {
+  const float dy = s.my - pyc;
+  const float bdy = s.cb * dy, cdy = -0.5f * s.cc * dy * dy;
+  const RowF dx = s.mx - xc;
+  const RowF power = (-0.5f * s.ca * dx - bdy) * dx + cdy;
+  const RowF e = ExpPolyRow(power);
+  RowF alpha = s.opacity * e;
+  alpha = alpha < k.max_alpha ? alpha : RowF{} + k.max_alpha;
+  const RowI ok = st.active & (power <= 0.0f) & (power >= k.pmin) & (alpha >= k.min_alpha);
+  const RowF Tn = st.T * (1.0f - alpha);
+  const RowI stop = ok & (Tn < k.min_T);
+  const RowI apply = ok & ~stop;
+  const RowF w = apply ? alpha * st.T : RowF{};
+  st.Cr += w * s.r;
+  st.Cg += w * s.g;
+  st.Cb += w * s.b;
+  if constexpr (kDepth) {
+    st.Dz += w * s.z;
+    st.Ws += w;
+  }
+  st.T = apply ? Tn : st.T;
+  st.last = apply ? RowI{} + jj : st.last;
+  st.active = stop ? RowI{} : st.active;
+}
+
+// Termination is only checked every kCheckEvery entries of a row's list: evaluating a
+// finished row is harmless (the active mask keeps it exact), checking costs a reduction.
 constexpr uint32_t kCheckEvery = 8;
 constexpr uint32_t kPrefetch = 8;
+
+// Per-thread scratch of the forward: the list entries of each tile row, row-major.
+std::vector<uint32_t>& RowListScratch() {
+  thread_local std::vector<uint32_t> rows;
+  return rows;
+}
 
 template <bool kDepth>
 void BlendTile(RasterContext& ctx, int tile, const BlendConsts& k) {
@@ -96,64 +131,59 @@ void BlendTile(RasterContext& ctx, int tile, const BlendConsts& k) {
   const int tx = tile % ctx.tiles_x, ty = tile / ctx.tiles_x;
   const int x0 = tx * kT, y0 = ty * kT;
   const int nx = std::min(kT, cam.width - x0), ny = std::min(kT, cam.height - y0);
-  alignas(64) float T[kT * kT], Cr[kT * kT], Cg[kT * kT], Cb[kT * kT], Dz[kT * kT], Ws[kT * kT], act[kT * kT];
-  alignas(64) int32_t last[kT * kT];
-  alignas(64) float xc[kT];
-  bool row_active[kT];
-  for (int x = 0; x < kT; ++x) xc[x] = x0 + x + 0.5f;
-  for (int y = 0; y < kT; ++y) {
-    row_active[y] = y < ny;
-    for (int x = 0; x < kT; ++x) {
-      const int p = y * kT + x;
-      T[p] = 1.0f;
-      Cr[p] = Cg[p] = Cb[p] = Dz[p] = Ws[p] = 0.0f;
-      act[p] = (x < nx && y < ny) ? 1.0f : 0.0f;
-      last[p] = 0;
-    }
-  }
   const uint32_t begin = ctx.tile_start[tile], count = ctx.tile_start[tile + 1] - begin;
   const uint32_t* list = ctx.tile_list.data() + begin;
   const Splat* splats = ctx.splats.data();
-  uint32_t processed = count;
-  uint64_t rows = 0;
+  // The entries that reach each row, in list (depth) order.
+  std::vector<uint32_t>& rows = RowListScratch();
+  if (rows.size() < size_t(count) * kT) rows.resize(size_t(count) * kT);
+  uint32_t row_count[kT] = {};
   for (uint32_t j = 0; j < count; ++j) {
-    // The splat records are scattered in memory: fetch ahead (latency-bound otherwise).
-    if (j + kPrefetch < count) __builtin_prefetch(&splats[list[j + kPrefetch]]);
-    const Splat& s = splats[list[j]];
     int r0, r1;
-    RowRange(s, y0, ny, r0, r1);
-    for (int r = r0; r <= r1; ++r) {
-      if (!row_active[r]) continue;
-      const int o = r * kT;
-      BlendRow<kDepth>(s, y0 + r + 0.5f, xc, T + o, Cr + o, Cg + o, Cb + o, Dz + o, Ws + o, act + o, last + o,
-                       static_cast<int32_t>(j + 1), k);
-      ++rows;
-    }
-    if ((j + 1) % kCheckEvery == 0 && !UpdateActiveRows(act, row_active)) {
-      processed = j + 1;
-      break;
-    }
+    RowRange(splats[list[j]], y0, ny, r0, r1);
+    for (int r = r0; r <= r1; ++r) rows[size_t(r) * count + row_count[r]++] = j;
   }
-  ctx.tile_processed[tile] = processed;
-  ctx.tile_row_evals[tile] = rows;
+  RowF xc;
+  RowI lane;
+  for (int x = 0; x < kT; ++x) xc[x] = x0 + x + 0.5f, lane[x] = x;
   const float* bg = ctx.options.background;
-  for (int y = 0; y < ny; ++y) {
+  uint32_t processed = 0;
+  uint64_t evals = 0;
+  for (int r = 0; r < ny; ++r) {
+    const float pyc = y0 + r + 0.5f;
+    RowState st{RowF{} + 1.0f, RowF{}, RowF{}, RowF{}, RowF{}, RowF{}, lane < nx, RowI{}};
+    const uint32_t* entries = rows.data() + size_t(r) * count;
+    const uint32_t n = row_count[r];
+    uint32_t q = 0;
+    while (q < n) {
+      const uint32_t chunk_end = std::min(n, q + kCheckEvery);
+      for (; q < chunk_end; ++q) {
+        // The splat records are scattered in memory: fetch ahead (latency-bound otherwise).
+        if (q + kPrefetch < n) __builtin_prefetch(&splats[list[entries[q + kPrefetch]]]);
+        const uint32_t j = entries[q];
+        BlendRow<kDepth>(splats[list[j]], pyc, xc, static_cast<int32_t>(j + 1), k, st);
+      }
+      if (!AnyLane(st.active)) break;
+    }
+    evals += q;
+    if (q > 0) processed = std::max(processed, entries[q - 1] + 1);
     for (int x = 0; x < nx; ++x) {
-      const int p = y * kT + x;
-      const size_t pix = size_t(y0 + y) * cam.width + (x0 + x);
-      const float Tf = T[p];
-      ctx.rgb[3 * pix] = Cr[p] + Tf * bg[0];
-      ctx.rgb[3 * pix + 1] = Cg[p] + Tf * bg[1];
-      ctx.rgb[3 * pix + 2] = Cb[p] + Tf * bg[2];
+      const size_t pix = size_t(y0 + r) * cam.width + (x0 + x);
+      const float Tf = st.T[x];
+      ctx.rgb[3 * pix] = st.Cr[x] + Tf * bg[0];
+      ctx.rgb[3 * pix + 1] = st.Cg[x] + Tf * bg[1];
+      ctx.rgb[3 * pix + 2] = st.Cb[x] + Tf * bg[2];
       const float A = 1.0f - Tf;
       ctx.alpha[pix] = A;
       // sum w_i = 1 - T_final, accumulated directly: accurate also where it is tiny.
-      ctx.weight_sum[pix] = kDepth ? Ws[p] : A;
-      ctx.depth[pix] = kDepth ? Dz[p] / std::max(Ws[p], kDepthEps) : 0.0f;
+      ctx.weight_sum[pix] = kDepth ? st.Ws[x] : A;
+      ctx.depth[pix] = kDepth ? st.Dz[x] / std::max(st.Ws[x], kDepthEps) : 0.0f;
       ctx.final_T[pix] = Tf;
-      ctx.last_contrib[pix] = static_cast<uint32_t>(last[p]);
+      ctx.last_contrib[pix] = static_cast<uint32_t>(st.last[x]);
     }
   }
+  ctx.tile_processed[tile] = processed;
+  ctx.tile_row_evals[tile] = evals;
 }
 
 // Per-pixel state of the backward pass.
