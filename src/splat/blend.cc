@@ -119,11 +119,7 @@ __attribute__((always_inline)) inline void BlendRow(const Splat& s, float pyc, R
 constexpr uint32_t kCheckEvery = 8;
 constexpr uint32_t kPrefetch = 8;
 
-// Per-thread scratch of the forward: the list entries of each tile row, row-major.
-std::vector<uint32_t>& RowListScratch() {
-  thread_local std::vector<uint32_t> rows;
-  return rows;
-}
+constexpr uint32_t kBatch = 64;  // list entries whose row lists are built at a time
 
 template <bool kDepth>
 void BlendTile(RasterContext& ctx, int tile, const BlendConsts& k) {
@@ -134,39 +130,59 @@ void BlendTile(RasterContext& ctx, int tile, const BlendConsts& k) {
   const uint32_t begin = ctx.tile_start[tile], count = ctx.tile_start[tile + 1] - begin;
   const uint32_t* list = ctx.tile_list.data() + begin;
   const Splat* splats = ctx.splats.data();
-  // The entries that reach each row, in list (depth) order.
-  std::vector<uint32_t>& rows = RowListScratch();
-  if (rows.size() < size_t(count) * kT) rows.resize(size_t(count) * kT);
-  uint32_t row_count[kT] = {};
-  for (uint32_t j = 0; j < count; ++j) {
-    int r0, r1;
-    RowRange(splats[list[j]], y0, ny, r0, r1);
-    for (int r = r0; r <= r1; ++r) rows[size_t(r) * count + row_count[r]++] = j;
-  }
   RowF xc;
   RowI lane;
   for (int x = 0; x < kT; ++x) xc[x] = x0 + x + 0.5f, lane[x] = x;
-  const float* bg = ctx.options.background;
+  RowState state[kT];
+  bool row_on[kT];
+  int rows_on = 0;
+  for (int r = 0; r < kT; ++r) {
+    state[r] = {RowF{} + 1.0f, RowF{}, RowF{}, RowF{}, RowF{}, RowF{}, lane < nx, RowI{}};
+    row_on[r] = r < ny && nx > 0;
+    rows_on += row_on[r];
+  }
   uint32_t processed = 0;
   uint64_t evals = 0;
-  for (int r = 0; r < ny; ++r) {
-    const float pyc = y0 + r + 0.5f;
-    RowState st{RowF{} + 1.0f, RowF{}, RowF{}, RowF{}, RowF{}, RowF{}, lane < nx, RowI{}};
-    const uint32_t* entries = rows.data() + size_t(r) * count;
-    const uint32_t n = row_count[r];
-    uint32_t q = 0;
-    while (q < n) {
-      const uint32_t chunk_end = std::min(n, q + kCheckEvery);
-      for (; q < chunk_end; ++q) {
-        // The splat records are scattered in memory: fetch ahead (latency-bound otherwise).
-        if (q + kPrefetch < n) __builtin_prefetch(&splats[list[entries[q + kPrefetch]]]);
-        const uint32_t j = entries[q];
-        BlendRow<kDepth>(splats[list[j]], pyc, xc, static_cast<int32_t>(j + 1), k, st);
-      }
-      if (!AnyLane(st.active)) break;
+  // The list in batches: each row's entries of a batch (in list, i.e. depth, order), then
+  // each row over them; a row's state is kept in memory only between batches. Batches
+  // stop at the tile's termination, so entries behind it are never looked at.
+  alignas(64) uint32_t batch_rows[kT][kBatch];
+  for (uint32_t b = 0; b < count && rows_on > 0; b += kBatch) {
+    const uint32_t e = std::min(count, b + kBatch);
+    uint32_t n[kT] = {};
+    for (uint32_t j = b; j < e; ++j) {
+      int r0, r1;
+      RowRange(splats[list[j]], y0, ny, r0, r1);
+      for (int r = r0; r <= r1; ++r) batch_rows[r][n[r]] = j, n[r] += row_on[r];
     }
-    evals += q;
-    if (q > 0) processed = std::max(processed, entries[q - 1] + 1);
+    for (int r = 0; r < ny; ++r) {
+      if (n[r] == 0) continue;
+      const float pyc = y0 + r + 0.5f;
+      const uint32_t* entries = batch_rows[r];
+      RowState st = state[r];
+      uint32_t q = 0;
+      while (q < n[r]) {
+        const uint32_t chunk_end = std::min(n[r], q + kCheckEvery);
+        for (; q < chunk_end; ++q) {
+          // The splat records are scattered in memory: fetch ahead (latency-bound otherwise).
+          if (q + kPrefetch < n[r]) __builtin_prefetch(&splats[list[entries[q + kPrefetch]]]);
+          const uint32_t j = entries[q];
+          BlendRow<kDepth>(splats[list[j]], pyc, xc, static_cast<int32_t>(j + 1), k, st);
+        }
+        if (!AnyLane(st.active)) {
+          row_on[r] = false;
+          --rows_on;
+          break;
+        }
+      }
+      state[r] = st;
+      evals += q;
+      processed = std::max(processed, entries[q - 1] + 1);
+    }
+  }
+  const float* bg = ctx.options.background;
+  for (int r = 0; r < ny; ++r) {
+    const RowState& st = state[r];
     for (int x = 0; x < nx; ++x) {
       const size_t pix = size_t(y0 + r) * cam.width + (x0 + x);
       const float Tf = st.T[x];
