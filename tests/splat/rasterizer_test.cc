@@ -100,6 +100,39 @@ INSTANTIATE_TEST_SUITE_P(Scenes, SplatForward,
                                            ForwardCase{50, 33, 1500, 1, false, 1, 5},    // opaque: terminations
                                            ForwardCase{16, 16, 100, 0, false, -6, 0}));  // faint: alpha cut-off
 
+// The forward builds each tile row's list in batches of 64 entries and stops at the
+// tile's termination: long, opaque lists that end inside a later batch must still match
+// the reference, for every pixel of every row.
+TEST(SplatForwardLongLists, TerminationInsideALaterBatchMatchesTheReference) {
+  const RefCamera cam = test::MakeCamera(40, 36, 40);
+  SceneSpec spec;
+  spec.n = 3000;
+  spec.spread = 0.6;
+  spec.log_scale_min = -3.0;
+  spec.log_scale_max = -1.5;
+  spec.logit_min = -1, spec.logit_max = 2;
+  RenderOptions opt;
+  opt.sh_degree = 1;
+  opt.background[0] = 0.3f, opt.background[1] = 0.6f, opt.background[2] = 0.1f;
+  const RefScene scene = test::RandomScene(cam, spec, 7);
+  const FloatScene fs(scene);
+  RasterContext ctx;
+  Render(fs.Params(), cam.ToFloat(), opt, ctx);
+  const MaxErr e = Compare(ctx, RefRender(scene, cam, opt));
+  EXPECT_LT(e.rgb, 1e-5);
+  EXPECT_LT(e.alpha, 1e-5);
+  EXPECT_LT(e.depth, 1e-5);
+  int late_terminations = 0;
+  uint32_t longest = 0;
+  for (int t = 0; t + 1 < int(ctx.tile_start.size()); ++t) {
+    const uint32_t count = ctx.tile_start[t + 1] - ctx.tile_start[t];
+    longest = std::max(longest, count);
+    late_terminations += ctx.tile_processed[t] > 2 * 64 && ctx.tile_processed[t] < count;
+  }
+  EXPECT_GT(longest, 4u * 64);
+  EXPECT_GT(late_terminations, 0);
+}
+
 // Gaussians centred outside the image whose footprints reach into it (the projection
 // culls off-screen Gaussians early, from a bound on the footprint): the image still
 // matches the reference, and some off-screen means do contribute.
