@@ -21,6 +21,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <ctime>
 #include <random>
 #include <thread>
@@ -34,7 +35,9 @@
 #include <immintrin.h>
 #endif
 
+#include "smokegs/io/scene.h"
 #include "smokegs/splat/medium.h"
+#include "smokegs/splat/ply.h"
 #include "smokegs/splat/rasterizer.h"
 #include "smokegs/splat/ssim.h"
 #include "smokegs/splat/train_model.h"
@@ -237,17 +240,11 @@ double ProcessCpuMs() {
   return ts.tv_sec * 1e3 + ts.tv_nsec * 1e-6;
 }
 
-void BM_Render(benchmark::State& state) {
-  const int w = int(state.range(0)), h = int(state.range(1));
-  const size_t n = size_t(state.range(2));
-  const bool backward = state.range(3) != 0;
-  const bool depth = state.range(4) != 0;  // 0: the source trainer's render (no depth map)
-  const Scene& scene = SceneOf(n);
-  const GaussianParams params = scene.Params();
-  const Camera cam = MakeCamera(w, h);
-  RenderOptions opt;
-  opt.sh_degree = 3;
-  opt.depth = depth;
+// Times Project, Bin, Blend (and Backward) of one view and sets BM_Render's counters.
+void TimeRender(benchmark::State& state, const GaussianParams& params, const Camera& cam, const RenderOptions& opt,
+                bool backward) {
+  const int w = cam.width, h = cam.height;
+  const bool depth = opt.depth;
   RasterContext ctx;
   GaussianGrads grads;
   std::vector<float> g_rgb(size_t(w) * h * 3), g_alpha(size_t(w) * h), g_depth(size_t(w) * h);
@@ -310,6 +307,19 @@ void BM_Render(benchmark::State& state) {
   }
 }
 
+void BM_Render(benchmark::State& state) {
+  const int w = int(state.range(0)), h = int(state.range(1));
+  const size_t n = size_t(state.range(2));
+  const bool backward = state.range(3) != 0;
+  const bool depth = state.range(4) != 0;  // 0: the source trainer's render (no depth map)
+  const Scene& scene = SceneOf(n);
+  const GaussianParams params = scene.Params();
+  RenderOptions opt;
+  opt.sh_degree = 3;
+  opt.depth = depth;
+  TimeRender(state, params, MakeCamera(w, h), opt, backward);
+}
+
 void Args(benchmark::internal::Benchmark* b) {
   for (int bwd : {0, 1}) {
     b->Args({1800, 1200, 200000, bwd, 1});
@@ -325,6 +335,33 @@ void Args(benchmark::internal::Benchmark* b) {
 }
 
 BENCHMARK(BM_Render)->Apply(Args);
+
+// BM_Render on a trained model (the footprints and list lengths of a real scene, which the
+// synthetic room does not have): SMOKEGS_BENCH_MODEL, a model folder or .ply, and
+// SMOKEGS_BENCH_CAMERAS, a scene or camera set whose first test view is rendered. Not
+// registered without them.
+void BM_RenderTrainedModel(benchmark::State& state, const smokegs::splat::GaussianModel* model, const Camera* cam) {
+  RenderOptions opt;
+  opt.sh_degree = model->active_sh_degree;
+  opt.depth = state.range(1) != 0;
+  TimeRender(state, model->Params(), *cam, opt, state.range(0) != 0);
+}
+const bool kTrainedModelRegistered = [] {
+  const char* model_path = std::getenv("SMOKEGS_BENCH_MODEL");
+  const char* cameras_path = std::getenv("SMOKEGS_BENCH_CAMERAS");
+  if (!model_path || !cameras_path) return false;
+  static const smokegs::splat::GaussianModel model = smokegs::splat::ReadModel(model_path);
+  static const Camera cam = Camera::FromView(smokegs::LoadCameraSet(cameras_path, "test").at(0));
+  benchmark::RegisterBenchmark("BM_RenderTrainedModel", BM_RenderTrainedModel, &model, &cam)
+      ->Args({0, 0})
+      ->Args({1, 0})
+      ->Args({1, 1})
+      ->ArgNames({"bwd", "depth"})
+      ->Unit(benchmark::kMillisecond)
+      ->UseRealTime()
+      ->MinTime(1.0);
+  return true;
+}();
 
 // The trainer's per-step divergence check (GaussianModel::AllFinite, one pass over every
 // parameter) at SH degree 3: compare with BM_Render's fwd_ms + bwd_ms at the same n.

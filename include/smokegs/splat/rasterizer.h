@@ -105,7 +105,7 @@ struct RasterContext {
   // ---- statistics of the last Blend ----
   size_t num_visible = 0;   // Gaussians with at least one tile
   size_t num_pairs = 0;     // (tile, Gaussian) pairs
-  uint64_t tile_evals = 0;  // sum over tiles of (list entries processed) * 256
+  uint64_t tile_evals = 0;  // sum over tiles of tile_processed * 256
   uint64_t row_evals = 0;   // Gaussian-pixel evaluations actually executed (16/row)
 
   // ---- internal (saved for Backward) ----
@@ -127,7 +127,7 @@ struct RasterContext {
   std::vector<float> final_T;            // [H][W]
   std::vector<float> weight_sum;         // [H][W] sum of blend weights
   std::vector<uint32_t> last_contrib;    // [H][W] 1 + list index of the last applied one
-  std::vector<uint32_t> tile_processed;  // [tiles] list entries processed (fwd)
+  std::vector<uint32_t> tile_processed;  // [tiles] 1 + the furthest list entry a row reached (fwd)
   std::vector<uint64_t> tile_row_evals;  // [tiles]
   std::vector<float> pair_grads;         // [pairs][kPairGrads] backward scratch
 };
