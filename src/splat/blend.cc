@@ -41,7 +41,8 @@ inline void RowRange(const Splat& s, int y0, int ny, int& r0, int& r1) {
 // The forward walks a tile row by row: a row's state (transmittance, colour, the active
 // and last-contributor masks) stays in vector registers across the Gaussians of its list,
 // where a Gaussian-by-Gaussian walk over the rows loads and stores it for every
-// evaluation (1.3x faster at 1800x1200; same operations per pixel, same results). GCC's
+// evaluation (a trained model's source render at 1800x1200: 1.3x faster, 1.08x with the
+// depth map; same operations per pixel, same results: README). GCC's
 // vector extensions lower a 16-float vector to one AVX-512 register, two AVX2 ones or four
 // SSE ones, so the kernel stays portable.
 // These vectors are passed and returned only between inlined functions of this file, so
@@ -153,7 +154,10 @@ void BlendTile(RasterContext& ctx, int tile, const BlendConsts& k) {
     for (uint32_t j = b; j < e; ++j) {
       int r0, r1;
       RowRange(splats[list[j]], y0, ny, r0, r1);
-      for (int r = r0; r <= r1; ++r) batch_rows[r][n[r]] = j, n[r] += row_on[r];
+      for (int r = r0; r <= r1; ++r) {
+        batch_rows[r][n[r]] = j;
+        n[r] += row_on[r];  // branch-free: a finished row keeps overwriting one slot
+      }
     }
     for (int r = 0; r < ny; ++r) {
       if (n[r] == 0) continue;
