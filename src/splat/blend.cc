@@ -10,6 +10,10 @@
 // Contraction to FMA is allowed here (the project builds with -std=c++20, which turns
 // -ffp-contract off by default): the reference tests allow 1e-5.
 #pragma GCC optimize("fp-contract=fast")
+// The row vectors of the forward are passed and returned only between inlined functions
+// (this file's and internal::ExpPolyOf), so GCC's note that their ABI depends on the target
+// (without -march=native) does not apply.
+#pragma GCC diagnostic ignored "-Wpsabi"
 
 #include <algorithm>
 #include <cmath>
@@ -45,31 +49,11 @@ inline void RowRange(const Splat& s, int y0, int ny, int& r0, int& r1) {
 // depth map; same operations per pixel, same results: README). GCC's
 // vector extensions lower a 16-float vector to one AVX-512 register, two AVX2 ones or four
 // SSE ones, so the kernel stays portable.
-// These vectors are passed and returned only between inlined functions of this file, so
-// GCC's note that their ABI depends on the target (without -march=native) does not apply.
-#pragma GCC diagnostic ignored "-Wpsabi"
 typedef float RowF __attribute__((vector_size(kT * sizeof(float))));
 typedef int32_t RowI __attribute__((vector_size(kT * sizeof(int32_t))));
 typedef uint32_t RowU __attribute__((vector_size(kT * sizeof(uint32_t))));
 
-// internal::ExpPoly, lane by lane (the same operations).
-inline RowF ExpPolyRow(RowF x) {
-  x = x < -87.0f ? RowF{} - 87.0f : x;
-  const float magic = 12582912.0f;
-  const RowF t = x * 1.44269504088896341f + magic;
-  const RowF kf = t - magic;
-  const RowI ki = reinterpret_cast<RowI>(t) - 0x4B400000;
-  RowF r = x - kf * 0.693359375f;
-  r = r - kf * -2.12194440e-4f;
-  RowF p = RowF{} + 1.9875691500e-4f;
-  p = p * r + 1.3981999507e-3f;
-  p = p * r + 8.3334519073e-3f;
-  p = p * r + 4.1665795894e-2f;
-  p = p * r + 1.6666665459e-1f;
-  p = p * r + 5.0000001201e-1f;
-  p = p * (r * r) + r + 1.0f;
-  return reinterpret_cast<RowF>(reinterpret_cast<RowU>(p) + (reinterpret_cast<RowU>(ki) << 23));
-}
+inline RowF ExpPolyRow(RowF x) { return ExpPolyOf<RowF, RowI, RowU>(x); }
 
 inline bool AnyLane(RowI m) {
   static_assert(kT == 16);
@@ -168,9 +152,7 @@ void BlendTile(RasterContext& ctx, int tile, const BlendConsts& k) {
       while (q < n[r]) {
         const uint32_t chunk_end = std::min(n[r], q + kCheckEvery);
         for (; q < chunk_end; ++q) {
-          // The splat records are scattered in memory: fetch ahead (latency-bound otherwise).
-          if (q + kPrefetch < n[r]) __builtin_prefetch(&splats[list[entries[q + kPrefetch]]]);
-          const uint32_t j = entries[q];
+          const uint32_t j = entries[q];  // its splat is in cache: the list pass just read it
           BlendRow<kDepth>(splats[list[j]], pyc, xc, static_cast<int32_t>(j + 1), k, st);
         }
         if (!AnyLane(st.active)) {

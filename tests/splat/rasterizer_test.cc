@@ -38,6 +38,14 @@ MaxErr Compare(const RasterContext& ctx, const RefImage& ref) {
   return e;
 }
 
+// Renders `scene` into ctx and returns its largest errors against the reference renderer.
+MaxErr RenderAgainstReference(const RefScene& scene, const RefCamera& cam, const RenderOptions& opt,
+                              RasterContext& ctx) {
+  const FloatScene fs(scene);
+  Render(fs.Params(), cam.ToFloat(), opt, ctx);
+  return Compare(ctx, RefRender(scene, cam, opt));
+}
+
 void ExpectAllFinite(const std::vector<float>& v, const char* what) {
   for (size_t i = 0; i < v.size(); ++i) {
     ASSERT_TRUE(std::isfinite(v[i])) << what << "[" << i << "] = " << v[i];
@@ -82,11 +90,8 @@ TEST_P(SplatForward, MatchesNaiveReference) {
   opt.background[0] = 0.2f, opt.background[1] = 0.5f, opt.background[2] = 0.9f;
   RasterContext ctx;
   for (unsigned seed = 1; seed <= 3; ++seed) {
-    const RefScene scene = test::RandomScene(cam, spec, seed + 100 * fc.width);
-    const FloatScene fs(scene);
-    Render(fs.Params(), cam.ToFloat(), opt, ctx);  // ctx reused across calls on purpose
-    const RefImage ref = RefRender(scene, cam, opt);
-    const MaxErr e = Compare(ctx, ref);
+    // ctx reused across calls on purpose
+    const MaxErr e = RenderAgainstReference(test::RandomScene(cam, spec, seed + 100 * fc.width), cam, opt, ctx);
     EXPECT_LT(e.rgb, 1e-5) << "seed " << seed;
     EXPECT_LT(e.alpha, 1e-5) << "seed " << seed;
     EXPECT_LT(e.depth, 1e-5) << "seed " << seed;
@@ -114,11 +119,8 @@ TEST(SplatForwardLongLists, TerminationInsideALaterBatchMatchesTheReference) {
   RenderOptions opt;
   opt.sh_degree = 1;
   opt.background[0] = 0.3f, opt.background[1] = 0.6f, opt.background[2] = 0.1f;
-  const RefScene scene = test::RandomScene(cam, spec, 7);
-  const FloatScene fs(scene);
   RasterContext ctx;
-  Render(fs.Params(), cam.ToFloat(), opt, ctx);
-  const MaxErr e = Compare(ctx, RefRender(scene, cam, opt));
+  const MaxErr e = RenderAgainstReference(test::RandomScene(cam, spec, 7), cam, opt, ctx);
   EXPECT_LT(e.rgb, 1e-5);
   EXPECT_LT(e.alpha, 1e-5);
   EXPECT_LT(e.depth, 1e-5);
@@ -148,10 +150,8 @@ TEST(SplatForwardOffScreen, LargeFootprintsReachingInAreKept) {
   RenderOptions opt;
   opt.sh_degree = 1;
   const RefScene scene = test::RandomScene(cam, spec, 31);
-  const FloatScene fs(scene);
   RasterContext ctx;
-  Render(fs.Params(), cam.ToFloat(), opt, ctx);
-  const MaxErr e = Compare(ctx, RefRender(scene, cam, opt));
+  const MaxErr e = RenderAgainstReference(scene, cam, opt, ctx);
   EXPECT_LT(e.rgb, 1e-5);
   EXPECT_LT(e.alpha, 1e-5);
   int off_screen_contributing = 0, off_screen_culled = 0;
