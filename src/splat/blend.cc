@@ -3,19 +3,20 @@
 // A tile is 16x16 pixels; one tile row is one 16-float vector (one AVX-512 register or
 // two AVX2 registers). A Gaussian is evaluated only on the rows its contributing ellipse
 // reaches; every lane runs the same branch-free code (selects instead of branches),
-// including the polynomial exp (internal::ExpPoly). The forward is written with GCC's
-// vector extensions, the backward as 16-lane loops GCC vectorises. Verified in the
-// assembly: scripts/bench_render.sh counts the packed FMAs of this object.
+// including the polynomial exp (internal::ExpPoly). Both directions are written with GCC's
+// vector extensions (one RowF per tile row). Verified in the assembly:
+// scripts/bench_render.sh counts the packed FMAs of this object.
 //
 // Contraction to FMA is allowed here (the project builds with -std=c++20, which turns
 // -ffp-contract off by default): the reference tests allow 1e-5.
 #pragma GCC optimize("fp-contract=fast")
-// The row vectors of the forward are passed and returned only between inlined functions
+// The row vectors are passed and returned only between inlined functions
 // (this file's and internal::ExpPolyOf), so GCC's note that their ABI depends on the target
 // (without -march=native) does not apply.
 #pragma GCC diagnostic ignored "-Wpsabi"
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <cstring>
 
@@ -188,76 +189,87 @@ void BlendTile(RasterContext& ctx, int tile, const BlendConsts& k) {
   ctx.tile_row_evals[tile] = evals;
 }
 
-// Per-pixel state of the backward pass.
+// Per-pixel state of the backward pass, one row vector per tile row.
 struct BackPixels {
-  alignas(64) float T[kT * kT];
-  alignas(64) float gr[kT * kT], gg[kT * kT], gb[kT * kT], gd[kT * kT], gfin[kT * kT];
-  alignas(64) float ar[kT * kT], ag[kT * kT], ab[kT * kT], ad[kT * kT];
-  alignas(64) int32_t last[kT * kT];
+  RowF T[kT];
+  RowF gr[kT], gg[kT], gb[kT], gd[kT], gfin[kT];
+  RowF ar[kT], ag[kT], ab[kT], ad[kT];
+  RowI last[kT];
 };
 
-// Lane accumulators of one Gaussian's gradients over the rows of a tile.
-struct alignas(64) LaneGrads {
-  float v[kPairGrads][kT];
+// One Gaussian's gradient lanes over the rows of a tile. As local row vectors they stay in
+// registers across the rows; the 16-lane loops this replaced kept them in memory, and GCC
+// guarded their masked stores with a data-dependent branch (backward blend 1.2x faster,
+// bit-identical: README "The backward blend keeps its row state in registers").
+struct RowGrads {
+  RowF v[kPairGrads];
 };
 
+inline RowF AbsRow(RowF x) { return std::bit_cast<RowF>(std::bit_cast<RowU>(x) & 0x7fffffffu); }
+
+// One Gaussian over one tile row of the backward (selects only, no branch): its gradient
+// lanes, and the row's transmittance and behind-colour accumulators peeled back by it.
 template <bool kDepth>
-__attribute__((always_inline)) inline void BackRow(const Splat& s, float pyc, const float* __restrict xc,
-                                                   BackPixels& px, int o, int32_t j, const BlendConsts& k,
-                                                   LaneGrads& __restrict G) {
+__attribute__((always_inline)) inline void BackRow(const Splat& s, float pyc, RowF xc, BackPixels& px, int r, int32_t j,
+                                                   const BlendConsts& k, RowGrads& G) {
   const float dy = s.my - pyc;
   const float a = s.ca, b = s.cb, c = s.cc;
   const float bdy = b * dy, cdy = -0.5f * c * dy * dy;
   const float op = s.opacity, cr = s.r, cg = s.g, cb = s.b, z = s.z;
-  float* __restrict T = px.T + o;
-  float* __restrict ar = px.ar + o;
-  float* __restrict ag = px.ag + o;
-  float* __restrict ab = px.ab + o;
-  float* __restrict ad = px.ad + o;
-  const float* __restrict gr = px.gr + o;
-  const float* __restrict gg = px.gg + o;
-  const float* __restrict gb = px.gb + o;
-  const float* __restrict gd = px.gd + o;
-  const float* __restrict gfin = px.gfin + o;
-  const int32_t* __restrict last = px.last + o;
-  for (int x = 0; x < kT; ++x) {
-    const float dx = s.mx - xc[x];
-    const float power = (-0.5f * a * dx - bdy) * dx + cdy;
-    const float e = ExpPoly(power);
-    const float raw = op * e;
-    const float alpha = raw < k.max_alpha ? raw : k.max_alpha;
-    const bool ok = (j < last[x]) & (power <= 0.0f) & (power >= k.pmin) & (alpha >= k.min_alpha);
-    const float oma = 1.0f - alpha;
-    const float roma = 1.0f / oma;
-    const float Ti = T[x] * roma;
-    const float w = alpha * Ti;
-    float dLdc = (cr - ar[x]) * gr[x] + (cg - ag[x]) * gg[x] + (cb - ab[x]) * gb[x];
-    if constexpr (kDepth) dLdc += (z - ad[x]) * gd[x];
-    const float dLda = Ti * dLdc + gfin[x] * roma;
-    const bool unclamped = ok & (raw < k.max_alpha);
-    const float gpow = unclamped ? dLda * alpha : 0.0f;
-    const float gop = unclamped ? dLda * e : 0.0f;
-    const float gmx = -gpow * (a * dx + b * dy);
-    const float gmy = -gpow * (b * dx + c * dy);
-    G.v[0][x] += gmx;
-    G.v[1][x] += gmy;
-    G.v[2][x] += -0.5f * gpow * dx * dx;
-    G.v[3][x] += -gpow * dx * dy;
-    G.v[4][x] += -0.5f * gpow * dy * dy;
-    G.v[5][x] += gop;
-    const float wv = ok ? w : 0.0f;
-    G.v[6][x] += wv * gr[x];
-    G.v[7][x] += wv * gg[x];
-    G.v[8][x] += wv * gb[x];
-    if constexpr (kDepth) G.v[9][x] += wv * gd[x];
-    G.v[10][x] += std::fabs(gmx);
-    G.v[11][x] += std::fabs(gmy);
-    ar[x] = ok ? alpha * cr + oma * ar[x] : ar[x];
-    ag[x] = ok ? alpha * cg + oma * ag[x] : ag[x];
-    ab[x] = ok ? alpha * cb + oma * ab[x] : ab[x];
-    if constexpr (kDepth) ad[x] = ok ? alpha * z + oma * ad[x] : ad[x];
-    T[x] = ok ? Ti : T[x];
-  }
+  const RowF T = px.T[r], ar = px.ar[r], ag = px.ag[r], ab = px.ab[r];
+  const RowF gr = px.gr[r], gg = px.gg[r], gb = px.gb[r], gfin = px.gfin[r];
+  const RowF dx = s.mx - xc;
+  const RowF power = (-0.5f * a * dx - bdy) * dx + cdy;
+  const RowF e = ExpPolyRow(power);
+  const RowF raw = op * e;
+  const RowF alpha = raw < k.max_alpha ? raw : RowF{} + k.max_alpha;
+  const RowI ok = (j < px.last[r]) & (power <= 0.0f) & (power >= k.pmin) & (alpha >= k.min_alpha);
+  const RowF oma = 1.0f - alpha;
+  const RowF roma = 1.0f / oma;
+  const RowF Ti = T * roma;
+  const RowF w = alpha * Ti;
+  // The products are spelled in the order that makes GCC contract the same ones into FMAs
+  // as in the 16-lane loops this replaced, so the results stayed bit-identical.
+  const RowF dg = (cg - ag) * gg;
+  RowF dLdc = (cr - ar) * gr + dg + (cb - ab) * gb;
+  if constexpr (kDepth) dLdc += (z - px.ad[r]) * px.gd[r];
+  const RowF gf = gfin * roma;
+  const RowF dLda = Ti * dLdc + gf;
+  const RowI unclamped = ok & (raw < k.max_alpha);
+  const RowF gpow = unclamped ? dLda * alpha : RowF{};
+  const RowF gop = unclamped ? dLda * e : RowF{};
+  const RowF gmx = -gpow * (a * dx + b * dy);
+  const RowF gmy = -gpow * (b * dx + c * dy);
+  G.v[0] += gmx;
+  G.v[1] += gmy;
+  G.v[2] += -0.5f * gpow * dx * dx;
+  G.v[3] += -gpow * dx * dy;
+  G.v[4] += -0.5f * gpow * dy * dy;
+  G.v[5] += gop;
+  const RowF wv = ok ? w : RowF{};
+  G.v[6] += wv * gr;
+  G.v[7] += wv * gg;
+  G.v[8] += wv * gb;
+  if constexpr (kDepth) G.v[9] += wv * px.gd[r];
+  G.v[10] += AbsRow(gmx);
+  G.v[11] += AbsRow(gmy);
+  px.ar[r] = ok ? alpha * cr + oma * ar : ar;
+  px.ag[r] = ok ? alpha * cg + oma * ag : ag;
+  px.ab[r] = ok ? alpha * cb + oma * ab : ab;
+  if constexpr (kDepth) px.ad[r] = ok ? alpha * z + oma * px.ad[r] : px.ad[r];
+  px.T[r] = ok ? Ti : T;
+}
+
+// Fixed-order pairwise sum of a row's 16 lanes: (lane x + lane x+8), then + x+4, then
+// (h0 + h2) + (h1 + h3) (deterministic, independent of the vector width).
+inline float SumRow(RowF v) {
+  static_assert(kT == 16);
+  typedef float Half __attribute__((vector_size(8 * sizeof(float))));
+  typedef float Quarter __attribute__((vector_size(4 * sizeof(float))));
+  const Half h = __builtin_shufflevector(v, v, 0, 1, 2, 3, 4, 5, 6, 7) +
+                 __builtin_shufflevector(v, v, 8, 9, 10, 11, 12, 13, 14, 15);
+  const Quarter q = __builtin_shufflevector(h, h, 0, 1, 2, 3) + __builtin_shufflevector(h, h, 4, 5, 6, 7);
+  return (q[0] + q[2]) + (q[1] + q[3]);
 }
 
 template <bool kDepth>
@@ -270,16 +282,15 @@ void BackwardTile(RasterContext& ctx, int tile, const BlendConsts& k, const Outp
   float* pair_grads = ctx.pair_grads.data() + size_t(begin) * kPairGrads;
   if (count == 0) return;
   BackPixels px;
-  alignas(64) float xc[kT];
-  int32_t row_last[kT];
+  RowF xc;
   for (int x = 0; x < kT; ++x) xc[x] = x0 + x + 0.5f;
+  int32_t row_last[kT];
   const float* bg = ctx.options.background;
   int32_t max_last = 0;
   for (int y = 0; y < kT; ++y) {
     row_last[y] = 0;
+    px.ar[y] = px.ag[y] = px.ab[y] = px.ad[y] = RowF{};
     for (int x = 0; x < kT; ++x) {
-      const int p = y * kT + x;
-      px.ar[p] = px.ag[p] = px.ab[p] = px.ad[p] = 0.0f;
       if (x < nx && y < ny) {
         const size_t pix = size_t(y0 + y) * cam.width + (x0 + x);
         const float Tf = ctx.final_T[pix];
@@ -293,17 +304,17 @@ void BackwardTile(RasterContext& ctx, int tile, const BlendConsts& k, const Outp
           gdep = og.depth[pix] / std::max(W, kDepthEps);
           if (W > kDepthEps) galpha -= og.depth[pix] * ctx.depth[pix] / W;
         }
-        px.T[p] = Tf;
-        px.gr[p] = gr, px.gg[p] = gg, px.gb[p] = gb, px.gd[p] = gdep;
+        px.T[y][x] = Tf;
+        px.gr[y][x] = gr, px.gg[y][x] = gg, px.gb[y][x] = gb, px.gd[y][x] = gdep;
         // Background and accumulated alpha both depend on alpha_i only through T_final.
-        px.gfin[p] = Tf * (galpha - (bg[0] * gr + bg[1] * gg + bg[2] * gb));
-        px.last[p] = static_cast<int32_t>(ctx.last_contrib[pix]);
+        px.gfin[y][x] = Tf * (galpha - (bg[0] * gr + bg[1] * gg + bg[2] * gb));
+        px.last[y][x] = static_cast<int32_t>(ctx.last_contrib[pix]);
       } else {
-        px.T[p] = 1.0f;
-        px.gr[p] = px.gg[p] = px.gb[p] = px.gd[p] = px.gfin[p] = 0.0f;
-        px.last[p] = 0;
+        px.T[y][x] = 1.0f;
+        px.gr[y][x] = px.gg[y][x] = px.gb[y][x] = px.gd[y][x] = px.gfin[y][x] = 0.0f;
+        px.last[y][x] = 0;
       }
-      row_last[y] = std::max(row_last[y], px.last[p]);
+      row_last[y] = std::max(row_last[y], px.last[y][x]);
     }
     max_last = std::max(max_last, row_last[y]);
   }
@@ -311,25 +322,18 @@ void BackwardTile(RasterContext& ctx, int tile, const BlendConsts& k, const Outp
   std::memset(pair_grads + size_t(max_last) * kPairGrads, 0, sizeof(float) * kPairGrads * (count - max_last));
   const uint32_t* list = ctx.tile_list.data() + begin;
   const Splat* splats = ctx.splats.data();
-  LaneGrads G;
   for (int32_t j = max_last - 1; j >= 0; --j) {
     if (j >= int32_t(kPrefetch)) __builtin_prefetch(&splats[list[j - kPrefetch]]);
     const Splat& s = splats[list[j]];
     int r0, r1;
     RowRange(s, y0, ny, r0, r1);
-    std::memset(&G, 0, sizeof(G));
+    RowGrads G = {};
     for (int r = r0; r <= r1; ++r) {
       if (j >= row_last[r]) continue;
-      BackRow<kDepth>(s, y0 + r + 0.5f, xc, px, r * kT, j, k, G);
+      BackRow<kDepth>(s, y0 + r + 0.5f, xc, px, r, j, k, G);
     }
     float* out = pair_grads + size_t(j) * kPairGrads;
-    for (int q = 0; q < kPairGrads; ++q) {
-      // Fixed-order pairwise sum over the lanes (deterministic).
-      float h[8];
-      for (int x = 0; x < 8; ++x) h[x] = G.v[q][x] + G.v[q][x + 8];
-      for (int x = 0; x < 4; ++x) h[x] += h[x + 4];
-      out[q] = (h[0] + h[2]) + (h[1] + h[3]);
-    }
+    for (int q = 0; q < kPairGrads; ++q) out[q] = SumRow(G.v[q]);
   }
 }
 
