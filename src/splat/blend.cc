@@ -199,7 +199,7 @@ struct BackPixels {
 
 // One Gaussian's gradient lanes over the rows of a tile. As local row vectors they stay in
 // registers across the rows; the 16-lane loops this replaced kept them in memory, and GCC
-// guarded their masked stores with a data-dependent branch (backward blend 1.2x faster,
+// guarded their masked stores with a data-dependent branch (blend backward 1.13-1.15x faster,
 // bit-identical: README "The backward blend keeps its row state in registers").
 struct RowGrads {
   RowF v[kPairGrads];
