@@ -7,8 +7,8 @@
 // vector extensions (one RowF per tile row). Verified in the assembly:
 // scripts/bench_render.sh counts the packed FMAs of this object.
 //
-// Contraction to FMA is allowed here (the project builds with -std=c++20, which turns
-// -ffp-contract off by default): the reference tests allow 1e-5.
+// Contraction to FMA: GCC contracts a * b + c by default in C++ (-ffp-contract=fast; only
+// ISO C modes turn it off), and this file says so explicitly: the reference tests allow 1e-5.
 #pragma GCC optimize("fp-contract=fast")
 // The row vectors are passed and returned only between inlined functions
 // (this file's and internal::ExpPolyOf), so GCC's note that their ABI depends on the target

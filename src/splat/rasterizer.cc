@@ -1,5 +1,6 @@
 // Projection (EWA splatting, SH colour), binning (depth sort + tile lists) and the
-// projection half of the backward pass. The blend kernels live in blend.cc.
+// projection half of the backward pass (its per-Gaussian arithmetic in project_lanes.cc).
+// The blend kernels live in blend.cc.
 #include "smokegs/splat/rasterizer.h"
 
 #include <algorithm>
@@ -76,63 +77,17 @@ float FastExp(float x) { return internal::ExpPoly(x); }
 
 namespace {
 
-constexpr float kC0 = 0.28209479177387814f;
-constexpr float kC1 = 0.4886025119029199f;
-constexpr float kC2[5] = {1.0925484305920792f, -1.0925484305920792f, 0.31539156525252005f, -1.0925484305920792f,
-                          0.5462742152960396f};
-constexpr float kC3[7] = {-0.5900435899266435f, 2.890611442640554f, -0.4570457994644658f, 0.3731763325901154f,
-                          -0.4570457994644658f, 1.445305721320277f, -0.5900435899266435f};
+using internal::CamData;
+using internal::PoseAcc;
 
-// Real SH basis (3DGS sign convention) at unit direction (x, y, z); optionally the
-// partial derivatives w.r.t. x, y, z treated as independent.
 void ShBasis(int degree, float x, float y, float z, float* Y, float (*dY)[3]) {
-  Y[0] = kC0;
-  if (dY) dY[0][0] = dY[0][1] = dY[0][2] = 0;
-  if (degree < 1) return;
-  Y[1] = -kC1 * y;
-  Y[2] = kC1 * z;
-  Y[3] = -kC1 * x;
-  if (dY) {
-    dY[1][0] = 0, dY[1][1] = -kC1, dY[1][2] = 0;
-    dY[2][0] = 0, dY[2][1] = 0, dY[2][2] = kC1;
-    dY[3][0] = -kC1, dY[3][1] = 0, dY[3][2] = 0;
-  }
-  if (degree < 2) return;
-  const float xx = x * x, yy = y * y, zz = z * z;
-  Y[4] = kC2[0] * x * y;
-  Y[5] = kC2[1] * y * z;
-  Y[6] = kC2[2] * (2 * zz - xx - yy);
-  Y[7] = kC2[3] * x * z;
-  Y[8] = kC2[4] * (xx - yy);
-  if (dY) {
-    dY[4][0] = kC2[0] * y, dY[4][1] = kC2[0] * x, dY[4][2] = 0;
-    dY[5][0] = 0, dY[5][1] = kC2[1] * z, dY[5][2] = kC2[1] * y;
-    dY[6][0] = -2 * kC2[2] * x, dY[6][1] = -2 * kC2[2] * y, dY[6][2] = 4 * kC2[2] * z;
-    dY[7][0] = kC2[3] * z, dY[7][1] = 0, dY[7][2] = kC2[3] * x;
-    dY[8][0] = 2 * kC2[4] * x, dY[8][1] = -2 * kC2[4] * y, dY[8][2] = 0;
-  }
-  if (degree < 3) return;
-  Y[9] = kC3[0] * y * (3 * xx - yy);
-  Y[10] = kC3[1] * x * y * z;
-  Y[11] = kC3[2] * y * (4 * zz - xx - yy);
-  Y[12] = kC3[3] * z * (2 * zz - 3 * xx - 3 * yy);
-  Y[13] = kC3[4] * x * (4 * zz - xx - yy);
-  Y[14] = kC3[5] * z * (xx - yy);
-  Y[15] = kC3[6] * x * (xx - 3 * yy);
-  if (dY) {
-    dY[9][0] = 6 * kC3[0] * x * y, dY[9][1] = kC3[0] * (3 * xx - 3 * yy), dY[9][2] = 0;
-    dY[10][0] = kC3[1] * y * z, dY[10][1] = kC3[1] * x * z, dY[10][2] = kC3[1] * x * y;
-    dY[11][0] = -2 * kC3[2] * x * y, dY[11][1] = kC3[2] * (4 * zz - xx - 3 * yy), dY[11][2] = 8 * kC3[2] * y * z;
-    dY[12][0] = -6 * kC3[3] * x * z, dY[12][1] = -6 * kC3[3] * y * z, dY[12][2] = kC3[3] * (6 * zz - 3 * xx - 3 * yy);
-    dY[13][0] = kC3[4] * (4 * zz - 3 * xx - yy), dY[13][1] = -2 * kC3[4] * x * y, dY[13][2] = 8 * kC3[4] * x * z;
-    dY[14][0] = 2 * kC3[5] * x * z, dY[14][1] = -2 * kC3[5] * y * z, dY[14][2] = kC3[5] * (xx - yy);
-    dY[15][0] = kC3[6] * (3 * xx - 3 * yy), dY[15][1] = -6 * kC3[6] * x * y, dY[15][2] = 0;
-  }
+  internal::ShBasisOf<float>(degree, x, y, z, Y, dY);
 }
 
 bool Finite(float v) { return std::isfinite(v); }
 
-// Everything the projection of one Gaussian computes; backward recomputes it.
+// Everything the projection of one Gaussian computes (the backward recomputes it, 16 at a
+// time: project_lanes.cc).
 struct Proj {
   Vector3f p, pc;  // world and camera position
   float qn[4];     // normalised quaternion (w, x, y, z)
@@ -151,12 +106,6 @@ struct Proj {
   float Y[16];
   float color_raw[3], color[3];
   float mx, my;
-};
-
-struct CamData {
-  Matrix3f W;
-  Vector3f t, C;  // C = camera centre
-  float lim_x_pos, lim_x_neg, lim_y_pos, lim_y_neg;
 };
 
 CamData MakeCamData(const Camera& cam) {
@@ -493,116 +442,6 @@ void Render(const GaussianParams& params, const Camera& camera, const RenderOpti
 namespace {
 
 // Backward of ProjectOne for one Gaussian given the gradients of its splat.
-struct PoseAcc {
-  double GW[9] = {0};
-  double gt[3] = {0};
-};
-
-void ProjectBackwardOne(const GaussianParams& gp, size_t i, const Camera& cam, const CamData& cd,
-                        const RenderOptions& opt, const Proj& P, const float* g, GaussianGrads& out, PoseAcc* pose) {
-  // g: mx, my, conic a, b (scalar off-diagonal used once), c, opacity, r, g, b, z.
-  const float x = P.pc.x(), y = P.pc.y(), z = P.pc.z();
-  const float rz = 1.0f / z, rz2 = rz * rz;
-  Vector3f g_pc = Vector3f::Zero();
-  Matrix3f G_W = Matrix3f::Zero();
-
-  // conic = inv(S2d): dL/dS2d = -conic G conic, G symmetric.
-  Matrix2f Gc;
-  Gc << g[2], 0.5f * g[3], 0.5f * g[3], g[4];
-  Matrix2f G_S2 = -P.conic * Gc * P.conic;
-  // opacity = sig * comp.
-  const float g_op = g[5];
-  out.opacity_logits[i] = g_op * P.comp * P.sig * (1.0f - P.sig);
-  if (opt.mip_filter) {
-    const float g_comp = g_op * P.sig;
-    Matrix2f S2inv;
-    const float rd0 = 1.0f / P.det0;
-    S2inv << P.S2(1, 1) * rd0, -P.S2(0, 1) * rd0, -P.S2(0, 1) * rd0, P.S2(0, 0) * rd0;
-    G_S2 += (g_comp * 0.5f * P.comp) * (S2inv - P.conic);
-  }
-  // S2 = J SigmaC J^T.
-  const Matrix3f G_Sc = P.J.transpose() * G_S2 * P.J;
-  const Mat23f G_J = 2.0f * G_S2 * P.J * P.SigmaC;
-  // SigmaC = W Sigma W^T.
-  const Matrix3f G_Sigma = cd.W.transpose() * G_Sc * cd.W;
-  if (pose) G_W += 2.0f * G_Sc * cd.W * P.Sigma;
-  // Sigma = M M^T, M = Rq diag(s).
-  const Matrix3f G_M = 2.0f * G_Sigma * P.M;
-  Matrix3f G_R;
-  for (int c = 0; c < 3; ++c) {
-    G_R.col(c) = G_M.col(c) * P.s(c);
-    out.log_scales[3 * i + c] = G_M.col(c).dot(P.Rq.col(c)) * P.s(c);
-  }
-  {
-    const float w = P.qn[0], qx = P.qn[1], qy = P.qn[2], qz = P.qn[3];
-    const Matrix3f& G = G_R;
-    float gq[4];
-    gq[0] = 2 * (-qz * G(0, 1) + qy * G(0, 2) + qz * G(1, 0) - qx * G(1, 2) - qy * G(2, 0) + qx * G(2, 1));
-    gq[1] = 2 * (qy * G(0, 1) + qz * G(0, 2) + qy * G(1, 0) - 2 * qx * G(1, 1) - w * G(1, 2) + qz * G(2, 0) +
-                 w * G(2, 1) - 2 * qx * G(2, 2));
-    gq[2] = 2 * (-2 * qy * G(0, 0) + qx * G(0, 1) + w * G(0, 2) + qx * G(1, 0) + qz * G(1, 2) - w * G(2, 0) +
-                 qz * G(2, 1) - 2 * qy * G(2, 2));
-    gq[3] = 2 * (-2 * qz * G(0, 0) - w * G(0, 1) + qx * G(0, 2) + w * G(1, 0) - 2 * qz * G(1, 1) + qy * G(1, 2) +
-                 qx * G(2, 0) + qy * G(2, 1));
-    const float dot = gq[0] * P.qn[0] + gq[1] * P.qn[1] + gq[2] * P.qn[2] + gq[3] * P.qn[3];
-    for (int k = 0; k < 4; ++k) out.quats[4 * i + k] = (gq[k] - P.qn[k] * dot) / P.qnorm;
-  }
-  // J(x, y, z): J00 = fx/z, J02 = -fx u/z, J11 = fy/z, J12 = -fy v/z.
-  g_pc.z() += -cam.fx * rz2 * G_J(0, 0) - cam.fy * rz2 * G_J(1, 1);
-  g_pc.z() += cam.fx * P.u * rz2 * G_J(0, 2) + cam.fy * P.v * rz2 * G_J(1, 2);
-  const float g_u = -cam.fx * rz * G_J(0, 2), g_v = -cam.fy * rz * G_J(1, 2);
-  if (P.u_free) {
-    g_pc.x() += g_u * rz;
-    g_pc.z() += -g_u * x * rz2;
-  }
-  if (P.v_free) {
-    g_pc.y() += g_v * rz;
-    g_pc.z() += -g_v * y * rz2;
-  }
-  // Mean: mx = fx x/z + cx, my = fy y/z + cy.
-  g_pc.x() += g[0] * cam.fx * rz;
-  g_pc.y() += g[1] * cam.fy * rz;
-  g_pc.z() += -(g[0] * cam.fx * x + g[1] * cam.fy * y) * rz2;
-  g_pc.z() += g[9];
-  // pc = W p + t.
-  Vector3f g_p = cd.W.transpose() * g_pc;
-  if (pose) G_W += g_pc * P.p.transpose();
-  Vector3f g_t = g_pc;
-
-  // Colour from SH.
-  const int deg = opt.sh_degree;
-  const int K = (deg + 1) * (deg + 1);
-  float* gsh = out.sh.data() + i * gp.sh_stride * 3;
-  const float* sh = gp.sh + i * gp.sh_stride * 3;
-  float g_raw[3];
-  for (int c = 0; c < 3; ++c) g_raw[c] = P.color_raw[c] > 0 ? g[6 + c] : 0.0f;
-  for (int k = 0; k < K; ++k) {
-    for (int c = 0; c < 3; ++c) gsh[3 * k + c] = g_raw[c] * P.Y[k];
-  }
-  if (deg > 0 && P.dir_len > 0) {
-    float Y[16], dY[16][3];
-    ShBasis(deg, P.dirn.x(), P.dirn.y(), P.dirn.z(), Y, dY);
-    Vector3f g_dn = Vector3f::Zero();
-    for (int k = 1; k < K; ++k) {
-      const float gk = g_raw[0] * sh[3 * k] + g_raw[1] * sh[3 * k + 1] + g_raw[2] * sh[3 * k + 2];
-      g_dn += gk * Vector3f(dY[k][0], dY[k][1], dY[k][2]);
-    }
-    const Vector3f g_dir = (g_dn - P.dirn * P.dirn.dot(g_dn)) / P.dir_len;
-    g_p += g_dir;
-    // dir = p - C, C = -W^T t.
-    const Vector3f g_C = -g_dir;
-    g_t += -(cd.W * g_C);
-    if (pose) G_W += -cd.t * g_C.transpose();
-  }
-  for (int c = 0; c < 3; ++c) out.means[3 * i + c] = g_p(c);
-  if (pose) {
-    for (int r = 0; r < 3; ++r) {
-      for (int c = 0; c < 3; ++c) pose->GW[3 * r + c] += G_W(r, c);
-      pose->gt[r] += g_t(r);
-    }
-  }
-}
-
 // Gaussian i (depth rank r)'s screen-space gradient: its pairs' gradients summed in pair
 // order (deterministic).
 void SumPairGrads(const RasterContext& ctx, size_t r, float* g) {
@@ -650,8 +489,9 @@ void Backward(const GaussianParams& gp, const Camera& cam, const RenderOptions& 
   internal::BackwardTiles(ctx, og);
 
   // Per Gaussian: sum its pairs' gradients in pair order (deterministic), then the
-  // projection backward. Pose gradients are summed per fixed chunk of ranks in double
-  // and the chunks reduced in order, so the result does not depend on the threads.
+  // projection backward, 16 consecutive ranks side by side. Pose gradients are summed per
+  // fixed chunk of ranks in double, in rank order, and the chunks reduced in order, so the
+  // result does not depend on the threads.
   const size_t m = ctx.num_visible;
   const CamData cd = MakeCamData(cam);
   constexpr size_t kRankChunk = 2048;
@@ -659,22 +499,29 @@ void Backward(const GaussianParams& gp, const Camera& cam, const RenderOptions& 
   std::vector<PoseAcc> pose_chunks(bopt.camera_grad ? num_chunks : 0);
   const float* extra = bopt.extra_screen_grads ? bopt.extra_screen_grads->data() : nullptr;
   tbb::parallel_for(size_t(0), num_chunks, [&](size_t chunk) {
-    Proj P;
     PoseAcc* pose = bopt.camera_grad ? &pose_chunks[chunk] : nullptr;
     const size_t r1 = std::min(m, (chunk + 1) * kRankChunk);
-    for (size_t r = chunk * kRankChunk; r < r1; ++r) {
-      const uint32_t i = ctx.sorted[r];
-      float g[internal::kPairGrads];
-      SumPairGrads(ctx, r, g);
-      if (extra) {
-        for (int k = 0; k < kScreenGrads; ++k) g[k] += extra[size_t(i) * kScreenGrads + k];
+    constexpr int kL = internal::kProjectLanes;
+    static_assert(kRankChunk % kL == 0);
+    for (size_t r0 = chunk * kRankChunk; r0 < r1; r0 += kL) {
+      const int n = int(std::min<size_t>(kL, r1 - r0));
+      uint32_t ids[kL];
+      float g_lanes[internal::kPairGrads][kL] = {};
+      for (int l = 0; l < n; ++l) {
+        const uint32_t i = ctx.sorted[r0 + l];
+        float g[internal::kPairGrads];
+        SumPairGrads(ctx, r0 + l, g);
+        if (extra) {
+          for (int k = 0; k < kScreenGrads; ++k) g[k] += extra[size_t(i) * kScreenGrads + k];
+        }
+        grads.means2d[2 * i] = g[0];
+        grads.means2d[2 * i + 1] = g[1];
+        grads.means2d_abs[2 * i] = g[10];
+        grads.means2d_abs[2 * i + 1] = g[11];
+        ids[l] = i;
+        for (int k = 0; k < internal::kPairGrads; ++k) g_lanes[k][l] = g[k];
       }
-      grads.means2d[2 * i] = g[0];
-      grads.means2d[2 * i + 1] = g[1];
-      grads.means2d_abs[2 * i] = g[10];
-      grads.means2d_abs[2 * i + 1] = g[11];
-      if (!ProjectOne(gp, i, cam, cd, opt, P)) continue;  // cannot happen: same inputs
-      ProjectBackwardOne(gp, i, cam, cd, opt, P, g, grads, pose);
+      internal::ProjectBackwardLanes(gp, ids, n, cam, cd, opt, g_lanes, grads, pose);
     }
   });
   if (bopt.camera_grad) {

@@ -253,11 +253,11 @@ struct GradFixture {
   }
 };
 
-GradFixture MakeGradFixture(int sh_degree, bool mip, unsigned seed) {
+GradFixture MakeGradFixture(int sh_degree, bool mip, unsigned seed, size_t n = 7) {
   GradFixture f;
   f.cam = test::MakeCamera(23, 19, 22.0);
   SceneSpec spec;
-  spec.n = 7;
+  spec.n = n;
   spec.depth_min = 2.0, spec.depth_max = 4.0;
   spec.spread = 0.6;
   spec.log_scale_min = -2.6, spec.log_scale_max = -1.6;  // 2-8 px footprints
@@ -308,6 +308,29 @@ TEST_P(SplatGrad, ParametersMatchFiniteDifferences) {
     }
   }
   CheckBlock("sh", an_used, fd_used);
+}
+
+// The projection backward runs 16 Gaussians side by side (kProjectLanes): 37 Gaussians fill
+// two batches and part of a third, whose lanes must not leak into each other.
+TEST(SplatGradLanes, GaussiansOfSeveralLaneBatchesMatchFiniteDifferences) {
+  GradFixture f = MakeGradFixture(3, true, 29, 37);
+  const size_t n = f.scene.n;
+  ASSERT_GT(f.ctx.num_visible, size_t(2 * 16));
+  CheckBlock("means", f.grads.means, f.Fd(&RefScene::means, 3 * n));
+  CheckBlock("log_scales", f.grads.log_scales, f.Fd(&RefScene::log_scales, 3 * n));
+  CheckBlock("quats", f.grads.quats, f.Fd(&RefScene::quats, 4 * n));
+  CheckBlock("opacity_logits", f.grads.opacity_logits, f.Fd(&RefScene::logits, n));
+  CheckBlock("sh", f.grads.sh, f.Fd(&RefScene::sh, 48 * n));
+  std::vector<double> fd(6);
+  const double h = 1e-6;
+  for (int k = 0; k < 6; ++k) {
+    Eigen::Vector3d w = Eigen::Vector3d::Zero(), v = Eigen::Vector3d::Zero();
+    (k < 3 ? w : v)(k % 3) = h;
+    fd[k] = (RefLoss(RefRender(f.scene, f.cam.Perturbed(w, v), f.opt), f.w) -
+             RefLoss(RefRender(f.scene, f.cam.Perturbed(-w, -v), f.opt), f.w)) /
+            (2 * h);
+  }
+  CheckBlock("pose_twist", std::vector<float>(f.grads.pose_twist, f.grads.pose_twist + 6), fd);
 }
 
 INSTANTIATE_TEST_SUITE_P(Degrees, SplatGrad,
