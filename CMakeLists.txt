@@ -106,6 +106,9 @@ smokegs_add_module(dehaze DEPS smokegs_io)
 smokegs_add_module(splat DEPS smokegs_io smokegs_glue_flann)  # FLANN: initial Gaussian scales
 # Adam's sqrt vectorises only without errno (the result is the same IEEE sqrt).
 set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/src/splat/adam.cc PROPERTIES COMPILE_OPTIONS "-fno-math-errno")
+# The projection backward's lane vectors never cross a call outside project_lanes.cc, so
+# GCC's note that their ABI depends on -march does not apply (builds without -march=native).
+set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/src/splat/project_lanes.cc PROPERTIES COMPILE_OPTIONS "-Wno-psabi")
 # synth reports its scenes' smoky-vs-clean PSNR with eval's metric.
 smokegs_add_module(synth DEPS smokegs_io smokegs_eval $<TARGET_NAME_IF_EXISTS:smokegs_glue_embree>)
 smokegs_add_module(priors DEPS smokegs_io $<TARGET_NAME_IF_EXISTS:smokegs_splat>

@@ -1,9 +1,14 @@
-// The projection backward of 16 Gaussians side by side: the same arithmetic as
-// rasterizer.cc's scalar ProjectOne / ProjectBackwardOne per Gaussian, with one lane of a
-// 16-float vector per Gaussian (GCC's vector extensions). The scalar form spent about
-// 1,500 cycles per visible Gaussian on 3x3 products; at coarse training resolutions that
-// fixed per-Gaussian work is a large share of a step (README "The projection backward in
-// lanes").
+// The projection backward of 16 Gaussians side by side: per Gaussian the arithmetic of
+// rasterizer.cc's scalar ProjectOne, then its backward, with one lane of a 16-float vector
+// per Gaussian (GCC's vector extensions). The scalar backward this replaced spent about
+// 1,500 cycles per visible Gaussian on 3x3 products, the same at every training
+// resolution (README "The projection backward runs 16 Gaussians side by side").
+//
+// The lane vectors are passed and returned only between this file's functions, so GCC's
+// note that their ABI depends on the target (without -march=native) does not apply; it is
+// silenced in CMakeLists.txt (the note comes at code generation, where a pragma no longer
+// reaches).
+
 #include <algorithm>
 #include <cmath>
 
