@@ -97,7 +97,6 @@ struct Proj {
   Matrix3f Sigma, SigmaC;
   Mat23f J;
   float u, v;  // clamped x/z, y/z
-  bool u_free, v_free;
   Matrix2f S2, S2d, conic;
   float det0, det1, comp;
   float sig, opacity;
@@ -167,8 +166,6 @@ bool ProjectOne(const GaussianParams& gp, size_t i, const Camera& cam, const Cam
   P.Sigma = P.M * P.M.transpose();
   P.SigmaC = cd.W * P.Sigma * cd.W.transpose();
 
-  P.u_free = P.u == ux;
-  P.v_free = P.v == vy;
   P.J << cam.fx * rz, 0, -cam.fx * P.u * rz, 0, cam.fy * rz, -cam.fy * P.v * rz;
   P.S2 = P.J * P.SigmaC * P.J.transpose();
   P.S2(0, 1) = P.S2(1, 0) = 0.5f * (P.S2(0, 1) + P.S2(1, 0));
@@ -441,7 +438,6 @@ void Render(const GaussianParams& params, const Camera& camera, const RenderOpti
 
 namespace {
 
-// Backward of ProjectOne for one Gaussian given the gradients of its splat.
 // Gaussian i (depth rank r)'s screen-space gradient: its pairs' gradients summed in pair
 // order (deterministic).
 void SumPairGrads(const RasterContext& ctx, size_t r, float* g) {
