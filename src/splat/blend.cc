@@ -65,6 +65,27 @@ inline bool AnyLane(RowI m) {
   return m[0] != 0;
 }
 
+// One Gaussian's footprint over one tile row, as the forward and the backward both evaluate
+// it: the offsets, the Gaussian's exponent and exp, its alpha before and after the clamp,
+// and the lanes where it contributes (inside the cut-off, alpha above the minimum).
+struct RowFootprint {
+  float dy;
+  RowF dx, power, e, raw, alpha;
+  RowI inside;
+};
+__attribute__((always_inline)) inline RowFootprint EvalRow(const Splat& s, float pyc, RowF xc, const BlendConsts& k) {
+  RowFootprint f;
+  f.dy = s.my - pyc;
+  const float bdy = s.cb * f.dy, cdy = -0.5f * s.cc * f.dy * f.dy;
+  f.dx = s.mx - xc;
+  f.power = (-0.5f * s.ca * f.dx - bdy) * f.dx + cdy;
+  f.e = ExpPolyRow(f.power);
+  f.raw = s.opacity * f.e;
+  f.alpha = f.raw < k.max_alpha ? f.raw : RowF{} + k.max_alpha;
+  f.inside = (f.power <= 0.0f) & (f.power >= k.pmin) & (f.alpha >= k.min_alpha);
+  return f;
+}
+
 // One tile row's accumulators. Masks are all-ones lanes (active: not yet terminated).
 struct RowState {
   RowF T, Cr, Cg, Cb, Dz, Ws;
@@ -76,14 +97,9 @@ struct RowState {
 template <bool kDepth>
 __attribute__((always_inline)) inline void BlendRow(const Splat& s, float pyc, RowF xc, int32_t jj,
                                                     const BlendConsts& k, RowState& st) {
-  const float dy = s.my - pyc;
-  const float bdy = s.cb * dy, cdy = -0.5f * s.cc * dy * dy;
-  const RowF dx = s.mx - xc;
-  const RowF power = (-0.5f * s.ca * dx - bdy) * dx + cdy;
-  const RowF e = ExpPolyRow(power);
-  RowF alpha = s.opacity * e;
-  alpha = alpha < k.max_alpha ? alpha : RowF{} + k.max_alpha;
-  const RowI ok = st.active & (power <= 0.0f) & (power >= k.pmin) & (alpha >= k.min_alpha);
+  const RowFootprint f = EvalRow(s, pyc, xc, k);
+  const RowF alpha = f.alpha;
+  const RowI ok = st.active & f.inside;
   const RowF Tn = st.T * (1.0f - alpha);
   const RowI stop = ok & (Tn < k.min_T);
   const RowI apply = ok & ~stop;
@@ -212,18 +228,14 @@ inline RowF AbsRow(RowF x) { return std::bit_cast<RowF>(std::bit_cast<RowU>(x) &
 template <bool kDepth>
 __attribute__((always_inline)) inline void BackRow(const Splat& s, float pyc, RowF xc, BackPixels& px, int r, int32_t j,
                                                    const BlendConsts& k, RowGrads& G) {
-  const float dy = s.my - pyc;
   const float a = s.ca, b = s.cb, c = s.cc;
-  const float bdy = b * dy, cdy = -0.5f * c * dy * dy;
-  const float op = s.opacity, cr = s.r, cg = s.g, cb = s.b, z = s.z;
+  const float cr = s.r, cg = s.g, cb = s.b, z = s.z;
   const RowF T = px.T[r], ar = px.ar[r], ag = px.ag[r], ab = px.ab[r];
   const RowF gr = px.gr[r], gg = px.gg[r], gb = px.gb[r], gfin = px.gfin[r];
-  const RowF dx = s.mx - xc;
-  const RowF power = (-0.5f * a * dx - bdy) * dx + cdy;
-  const RowF e = ExpPolyRow(power);
-  const RowF raw = op * e;
-  const RowF alpha = raw < k.max_alpha ? raw : RowF{} + k.max_alpha;
-  const RowI ok = (j < px.last[r]) & (power <= 0.0f) & (power >= k.pmin) & (alpha >= k.min_alpha);
+  const RowFootprint f = EvalRow(s, pyc, xc, k);
+  const float dy = f.dy;
+  const RowF dx = f.dx, e = f.e, raw = f.raw, alpha = f.alpha;
+  const RowI ok = (j < px.last[r]) & f.inside;
   const RowF oma = 1.0f - alpha;
   const RowF roma = 1.0f / oma;
   const RowF Ti = T * roma;

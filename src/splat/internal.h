@@ -22,7 +22,7 @@ inline constexpr float kDepthEps = 1e-10f;
 // x = k ln2 + r (Cody-Waite two-constant split), |r| <= ln2/2, degree-6 polynomial;
 // relative error about 1-2 ulp (<= 3e-7, tested). Written branch-free with integer
 // bit tricks so that GCC vectorises it inside the 16-lane pixel loops. F is float, or a
-// GCC vector of floats (the forward blend's rows) with I / U its int32 / uint32 lanes:
+// GCC vector of floats (the blend's tile rows) with I / U its int32 / uint32 lanes:
 // the same operations on every lane.
 template <typename F, typename I, typename U>
 inline F ExpPolyOf(F x) {

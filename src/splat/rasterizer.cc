@@ -80,10 +80,6 @@ namespace {
 using internal::CamData;
 using internal::PoseAcc;
 
-void ShBasis(int degree, float x, float y, float z, float* Y, float (*dY)[3]) {
-  internal::ShBasisOf<float>(degree, x, y, z, Y, dY);
-}
-
 bool Finite(float v) { return std::isfinite(v); }
 
 // Everything the projection of one Gaussian computes (the backward recomputes it, 16 at a
@@ -191,7 +187,7 @@ bool ProjectOne(const GaussianParams& gp, size_t i, const Camera& cam, const Cam
   P.dir_len = dir.norm();
   P.dirn = P.dir_len > 0 ? Vector3f(dir / P.dir_len) : Vector3f(0, 0, 1);
   const int K = (opt.sh_degree + 1) * (opt.sh_degree + 1);
-  ShBasis(opt.sh_degree, P.dirn.x(), P.dirn.y(), P.dirn.z(), P.Y, nullptr);
+  internal::ShBasisOf<float>(opt.sh_degree, P.dirn.x(), P.dirn.y(), P.dirn.z(), P.Y, nullptr);
   const float* sh = gp.sh + i * gp.sh_stride * 3;
   for (int c = 0; c < 3; ++c) {
     float acc = 0.5f;
